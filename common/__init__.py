@@ -1,0 +1,1 @@
+"""Pure ESB computation: tasks, QPs, stacks, transitions, robot models (no I/O)."""

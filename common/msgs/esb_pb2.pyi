@@ -1,0 +1,188 @@
+from google.protobuf.internal import containers as _containers
+from google.protobuf import descriptor as _descriptor
+from google.protobuf import message as _message
+from collections.abc import Iterable as _Iterable, Mapping as _Mapping
+from typing import ClassVar as _ClassVar, Optional as _Optional, Union as _Union
+
+DESCRIPTOR: _descriptor.FileDescriptor
+
+class Header(_message.Message):
+    __slots__ = ("seq", "stamp", "wall_ns")
+    SEQ_FIELD_NUMBER: _ClassVar[int]
+    STAMP_FIELD_NUMBER: _ClassVar[int]
+    WALL_NS_FIELD_NUMBER: _ClassVar[int]
+    seq: int
+    stamp: float
+    wall_ns: int
+    def __init__(self, seq: _Optional[int] = ..., stamp: _Optional[float] = ..., wall_ns: _Optional[int] = ...) -> None: ...
+
+class JointState(_message.Message):
+    __slots__ = ("header", "names", "position", "velocity", "effort", "position_desired", "holding", "hold_reason", "last_command_seq", "lockstep")
+    HEADER_FIELD_NUMBER: _ClassVar[int]
+    NAMES_FIELD_NUMBER: _ClassVar[int]
+    POSITION_FIELD_NUMBER: _ClassVar[int]
+    VELOCITY_FIELD_NUMBER: _ClassVar[int]
+    EFFORT_FIELD_NUMBER: _ClassVar[int]
+    POSITION_DESIRED_FIELD_NUMBER: _ClassVar[int]
+    HOLDING_FIELD_NUMBER: _ClassVar[int]
+    HOLD_REASON_FIELD_NUMBER: _ClassVar[int]
+    LAST_COMMAND_SEQ_FIELD_NUMBER: _ClassVar[int]
+    LOCKSTEP_FIELD_NUMBER: _ClassVar[int]
+    header: Header
+    names: _containers.RepeatedScalarFieldContainer[str]
+    position: _containers.RepeatedScalarFieldContainer[float]
+    velocity: _containers.RepeatedScalarFieldContainer[float]
+    effort: _containers.RepeatedScalarFieldContainer[float]
+    position_desired: _containers.RepeatedScalarFieldContainer[float]
+    holding: bool
+    hold_reason: str
+    last_command_seq: int
+    lockstep: bool
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., effort: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., last_command_seq: _Optional[int] = ..., lockstep: _Optional[bool] = ...) -> None: ...
+
+class JointCommand(_message.Message):
+    __slots__ = ("header", "state_seq", "velocity", "position", "hold", "reason")
+    HEADER_FIELD_NUMBER: _ClassVar[int]
+    STATE_SEQ_FIELD_NUMBER: _ClassVar[int]
+    VELOCITY_FIELD_NUMBER: _ClassVar[int]
+    POSITION_FIELD_NUMBER: _ClassVar[int]
+    HOLD_FIELD_NUMBER: _ClassVar[int]
+    REASON_FIELD_NUMBER: _ClassVar[int]
+    header: Header
+    state_seq: int
+    velocity: _containers.RepeatedScalarFieldContainer[float]
+    position: _containers.RepeatedScalarFieldContainer[float]
+    hold: bool
+    reason: str
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., state_seq: _Optional[int] = ..., velocity: _Optional[_Iterable[float]] = ..., position: _Optional[_Iterable[float]] = ..., hold: _Optional[bool] = ..., reason: _Optional[str] = ...) -> None: ...
+
+class TagDetection(_message.Message):
+    __slots__ = ("header", "visible", "tag_id", "position", "bearing", "orientation", "image_seq", "latency_ms", "reprojection_error_px")
+    HEADER_FIELD_NUMBER: _ClassVar[int]
+    VISIBLE_FIELD_NUMBER: _ClassVar[int]
+    TAG_ID_FIELD_NUMBER: _ClassVar[int]
+    POSITION_FIELD_NUMBER: _ClassVar[int]
+    BEARING_FIELD_NUMBER: _ClassVar[int]
+    ORIENTATION_FIELD_NUMBER: _ClassVar[int]
+    IMAGE_SEQ_FIELD_NUMBER: _ClassVar[int]
+    LATENCY_MS_FIELD_NUMBER: _ClassVar[int]
+    REPROJECTION_ERROR_PX_FIELD_NUMBER: _ClassVar[int]
+    header: Header
+    visible: bool
+    tag_id: int
+    position: _containers.RepeatedScalarFieldContainer[float]
+    bearing: _containers.RepeatedScalarFieldContainer[float]
+    orientation: _containers.RepeatedScalarFieldContainer[float]
+    image_seq: int
+    latency_ms: float
+    reprojection_error_px: float
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., visible: _Optional[bool] = ..., tag_id: _Optional[int] = ..., position: _Optional[_Iterable[float]] = ..., bearing: _Optional[_Iterable[float]] = ..., orientation: _Optional[_Iterable[float]] = ..., image_seq: _Optional[int] = ..., latency_ms: _Optional[float] = ..., reprojection_error_px: _Optional[float] = ...) -> None: ...
+
+class TaskStatus(_message.Message):
+    __slots__ = ("name", "type", "h", "delta", "priority", "suspended")
+    NAME_FIELD_NUMBER: _ClassVar[int]
+    TYPE_FIELD_NUMBER: _ClassVar[int]
+    H_FIELD_NUMBER: _ClassVar[int]
+    DELTA_FIELD_NUMBER: _ClassVar[int]
+    PRIORITY_FIELD_NUMBER: _ClassVar[int]
+    SUSPENDED_FIELD_NUMBER: _ClassVar[int]
+    name: str
+    type: str
+    h: float
+    delta: float
+    priority: int
+    suspended: bool
+    def __init__(self, name: _Optional[str] = ..., type: _Optional[str] = ..., h: _Optional[float] = ..., delta: _Optional[float] = ..., priority: _Optional[int] = ..., suspended: _Optional[bool] = ...) -> None: ...
+
+class ControllerStatus(_message.Message):
+    __slots__ = ("header", "stack", "previous_stack", "transition_progress", "tasks", "v", "joint_limit_h", "velocity", "position_desired", "ee_position", "solve_us", "qp_status", "qp_count", "qp_failures", "dropped_messages", "holding", "hold_reason", "state_seq")
+    HEADER_FIELD_NUMBER: _ClassVar[int]
+    STACK_FIELD_NUMBER: _ClassVar[int]
+    PREVIOUS_STACK_FIELD_NUMBER: _ClassVar[int]
+    TRANSITION_PROGRESS_FIELD_NUMBER: _ClassVar[int]
+    TASKS_FIELD_NUMBER: _ClassVar[int]
+    V_FIELD_NUMBER: _ClassVar[int]
+    JOINT_LIMIT_H_FIELD_NUMBER: _ClassVar[int]
+    VELOCITY_FIELD_NUMBER: _ClassVar[int]
+    POSITION_DESIRED_FIELD_NUMBER: _ClassVar[int]
+    EE_POSITION_FIELD_NUMBER: _ClassVar[int]
+    SOLVE_US_FIELD_NUMBER: _ClassVar[int]
+    QP_STATUS_FIELD_NUMBER: _ClassVar[int]
+    QP_COUNT_FIELD_NUMBER: _ClassVar[int]
+    QP_FAILURES_FIELD_NUMBER: _ClassVar[int]
+    DROPPED_MESSAGES_FIELD_NUMBER: _ClassVar[int]
+    HOLDING_FIELD_NUMBER: _ClassVar[int]
+    HOLD_REASON_FIELD_NUMBER: _ClassVar[int]
+    STATE_SEQ_FIELD_NUMBER: _ClassVar[int]
+    header: Header
+    stack: str
+    previous_stack: str
+    transition_progress: float
+    tasks: _containers.RepeatedCompositeFieldContainer[TaskStatus]
+    v: _containers.RepeatedScalarFieldContainer[float]
+    joint_limit_h: _containers.RepeatedScalarFieldContainer[float]
+    velocity: _containers.RepeatedScalarFieldContainer[float]
+    position_desired: _containers.RepeatedScalarFieldContainer[float]
+    ee_position: _containers.RepeatedScalarFieldContainer[float]
+    solve_us: float
+    qp_status: str
+    qp_count: int
+    qp_failures: int
+    dropped_messages: int
+    holding: bool
+    hold_reason: str
+    state_seq: int
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., stack: _Optional[str] = ..., previous_stack: _Optional[str] = ..., transition_progress: _Optional[float] = ..., tasks: _Optional[_Iterable[_Union[TaskStatus, _Mapping]]] = ..., v: _Optional[_Iterable[float]] = ..., joint_limit_h: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., ee_position: _Optional[_Iterable[float]] = ..., solve_us: _Optional[float] = ..., qp_status: _Optional[str] = ..., qp_count: _Optional[int] = ..., qp_failures: _Optional[int] = ..., dropped_messages: _Optional[int] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., state_seq: _Optional[int] = ...) -> None: ...
+
+class ControllerEvent(_message.Message):
+    __slots__ = ("header", "kind", "stack", "previous_stack", "detail")
+    HEADER_FIELD_NUMBER: _ClassVar[int]
+    KIND_FIELD_NUMBER: _ClassVar[int]
+    STACK_FIELD_NUMBER: _ClassVar[int]
+    PREVIOUS_STACK_FIELD_NUMBER: _ClassVar[int]
+    DETAIL_FIELD_NUMBER: _ClassVar[int]
+    header: Header
+    kind: str
+    stack: str
+    previous_stack: str
+    detail: str
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., kind: _Optional[str] = ..., stack: _Optional[str] = ..., previous_stack: _Optional[str] = ..., detail: _Optional[str] = ...) -> None: ...
+
+class ServiceStatus(_message.Message):
+    __slots__ = ("header", "service", "state", "counters", "message")
+    class CountersEntry(_message.Message):
+        __slots__ = ("key", "value")
+        KEY_FIELD_NUMBER: _ClassVar[int]
+        VALUE_FIELD_NUMBER: _ClassVar[int]
+        key: str
+        value: float
+        def __init__(self, key: _Optional[str] = ..., value: _Optional[float] = ...) -> None: ...
+    HEADER_FIELD_NUMBER: _ClassVar[int]
+    SERVICE_FIELD_NUMBER: _ClassVar[int]
+    STATE_FIELD_NUMBER: _ClassVar[int]
+    COUNTERS_FIELD_NUMBER: _ClassVar[int]
+    MESSAGE_FIELD_NUMBER: _ClassVar[int]
+    header: Header
+    service: str
+    state: str
+    counters: _containers.ScalarMap[str, float]
+    message: str
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., service: _Optional[str] = ..., state: _Optional[str] = ..., counters: _Optional[_Mapping[str, float]] = ..., message: _Optional[str] = ...) -> None: ...
+
+class Request(_message.Message):
+    __slots__ = ("command", "argument")
+    COMMAND_FIELD_NUMBER: _ClassVar[int]
+    ARGUMENT_FIELD_NUMBER: _ClassVar[int]
+    command: str
+    argument: str
+    def __init__(self, command: _Optional[str] = ..., argument: _Optional[str] = ...) -> None: ...
+
+class Reply(_message.Message):
+    __slots__ = ("ok", "error", "result")
+    OK_FIELD_NUMBER: _ClassVar[int]
+    ERROR_FIELD_NUMBER: _ClassVar[int]
+    RESULT_FIELD_NUMBER: _ClassVar[int]
+    ok: bool
+    error: str
+    result: str
+    def __init__(self, ok: _Optional[bool] = ..., error: _Optional[str] = ..., result: _Optional[str] = ...) -> None: ...

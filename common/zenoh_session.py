@@ -1,0 +1,79 @@
+"""Zenoh session configuration and publisher QoS for every esb service.
+
+Sessions are peers connected to a router (`esb router`); multicast scouting is off. Endpoints come
+from, in order: an explicit argument, ESB_ZENOH_CONNECT / ESB_ZENOH_LISTEN (comma-separated), a JSON5
+file named by ESB_ZENOH_CONFIG, or the default router at tcp/127.0.0.1:7447.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+
+import zenoh
+
+from esb_common.topics import Qos, Topic
+
+DEFAULT_ROUTER = "tcp/127.0.0.1:7447"
+
+
+def _split(value: str | None) -> list[str]:
+    return [v.strip() for v in (value or "").split(",") if v.strip()]
+
+
+@dataclass
+class SessionConfig:
+    mode: str = "peer"
+    connect: list[str] = field(default_factory=list)
+    listen: list[str] = field(default_factory=list)
+    config_file: str | None = None
+    multicast_scouting: bool = False
+    lease_ms: int = 1000  # bounds how long a frozen peer looks alive
+
+    @classmethod
+    def from_env(cls, mode: str = "peer", connect: list[str] | None = None,
+                 listen: list[str] | None = None) -> SessionConfig:
+        env = os.environ
+        return cls(
+            mode=mode,
+            connect=connect if connect is not None else (_split(env.get("ESB_ZENOH_CONNECT")) or
+                                                         ([] if mode == "router" else [DEFAULT_ROUTER])),
+            listen=listen if listen is not None else _split(env.get("ESB_ZENOH_LISTEN")),
+            config_file=env.get("ESB_ZENOH_CONFIG") or None,
+            multicast_scouting=env.get("ESB_ZENOH_MULTICAST", "0") == "1",
+        )
+
+    def to_zenoh(self) -> zenoh.Config:
+        conf = zenoh.Config.from_file(self.config_file) if self.config_file else zenoh.Config()
+        conf.insert_json5("mode", json.dumps(self.mode))
+        if self.connect:
+            conf.insert_json5("connect/endpoints", json.dumps(self.connect))
+        if self.listen:
+            conf.insert_json5("listen/endpoints", json.dumps(self.listen))
+        conf.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
+        conf.insert_json5("transport/link/tx/lease", json.dumps(self.lease_ms))
+        return conf
+
+
+def open_session(config: SessionConfig | None = None) -> zenoh.Session:
+    return zenoh.open((config or SessionConfig.from_env()).to_zenoh())
+
+
+_QOS = {
+    Qos.REALTIME: dict(express=True, priority=zenoh.Priority.REAL_TIME,
+                       congestion_control=zenoh.CongestionControl.DROP),
+    Qos.DATA: dict(express=False, priority=zenoh.Priority.DATA,
+                   congestion_control=zenoh.CongestionControl.DROP),
+    Qos.STATUS: dict(express=False, priority=zenoh.Priority.DATA_HIGH,
+                     congestion_control=zenoh.CongestionControl.DROP),
+}
+
+
+def declare_publisher(session: zenoh.Session, topic: Topic, key: str) -> zenoh.Publisher:
+    return session.declare_publisher(key, **_QOS[topic.qos])
+
+
+def latest_value_subscriber(session: zenoh.Session, key: str) -> zenoh.Subscriber:
+    """A subscriber the loop polls with try_recv(); it keeps only the newest sample, never blocks."""
+    return session.declare_subscriber(key, zenoh.handlers.RingChannel(1))
