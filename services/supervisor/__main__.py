@@ -1,0 +1,5 @@
+import sys
+
+from esb_supervisor.cli import main
+
+sys.exit(main())
