@@ -1,0 +1,172 @@
+"""The ESB controller: tasks, the active stack, Prop. 7 transitions and one QP per stack, every cycle.
+
+Pure computation: the controller service and `esb reproduce` drive it. Kinematic model: u = qdot;
+each stability task gives a row dh/dq u + delta >= -gain h - dh/dt, each safety row the same without
+delta. A task that is temporarily unavailable (a measured target missing or stale) is blended out of
+the stack and back in when it returns, so u never jumps.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+from esb_common.models.base import RobotModel
+from esb_common.qp import Prioritization, PrioritizedQP, QPWeights
+from esb_common.stack import Stack, StackError, parse_stack
+from esb_common.tasks.base import Task, TaskKind, TaskSpecError, TaskValue
+from esb_common.tasks.joint_limits import JointVelocityLimit
+from esb_common.transition import StackTransition
+
+
+@dataclass
+class ControllerConfig:
+    prioritization: Prioritization = Prioritization.RELAXED
+    weights: QPWeights = field(default_factory=QPWeights)
+    transition_time: float = 1.5
+    solver: str = "osqp"
+
+
+@dataclass
+class ControlStep:
+    u: np.ndarray
+    ok: bool
+    status: str
+    qp_count: int
+    values: dict[str, TaskValue]  # every defined task, evaluated at this q (absent when unavailable)
+    delta: dict[str, float]  # slack of each task in the target stack
+    v: np.ndarray  # prioritisation relaxation of the target stack
+    stack: Stack  # the requested stack
+    previous: Stack | None  # the stack being blended out
+    progress: float  # 1.0 when no transition runs
+
+    def h(self, name: str) -> float:
+        return float(self.values[name].h[0]) if name in self.values else float("nan")
+
+
+class EsbController:
+    def __init__(self, model: RobotModel, tasks: Iterable[Task | JointVelocityLimit] = (),
+                 config: ControllerConfig | None = None):
+        self.model = model
+        self.config = config or ControllerConfig()
+        self.tasks: dict[str, Task] = {}
+        self.safety: dict[str, Task] = {}
+        self.bounds: dict[str, JointVelocityLimit] = {}
+        self.stack = Stack(())  # as requested
+        self.transition = StackTransition(Stack(()), self.config.transition_time)
+        self._qps: dict[Stack, PrioritizedQP] = {}
+        self.qp_failures = 0
+        for task in tasks:
+            self.add_task(task)
+
+    # --- definition -------------------------------------------------------------------------
+    def add_task(self, task: Task | JointVelocityLimit) -> None:
+        if task.name in self.tasks or task.name in self.safety or task.name in self.bounds:
+            raise TaskSpecError(f"a task named {task.name!r} already exists; remove it first")
+        if isinstance(task, JointVelocityLimit):
+            if task.maximum.size != self.model.nq:
+                raise TaskSpecError(f"{task.name!r}: {task.maximum.size} maxima for {self.model.nq} joints")
+            self.bounds[task.name] = task
+            self._qps.clear()
+            return
+        task.validate(self.model)
+        if task.kind is TaskKind.SAFETY:
+            self.safety[task.name] = task
+            self._qps.clear()
+        else:
+            self.tasks[task.name] = task
+
+    def remove_task(self, name: str) -> None:
+        if name in self.stack.tasks or any(name in s.tasks for s in self.transition.stacks()):
+            raise TaskSpecError(f"task {name!r} is in the stack {self.stack}; take it out of the stack first")
+        for group in (self.tasks, self.safety, self.bounds):
+            if name in group:
+                del group[name]
+                self._qps.clear()
+                return
+        raise TaskSpecError(f"no task named {name!r}; defined: {', '.join(self.task_names()) or 'none'}")
+
+    def task_names(self) -> list[str]:
+        return [*self.tasks, *self.safety, *self.bounds]
+
+    def set_stack(self, stack: Stack | str, t: float, duration: float | None = None) -> Stack:
+        """Validate and start the transition to `stack`; raises StackError and changes nothing on error."""
+        if isinstance(stack, str):
+            stack = parse_stack(stack)
+        stack.check(self.tasks, self.safety)
+        self.stack = stack
+        self.transition.request(self._effective(stack, t), t, duration)
+        return stack
+
+    # --- one cycle --------------------------------------------------------------------------
+    def step(self, q: np.ndarray, t: float) -> ControlStep:
+        self.model.update(q)
+        effective = self._effective(self.stack, t)
+        if effective != self.transition.target:
+            self.transition.request(effective, t)  # a task became (un)available: blend, do not jump
+        self.transition.advance(t)
+        values = {name: task.evaluate(self.model, t) for name, task in self.tasks.items() if task.available(t)}
+        safety_a, safety_b = self._safety_rows(t)
+        solutions = {}
+        for stack in self.transition.stacks():
+            a, b = self._task_rows(stack, values)
+            solutions[stack] = self._qp(stack).solve(a, b, safety_a, safety_b)
+        failed = [f"{s}: {sol.status}" for s, sol in solutions.items() if not sol.ok]
+        target = solutions[self.transition.target]
+        if failed:
+            self.qp_failures += 1
+            u = np.zeros(self.model.nq)
+        else:
+            u = self.transition.combine(t, {s: sol.u for s, sol in solutions.items()})
+        return ControlStep(
+            u=u, ok=not failed, status="; ".join(failed) if failed else target.status,
+            qp_count=len(solutions), values=values,
+            delta={name: float(d) for name, d in zip(self.transition.target.tasks, target.delta, strict=True)},
+            v=target.v, stack=self.stack, previous=self.transition.source, progress=self.transition.progress(t),
+        )
+
+    def safety_values(self, t: float) -> dict[str, TaskValue]:
+        return {name: task.evaluate(self.model, t) for name, task in self.safety.items()}
+
+    # --- rows (the kinematic model; the torque controller overrides these) --------------------
+    def _task_rows(self, stack: Stack, values: dict[str, TaskValue]) -> tuple[np.ndarray, np.ndarray]:
+        n = self.model.nq
+        a = np.empty((len(stack), n))
+        b = np.empty(len(stack))
+        for i, name in enumerate(stack.tasks):
+            val, gain = values[name], self.tasks[name].gain
+            a[i] = val.dh_dq[0]
+            b[i] = -gain * val.h[0] - val.dh_dt[0]
+        return a, b
+
+    def _safety_rows(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        rows = [(v.dh_dq, -task.gain * v.h - v.dh_dt)
+                for task, v in ((task, task.evaluate(self.model, t)) for task in self.safety.values())]
+        if not rows:
+            return np.zeros((0, self.model.nq)), np.zeros(0)
+        return np.vstack([r[0] for r in rows]), np.concatenate([r[1] for r in rows])
+
+    def _input_bounds(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        if not self.bounds:
+            return None, None
+        hi = np.min([b.maximum for b in self.bounds.values()], axis=0)
+        return -hi, hi
+
+    def _n_safety_rows(self) -> int:
+        return sum(task.evaluate(self.model, 0.0).h.size for task in self.safety.values())
+
+    def _qp(self, stack: Stack) -> PrioritizedQP:
+        qp = self._qps.get(stack)
+        if qp is None:
+            lo, hi = self._input_bounds()
+            qp = PrioritizedQP(self.model.nq, len(stack), self._n_safety_rows(), self.config.prioritization,
+                               self.config.weights, lo, hi, self.config.solver)
+            self._qps[stack] = qp
+        return qp
+
+    def _effective(self, stack: Stack, t: float) -> Stack:
+        return stack.without(name for name in stack.tasks if not self.tasks[name].available(t))
+
+
+__all__ = ["ControlStep", "ControllerConfig", "EsbController", "StackError"]

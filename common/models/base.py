@@ -1,0 +1,81 @@
+"""What tasks may ask of a robot: frame positions, orientations and their Jacobians at the current q.
+
+A model is updated once per cycle (``update(q)``) and then queried, like mink's Configuration.
+Workspaces are 2-D (planar robots: rotations are angles) or 3-D.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+
+class UnknownFrameError(KeyError):
+    def __init__(self, frame: str, known: tuple[str, ...]):
+        super().__init__(f"unknown frame {frame!r}; this robot has: {', '.join(known)}")
+
+
+class RobotModel(ABC):
+    nq: int
+    dim: int  # workspace dimension: 2 (planar) or 3
+    joint_names: tuple[str, ...]
+    lower: np.ndarray  # joint position limits [rad]
+    upper: np.ndarray
+
+    def __init__(self) -> None:
+        self.q = np.zeros(self.nq)
+
+    @property
+    @abstractmethod
+    def frames(self) -> tuple[str, ...]: ...
+
+    def check_frame(self, frame: str) -> None:
+        if frame not in self.frames:
+            raise UnknownFrameError(frame, self.frames)
+
+    @abstractmethod
+    def update(self, q: np.ndarray) -> None:
+        """Compute kinematics at q; later queries refer to this q."""
+
+    @abstractmethod
+    def position(self, frame: str) -> np.ndarray:
+        """Origin of the frame in the world, shape (dim,)."""
+
+    @abstractmethod
+    def jacobian(self, frame: str) -> np.ndarray:
+        """Translational Jacobian of the frame origin, world-aligned, shape (dim, nq)."""
+
+    @abstractmethod
+    def rotation(self, frame: str) -> np.ndarray:
+        """Frame orientation: (dim, dim) rotation matrix, frame axes as columns."""
+
+    @abstractmethod
+    def angular_jacobian(self, frame: str) -> np.ndarray:
+        """World angular velocity of the frame per joint velocity: (1, nq) planar, (3, nq) spatial."""
+
+
+class DynamicModel(ABC):
+    """D(q) qdd + C(q, qd) qd + Fv qd + g(q) = tau (paper eq. 44)."""
+
+    nq: int
+    friction: np.ndarray  # viscous friction Fv (diagonal)
+
+    @abstractmethod
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray: ...
+
+    @abstractmethod
+    def nonlinear_effects(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """C(q, qd) qd + g(q) (without friction)."""
+
+    @abstractmethod
+    def gravity(self, q: np.ndarray) -> np.ndarray: ...
+
+    def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        rhs = tau - self.nonlinear_effects(q, qd) - self.friction * qd
+        return np.linalg.solve(self.mass_matrix(q), rhs)
+
+
+def rot2(theta: float) -> np.ndarray:
+    c, s = np.cos(theta), np.sin(theta)
+    return np.array([[c, -s], [s, c]])

@@ -1,0 +1,31 @@
+"""The QP solver interface: min 1/2 x'Px + c'x  s.t.  lo <= A x <= hi, with a fixed sparsity pattern.
+
+A solver is set up once per problem structure and then updated in place each cycle.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class QPResult:
+    x: np.ndarray | None
+    ok: bool
+    status: str
+    iterations: int = 0
+
+
+class QPSolver(ABC):
+    name: str
+
+    @abstractmethod
+    def setup(self, P: np.ndarray, pattern: np.ndarray) -> None:
+        """P: dense symmetric cost; pattern: bool mask (m x n) of the entries of A that may be non-zero."""
+
+    @abstractmethod
+    def solve(self, c: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> QPResult:
+        """A is dense (m x n); entries outside the pattern must be zero."""
