@@ -6,6 +6,7 @@ relaxation v of those rows (QP 13): V = diag(kappa^-1, kappa^0, ..., kappa^(M-3)
 
 from __future__ import annotations
 
+import itertools
 import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -85,6 +86,6 @@ def ordered_prioritization_matrix(order: Sequence[str], columns: Sequence[str], 
     """K for tasks indexed by `columns` with priorities `order` (Example 1: T1 < T3 < T2 gives eq. 11)."""
     index = {name: j for j, name in enumerate(columns)}
     K = np.zeros((len(order) - 1, len(columns)))
-    for i, (hi, lo) in enumerate(zip(order[:-1], order[1:], strict=True)):
+    for i, (hi, lo) in enumerate(itertools.pairwise(order)):
         K[i, index[hi]], K[i, index[lo]] = 1.0, -1.0 / kappa
     return K

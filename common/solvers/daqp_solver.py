@@ -9,6 +9,8 @@ import numpy as np
 from esb_common.solvers.base import QPResult, QPSolver
 
 _INF = 1e30  # DAQP's notion of an absent bound
+_STATUS = {1: "solved", 2: "solved (soft)", -1: "primal infeasible", -2: "cycling", -3: "unbounded",
+           -4: "iteration limit", -5: "nonconvex", -6: "initial working set overdetermined"}
 
 
 class DaqpSolver(QPSolver):
@@ -24,6 +26,5 @@ class DaqpSolver(QPSolver):
         x, _, flag, info = daqp.solve(self._H, np.ascontiguousarray(c, float), np.ascontiguousarray(A, float),
                                       np.ascontiguousarray(hi), np.ascontiguousarray(lo), self._sense)
         ok = flag in (1, 2)  # optimal / soft optimal
-        status = {1: "solved", 2: "solved (soft)", -1: "primal infeasible", -2: "cycling", -3: "unbounded",
-                  -4: "iteration limit", -5: "nonconvex", -6: "initial working set overdetermined"}.get(flag, str(flag))
-        return QPResult(np.array(x) if ok else None, ok, status, int(info.get("iterations", 0)) if isinstance(info, dict) else 0)
+        status = _STATUS.get(flag, f"exit flag {flag}")
+        return QPResult(np.array(x) if ok else None, ok, status, int(info["iterations"]))
