@@ -137,7 +137,7 @@ def _timeline(data: dict, path: Path, stack_tasks: set[str]) -> list[StackChange
                                 f"({changes[-1].time:g} s); times must be ascending")
         stack = entry["stack"]
         if not isinstance(stack, str) or not stack.strip():
-            raise ScenarioError(f"{where}: stack must be a string like \"p1 < v\" or \"empty\", got {stack!r}")
+            raise ScenarioError(f"{where}: stack must be text like 'p1 < v' or 'empty', got {stack!r}")
         unknown = [n for n in stack_task_names(stack) if n not in stack_tasks]
         if unknown:
             raise ScenarioError(f"{where}: stack {stack!r} names {', '.join(unknown)}, not in 'tasks' "
@@ -167,7 +167,8 @@ def load(path_or_name: str | Path) -> Scenario:
     if until < timeline[-1].time:
         raise ScenarioError(f"{path}: until {until:g} s is before the last timeline entry "
                             f"({timeline[-1].time:g} s)")
-    return Scenario(str(data.get("name", path.stem)), path, tuple(tasks), tuple(safety), tuple(timeline), until)
+    name = str(data.get("name", path.stem))
+    return Scenario(name, path, tuple(tasks), tuple(safety), tuple(timeline), until)
 
 
 class TimelineCursor:

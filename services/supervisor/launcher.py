@@ -1,0 +1,203 @@
+"""`esb up`: starts every service as its own process, plays a scenario, stops them all cleanly.
+
+Each service runs in its own process group (Ctrl-C reaches only `esb up`, which then stops them in
+order: SIGINT, then SIGTERM, then SIGKILL). Their output is printed prefixed by the service name.
+Robot and endpoints reach every service through the environment (ESB_ROBOT, ESB_ZENOH_CONNECT), so
+the command lines in service_commands() only carry what differs per service.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import os
+import shlex
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from esb_common.zenoh_session import DEFAULT_ROUTER, SessionConfig, open_session
+from esb_supervisor import client, scenario
+from esb_supervisor.cli import CliError
+from esb_supervisor.player import ScenarioPlayer
+
+STARTUP_TIMEOUT_S = 60.0  # the simulator builds its model and renderer before it is alive
+STOP_STEPS = ((signal.SIGINT, 5.0), (signal.SIGTERM, 3.0), (signal.SIGKILL, 2.0))
+TAIL_LINES = 20
+
+
+@dataclass(frozen=True)
+class UpOptions:
+    robot: str
+    router: str  # endpoint the router listens on and every service connects to
+    lockstep: bool
+    until: float  # simulation seconds
+    log: Path | None
+    foxglove: bool
+
+
+def service_commands(opts: UpOptions) -> dict[str, list[str]]:
+    """The command line of every service, in start order: the one place their flags come from."""
+    py = [sys.executable, "-m"]
+    lockstep = ["--lockstep"] if opts.lockstep else []
+    commands = {"router": [*py, "esb_supervisor", "router", "--listen", opts.router]}
+    if opts.log is not None or opts.foxglove:
+        commands["recorder"] = [*py, "esb_supervisor", "record",
+                                *(["--log", str(opts.log)] if opts.log is not None else []),
+                                *(["--foxglove"] if opts.foxglove else [])]
+    commands["simulator"] = [*py, "esb_simulator", *lockstep]
+    commands["vision"] = [*py, "esb_vision"]
+    commands["controller"] = [*py, "esb_controller", *lockstep]
+    return commands
+
+
+def service_env(opts: UpOptions) -> dict[str, str]:
+    env = dict(os.environ, ESB_ROBOT=opts.robot, ESB_ZENOH_CONNECT=opts.router, PYTHONUNBUFFERED="1")
+    env.pop("ESB_ZENOH_LISTEN", None)  # each service would otherwise try to bind the same port
+    return env
+
+
+@dataclass
+class ServiceProcess:
+    name: str
+    command: list[str]
+    popen: subprocess.Popen | None = None
+    tail: collections.deque = field(default_factory=lambda: collections.deque(maxlen=TAIL_LINES))
+    stopping: bool = False
+
+    def start(self, env: dict[str, str]) -> None:
+        self.popen = subprocess.Popen(self.command, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                      stderr=subprocess.STDOUT, text=True, bufsize=1, start_new_session=True)
+        threading.Thread(target=self._pump, name=f"out-{self.name}", daemon=True).start()
+
+    def _pump(self) -> None:
+        assert self.popen is not None and self.popen.stdout is not None
+        for line in self.popen.stdout:
+            self.tail.append(line.rstrip("\n"))
+            print(f"[{self.name:<10}] {line}", end="", flush=True)
+
+    def died(self) -> bool:
+        return self.popen is not None and not self.stopping and self.popen.poll() is not None
+
+    def stop(self) -> None:
+        """SIGINT, then SIGTERM, then SIGKILL to the whole process group, each with a timeout."""
+        self.stopping = True
+        if self.popen is None or self.popen.poll() is not None:
+            return
+        for sig, timeout in STOP_STEPS:
+            try:
+                os.killpg(self.popen.pid, sig)
+            except ProcessLookupError:
+                return
+            try:
+                self.popen.wait(timeout)
+                return
+            except subprocess.TimeoutExpired:
+                print(f"esb up: {self.name} still running {timeout:g} s after {sig.name}", file=sys.stderr)
+
+    def death_report(self) -> str:
+        assert self.popen is not None
+        tail = "\n".join(f"  {line}" for line in self.tail) or "  (no output)"
+        return f"{self.name} exited with code {self.popen.returncode}; its last output:\n{tail}"
+
+
+class ServiceDiedError(CliError):
+    pass
+
+
+def _check(services: list[ServiceProcess]) -> None:
+    for service in services:
+        if service.died():
+            print(service.death_report(), file=sys.stderr)
+            raise ServiceDiedError(f"service {service.name} died (exit code {service.popen.returncode}); "
+                              f"stopped the others")
+
+
+def _wait_alive(session, opts: UpOptions, services: list[ServiceProcess], names: set[str]) -> None:
+    deadline = time.monotonic() + STARTUP_TIMEOUT_S
+    missing = names
+    while missing:
+        _check(services)
+        if time.monotonic() > deadline:
+            raise CliError(f"not alive {STARTUP_TIMEOUT_S:g} s after start: {', '.join(sorted(missing))}")
+        missing = client.wait_alive(session, opts.robot, names, timeout=0.5)
+    print(f"esb up: alive: {', '.join(sorted(names))}", flush=True)
+
+
+def _raise_interrupt(*_: object) -> None:
+    raise KeyboardInterrupt
+
+
+def up(opts: UpOptions, sc: scenario.Scenario) -> int:
+    env = service_env(opts)
+    services = [ServiceProcess(n, c) for n, c in service_commands(opts).items()]
+    signal.signal(signal.SIGTERM, _raise_interrupt)  # a terminated `esb up` still stops its services
+    player = None
+    try:
+        services[0].start(env)
+        with open_session(SessionConfig.from_env(connect=[opts.router])) as session:
+            _wait_alive(session, opts, services, {"router"})
+            for service in services[1:]:
+                service.start(env)
+            _wait_alive(session, opts, services, {s.name for s in services})
+            player = ScenarioPlayer(session, opts.robot, sc, until=opts.until,
+                                    emit=lambda line: print(f"esb up: {line}", flush=True))
+            player.install_tasks()
+            while not player.step():
+                _check(services)
+                time.sleep(0.005)
+            print(f"esb up: reached t={player.sim_time:.3f} s (until {opts.until:g} s); stopping", flush=True)
+            player.close()
+    except KeyboardInterrupt:
+        print("esb up: interrupted; stopping", file=sys.stderr, flush=True)
+    finally:
+        # Reverse start order: the controller first (the simulator then holds), the recorder and router last.
+        for service in reversed(services):
+            service.stop()
+    if player is not None and player.rejected:
+        raise CliError(f"{len(player.rejected)} stack change(s) rejected by the controller (see above)")
+    return 0
+
+
+def register(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--lockstep", action="store_true",
+                        help="the simulator steps only when the controller has answered (deterministic)")
+    parser.add_argument("--scenario", default=str(scenario.DEFAULT_SCENARIO), metavar="FILE",
+                        help="scenario to play (default: the paper's experiment, paper.yaml)")
+    parser.add_argument("--until", type=float, metavar="S",
+                        help="stop at this simulation time (default: the scenario's end)")
+    log = parser.add_mutually_exclusive_group()
+    log.add_argument("--log", type=Path, metavar="FILE.mcap", help="log file (default: logs/run-<time>.mcap)")
+    log.add_argument("--no-log", action="store_true", help="do not start the recorder")
+    parser.add_argument("--foxglove", action="store_true", help="serve the live data to Foxglove (recorder)")
+    parser.add_argument("--dry-run", action="store_true", help="print the command lines and exit")
+
+
+def options(args: argparse.Namespace, sc: scenario.Scenario) -> UpOptions:
+    log = None if args.no_log else (args.log or Path("logs") / f"run-{time.strftime('%Y%m%d-%H%M%S')}.mcap")
+    connect = [e.strip() for v in args.connect or [] for e in v.split(",") if e.strip()]
+    router = connect[0] if connect else (SessionConfig.from_env().connect or [DEFAULT_ROUTER])[0]
+    return UpOptions(args.robot, router, args.lockstep, sc.until if args.until is None else args.until,
+                     log, args.foxglove)
+
+
+def run_up(args: argparse.Namespace) -> int:
+    try:
+        sc = scenario.load(args.scenario)
+    except scenario.ScenarioError as exc:
+        raise CliError(str(exc)) from exc
+    opts = options(args, sc)
+    if args.dry_run:
+        env = service_env(opts)
+        print(f"ESB_ROBOT={env['ESB_ROBOT']} ESB_ZENOH_CONNECT={env['ESB_ZENOH_CONNECT']}")
+        for name, command in service_commands(opts).items():
+            print(f"{name:<10} {shlex.join(command)}")
+        print(f"scenario   {sc.path} until {opts.until:g} s")
+        return 0
+    if opts.log is not None:
+        opts.log.parent.mkdir(parents=True, exist_ok=True)
+    return up(opts, sc)

@@ -1,0 +1,63 @@
+"""`esb router`: a zenoh-python session in router mode (this stack has no zenohd binary).
+
+Services are peers that connect to it; it does discovery (gossip), data flows peer to peer.
+Like every service it declares a liveliness token and publishes esb.ServiceStatus twice a second.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+
+from esb_common import topics
+from esb_common.msgs import esb_pb2 as pb
+from esb_common.zenoh_session import SessionConfig, declare_publisher, open_session
+
+DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
+STATUS_PERIOD_S = 0.5
+
+
+def router_config(listen: list[str] | None, connect: list[str] | None) -> SessionConfig:
+    """Endpoints by flag, else ESB_ZENOH_LISTEN, else the ESB_ZENOH_CONFIG file, else DEFAULT_LISTEN.
+
+    A router does not take ESB_ZENOH_CONNECT: that variable points services at this router.
+    """
+    config = SessionConfig.from_env(mode="router", listen=listen or None, connect=connect or [])
+    if not config.listen and not config.config_file:
+        config.listen = [DEFAULT_LISTEN]
+    return config
+
+
+def _stop_on_signals() -> threading.Event:
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    return stop
+
+
+def run_router(config: SessionConfig, robot: str) -> int:
+    stop = _stop_on_signals()
+    started = time.monotonic()
+    with open_session(config) as session:
+        token = session.liveliness().declare_token(topics.liveliness_key("router", robot))
+        status_key = topics.service_status_key("router", robot)
+        publisher = declare_publisher(session, topics.SERVICE_STATUS, status_key)
+        endpoints = ", ".join(config.listen) or f"from {config.config_file}"
+        print(f"esb router: listening on {endpoints} (robot {robot}); Ctrl-C to stop", flush=True)
+        seq = 0
+        while not stop.wait(STATUS_PERIOD_S if seq else 0):
+            seq += 1
+            wall_ns = time.time_ns()
+            status = pb.ServiceStatus(
+                header=pb.Header(seq=seq, stamp=0.0, wall_ns=wall_ns), service="router", state="running",
+                message=f"listening on {endpoints}")
+            status.counters["peers"] = len(list(session.info.peers_zid()))
+            status.counters["routers"] = len(list(session.info.routers_zid()))
+            status.counters["uptime_s"] = round(time.monotonic() - started, 1)
+            status.counters["dropped_messages"] = 0
+            publisher.put(status.SerializeToString(), attachment=topics.attachment(seq, 0.0, wall_ns))
+        publisher.undeclare()
+        token.undeclare()
+    print("esb router: stopped", flush=True)
+    return 0
