@@ -1,4 +1,5 @@
-"""Synthetic camera images of the tag at a known pose, for tests and the benchmark.
+"""Synthetic camera images of the tag at a known pose, for tests and the benchmark, and the Foxglove
+messages the simulator publishes, built from numpy arrays.
 
 The tag (with its white quiet zone of one cell) is warped with the exact pinhole homography of its
 plane, rendered at ``supersample`` times the resolution and area-averaged down, so edges are
@@ -10,6 +11,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 from esb_common.scene import TAG_ID, TAG_SIZE_M
+from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from scipy.spatial.transform import Rotation
 
 _CELLS = 8  # tag36h11 as drawn by OpenCV: 6x6 data cells + 1-cell black border each side
@@ -60,3 +63,20 @@ def render_tag(K: np.ndarray, rotation: np.ndarray, position: np.ndarray, width:
         gray += np.random.default_rng(seed).normal(0.0, noise_sigma, gray.shape)
     gray = np.clip(np.rint(gray), 0, 255).astype(np.uint8)
     return np.repeat(gray[:, :, None], 3, axis=2)
+
+
+def raw_image_message(image: np.ndarray, stamp: float = 0.0, encoding: str = "rgb8") -> RawImage:
+    """A RawImage of an HxWx3 (rgb8/bgr8) or HxW (mono8) uint8 array."""
+    h, w = image.shape[:2]
+    msg = RawImage(frame_id="camera", width=w, height=h, encoding=encoding, step=image[0].nbytes,
+                   data=np.ascontiguousarray(image).tobytes())
+    msg.timestamp.FromNanoseconds(round(stamp * 1e9))
+    return msg
+
+
+def calibration_message(K: np.ndarray, width: int, height: int, D: tuple[float, ...] = (0.0,) * 5,
+                        ) -> CameraCalibration:
+    P = np.hstack([K, np.zeros((3, 1))])
+    return CameraCalibration(frame_id="camera", width=width, height=height, distortion_model="plumb_bob",
+                             D=list(D), K=np.asarray(K).ravel().tolist(), R=np.eye(3).ravel().tolist(),
+                             P=P.ravel().tolist())
