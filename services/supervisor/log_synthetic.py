@@ -34,6 +34,12 @@ class SyntheticRun:
     image_height: int = 240
     images: bool = True
     unknown_every: int = 100  # one raw sample on an unknown key every N cycles (0: none)
+    reliable: bool = False  # block instead of drop on congestion: tests compare exact counts
+
+    def _publisher(self, session: zenoh.Session, topic: topics.Topic, key: str) -> zenoh.Publisher:
+        if self.reliable:
+            return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
+        return declare_publisher(session, topic, key)
 
     def state(self, seq: int, t: float, holding: bool) -> pb.JointState:
         q = [0.3 * math.sin(0.5 * t + j) for j in range(7)]
@@ -110,7 +116,7 @@ class SyntheticRun:
     def publish(self, session: zenoh.Session, match_timeout_s: float = 10.0) -> Counter[str]:
         """Publish for duration_s (once every publisher has a matching subscriber); counts per key."""
         pubs = {
-            topic.name: declare_publisher(session, topic, topic.key(self.robot))
+            topic.name: self._publisher(session, topic, topic.key(self.robot))
             for topic in (
                 topics.JOINT_STATE,
                 topics.JOINT_COMMAND,
@@ -120,9 +126,9 @@ class SyntheticRun:
             )
         }
         status_key = topics.service_status_key("simulator", self.robot)
-        pubs["sim_status"] = declare_publisher(session, topics.SERVICE_STATUS, status_key)
+        pubs["sim_status"] = self._publisher(session, topics.SERVICE_STATUS, status_key)
         unknown_key = f"esb/{self.robot}/{UNKNOWN_KEY_SUFFIX}"
-        pubs["unknown"] = session.declare_publisher(unknown_key)
+        pubs["unknown"] = self._publisher(session, topics.SERVICE_STATUS, unknown_key)
         deadline = time.monotonic() + match_timeout_s
         while not all(p.matching_status.matching for p in pubs.values()):
             if time.monotonic() > deadline:
@@ -166,9 +172,7 @@ class SyntheticRun:
                 t,
             )
             if status.stack != last_stack:
-                event = pb.ControllerEvent(
-                    kind="stack", stack=status.stack, previous_stack=last_stack or "empty"
-                )
+                event = pb.ControllerEvent(kind="stack", stack=status.stack, previous_stack=last_stack or "empty")
                 event.header.seq, event.header.stamp = seq, t
                 put(
                     "controller_event",

@@ -1,0 +1,96 @@
+"""Cycle statistics of the 3 ms loop from a log's joint states and joint commands.
+
+Period and lateness come from the publisher wall clock of each JointState (its attachment);
+a state misses its deadline when no command answering it (JointCommand.state_seq) was published
+within one period; a watchdog hold is a JointState.holding transition from false to true.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+NOMINAL_PERIOD_S = 0.003
+
+
+@dataclass(frozen=True)
+class StateSample:
+    t: float  # receive time since the start of the log [s]
+    seq: int
+    stamp: float  # simulation time [s]
+    publish_ns: int
+    holding: bool
+    hold_reason: str
+
+
+@dataclass(frozen=True)
+class Hold:
+    t: float
+    reason: str
+    duration_s: float | None  # None when still holding at the end of the log
+
+
+@dataclass
+class CycleStats:
+    states: int
+    period_median_ms: float
+    period_p99_ms: float
+    period_max_ms: float
+    sim_period_ms: float
+    lateness_p99_ms: float  # wall period beyond the nominal period
+    lateness_max_ms: float
+    late_cycles: int  # wall period > 1.5 nominal periods
+    lost_states: int  # gaps in JointState.header.seq
+    answered: int  # states with a command answering them
+    response_median_ms: float | None  # state published -> command published
+    response_p99_ms: float | None
+    missed_deadlines: int  # no answer within one nominal period
+    holds: list[Hold] = field(default_factory=list)
+
+
+def _holds(states: list[StateSample]) -> list[Hold]:
+    holds: list[Hold] = []
+    start: StateSample | None = None
+    was_holding = False
+    for s in states:
+        if s.holding and not was_holding:
+            start = s
+        elif was_holding and not s.holding and start is not None:
+            holds.append(Hold(start.t, start.hold_reason, s.t - start.t))
+            start = None
+        was_holding = s.holding
+    if start is not None:
+        holds.append(Hold(start.t, start.hold_reason, None))
+    return holds
+
+
+def cycle_stats(
+    states: list[StateSample], answers_ns: dict[int, int], period_s: float = NOMINAL_PERIOD_S
+) -> CycleStats | None:
+    """``answers_ns``: state seq -> publish time of the first command answering it."""
+    if len(states) < 2:
+        return None
+    states = sorted(states, key=lambda s: s.seq)
+    wall = np.diff(np.array([s.publish_ns for s in states], dtype=np.int64)) / 1e6
+    sim = np.diff(np.array([s.stamp for s in states])) * 1e3
+    late = np.maximum(wall - period_s * 1e3, 0.0)
+    responses = np.array([(answers_ns[s.seq] - s.publish_ns) / 1e6 for s in states if s.seq in answers_ns])
+    missed = sum(1 for s in states if s.seq not in answers_ns or answers_ns[s.seq] - s.publish_ns > period_s * 1e9)
+    seqs = np.array([s.seq for s in states], dtype=np.int64)
+    return CycleStats(
+        states=len(states),
+        period_median_ms=float(np.median(wall)),
+        period_p99_ms=float(np.percentile(wall, 99)),
+        period_max_ms=float(wall.max()),
+        sim_period_ms=float(np.median(sim)),
+        lateness_p99_ms=float(np.percentile(late, 99)),
+        lateness_max_ms=float(late.max()),
+        late_cycles=int(np.sum(wall > 1.5 * period_s * 1e3)),
+        lost_states=int(np.sum(np.maximum(np.diff(seqs) - 1, 0))),
+        answered=len(responses),
+        response_median_ms=float(np.median(responses)) if len(responses) else None,
+        response_p99_ms=float(np.percentile(responses, 99)) if len(responses) else None,
+        missed_deadlines=missed,
+        holds=_holds(states),
+    )
