@@ -3,25 +3,25 @@
 A scenario is YAML (or TOML) with ``tasks`` and ``safety`` (lists of task specs, each a mapping with
 at least ``name`` and ``type``; the rest are parameters passed through to the controller as JSON),
 a ``timeline`` of ``{time, stack}`` entries in ascending time, and ``until`` (the end time).
-Stack text is the controller's ("p1 < z3 < v", or "empty"); here only the task names it mentions
-are checked against the scenario's tasks.
+Task specs and stack text ("p1 < z3 < v", or "empty") are checked at load time with the same
+core-library code the controller uses (esb_common.tasks.registry, esb_common.stack).
 """
 
 from __future__ import annotations
 
-import importlib
-import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import yaml
+from esb_common.stack import EMPTY, StackError, parse_stack
+from esb_common.tasks.base import TaskSpecError
+from esb_common.tasks.registry import task_from_spec
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 DEFAULT_SCENARIO = SCENARIO_DIR / "paper.yaml"
-EMPTY_STACK = "empty"
-_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+EMPTY_STACK = EMPTY
 
 
 class ScenarioError(ValueError):
@@ -60,38 +60,14 @@ def resolve(path_or_name: str | Path) -> Path:
     raise ScenarioError(f"{path_or_name}: no such file (shipped scenarios: {shipped})")
 
 
-def stack_task_names(stack: str) -> list[str]:
-    """Task names that stack text mentions ("p1 < z3 < v" -> [p1, z3, v]; "empty" -> [])."""
-    text = stack.strip()
-    return [] if text == EMPTY_STACK else _NAME.findall(text)
-
-
-def _spec_validator():
-    """task_from_spec of the core library, once it exists (it owns the task-description keys)."""
-    try:
-        registry = importlib.import_module("esb_common.tasks.registry")
-    except ModuleNotFoundError as exc:
-        if exc.name != "esb_common.tasks.registry":
-            raise
-        return None
-    return getattr(registry, "task_from_spec", None)
-
-
 def validate_task_spec(spec: Any, where: str) -> dict[str, Any]:
-    """Checks the keys every task needs, then the core library's own validation when available."""
-    if not isinstance(spec, dict):
-        raise ScenarioError(f"{where}: a task must be a mapping with name and type, got {spec!r}")
-    for key in ("name", "type"):
-        if not isinstance(spec.get(key), str) or not spec[key]:
-            raise ScenarioError(f"{where}: task needs a string {key!r}")
-    if not _NAME.fullmatch(spec["name"]) or spec["name"] == EMPTY_STACK:
-        raise ScenarioError(f"{where}: task name {spec['name']!r} must be an identifier other than 'empty'")
-    validator = _spec_validator()
-    if validator is not None:
-        try:
-            validator(dict(spec))
-        except Exception as exc:  # the registry's own error types; any of them means an invalid spec
-            raise ScenarioError(f"{where}: task {spec['name']!r}: {exc}") from exc
+    """The task spec as a dict, or ScenarioError saying where it is and what is wrong."""
+    try:
+        task_from_spec(spec)
+    except TaskSpecError as exc:
+        raise ScenarioError(f"{where}: {exc}") from exc
+    if spec["name"] == EMPTY_STACK:
+        raise ScenarioError(f"{where}: {EMPTY_STACK!r} is reserved for the empty stack; rename the task")
     return dict(spec)
 
 
@@ -122,7 +98,7 @@ def _task_list(data: dict, section: str, path: Path) -> list[dict[str, Any]]:
     return [validate_task_spec(spec, f"{path}: {section}[{i}]") for i, spec in enumerate(entries)]
 
 
-def _timeline(data: dict, path: Path, stack_tasks: set[str]) -> list[StackChange]:
+def _timeline(data: dict, path: Path, stack_tasks: set[str], safety_tasks: set[str]) -> list[StackChange]:
     entries = data.get("timeline")
     if not isinstance(entries, list) or not entries:
         raise ScenarioError(f"{path}: 'timeline' must be a non-empty list of {{time, stack}} entries")
@@ -136,12 +112,12 @@ def _timeline(data: dict, path: Path, stack_tasks: set[str]) -> list[StackChange
             raise ScenarioError(f"{where}: time {time:g} s is not after the previous entry "
                                 f"({changes[-1].time:g} s); times must be ascending")
         stack = entry["stack"]
-        if not isinstance(stack, str) or not stack.strip():
+        if not isinstance(stack, str):
             raise ScenarioError(f"{where}: stack must be text like 'p1 < v' or 'empty', got {stack!r}")
-        unknown = [n for n in stack_task_names(stack) if n not in stack_tasks]
-        if unknown:
-            raise ScenarioError(f"{where}: stack {stack!r} names {', '.join(unknown)}, not in 'tasks' "
-                                f"(defined: {', '.join(sorted(stack_tasks)) or 'none'})")
+        try:
+            parse_stack(stack).check(stack_tasks, safety_tasks)
+        except StackError as exc:
+            raise ScenarioError(f"{where}: {exc}") from exc
         changes.append(StackChange(time, stack.strip()))
     return changes
 
@@ -160,7 +136,7 @@ def load(path_or_name: str | Path) -> Scenario:
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
         raise ScenarioError(f"{path}: task name(s) defined twice: {', '.join(duplicates)}")
-    timeline = _timeline(data, path, {t["name"] for t in tasks})
+    timeline = _timeline(data, path, {t["name"] for t in tasks}, {t["name"] for t in safety})
     if "until" not in data:
         raise ScenarioError(f"{path}: 'until' (end time in simulation seconds) is missing")
     until = _number(data["until"], f"{path}: until")
