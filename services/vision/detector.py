@@ -9,6 +9,7 @@ z out of the tag face (towards a camera that sees it). Poses are in the camera o
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 from enum import Enum
 
@@ -51,6 +52,20 @@ def to_gray(image: np.ndarray) -> np.ndarray:
     raise ValueError(f"expected an HxW or HxWx3 image, got shape {image.shape}")
 
 
+def _release_pupil(detector) -> None:
+    """Free a pupil-apriltags detector before its tag family (pupil's own __del__ frees the family
+    first and then reads it again, a use-after-free that sometimes segfaults at exit)."""
+    ptr, detector.tag_detector_ptr = detector.tag_detector_ptr, None  # disarms pupil's __del__
+    if ptr is None:
+        return
+    detector.libc.apriltag_detector_destroy.restype = None
+    detector.libc.apriltag_detector_destroy(ptr)
+    for family, handle in detector.tag_families.items():
+        destroy = getattr(detector.libc, f"{family}_destroy")
+        destroy.restype = None
+        destroy(handle)
+
+
 class TagDetector:
     """Finds one tag id and estimates its pose; keep one instance per process (detectors are costly)."""
 
@@ -70,6 +85,7 @@ class TagDetector:
             import pupil_apriltags  # optional backend: imported only when asked for
 
             self._pupil = pupil_apriltags.Detector(families="tag36h11", nthreads=1, quad_decimate=1.0)
+            weakref.finalize(self, _release_pupil, self._pupil)
 
     def find_corners(self, gray: np.ndarray) -> np.ndarray | None:
         """4x2 corners of the largest tag with our id as the backend finds them, or None."""
