@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -15,11 +16,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     rec = subparsers.add_parser("record", help="record every esb/** sample to an MCAP file")
     where = rec.add_mutually_exclusive_group()
     where.add_argument("--log", metavar="FILE.mcap", type=Path, help="file to write (must not exist)")
-    where.add_argument(
-        "--dir", metavar="DIR", type=Path, help="directory for a time-stamped file (default: logs/)"
-    )
+    where.add_argument("--dir", metavar="DIR", type=Path, help="directory for a time-stamped file (default: logs/)")
     rec.add_argument(
-        "--robot", default=topics.DEFAULT_ROBOT, help="robot name for the recorder's status keys"
+        "--robot", default=os.environ.get("ESB_ROBOT", topics.DEFAULT_ROBOT), help="robot name for the status keys"
     )
     rec.add_argument(
         "--connect",
@@ -42,6 +41,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="append",
         default=[],
         help="file stored as an MCAP attachment, e.g. scenario, tasks, MJCF (repeatable)",
+    )
+    rec.add_argument(
+        "--foxglove",
+        metavar="PORT",
+        type=int,
+        nargs="?",
+        const=8765,
+        help="also serve the channels live to Foxglove on this WebSocket port (default 8765)",
     )
     rec.set_defaults(func=_record)
 
@@ -105,6 +112,7 @@ def _record(args: argparse.Namespace) -> int:
         config_json={p.stem: _read_json_object(p) for p in args.config_json},
         attachments=list(args.attach),
         command_line=list(sys.argv),
+        foxglove_port=args.foxglove,
     )
     stop = stop_on_signals()
     try:

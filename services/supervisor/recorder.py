@@ -36,6 +36,7 @@ class RecorderConfig:
     attachments: list[Path] = field(default_factory=list)
     command_line: list[str] = field(default_factory=list)
     flush_period_s: float = 1.0
+    foxglove_port: int | None = None  # also serve the channels live (foxglove_live.LiveView)
     key_expr: str = "esb/**"
 
 
@@ -48,6 +49,11 @@ class Recorder:
         self._stop_writer = threading.Event()
         self._writer_error: BaseException | None = None
         self._status_seq = 0
+        self.live = None
+        if config.foxglove_port is not None:
+            from esb_supervisor.foxglove_live import LiveView  # starts the Rust server only when asked
+
+            self.live = LiveView(config.foxglove_port)
 
     # --- Zenoh callback: copy out and enqueue, nothing else -------------------------------
     def on_sample(self, sample: zenoh.Sample) -> None:
@@ -70,6 +76,8 @@ class Recorder:
                 item = self.queue.take()
                 if item is not None:
                     self.sink.write(item.key, item.payload, item.attachment, item.receive_ns)
+                    if self.live is not None:
+                        self.live.log(item.key, item.payload, item.receive_ns)
                 elif self._stop_writer.is_set():
                     break
                 else:
@@ -98,9 +106,7 @@ class Recorder:
         status.header.seq = self._status_seq
         status.header.wall_ns = wall_ns
         status.counters.update(self.counters())
-        publisher.put(
-            status.SerializeToString(), attachment=topics.attachment(self._status_seq, 0.0, wall_ns)
-        )
+        publisher.put(status.SerializeToString(), attachment=topics.attachment(self._status_seq, 0.0, wall_ns))
 
     def _write_run_metadata(self) -> None:
         self.sink.add_metadata(
@@ -143,9 +149,7 @@ class Recorder:
         session = open_session(self.config.session)
         try:
             robot = self.config.robot
-            publisher = declare_publisher(
-                session, topics.SERVICE_STATUS, topics.service_status_key(SERVICE, robot)
-            )
+            publisher = declare_publisher(session, topics.SERVICE_STATUS, topics.service_status_key(SERVICE, robot))
             token = session.liveliness().declare_token(topics.liveliness_key(SERVICE, robot))
             writer.start()
             subscriber = session.declare_subscriber(self.config.key_expr, self.on_sample)
@@ -162,10 +166,10 @@ class Recorder:
         finally:
             self._stop_writer.set()
             session.close()
+            if self.live is not None:
+                self.live.close()
         if self._writer_error is not None:
-            raise RuntimeError(
-                f"writing {self.config.path} failed: {self._writer_error}"
-            ) from self._writer_error
+            raise RuntimeError(f"writing {self.config.path} failed: {self._writer_error}") from self._writer_error
         return self.counters()
 
 
