@@ -12,6 +12,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from esb_common.models.base import RobotModel
 from esb_common.qp import Prioritization, PrioritizedQP, QPWeights
 from esb_common.stack import Stack, StackError, parse_stack

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
+
 from esb_common.solvers import QPSolver, make_solver
 from esb_common.stack import prioritization_matrix, relaxation_matrix
 

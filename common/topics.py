@@ -11,11 +11,12 @@ import struct
 from dataclasses import dataclass
 from enum import Enum
 
-from esb_common.msgs import esb_pb2 as pb
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from google.protobuf.message import Message
+
+from esb_common.msgs import esb_pb2 as pb
 
 DEFAULT_ROBOT = "iiwa"
 

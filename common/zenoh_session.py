@@ -12,6 +12,7 @@ import os
 from dataclasses import dataclass, field
 
 import zenoh
+
 from esb_common.topics import Qos, Topic
 
 DEFAULT_ROUTER = "tcp/127.0.0.1:7447"

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+
 from esb_common.models.base import DynamicModel, RobotModel, UnknownFrameError, rot2
 
 

@@ -6,6 +6,7 @@ import ctypes
 
 import daqp
 import numpy as np
+
 from esb_common.solvers.base import QPResult, QPSolver
 
 _INF = 1e30  # DAQP's notion of an absent bound

@@ -8,6 +8,7 @@ import sys
 import numpy as np
 import osqp
 import scipy.sparse as sp
+
 from esb_common.solvers.base import QPResult, QPSolver
 
 # Polishing recovers the exact active-set solution (measured: 3e-12 from DAQP's); eps bounds the rest.

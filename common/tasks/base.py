@@ -13,6 +13,7 @@ from enum import Enum
 from typing import Any, ClassVar
 
 import numpy as np
+
 from esb_common.models.base import RobotModel
 
 

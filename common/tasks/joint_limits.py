@@ -8,6 +8,7 @@ q^- <= q <= q^+ is forward invariant (the paper's k_q is the gain).
 from __future__ import annotations
 
 import numpy as np
+
 from esb_common.models.base import RobotModel
 from esb_common.tasks.base import Task, TaskKind, TaskSpecError, TaskValue
 

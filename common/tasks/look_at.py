@@ -10,6 +10,7 @@ and ds/dp = (I - s s^T)/|p|.
 from __future__ import annotations
 
 import numpy as np
+
 from esb_common.models.base import RobotModel
 from esb_common.tasks.base import Task, TaskSpecError, TaskValue, scalar
 from esb_common.tasks.orientation import skew

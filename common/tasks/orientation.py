@@ -8,6 +8,7 @@ d/dt (R a) = omega x (R a), so dh/dq = -k (R a - d)^T (-[R a]_x J_omega).
 from __future__ import annotations
 
 import numpy as np
+
 from esb_common.models.base import RobotModel
 from esb_common.tasks.base import Task, TaskSpecError, TaskValue, scalar
 

@@ -14,6 +14,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+
 from esb_common.tasks.base import Task, TaskSpecError, vector_param
 from esb_common.tasks.joint_limits import JointLimitTask, JointVelocityLimit
 from esb_common.tasks.look_at import LookAtTask

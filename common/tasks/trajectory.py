@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
 from esb_common.tasks.base import TaskSpecError, vector_param
 
 

@@ -1,0 +1,170 @@
+"""Every task type's analytic gradient against finite differences, on planar and 3-D models."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from esb_common.models import PinocchioModel, PlanarArm, PointRobot
+from esb_common.tasks import LookAtTask, TaskSpecError, task_from_spec
+
+RNG = np.random.default_rng(7)
+
+
+def spatial_arm() -> PinocchioModel:
+    """A 6-joint spatial chain with mixed axes and a tool frame offset from the last joint."""
+    model = pin.Model()
+    parent = 0
+    joints = [pin.JointModelRZ(), pin.JointModelRY(), pin.JointModelRZ(), pin.JointModelRY(), pin.JointModelRX(),
+              pin.JointModelRY()]
+    for i, joint in enumerate(joints):
+        placement = pin.SE3(np.eye(3), np.array([0.0, 0.05 * (i % 2), 0.3 if i else 0.2]))
+        parent = model.addJoint(parent, joint, placement, f"j{i}")
+        model.appendBodyToJoint(parent, pin.Inertia.Random(), pin.SE3.Identity())
+    tool = pin.SE3(pin.rpy.rpyToMatrix(0.3, -0.2, 0.5), np.array([0.05, 0.02, 0.1]))
+    model.addFrame(pin.Frame("tool", parent, tool, pin.FrameType.OP_FRAME))
+    model.addFrame(pin.Frame("mid", 3, pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.1])), pin.FrameType.OP_FRAME))
+    return PinocchioModel(model)
+
+
+def numeric_gradient(task, model, q, t, eps=1e-6):
+    grad = np.zeros((task.evaluate(model, t).h.size, q.size))
+    for j in range(q.size):
+        dq = np.zeros_like(q)
+        dq[j] = eps
+        model.update(q + dq)
+        hp = task.evaluate(model, t).h
+        model.update(q - dq)
+        hm = task.evaluate(model, t).h
+        grad[:, j] = (hp - hm) / (2 * eps)
+    model.update(q)
+    dt = (task.evaluate(model, t + eps).h - task.evaluate(model, t - eps).h) / (2 * eps)
+    return grad, dt
+
+
+PLANAR_SPECS = [
+    dict(type="position", frame="link2", target=[0.5, 0.5], k=2.0),
+    dict(type="position", frame="ee", target={"type": "sine", "center": [0.3, 0.4], "amplitude": [0.1, 0.2],
+                                               "frequency_hz": 0.5}),
+    dict(type="coordinate", frame="ee", axis="y", target={"type": "linear", "start": [0.2], "velocity": [0.1]}),
+    dict(type="orientation", frame="ee", angle=np.pi / 6, k=3.0),
+    dict(type="look_at", frame="link3", desired=[1, 0], target=[1.0, 0.5], k=1.5),
+    dict(type="look_at", frame="link3", desired=[0.6, 0.8],
+         target={"type": "sine", "center": [1.0, 0.5], "amplitude": [0.2, 0.1], "frequency_hz": 0.3}),
+    dict(type="joint_limits", lower=[-3, -2, -2], upper=[3, 2, 2], k=4),
+]
+
+SPATIAL_SPECS = [
+    dict(type="position", frame="tool", target=[0.3, 0.2, 0.8]),
+    dict(type="position", frame="mid", target={"type": "linear", "start": [0.1, 0, 0.5], "velocity": [0.1, 0.2, 0]}),
+    dict(type="coordinate", frame="mid", axis="z", target=0.45, k=100),
+    dict(type="orientation", frame="tool", axis=[0, 0, 1], direction=[1, 0, 0], k=2.0),
+    dict(type="look_at", frame="tool", desired=[0, 0, 1], target=[0.9, 0.1, 0.6], k=10),
+    dict(type="look_at", frame="tool", desired=[0.2, 0, 1],
+         target={"type": "sine", "center": [0.9, 0.1, 0.6], "amplitude": [0, 0.2, 0.1], "frequency_hz": 0.2}),
+    dict(type="joint_limits", lower_deg=[-165, -115] * 3, upper_deg=[165, 115] * 3, k=4),
+]
+
+
+@pytest.mark.parametrize("spec", PLANAR_SPECS + SPATIAL_SPECS, ids=lambda s: f"{s['type']}-{s.get('frame', '')}")
+def test_gradients_match_finite_differences(spec):
+    model = PlanarArm() if spec in PLANAR_SPECS else spatial_arm()
+    task = task_from_spec({"name": "t", **spec})
+    task.validate(model)
+    for _ in range(5):
+        q = RNG.uniform(-1.5, 1.5, model.nq)
+        t = float(RNG.uniform(0, 3))
+        model.update(q)
+        value = task.evaluate(model, t)
+        grad, dt = numeric_gradient(task, model, q, t)
+        np.testing.assert_allclose(value.dh_dq, grad, atol=1e-6, rtol=1e-5)
+        np.testing.assert_allclose(value.dh_dt, dt, atol=1e-6, rtol=1e-5)
+
+
+def test_position_task_value_and_target_gives_zero():
+    arm = PlanarArm()
+    arm.update(np.array([0.0, 0.0, 0.0]))
+    task = task_from_spec(dict(name="p", type="position", frame="ee", target=[1.5, 0.0], k=1.0))
+    value = task.evaluate(arm, 0.0)
+    assert value.h[0] == pytest.approx(0.0)
+    np.testing.assert_allclose(value.dh_dq, 0.0)
+
+
+def test_measured_look_at_equals_geometric():
+    model = spatial_arm()
+    q = RNG.uniform(-1, 1, model.nq)
+    model.update(q)
+    geometric = task_from_spec(dict(name="g", type="look_at", frame="tool", desired=[0, 0, 1], target=[0.9, 0.1, 0.6]))
+    measured = task_from_spec(dict(name="m", type="look_at", frame="tool", desired=[0, 0, 1], source="vision"))
+    assert isinstance(measured, LookAtTask)
+    assert not measured.available(0.0)
+    measured.set_measurement(geometric.target_in_frame(model, 0.0), t=1.0)
+    assert measured.available(1.1) and not measured.available(1.5)  # max_age 0.2 s
+    a, b = geometric.evaluate(model, 0.0), measured.evaluate(model, 1.1)
+    np.testing.assert_allclose(a.h, b.h)
+    np.testing.assert_allclose(a.dh_dq, b.dh_dq, atol=1e-12)
+    measured.set_measurement(None, t=1.2)
+    assert not measured.available(1.2)
+    with pytest.raises(ValueError, match="finite"):
+        measured.set_measurement(np.array([np.nan, 0, 1]), t=1.3)
+
+
+def test_joint_limit_rows_are_interleaved():
+    arm = PlanarArm()
+    arm.update(np.array([0.5, -0.5, 1.0]))
+    task = task_from_spec(dict(name="lim", type="joint_limits", lower=[-1, -1, -1], upper=[1, 2, 3], k=4))
+    value = task.evaluate(arm, 0.0)
+    np.testing.assert_allclose(value.h, [0.5, 1.5, 2.5, 0.5, 2.0, 2.0])
+    assert task.gain == 4
+
+
+@pytest.mark.parametrize("spec, words", [
+    (dict(type="position", frame="nowhere", target=[0, 0]), "unknown frame"),
+    (dict(type="position", frame="ee", target=[0, 0, 1]), "2-D"),
+    (dict(type="joint_limits", lower=[0, 0], upper=[1, 1]), "2 limits given"),
+    (dict(type="orientation", frame="ee", axis=[0, 0, 1], direction=[1, 0, 0]), "planar robot needs"),
+])
+def test_tasks_that_do_not_fit_the_robot(spec, words):
+    task = task_from_spec({"name": "t", **spec})
+    with pytest.raises((TaskSpecError, KeyError), match=words):
+        task.validate(PlanarArm())
+
+
+@pytest.mark.parametrize("spec, words", [
+    ("not a dict", "mapping"),
+    ({"type": "position"}, "needs a `name`"),
+    ({"name": "a b", "type": "position"}, "may use only"),
+    ({"name": "p", "type": "teleport"}, "unknown type 'teleport'"),
+    ({"name": "p", "type": "position", "frame": "ee"}, "missing parameter 'target'"),
+    ({"name": "p", "type": "position", "frame": "ee", "target": [0, "x"]}, "list of numbers"),
+    ({"name": "p", "type": "position", "frame": "ee", "target": [0, 1], "kk": 2}, "unknown parameter"),
+    ({"name": "p", "type": "position", "frame": "ee", "target": [0, 1], "gain": -1}, "gain must be a positive"),
+    ({"name": "v", "type": "look_at", "frame": "camera", "desired": [0, 0, 1], "source": "radar"}, "source must be"),
+    ({"name": "l", "type": "joint_limits", "lower": [1], "upper": [0]}, "lower < upper"),
+])
+def test_bad_descriptions_get_clear_errors(spec, words):
+    with pytest.raises(TaskSpecError, match=words):
+        task_from_spec(spec)
+
+
+def test_spec_round_trip():
+    for spec in PLANAR_SPECS + SPATIAL_SPECS:
+        task = task_from_spec({"name": "t", **spec})
+        again = task_from_spec(task.spec())
+        assert _same(again.spec(), task.spec())
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, float):
+        return a == pytest.approx(b, rel=1e-12)
+    return a == b
+
+
+def test_point_robot_is_identity():
+    robot = PointRobot()
+    robot.update(np.array([-2.0, 0.0]))
+    np.testing.assert_allclose(robot.position("ee"), [-2, 0])
+    np.testing.assert_allclose(robot.jacobian("ee"), np.eye(2))
