@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from esb_common.topics import DecodeError
 from esb_vision.frames import FrameError, decode_calibration, decode_image, stamp_seconds
 from esb_vision.synthetic import calibration_message, raw_image_message, realsense_like_intrinsics

@@ -11,6 +11,7 @@ import time
 import numpy as np
 import pytest
 import zenoh
+
 from esb_common import topics
 from esb_common.zenoh_session import SessionConfig, open_session
 from esb_vision.synthetic import (

@@ -6,6 +6,7 @@ import argparse
 import time
 
 import numpy as np
+
 from esb_vision.detector import Backend, TagDetector
 from esb_vision.synthetic import look_rotation, realsense_like_intrinsics, render_tag
 

@@ -15,9 +15,10 @@ from enum import Enum
 
 import cv2
 import numpy as np
+from scipy.spatial.transform import Rotation
+
 from esb_common.scene import TAG_ID, TAG_SIZE_M
 from esb_vision.edges import refine_corners
-from scipy.spatial.transform import Rotation
 
 
 class Backend(Enum):

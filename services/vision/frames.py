@@ -6,10 +6,11 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from esb_common import topics
-from esb_common.topics import DecodeError
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
+
+from esb_common import topics
+from esb_common.topics import DecodeError
 
 _CHANNELS = {"mono8": 1, "rgb8": 3, "bgr8": 3}
 _DISTORTION_LENGTHS = (0, 4, 5, 8, 12, 14)  # what OpenCV's pinhole model accepts

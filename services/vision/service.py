@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 import zenoh
+
 from esb_common import topics
 from esb_common.msgs import esb_pb2 as pb
 from esb_common.topics import DecodeError

@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-from esb_common.scene import TAG_ID, TAG_SIZE_M
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from scipy.spatial.transform import Rotation
+
+from esb_common.scene import TAG_ID, TAG_SIZE_M
 
 _CELLS = 8  # tag36h11 as drawn by OpenCV: 6x6 data cells + 1-cell black border each side
 _CELL_PX = 24
