@@ -1,15 +1,14 @@
 """The detector on the simulator's own MuJoCo render of the wrist camera at its default configuration."""
 
-import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+import esb_simulator  # noqa: F401  (picks the headless GL backend; mujoco is imported after it)
+
 SCENE = Path(__file__).resolve().parents[1] / "services" / "simulator" / "model" / "scene.xml"
 pytestmark = pytest.mark.skipif(not SCENE.exists(), reason=f"the simulator's scene is not there yet ({SCENE})")
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless; must be set before mujoco creates a GL context
 
 
 @pytest.mark.parametrize(("width", "height"), [(320, 240), (640, 480)])

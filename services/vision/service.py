@@ -49,6 +49,7 @@ class VisionService:
         self._status_seq = 0
         self._last_image_seq: int | None = None
         self._last_drop = ""
+        self._last_stamp = 0.0  # sim time of the newest processed image, stamps the status
         self._next_frame = 0.0
         self._next_status = 0.0
 
@@ -65,7 +66,7 @@ class VisionService:
 
     def _drop(self, reason: str) -> None:
         self.counters["dropped_messages"] += 1
-        self._last_drop = reason
+        self._last_drop = f"last dropped: {reason}"
 
     def _poll_calibration(self) -> None:
         sample = self._calib_sub.try_recv()
@@ -94,7 +95,8 @@ class VisionService:
         t0 = time.perf_counter()
         det = self.detector.detect(gray, self.intrinsics.K, self.intrinsics.dist)
         self._detect_ms.append((time.perf_counter() - t0) * 1e3)
-        self._publish_detection(det, stamp_seconds(msg), image_seq, received_ns)
+        self._last_stamp = stamp_seconds(msg)
+        self._publish_detection(det, self._last_stamp, image_seq, received_ns)
         return True
 
     def _count_skipped(self, image_seq: int) -> None:
@@ -131,6 +133,7 @@ class VisionService:
         msg = pb.ServiceStatus(service=SERVICE, state="waiting" if waiting else "running",
                                message="waiting for camera calibration" if waiting else self._last_drop)
         msg.header.seq = self._status_seq
+        msg.header.stamp = self._last_stamp
         msg.header.wall_ns = time.time_ns()
         msg.counters.update({k: float(v) for k, v in self.counters.items()})
         for name, window in (("latency", self._latency_ms), ("detect", self._detect_ms)):
@@ -139,7 +142,7 @@ class VisionService:
                 msg.counters[f"{name}_mean_ms"] = float(values.mean())
                 msg.counters[f"{name}_p99_ms"] = float(np.percentile(values, 99))
         self._status_pub.put(msg.SerializeToString(),
-                             attachment=topics.attachment(self._status_seq, 0.0, msg.header.wall_ns))
+                             attachment=topics.attachment(self._status_seq, self._last_stamp, msg.header.wall_ns))
 
 
 def main(argv: list[str] | None = None) -> int:
