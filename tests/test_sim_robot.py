@@ -1,0 +1,69 @@
+"""The simulated robot without any transport: gravity-compensated hold, velocity tracking, determinism."""
+
+import numpy as np
+
+from esb_common.msgs import esb_pb2 as pb
+from esb_simulator import model as iiwa
+from esb_simulator.physics import CYCLE_S
+from esb_simulator.robot import SimulatedRobot
+
+
+def test_hold_keeps_q_still_under_gravity():
+    robot = SimulatedRobot(iiwa.DEFAULT_Q0)
+    for _ in range(500):  # 1.5 s without a controller: WAITING holds the start
+        robot.cycle(None)
+    state = robot.joint_state()
+    np.testing.assert_allclose(state.position, iiwa.DEFAULT_Q0, atol=1e-6)
+    np.testing.assert_allclose(state.velocity, 0, atol=1e-6)
+    assert state.header.seq == 501 and abs(state.header.stamp - 1.5) < 1e-9
+    assert not state.holding and np.abs(state.effort).max() > 1.0  # it does carry its weight
+
+
+def run_velocity_command(robot: SimulatedRobot, u: np.ndarray, cycles: int) -> list[pb.JointState]:
+    """A controller that integrates q_d from u and answers every state."""
+    q_d = np.array(robot.joint_state().position)
+    states = []
+    for _ in range(cycles):
+        state = robot.joint_state()
+        q_d = q_d + u * CYCLE_S
+        cmd = pb.JointCommand(state_seq=state.header.seq, velocity=u, position=q_d)
+        cmd.header.seq = state.header.seq
+        robot.cycle(cmd)
+        states.append(robot.joint_state())
+    return states
+
+
+def test_velocity_command_moves_the_joint():
+    robot = SimulatedRobot(iiwa.DEFAULT_Q0)
+    u = np.zeros(7)
+    u[3] = 0.4
+    states = run_velocity_command(robot, u, 334)  # ~1 s
+    q = np.array(states[-1].position)
+    assert abs(q[3] - iiwa.DEFAULT_Q0[3] - 0.4) < 0.01
+    np.testing.assert_allclose(np.delete(q, 3), np.delete(iiwa.DEFAULT_Q0, 3), atol=0.01)
+    assert abs(states[-1].velocity[3] - 0.4) < 0.01
+    assert states[-1].last_command_seq == states[-1].header.seq - 1 and not states[-1].holding
+
+
+def test_stopping_commands_holds_in_place():
+    robot = SimulatedRobot(iiwa.DEFAULT_Q0, watchdog_cycles=5)
+    u = np.full(7, 0.2)
+    run_velocity_command(robot, u, 50)
+    for _ in range(6):
+        robot.cycle(None)
+    held = robot.joint_state()
+    assert held.holding and "no fresh command" in held.hold_reason
+    for _ in range(600):
+        robot.cycle(None)
+    final = robot.joint_state()
+    # it brakes from 0.2 rad/s and is pulled back onto the position measured when the hold engaged
+    np.testing.assert_allclose(final.position_desired, held.position_desired)
+    np.testing.assert_allclose(final.position, held.position_desired, atol=2e-3)
+    np.testing.assert_allclose(final.velocity, 0, atol=2e-3)
+
+
+def test_same_commands_give_identical_states():
+    u = np.array([0.3, -0.2, 0.1, 0.4, -0.3, 0.5, 0.2])
+    runs = [[s.SerializeToString() for s in run_velocity_command(SimulatedRobot(iiwa.DEFAULT_Q0), u, 100)]
+            for _ in range(2)]
+    assert runs[0] == runs[1]
