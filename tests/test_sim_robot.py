@@ -58,7 +58,7 @@ def test_stopping_commands_holds_in_place():
     final = robot.joint_state()
     # it brakes from 0.2 rad/s and is pulled back onto the position measured when the hold engaged
     np.testing.assert_allclose(final.position_desired, held.position_desired)
-    np.testing.assert_allclose(final.position, held.position_desired, atol=2e-3)
+    np.testing.assert_allclose(final.position, held.position_desired, atol=5e-3)  # k_u/k_q = 2.8 s creep
     np.testing.assert_allclose(final.velocity, 0, atol=2e-3)
 
 
