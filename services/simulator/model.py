@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from esb_common.scene import CAMERA_SITE, EE_SITE, JOINT_NAMES, LINK3_BODY, TAG_SITE
 
 MODEL_DIR = Path(__file__).parent / "model"

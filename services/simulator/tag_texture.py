@@ -12,6 +12,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+
 from esb_common.scene import TAG_FAMILY, TAG_ID
 
 CELL_PX = 32

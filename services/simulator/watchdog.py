@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
+
 from esb_common.msgs import esb_pb2 as pb
 
 DEFAULT_TIMEOUT_CYCLES = 5
