@@ -10,6 +10,7 @@ import time
 from collections.abc import Iterator
 
 import zenoh
+
 from esb_common import topics
 from esb_common.msgs import esb_pb2 as pb
 from esb_common.stack import StackError, parse_stack

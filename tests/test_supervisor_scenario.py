@@ -6,6 +6,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+
 from esb_supervisor import scenario
 from esb_supervisor.scenario import ScenarioError, StackChange, TimelineCursor
 

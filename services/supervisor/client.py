@@ -7,12 +7,14 @@ import time
 from typing import Any
 
 import zenoh
+from google.protobuf.message import DecodeError as ProtobufDecodeError
+
 from esb_common import topics
 from esb_common.msgs import esb_pb2 as pb
 from esb_supervisor.cli import CliError
-from google.protobuf.message import DecodeError as ProtobufDecodeError
 
 DEFAULT_TIMEOUT_S = 2.0
+RETRY_S = 0.05
 
 
 class NoReplyError(CliError):
@@ -30,19 +32,26 @@ def _service_of(key: str) -> str:
 
 def request(session: zenoh.Session, key: str, command: str, argument: str = "",
             timeout: float = DEFAULT_TIMEOUT_S) -> pb.Reply:
-    """Send esb.Request(command, argument) as a query on key and return the first esb.Reply."""
+    """Send esb.Request(command, argument) as a query on key and return the first esb.Reply.
+
+    A get that finds no queryable ends at once, also while a freshly opened session has not yet
+    learnt the routes to the service; so it is retried until timeout.
+    """
     payload = pb.Request(command=command, argument=argument).SerializeToString()
     service = _service_of(key)
-    for answer in session.get(key, payload=payload, timeout=timeout):
-        if answer.ok is None:
-            raise CliError(f"{service} on {key} failed to answer {command!r}: "
-                           f"{answer.err.payload.to_string()}")
-        reply = pb.Reply()
-        try:
-            reply.ParseFromString(answer.ok.payload.to_bytes())
-        except ProtobufDecodeError as exc:
-            raise CliError(f"{service} on {key} sent a malformed reply to {command!r}") from exc
-        return reply
+    deadline = time.monotonic() + timeout
+    while (remaining := deadline - time.monotonic()) > 0:
+        for answer in session.get(key, payload=payload, timeout=remaining):
+            if answer.ok is None:
+                raise CliError(f"{service} on {key} failed to answer {command!r}: "
+                               f"{answer.err.payload.to_string()}")
+            reply = pb.Reply()
+            try:
+                reply.ParseFromString(answer.ok.payload.to_bytes())
+            except ProtobufDecodeError as exc:
+                raise CliError(f"{service} on {key} sent a malformed reply to {command!r}") from exc
+            return reply
+        time.sleep(RETRY_S)
     raise NoReplyError(f"no {service} answered on {key} within {timeout:g} s: is `esb up` running?")
 
 

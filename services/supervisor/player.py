@@ -12,6 +12,7 @@ from collections.abc import Callable
 from typing import Any
 
 import zenoh
+
 from esb_common import topics
 from esb_common.msgs import esb_pb2 as pb
 from esb_common.zenoh_session import latest_value_subscriber

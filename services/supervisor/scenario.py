@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+
 from esb_common.stack import EMPTY, StackError, parse_stack
 from esb_common.tasks.base import TaskSpecError
 from esb_common.tasks.registry import task_from_spec

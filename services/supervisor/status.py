@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import zenoh
+
 from esb_common import topics
 from esb_supervisor.client import alive_services, latest_samples
 
@@ -24,10 +25,10 @@ def _counters(counters) -> str:
 
 def report(session: zenoh.Session, robot: str) -> tuple[list[str], set[str]]:
     """Lines to print and the set of services alive."""
-    alive = alive_services(session, robot)
     state_key, controller_key = topics.JOINT_STATE.key(robot), topics.CONTROLLER_STATUS.key(robot)
     samples = latest_samples(session, [topics.SERVICE_STATUS.key(robot), state_key, controller_key],
                              SAMPLE_WINDOW_S)
+    alive = alive_services(session, robot)  # after the window: a new session needs a moment for routes
     statuses = {}
     for key, sample in samples.items():
         is_status = topics.topic_for_key(key) is topics.SERVICE_STATUS

@@ -12,6 +12,7 @@ from typing import Any
 
 import yaml
 import zenoh
+
 from esb_common import topics
 from esb_common.zenoh_session import SessionConfig, open_session
 from esb_supervisor import client, launcher, router, scenario, status, topic_tools

@@ -12,12 +12,13 @@ from dataclasses import dataclass
 from typing import TextIO
 
 import zenoh
-from esb_common import topics
-from esb_supervisor.cli import CliError
-from esb_supervisor.client import latest_samples
 from google.protobuf import json_format
 from google.protobuf.descriptor import FieldDescriptor
 from google.protobuf.message import Message
+
+from esb_common import topics
+from esb_supervisor.cli import CliError
+from esb_supervisor.client import latest_samples
 
 
 def resolve(name_or_key: str, robot: str) -> tuple[topics.Topic, str]:
@@ -74,7 +75,7 @@ def to_json(message: Message) -> str:
 
 
 def echo(session: zenoh.Session, topic: topics.Topic, key: str, count: int | None, timeout: float | None,
-         out: TextIO = sys.stdout) -> int:
+         out: TextIO | None = None) -> int:
     """Prints each decoded sample as a JSON line; malformed payloads are reported and skipped."""
     subscriber = session.declare_subscriber(key, zenoh.handlers.RingChannel(1024))
     printed = 0
@@ -93,7 +94,7 @@ def echo(session: zenoh.Session, topic: topics.Topic, key: str, count: int | Non
             except topics.DecodeError as exc:
                 print(f"esb: dropped a malformed payload on {sample.key_expr}: {exc}", file=sys.stderr)
                 continue
-            print(to_json(message), file=out, flush=True)
+            print(to_json(message), file=out or sys.stdout, flush=True)
             printed += 1
     finally:
         subscriber.undeclare()
