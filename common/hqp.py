@@ -1,0 +1,78 @@
+"""The HQP baseline (paper VI-F, after Kim et al., RA-L 2019 [23]): a strict hierarchy, one QP per level.
+
+For a stack T1 < T2 < ... < TM with rows a_i u + w_i >= b_i, level k solves
+
+    min |w_k|^2 + eps |u|^2   s.t.  a_k u + w_k >= b_k,
+                                    a_i u >= b_i - w_i*   (i < k, optimal slacks frozen),
+                                    safety rows a_s u >= b_s,  u_lower <= u <= u_upper  (hard)
+
+and a last level minimises |u|^2 subject to every frozen row: M + 1 QPs per stack. A lower level can
+never degrade a higher one (up to the solver tolerance). eps regularises u so each level's QP is
+strictly convex (DAQP needs it); it biases w_k by O(eps |u|^2).
+
+Continuous transition: the controller solves the hierarchies of both stacks and blends their inputs as
+in Prop. 7 (u = s u_1 + (1 - s) u_2), so a swap costs 2 (M + 1) QPs per cycle. Kim et al. use
+activation parameters inside one hierarchy instead; blending keeps the two methods' transitions
+identical so the comparison isolates the cost of the hierarchy itself.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from esb_common.qp import Prioritization, PrioritizedQP, QPSolution, QPWeights
+from esb_common.stack import Stack
+from esb_common.torque import TimedQP, TorqueController
+
+REGULARISATION = 1e-6  # eps
+FREEZE_TOL = 1e-7  # frozen rows are loosened by this (relative) so solver round-off cannot make them infeasible
+
+
+class HierarchicalQP:
+    """The QPs of one stack; solve() has PrioritizedQP's signature, so the ESB controller can run it."""
+
+    def __init__(self, n_u: int, n_levels: int, n_safety: int, u_lower=None, u_upper=None, solver: str = "osqp"):
+        self.n_u, self.M, self.S = n_u, n_levels, n_safety
+        reg = np.full(n_u, REGULARISATION)
+        self.levels = [PrioritizedQP(n_u, 1, n_safety + k, Prioritization.NONE, QPWeights(l=1.0), u_lower, u_upper,
+                                     solver, u_weight=reg) for k in range(n_levels)]
+        self.final = PrioritizedQP(n_u, 0, n_safety + n_levels, Prioritization.NONE, QPWeights(), u_lower, u_upper,
+                                   solver)
+
+    def sizes(self) -> list[tuple[int, int]]:
+        return [(qp.A.shape[1], qp.A.shape[0]) for qp in (*self.levels, self.final)]
+
+    def solve(self, task_a: np.ndarray, task_b: np.ndarray, safety_a: np.ndarray | None = None,
+              safety_b: np.ndarray | None = None) -> QPSolution:
+        hard_a = np.zeros((0, self.n_u)) if safety_a is None else np.asarray(safety_a, float)
+        hard_b = np.zeros(0) if safety_b is None else np.asarray(safety_b, float)
+        slacks = np.zeros(self.M)
+        for k, qp in enumerate(self.levels):
+            sol = qp.solve(task_a[k : k + 1], task_b[k : k + 1], hard_a, hard_b)
+            if not sol.ok:
+                return self._failed(f"level {k + 1}: {sol.status}")
+            slacks[k] = max(float(sol.delta[0]), 0.0)
+            frozen_b = task_b[k] - slacks[k] - FREEZE_TOL * (1.0 + abs(task_b[k]))
+            hard_a, hard_b = np.vstack([hard_a, task_a[k]]), np.append(hard_b, frozen_b)
+        sol = self.final.solve(np.zeros((0, self.n_u)), np.zeros(0), hard_a, hard_b)
+        if not sol.ok:
+            return self._failed(f"last level: {sol.status}")
+        return QPSolution(sol.u, slacks, np.zeros(0), True, sol.status, sol.max_violation)
+
+    def _failed(self, status: str) -> QPSolution:
+        return QPSolution(np.zeros(self.n_u), np.zeros(self.M), np.zeros(0), False, status, np.inf)
+
+
+class HqpTorqueController(TorqueController):
+    """The torque-mode rows of TorqueController solved by HQP, torque bounds as hard boxes |tau_j| <= u_max."""
+
+    def _qp(self, stack: Stack):
+        qp = self._qps.get(stack)
+        if qp is None:
+            lim = np.full(self.model.nq, self.config.u_max)
+            qp = HierarchicalQP(self.model.nq, len(stack), self._n_safety_rows(), -lim, lim, self.config.solver)
+            self._qps[stack] = qp
+        return TimedQP(qp, self)
+
+    def _bound(self, tau_qp: np.ndarray, t: float) -> np.ndarray:
+        return tau_qp  # already inside the box: every level has it, and a blend of two box points stays inside
