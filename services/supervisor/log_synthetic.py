@@ -10,14 +10,16 @@ from __future__ import annotations
 import math
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import zenoh
+from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
+
 from esb_common import topics
 from esb_common.msgs import esb_pb2 as pb
 from esb_common.zenoh_session import declare_publisher
-from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 
 JOINTS = [f"iiwa_joint_{i}" for i in range(1, 8)]
 PERIOD_S = 0.003
@@ -113,7 +115,9 @@ class SyntheticRun:
         msg.timestamp.FromNanoseconds(int(t * 1e9))
         return msg
 
-    def publish(self, session: zenoh.Session, match_timeout_s: float = 10.0) -> Counter[str]:
+    def publish(
+        self, session: zenoh.Session, match_timeout_s: float = 10.0, on_start: Callable[[], None] | None = None
+    ) -> Counter[str]:
         """Publish for duration_s (once every publisher has a matching subscriber); counts per key."""
         pubs = {
             topic.name: self._publisher(session, topic, topic.key(self.robot))
@@ -142,6 +146,8 @@ class SyntheticRun:
             pubs[name].put(msg_bytes, attachment=topics.attachment(seq, t, time.time_ns()))
             sent[key] += 1
 
+        if on_start is not None:
+            on_start()
         start = time.monotonic()
         next_image = next_status = 0.0
         last_stack = ""
