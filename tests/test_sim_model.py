@@ -4,9 +4,10 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
+from scipy.optimize import least_squares
+
 from esb_common.scene import CAMERA_SITE, EE_SITE, JOINT_NAMES, LINK3_BODY, TAG_SITE
 from esb_simulator import model as iiwa
-from scipy.optimize import least_squares
 
 
 @pytest.fixture(scope="module")
