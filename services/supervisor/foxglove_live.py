@@ -9,9 +9,10 @@ from __future__ import annotations
 import os
 
 import foxglove
+from mcap_protobuf.schema import build_file_descriptor_set
+
 from esb_common import topics
 from esb_supervisor.mcap_sink import RAW_ENCODING
-from mcap_protobuf.schema import build_file_descriptor_set
 
 DEFAULT_PORT = 8765
 

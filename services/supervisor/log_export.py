@@ -8,11 +8,12 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from esb_supervisor.cli import CliError
-from esb_supervisor.log_read import LogFile, LoggedMessage
 from google.protobuf import json_format
 from google.protobuf.descriptor import FieldDescriptor
 from google.protobuf.message import Message
+
+from esb_supervisor.cli import CliError
+from esb_supervisor.log_read import LogFile, LoggedMessage
 
 INLINE_BYTES = 64  # longer bytes fields (image data) are shown as their size only
 

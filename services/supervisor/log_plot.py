@@ -14,9 +14,10 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
+
 from esb_supervisor.cli import CliError
 from esb_supervisor.log_read import LogFile
-from matplotlib.axes import Axes
 
 DPI = 100
 FIGURES: dict[str, tuple[float, float]] = {  # file name -> size in inches (pixels = inches * DPI)

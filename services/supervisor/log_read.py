@@ -11,12 +11,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, BinaryIO
 
-from esb_supervisor.cli import CliError
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Schema
 from mcap.summary import Summary
 from mcap_protobuf.decoder import DecoderFactory
+
+from esb_supervisor.cli import CliError
 
 MAGIC = b"\x89MCAP0\r\n"
 

@@ -15,13 +15,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import zstandard
-from esb_supervisor.cli import CliError
-from esb_supervisor.log_read import MAGIC
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, McapRecord, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, IndexType, Writer
+
+from esb_supervisor.cli import CliError
+from esb_supervisor.log_read import MAGIC
 
 _RECORD_HEAD = struct.Struct("<BQ")  # opcode, length
 

@@ -14,9 +14,10 @@ from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
-from esb_common import topics
 from mcap.writer import CompressionType, IndexType, Writer
 from mcap_protobuf.schema import build_file_descriptor_set
+
+from esb_common import topics
 
 RAW_ENCODING = "application/octet-stream"  # message encoding of keys without a known type
 

@@ -16,6 +16,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 import zenoh
+
 from esb_common import topics
 from esb_common.msgs import esb_pb2 as pb
 from esb_common.zenoh_session import SessionConfig, declare_publisher, open_session
