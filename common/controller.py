@@ -35,7 +35,8 @@ class ControlStep:
     ok: bool
     status: str
     qp_count: int
-    values: dict[str, TaskValue]  # every defined task, evaluated at this q (absent when unavailable)
+    values: dict[str, TaskValue]  # tasks evaluated at this q: the available ones and those being blended out
+    suspended: set[str]  # tasks of the requested stack that are unavailable now
     delta: dict[str, float]  # slack of each task in the target stack
     v: np.ndarray  # prioritisation relaxation of the target stack
     stack: Stack  # the requested stack
@@ -107,10 +108,13 @@ class EsbController:
         if effective != self.transition.target:
             self.transition.request(effective, t)  # a task became (un)available: blend, do not jump
         self.transition.advance(t)
-        values = {name: task.evaluate(self.model, t) for name, task in self.tasks.items() if task.available(t)}
+        stacks = self.transition.stacks()
+        needed = {name for stack in stacks for name in stack.tasks}
+        values = {name: task.evaluate(self.model, t) for name, task in self.tasks.items()
+                  if (name in needed or task.available(t)) and task.can_evaluate()}
         safety_a, safety_b = self._safety_rows(t)
         solutions = {}
-        for stack in self.transition.stacks():
+        for stack in stacks:
             a, b = self._task_rows(stack, values)
             solutions[stack] = self._qp(stack).solve(a, b, safety_a, safety_b)
         failed = [f"{s}: {sol.status}" for s, sol in solutions.items() if not sol.ok]
@@ -123,6 +127,7 @@ class EsbController:
         return ControlStep(
             u=u, ok=not failed, status="; ".join(failed) if failed else target.status,
             qp_count=len(solutions), values=values,
+            suspended={name for name in self.stack.tasks if not self.tasks[name].available(t)},
             delta={name: float(d) for name, d in zip(self.transition.target.tasks, target.delta, strict=True)},
             v=target.v, stack=self.stack, previous=self.transition.source, progress=self.transition.progress(t),
         )

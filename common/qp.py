@@ -30,9 +30,9 @@ class Prioritization(Enum):
 @dataclass
 class QPWeights:
     l: float = 1e3  # slack weight of eqs. (7) and (12)
-    l_delta: float = 1e3  # slack weight of eq. (13)
-    l_v: float = 1.0  # relaxation weight of eq. (13)
-    kappa: float = 10.0
+    l_delta: float = 10.0  # slack weight of eq. (13)
+    l_v: float = 1.0  # relaxation weight of eq. (13); priorities hold when l_v kappa^2 >> l_delta
+    kappa: float = 100.0
 
 
 @dataclass
@@ -48,7 +48,7 @@ class QPSolution:
 class PrioritizedQP:
     def __init__(self, n_u: int, n_tasks: int, n_safety: int, prioritization: Prioritization,
                  weights: QPWeights, u_lower=None, u_upper=None, solver: str | QPSolver = "osqp",
-                 K: np.ndarray | None = None, u_weight=None):
+                 K: np.ndarray | None = None, u_weight=None, fallback: str | None = "daqp"):
         self.n_u, self.M, self.S = n_u, n_tasks, n_safety
         self.mode, self.weights = prioritization, weights
         M = n_tasks
@@ -89,6 +89,13 @@ class PrioritizedQP:
         self.c = np.zeros(n)
         self.solver = make_solver(solver) if isinstance(solver, str) else solver
         self.solver.setup(self.P, pattern)
+        # A second, exact active-set solver for the rare problems the first cannot solve (OSQP at tight
+        # tolerance on ill-conditioned priority rows): handled, reported, never commanded blind.
+        self.fallback = None
+        if fallback and fallback != self.solver.name:
+            self.fallback = make_solver(fallback)
+            self.fallback.setup(self.P, pattern)
+        self.fallbacks = 0
 
     def solve(self, task_a: np.ndarray, task_b: np.ndarray, safety_a: np.ndarray | None = None,
               safety_b: np.ndarray | None = None) -> QPSolution:
@@ -103,15 +110,26 @@ class PrioritizedQP:
             lo[M : M + S] = safety_b
         if not (np.isfinite(A).all() and np.isfinite(lo[: M + S]).all()):
             return self._failed("non-finite constraint data")
-        res = self.solver.solve(self.c, A, lo, self.hi)
+        sol = self._solve_with(self.solver)
+        if not sol.ok and self.fallback is not None:
+            self.fallbacks += 1
+            second = self._solve_with(self.fallback)
+            second.status = f"{sol.status}; fallback {second.status}"
+            sol = second
+        return sol
+
+    def _solve_with(self, solver: QPSolver) -> QPSolution:
+        n_u, M, A, lo = self.n_u, self.M, self.A, self.lo
+        res = solver.solve(self.c, A, lo, self.hi)
         if not res.ok:
-            return self._failed(f"{self.solver.name}: {res.status}")
+            return self._failed(f"{solver.name}: {res.status}")
         x = res.x
         Ax = A @ x
         violation = float(max(np.max(lo - Ax, initial=0.0), np.max(Ax - self.hi, initial=0.0)))
-        if violation > CONSTRAINT_TOL * max(1.0, float(np.max(np.abs(lo[np.isfinite(lo)]), initial=1.0))):
-            return self._failed(f"{self.solver.name}: solution violates constraints by {violation:.2e}")
-        return QPSolution(x[:n_u], x[n_u : n_u + M], x[n_u + M :], True, res.status, violation)
+        scale = max(1.0, float(np.max(np.abs(lo[np.isfinite(lo)]), initial=1.0)))
+        if violation > CONSTRAINT_TOL * scale:
+            return self._failed(f"{solver.name}: solution violates constraints by {violation:.2e}")
+        return QPSolution(x[:n_u], x[n_u : n_u + M], x[n_u + M :], True, f"{solver.name}: {res.status}", violation)
 
     def _failed(self, status: str) -> QPSolution:
         return QPSolution(np.zeros(self.n_u), np.zeros(self.M), np.zeros(self.n_v), False, status, np.inf)

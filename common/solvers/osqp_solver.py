@@ -59,7 +59,7 @@ class OsqpSolver(QPSolver):
             self._create(c, lo, hi)
         else:
             self._solver.update(q=c, l=lo, u=hi, Ax=self._A.data)
-        res = self._solver.solve()
+        res = self._solver.solve(raise_error=False)
         ok = res.info.status_val == osqp.SolverStatus.OSQP_SOLVED
         if not ok and res.info.status_val in (osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE,
                                               osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE,
@@ -68,6 +68,6 @@ class OsqpSolver(QPSolver):
             # Tight tolerances can make OSQP report a false infeasibility from a warm start once the
             # residuals are tiny; a cold solver on the same data tells the two apart.
             self._create(c, lo, hi)
-            res = self._solver.solve()
+            res = self._solver.solve(raise_error=False)
             ok = res.info.status_val == osqp.SolverStatus.OSQP_SOLVED
         return QPResult(res.x.copy() if ok else None, ok, res.info.status, res.info.iter)

@@ -57,7 +57,11 @@ class Task(ABC):
         return {"name": self.name, "type": self.type_name, **self.params(), "gain": self.gain}
 
     def available(self, t: float) -> bool:
-        """False while the task cannot be evaluated (e.g. a measured target that is missing or stale)."""
+        """False while the task should be suspended (e.g. a measured target that is missing or stale)."""
+        return True
+
+    def can_evaluate(self) -> bool:
+        """True when evaluate() works, even on old data (needed while a suspended task is blended out)."""
         return True
 
     def validate(self, model: RobotModel) -> None:

@@ -34,25 +34,31 @@ class LookAtTask(Task):
         self.max_age = float(max_age)
         self._measured: np.ndarray | None = None
         self._measured_at = -np.inf
+        self._visible = False
 
     @property
     def measured(self) -> bool:
         return self.target is None
 
     def set_measurement(self, p: np.ndarray | None, t: float) -> None:
-        """Target position in the frame measured at time t; None when it is not visible."""
+        """Target position in the frame measured at time t; None when it is not visible.
+
+        The last position is kept after the target is lost, so the task can be blended out smoothly."""
         if p is None:
-            self._measured = None
+            self._visible = False
             return
         p = np.asarray(p, float)
         if p.shape != self.desired.shape or not np.isfinite(p).all() or np.linalg.norm(p) < 1e-9:
             raise ValueError(f"task {self.name!r}: measurement must be a finite non-zero {self.desired.size}-vector")
-        self._measured, self._measured_at = p, float(t)
+        self._measured, self._measured_at, self._visible = p, float(t), True
 
     def available(self, t: float) -> bool:
         if not self.measured:
             return True
-        return self._measured is not None and t - self._measured_at <= self.max_age
+        return self._visible and t - self._measured_at <= self.max_age
+
+    def can_evaluate(self) -> bool:
+        return not self.measured or self._measured is not None
 
     def validate(self, model: RobotModel) -> None:
         model.check_frame(self.frame)
