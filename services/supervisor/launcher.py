@@ -2,8 +2,9 @@
 
 Each service runs in its own process group (Ctrl-C reaches only `esb up`, which then stops them in
 order: SIGINT, then SIGTERM, then SIGKILL). Their output is printed prefixed by the service name.
-Robot and endpoints reach every service through the environment (ESB_ROBOT, ESB_ZENOH_CONNECT), so
-the command lines in service_commands() only carry what differs per service.
+Endpoints reach every service through the environment (ESB_ZENOH_CONNECT: the router); the rest
+of their flags come from service_commands(). The simulator is not given --until (it would stop by
+itself, racing the scenario's end): `esb up` stops every service at the end.
 """
 
 from __future__ import annotations
@@ -38,20 +39,22 @@ class UpOptions:
     until: float  # simulation seconds
     log: Path | None
     foxglove: bool
+    scenario: Path  # attached to the log
 
 
 def service_commands(opts: UpOptions) -> dict[str, list[str]]:
     """The command line of every service, in start order: the one place their flags come from."""
     py = [sys.executable, "-m"]
+    robot = ["--robot", opts.robot]
     lockstep = ["--lockstep"] if opts.lockstep else []
-    commands = {"router": [*py, "esb_supervisor", "router", "--listen", opts.router]}
-    if opts.log is not None or opts.foxglove:
-        commands["recorder"] = [*py, "esb_supervisor", "record",
+    commands = {"router": [*py, "esb_supervisor", "router", *robot, "--listen", opts.router]}
+    if opts.log is not None or opts.foxglove:  # --foxglove without a log file still records, under logs/
+        commands["recorder"] = [*py, "esb_supervisor", "record", *robot, "--attach", str(opts.scenario),
                                 *(["--log", str(opts.log)] if opts.log is not None else []),
                                 *(["--foxglove"] if opts.foxglove else [])]
-    commands["simulator"] = [*py, "esb_simulator", *lockstep]
-    commands["vision"] = [*py, "esb_vision"]
-    commands["controller"] = [*py, "esb_controller", *lockstep]
+    commands["simulator"] = [*py, "esb_simulator", *robot, *lockstep]
+    commands["vision"] = [*py, "esb_vision", *robot]
+    commands["controller"] = [*py, "esb_controller", *robot, *lockstep]
     return commands
 
 
@@ -105,16 +108,16 @@ class ServiceProcess:
         return f"{self.name} exited with code {self.popen.returncode}; its last output:\n{tail}"
 
 
-class ServiceDiedError(CliError):
-    pass
+class ServiceDiedError(Exception):
+    def __init__(self, service: ServiceProcess) -> None:
+        super().__init__(service.name)
+        self.service = service
 
 
 def _check(services: list[ServiceProcess]) -> None:
     for service in services:
         if service.died():
-            print(service.death_report(), file=sys.stderr)
-            raise ServiceDiedError(f"service {service.name} died (exit code {service.popen.returncode}); "
-                              f"stopped the others")
+            raise ServiceDiedError(service)
 
 
 def _wait_alive(session, opts: UpOptions, services: list[ServiceProcess], names: set[str]) -> None:
@@ -136,7 +139,7 @@ def up(opts: UpOptions, sc: scenario.Scenario) -> int:
     env = service_env(opts)
     services = [ServiceProcess(n, c) for n, c in service_commands(opts).items()]
     signal.signal(signal.SIGTERM, _raise_interrupt)  # a terminated `esb up` still stops its services
-    player = None
+    player, died = None, None
     try:
         services[0].start(env)
         with open_session(SessionConfig.from_env(connect=[opts.router])) as session:
@@ -152,12 +155,17 @@ def up(opts: UpOptions, sc: scenario.Scenario) -> int:
                 time.sleep(0.005)
             print(f"esb up: reached t={player.sim_time:.3f} s (until {opts.until:g} s); stopping", flush=True)
             player.close()
+    except ServiceDiedError as exc:
+        died = exc.service
     except KeyboardInterrupt:
         print("esb up: interrupted; stopping", file=sys.stderr, flush=True)
     finally:
         # Reverse start order: the controller first (the simulator then holds), the recorder and router last.
         for service in reversed(services):
             service.stop()
+    if died is not None:
+        print(died.death_report(), file=sys.stderr)
+        raise CliError(f"service {died.name} died (exit code {died.popen.returncode}); stopped the others")
     if player is not None and player.rejected:
         raise CliError(f"{len(player.rejected)} stack change(s) rejected by the controller (see above)")
     return 0
@@ -182,7 +190,7 @@ def options(args: argparse.Namespace, sc: scenario.Scenario) -> UpOptions:
     connect = [e.strip() for v in args.connect or [] for e in v.split(",") if e.strip()]
     router = connect[0] if connect else (SessionConfig.from_env().connect or [DEFAULT_ROUTER])[0]
     return UpOptions(args.robot, router, args.lockstep, sc.until if args.until is None else args.until,
-                     log, args.foxglove)
+                     log, args.foxglove, sc.path)
 
 
 def run_up(args: argparse.Namespace) -> int:
