@@ -1,5 +1,8 @@
 """pinocchio (iiwa7.xml) and MuJoCo (scene.xml) agree on kinematics and inertia; the iiwa 7 numbers hold."""
 
+import esb_simulator  # noqa: F401  (selects MUJOCO_GL before mujoco is imported; see esb_simulator.gl)
+
+# isort: split
 import mujoco
 import numpy as np
 import pinocchio as pin
