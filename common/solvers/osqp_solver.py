@@ -13,7 +13,7 @@ from esb_common.solvers.base import QPResult, QPSolver
 
 # Polishing recovers the exact active-set solution (measured: 3e-12 from DAQP's); eps bounds the rest.
 SETTINGS = dict(verbose=False, eps_abs=1e-6, eps_rel=1e-6, polishing=True, polish_refine_iter=5,
-                max_iter=20000, warm_starting=True, adaptive_rho=True)
+                max_iter=20000, warm_starting=True, adaptive_rho=True, check_termination=5)
 
 
 def quiet_native_output() -> None:
