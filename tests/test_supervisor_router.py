@@ -47,8 +47,9 @@ def test_peers_talk_through_the_router_and_status_shows_it(router_process):
     assert result.returncode == 0, result.stderr
     lines = result.stdout.splitlines()
     assert lines[0] == "robot iiwa: 1 service(s) alive: router"
-    row = next(line.split() for line in lines if line.startswith("router "))
-    assert row[1:3] == ["yes", "running"] and any(c.startswith("peers=") for c in row)
+    at = next(i for i, line in enumerate(lines) if line.startswith("router "))
+    assert lines[at].split()[1:3] == ["yes", "running"]
+    assert "peers=" in lines[at + 1] and "dropped_messages=0" in lines[at + 1]
 
     proc.send_signal(signal.SIGTERM)
     out, _ = proc.communicate(timeout=10)

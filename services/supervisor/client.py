@@ -61,7 +61,8 @@ def command(session: zenoh.Session, key: str, command: str, argument: str = "",
     reply = request(session, key, command, argument, timeout)
     if not reply.ok:
         reason = reply.error or "no reason given"
-        raise RejectedError(f"{_service_of(key)} rejected {command} {argument!r}: {reason}")
+        what = f"{command} {argument!r}" if argument else command
+        raise RejectedError(f"{_service_of(key)} rejected {what}: {reason}")
     if not reply.result:
         return None
     try:

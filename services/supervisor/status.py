@@ -36,13 +36,18 @@ def report(session: zenoh.Session, robot: str) -> tuple[list[str], set[str]]:
             statuses[msg.service or key.rsplit("/", 1)[-1]] = msg
     names = f": {', '.join(sorted(alive))}" if alive else ""
     lines = [f"robot {robot}: {len(alive)} service(s) alive{names}"]
-    rows = [("SERVICE", "ALIVE", "STATE", "COUNTERS", "MESSAGE")]
+    rows = [("SERVICE", "ALIVE", "STATE", "MESSAGE")]
+    counters = [""]
     for name in sorted(alive | set(statuses)):
         st = statuses.get(name)
         rows.append((name, "yes" if name in alive else "NO", st.state if st else "(no status)",
-                     _counters(st.counters) if st else "", st.message if st else ""))
-    widths = [max(len(r[i]) for r in rows) for i in range(4)]
-    lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=False)) + "  " + r[4] for r in rows]
+                     st.message if st else ""))
+        counters.append(_counters(st.counters) if st else "")
+    widths = [max(len(r[i]) for r in rows) for i in range(3)]
+    for row, counts in zip(rows, counters, strict=True):
+        lines.append("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=False)) + "  " + row[3])
+        if counts:
+            lines.append(f"    {counts}")
     if state := _decode(topics.JOINT_STATE, samples.get(state_key)):
         hold = f"holding ({state.hold_reason})" if state.holding else "running"
         lines.append(f"simulator: t={state.header.stamp:.3f} s  seq {state.header.seq}  {hold}  "
