@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 
 import pytest
+
+# MuJoCo fixes its GL backend at first import: headless EGL on Mesa for every test, whatever imports it first.
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 def _docker_engine_answers() -> bool:
