@@ -62,3 +62,13 @@ def test_status_without_services_fails_clearly():
     assert result.returncode == 2
     assert result.stderr.strip() == ("esb: error: no service alive on esb/iiwa/alive/**: "
                                      "is `esb up` running?")
+
+
+def test_second_router_on_the_same_endpoint_fails_clearly(router_process):
+    proc, endpoint = router_process
+    with peer_session(int(endpoint.rsplit(":", 1)[1])) as session:
+        assert client.wait_alive(session, topics.DEFAULT_ROBOT, {"router"}, timeout=15) == set()
+    result = esb("router", "--listen", endpoint)
+    assert result.returncode == 2
+    assert result.stderr.startswith(f"esb: error: cannot start the router on {endpoint}")
+    assert "Traceback" not in result.stderr and proc.poll() is None

@@ -6,13 +6,17 @@ Like every service it declares a liveliness token and publishes esb.ServiceStatu
 
 from __future__ import annotations
 
+import json
 import signal
 import threading
 import time
 
+import zenoh
+
 from esb_common import topics
 from esb_common.msgs import esb_pb2 as pb
-from esb_common.zenoh_session import SessionConfig, declare_publisher, open_session
+from esb_common.zenoh_session import SessionConfig, declare_publisher
+from esb_supervisor.cli import CliError
 
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
 STATUS_PERIOD_S = 0.5
@@ -36,14 +40,27 @@ def _stop_on_signals() -> threading.Event:
     return stop
 
 
+def _listen_endpoints(conf: zenoh.Config) -> str:
+    endpoints = json.loads(conf.get_json("listen/endpoints"))
+    if isinstance(endpoints, dict):  # per-mode form {router: [...], peer: [...]}
+        endpoints = endpoints.get("router", [])
+    return ", ".join(endpoints)
+
+
 def run_router(config: SessionConfig, robot: str) -> int:
     stop = _stop_on_signals()
     started = time.monotonic()
-    with open_session(config) as session:
+    conf = config.to_zenoh()
+    endpoints = _listen_endpoints(conf)
+    try:
+        session = zenoh.open(conf)
+    except zenoh.ZError as exc:
+        raise CliError(f"cannot start the router on {endpoints}: {str(exc).split(' at /')[0]} "
+                       f"(is another router running? pick another endpoint with --listen)") from exc
+    with session:
         token = session.liveliness().declare_token(topics.liveliness_key("router", robot))
         status_key = topics.service_status_key("router", robot)
         publisher = declare_publisher(session, topics.SERVICE_STATUS, status_key)
-        endpoints = ", ".join(config.listen) or f"from {config.config_file}"
         print(f"esb router: listening on {endpoints} (robot {robot}); Ctrl-C to stop", flush=True)
         seq = 0
         while not stop.wait(STATUS_PERIOD_S if seq else 0):
