@@ -107,6 +107,7 @@ def test_task_and_stack_commands(capsys, endpoint, controller, tmp_path):
     (["task", "add", "/no/such/task.yaml"], "/no/such/task.yaml: cannot read"),
     (["scenario", "check", "/no/such/scenario.yaml"], "no such file"),
     (["topic", "echo", "no_such_topic"], "'no_such_topic' is not a known topic"),
+    (["stack", "show", "--connect", "foo"], "cannot open a Zenoh session (connect foo): Endpoints must be"),
 ])
 def test_user_errors_are_one_line(capsys, argv, error):
     code, _, err = esb(capsys, *argv)

@@ -25,6 +25,14 @@ class RejectedError(CliError):
     """The service answered ok=false: nothing changed; the message carries its reason."""
 
 
+def zenoh_reason(exc: Exception) -> str:
+    """The readable part of a zenoh error (without the Rust source locations and wrappers)."""
+    text = str(exc)
+    if (start := text.find('msg: "')) >= 0:
+        text = text[start + 6:]
+    return text.split(" at /")[0].rstrip('"')
+
+
 def _service_of(key: str) -> str:
     parts = key.split("/")  # esb/<robot>/<service>/request
     return parts[2] if len(parts) > 3 else key

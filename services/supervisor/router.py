@@ -17,6 +17,7 @@ from esb_common import topics
 from esb_common.msgs import esb_pb2 as pb
 from esb_common.zenoh_session import SessionConfig, declare_publisher
 from esb_supervisor.cli import CliError
+from esb_supervisor.client import zenoh_reason
 
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
 STATUS_PERIOD_S = 0.5
@@ -55,7 +56,7 @@ def run_router(config: SessionConfig, robot: str) -> int:
     try:
         session = zenoh.open(conf)
     except zenoh.ZError as exc:
-        raise CliError(f"cannot start the router on {endpoints}: {str(exc).split(' at /')[0]} "
+        raise CliError(f"cannot start the router on {endpoints}: {zenoh_reason(exc)} "
                        f"(is another router running? pick another endpoint with --listen)") from exc
     with session:
         token = session.liveliness().declare_token(topics.liveliness_key("router", robot))

@@ -42,7 +42,8 @@ def session_for(args: argparse.Namespace) -> Iterator[zenoh.Session]:
     try:
         session = open_session(config)
     except zenoh.ZError as exc:
-        raise CliError(f"cannot open a Zenoh session (connect {', '.join(config.connect)}): {exc}") from exc
+        raise CliError(f"cannot open a Zenoh session (connect {', '.join(config.connect)}): "
+                       f"{client.zenoh_reason(exc)}") from exc
     with session:
         yield session
 
