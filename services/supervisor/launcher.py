@@ -161,8 +161,11 @@ def up(opts: UpOptions, sc: scenario.Scenario) -> int:
         print("esb up: interrupted; stopping", file=sys.stderr, flush=True)
     finally:
         # Reverse start order: the controller first (the simulator then holds), the recorder and router last.
+        # A second Ctrl-C must not cut this short (the escalation to SIGKILL bounds how long it takes).
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
         for service in reversed(services):
             service.stop()
+        signal.signal(signal.SIGINT, previous)
     if died is not None:
         print(died.death_report(), file=sys.stderr)
         raise CliError(f"service {died.name} died (exit code {died.popen.returncode}); stopped the others")
