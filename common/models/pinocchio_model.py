@@ -15,7 +15,24 @@ from esb_common.models.base import DynamicModel, RobotModel, UnknownFrameError
 _WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
-class PinocchioModel(RobotModel, DynamicModel):
+class PinocchioDynamics(DynamicModel):
+    """Eq. (44) terms from a pinocchio model held as self.model / self.data."""
+
+    model: pin.Model
+    data: pin.Data
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        M = pin.crba(self.model, self.data, np.asarray(q, float))
+        return np.triu(M) + np.triu(M, 1).T  # crba fills the upper triangle
+
+    def nonlinear_effects(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        return pin.nonLinearEffects(self.model, self.data, np.asarray(q, float), np.asarray(qd, float))
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        return pin.computeGeneralizedGravity(self.model, self.data, np.asarray(q, float))
+
+
+class PinocchioModel(RobotModel, PinocchioDynamics):
     dim = 3
 
     def __init__(self, model: pin.Model, friction=None):
@@ -76,13 +93,3 @@ class PinocchioModel(RobotModel, DynamicModel):
 
     def angular_jacobian(self, frame: str) -> np.ndarray:
         return self._frame_jacobian(frame)[3:]
-
-    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        M = pin.crba(self.model, self.data, np.asarray(q, float))
-        return np.triu(M) + np.triu(M, 1).T
-
-    def nonlinear_effects(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        return pin.nonLinearEffects(self.model, self.data, np.asarray(q, float), np.asarray(qd, float))
-
-    def gravity(self, q: np.ndarray) -> np.ndarray:
-        return pin.computeGeneralizedGravity(self.model, self.data, np.asarray(q, float))

@@ -10,10 +10,11 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from esb_common.models.base import DynamicModel, RobotModel, UnknownFrameError, rot2
+from esb_common.models.base import RobotModel, UnknownFrameError, rot2
+from esb_common.models.pinocchio_model import PinocchioDynamics
 
 
-class PlanarArm(RobotModel, DynamicModel):
+class PlanarArm(RobotModel, PinocchioDynamics):
     dim = 2
 
     def __init__(self, lengths=(0.5, 0.5, 0.5), masses=(1.0, 1.0, 1.0), gravity: float = 9.81,
@@ -25,8 +26,8 @@ class PlanarArm(RobotModel, DynamicModel):
         self.upper = np.full(self.nq, np.pi) if upper is None else np.asarray(upper, float)
         self.friction = np.asarray(friction, float)
         self._frames = (*(f"link{i + 1}" for i in range(self.nq)), "ee")
-        self._pin_model = _rod_chain(self.lengths, np.asarray(masses, float), gravity)
-        self._pin_data = self._pin_model.createData()
+        self.model = _rod_chain(self.lengths, np.asarray(masses, float), gravity)  # for the dynamics
+        self.data = self.model.createData()
         super().__init__()
         self.update(self.q)
 
@@ -70,17 +71,6 @@ class PlanarArm(RobotModel, DynamicModel):
         J = np.zeros((1, self.nq))
         J[0, : self._index(frame)] = 1.0
         return J
-
-    # dynamics (eq. 44) through pinocchio
-    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        M = pin.crba(self._pin_model, self._pin_data, np.asarray(q, float))
-        return np.triu(M) + np.triu(M, 1).T
-
-    def nonlinear_effects(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        return pin.nonLinearEffects(self._pin_model, self._pin_data, np.asarray(q, float), np.asarray(qd, float))
-
-    def gravity(self, q: np.ndarray) -> np.ndarray:
-        return pin.computeGeneralizedGravity(self._pin_model, self._pin_data, np.asarray(q, float))
 
 
 def _rod_chain(lengths: np.ndarray, masses: np.ndarray, gravity: float) -> pin.Model:
