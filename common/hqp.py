@@ -2,13 +2,13 @@
 
 For a stack T1 < T2 < ... < TM with rows a_i u + w_i >= b_i, level k solves
 
-    min |w_k|^2 + eps |u|^2   s.t.  a_k u + w_k >= b_k,
+    min |w_k|^2 + eps |u - u_ref|^2   s.t.  a_k u + w_k >= b_k,
                                     a_i u >= b_i - w_i*   (i < k, optimal slacks frozen),
                                     safety rows a_s u >= b_s,  u_lower <= u <= u_upper  (hard)
 
-and a last level minimises |u|^2 subject to every frozen row: M + 1 QPs per stack. A lower level can
-never degrade a higher one (up to the solver tolerance). eps regularises u so each level's QP is
-strictly convex (DAQP needs it); it biases w_k by O(eps |u|^2).
+and a last level minimises |u - u_ref|^2 (u_ref: the nominal torque) subject to every frozen row:
+M + 1 QPs per stack. A lower level can never degrade a higher one (up to the solver tolerance). eps
+regularises u so each level's QP is strictly convex (DAQP needs it); it biases w_k by O(eps |u|^2).
 
 Continuous transition: the controller solves the hierarchies of both stacks and blends their inputs as
 in Prop. 7 (u = s u_1 + (1 - s) u_2), so a swap costs 2 (M + 1) QPs per cycle. Kim et al. use
@@ -22,7 +22,7 @@ import numpy as np
 
 from esb_common.qp import Prioritization, PrioritizedQP, QPSolution, QPWeights
 from esb_common.stack import Stack
-from esb_common.torque import TimedQP, TorqueController
+from esb_common.torque import TimedQP, TorqueController, set_reference
 
 REGULARISATION = 1e-6  # eps
 FREEZE_TOL = 1e-7  # frozen rows are loosened by this (relative) so solver round-off cannot make them infeasible
@@ -38,6 +38,10 @@ class HierarchicalQP:
                                      solver, u_weight=reg) for k in range(n_levels)]
         self.final = PrioritizedQP(n_u, 0, n_safety + n_levels, Prioritization.NONE, QPWeights(), u_lower, u_upper,
                                    solver)
+
+    def set_reference(self, u_ref: np.ndarray) -> None:
+        for qp in (*self.levels, self.final):
+            set_reference(qp, u_ref)
 
     def sizes(self) -> list[tuple[int, int]]:
         return [(qp.A.shape[1], qp.A.shape[0]) for qp in (*self.levels, self.final)]

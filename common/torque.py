@@ -13,7 +13,10 @@ and hdot' + gamma' h' >= -delta (QP 50) becomes the row a tau + delta >= b with
 
 r is a central difference of the analytic gradient along the direction (qd, 1) in (q, t). Safety rows
 are the same without delta. The stack, Prop. 7 transitions and the QPs are the kinematic controller's;
-only the rows differ. Torque bounds (Section V-B, VI-E):
+only the rows differ. The cost is |tau - tau_n|^2 with the nominal torque tau_n = g(q) - damping qd,
+i.e. (50)'s |u|^2 for the input u = tau - tau_n: with the literal |tau|^2 (gravity_compensation off,
+damping 0) the directions no task constrains get no torque and the arm falls freely along them.
+Torque bounds (Section V-B, VI-E):
 
 * INTEGRAL: the dynamic extension tau_dot = u' (eq. 54) with the integral CBF h_u = u_max^2 - |tau|^2
   (Ames et al. [47]). u' = phi + v, phi = -k_u (tau - tau_qp) drives tau towards the QP solution and v
@@ -35,7 +38,7 @@ import numpy as np
 
 from esb_common.controller import ControllerConfig, ControlStep, EsbController
 from esb_common.models.base import DynamicModel, RobotModel
-from esb_common.qp import QPSolution
+from esb_common.qp import PrioritizedQP, QPSolution
 from esb_common.stack import Stack
 from esb_common.tasks.base import Task, TaskSpecError, TaskValue
 from esb_common.tasks.joint_limits import JointVelocityLimit
@@ -56,6 +59,8 @@ class TorqueConfig(ControllerConfig):
     u_max: float = 60.0  # [Nm]: |tau| (2-norm) for INTEGRAL, each joint for SATURATE
     bound_gain: float = 50.0  # gamma_u of the integral CBF [1/s]
     tracking_gain: float = 100.0  # k_u of phi = -k_u (tau - tau_qp) [1/s]
+    gravity_compensation: bool = True  # tau_n includes g(q)
+    damping: float = 0.0  # tau_n includes -damping qd [Nm s/rad]
 
 
 @dataclass
@@ -74,6 +79,7 @@ class _Dynamics:
     qd: np.ndarray
     D_inv: np.ndarray
     bias: np.ndarray  # -C qd - Fv qd - g
+    nominal: np.ndarray  # tau_n
 
 
 class TorqueController(EsbController):
@@ -98,8 +104,10 @@ class TorqueController(EsbController):
         q, qd = np.asarray(q, float), np.asarray(qd, float)
         model: DynamicModel = self.model  # type: ignore[assignment]
         self._drift = self._drifts(q, qd, t)
+        cfg = self.config
+        nominal = (model.gravity(q) if cfg.gravity_compensation else np.zeros(model.nq)) - cfg.damping * qd
         self._dyn = _Dynamics(qd, np.linalg.inv(model.mass_matrix(q)),
-                              -model.nonlinear_effects(q, qd) - model.friction * qd)
+                              -model.nonlinear_effects(q, qd) - model.friction * qd, nominal)
         self._solve_s, self._sizes = 0.0, []
         base = super().step(q, t)  # evaluates at q, builds rows below, solves, blends (Prop. 7)
         tau_qp = base.u if base.ok else model.gravity(q)  # a failed QP holds the arm against gravity
@@ -178,11 +186,21 @@ class TimedQP:
         self.qp, self.owner = qp, owner
 
     def solve(self, task_a, task_b, safety_a=None, safety_b=None) -> QPSolution:
+        set_reference(self.qp, self.owner._dyn.nominal)
         start = time.perf_counter()
         sol = self.qp.solve(task_a, task_b, safety_a, safety_b)
         self.owner._solve_s += time.perf_counter() - start
         self.owner._sizes.extend(qp_sizes(self.qp))
         return sol
+
+
+def set_reference(qp, u_ref: np.ndarray) -> None:
+    """Make the QP's input cost |u - u_ref|^2 (weighted as the QP weights u) through its linear term."""
+    if isinstance(qp, PrioritizedQP):
+        n = qp.n_u
+        qp.c[:n] = -qp.P[:n, :n] @ u_ref
+    else:
+        qp.set_reference(u_ref)
 
 
 def h_rate(val: TaskValue, qd: np.ndarray) -> np.ndarray:
