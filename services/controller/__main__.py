@@ -1,0 +1,5 @@
+import sys
+
+from esb_controller.service import main
+
+sys.exit(main())
