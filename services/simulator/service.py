@@ -40,6 +40,7 @@ from esb_common import topics
 from esb_common.msgs import esb_pb2 as pb
 from esb_common.zenoh_session import SessionConfig, declare_publisher, latest_value_subscriber, open_session
 from esb_simulator import model as iiwa
+from esb_simulator.camera_process import CameraProcess
 from esb_simulator.camera_stream import CameraStream
 from esb_simulator.pacing import LockstepPacer, RealtimePacer, Wake
 from esb_simulator.physics import CYCLE_S
@@ -119,7 +120,6 @@ class SimulatorService:
     def __init__(self, config: SimulatorConfig) -> None:
         self.config = config
         self.robot = SimulatedRobot(np.array(config.q0), config.watchdog_cycles, config.lockstep)
-        self.pacer = LockstepPacer(config.lockstep_timeout_s) if config.lockstep else RealtimePacer(CYCLE_S)
         self.counters = dict(dropped_messages=0, cycles=0, deadline_misses=0, lateness_ms_max=0.0,
                              lateness_ms_mean=0.0, camera_frames=0, camera_frames_skipped=0, camera_errors=0)
         self._lateness_sum = 0.0
@@ -137,9 +137,17 @@ class SimulatorService:
         self._requests = self.session.declare_queryable(topics.simulator_request_key(robot),
                                                         zenoh.handlers.FifoChannel(16))
         self._token = self.session.liveliness().declare_token(topics.liveliness_key(SERVICE, robot))
-        self.camera = (CameraStream(self.robot.physics.model, config.camera_width, config.camera_height,
-                                    self._put, threaded=not config.lockstep)
-                       if config.camera_every else None)
+        self.camera = self._start_camera() if config.camera_every else None
+        # after the camera's start-up (about a second), or the first cycle would count as a miss
+        self.pacer = LockstepPacer(config.lockstep_timeout_s) if config.lockstep else RealtimePacer(CYCLE_S)
+
+    def _start_camera(self) -> CameraStream | CameraProcess:
+        """Lockstep renders in the loop (deterministic); realtime in a process of its own (no GIL shared)."""
+        cfg = self.config
+        model = self.robot.physics.model
+        if cfg.lockstep:
+            return CameraStream(model, cfg.camera_width, cfg.camera_height, self._put)
+        return CameraProcess(cfg.robot, cfg.session, cfg.camera_width, cfg.camera_height, model.nq)
 
     def stop(self, *_: object) -> None:
         self._running = False
@@ -218,9 +226,11 @@ class SimulatorService:
     def _publish_status(self) -> None:
         wd = self.robot.watchdog
         c = self.counters
-        if self.camera is not None:
-            c.update(camera_frames=self.camera.frames, camera_frames_skipped=self.camera.skipped,
-                     camera_errors=self.camera.errors)
+        cam = self.camera
+        if cam is not None:
+            c.update(camera_frames=cam.frames, camera_frames_skipped=cam.skipped, camera_errors=cam.errors,
+                     camera_render_ms_mean=cam.render_ms_mean, camera_render_ms_max=cam.render_ms_max,
+                     camera_alive=float(cam.alive))
         if self._lateness_n:
             c["lateness_ms_mean"] = self._lateness_sum / self._lateness_n
         counters = dict(c, holds=wd.holds, rejected_commands=wd.rejected_commands,
