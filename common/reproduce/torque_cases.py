@@ -115,11 +115,15 @@ def _stats(values: np.ndarray) -> tuple[float, float]:
     return float(np.median(values)), float(np.percentile(values, 99))
 
 
+def _min_or_none(values: np.ndarray) -> float | None:
+    return None if np.all(np.isnan(values)) else float(np.nanmin(values))
+
+
 def _summary(name: str, p: dict, s: dict, ctl: TorqueController) -> dict[str, Any]:
     med, p99 = _stats(s["solve_us"])
     h_final = {k: float(s[k][-1]) for k in sorted(ctl.tasks)}
     return {"case": name, "params": p, "q_final": s["q_final"].tolist(), "h_final": h_final,
-            "v_final_norm": float(s["v_norm"][-1]), "min_safety_h": float(np.nanmin(s["min_safety_h"])),
+            "v_final_norm": float(s["v_norm"][-1]), "min_safety_h": _min_or_none(s["min_safety_h"]),
             "u_max_abs": float(np.abs(s["tau"]).max()), "tau_norm_max": float(np.linalg.norm(s["tau"], axis=1).max()),
             "qp_per_cycle": float(np.mean(s["qp_count"])), "solve_us_median": med, "solve_us_p99": p99,
             "cycle_us_median": _stats(s["cycle_us"])[0], "qp_failures": int(np.sum(s["ok"] == 0))}
@@ -175,7 +179,7 @@ def run_torque(p: dict) -> CaseResult:
     }
     summary["claims"] = {
         **_top_task_claims(h),
-        "lower_task_not_reached": abs(h["h2_end_first_half"]) > 10 * H_TOL and abs(h["h1_end_second_half"]) > 10 * H_TOL,
+        "lower_task_not_reached": min(abs(h["h2_end_first_half"]), abs(h["h1_end_second_half"])) > 10 * H_TOL,
         "torque_within_bound": summary["tau_norm_max"] <= p["u_max"] + 1e-9,
         "torque_continuous": summary["max_du_transition"] < summary["max_du_hard_switch"]
         and summary["max_du_qp_transition"] < 0.1 * summary["max_du_qp_hard_switch"],

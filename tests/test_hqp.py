@@ -1,0 +1,30 @@
+"""The HQP baseline: strict priorities and hard box bounds."""
+
+import numpy as np
+import pytest
+
+from esb_common.hqp import HierarchicalQP
+from esb_common.qp import Prioritization, PrioritizedQP, QPWeights
+
+
+@pytest.mark.parametrize("solver", ["osqp", "daqp"])
+def test_a_feasible_top_level_is_not_disturbed_by_a_conflicting_lower_one(solver):
+    hqp = HierarchicalQP(2, 2, 0, -np.full(2, 5.0), np.full(2, 5.0), solver)
+    a = np.array([[1.0, 0.0], [-1.0, 0.0]])  # u_x >= 1, then u_x <= -2: they conflict
+    b = np.array([1.0, 2.0])
+    sol = hqp.solve(a, b)
+    assert sol.ok
+    assert sol.u[0] == pytest.approx(1.0, abs=1e-5)  # the top level is met exactly
+    assert sol.delta == pytest.approx([0.0, 3.0], abs=1e-5)
+    # ESB's relaxed QP (13) on the same rows lets the top slack grow a little: the difference HQP removes
+    esb = PrioritizedQP(2, 2, 0, Prioritization.RELAXED, QPWeights(kappa=10.0), solver=solver).solve(a, b)
+    assert esb.delta[0] > 1e-3
+
+
+def test_box_bounds_are_hard_and_the_last_level_minimises_the_input():
+    hqp = HierarchicalQP(2, 1, 1, -np.full(2, 5.0), np.full(2, 5.0), "daqp")
+    sol = hqp.solve(np.array([[1.0, 0.0]]), np.array([10.0]), np.array([[0.0, 1.0]]), np.array([-1.0]))
+    assert sol.ok
+    np.testing.assert_allclose(sol.u, [5.0, 0.0], atol=1e-6)  # box-limited; u_y free, so 0
+    assert sol.delta[0] == pytest.approx(5.0, abs=1e-5)
+    assert [s[0] for s in hqp.sizes()] == [3, 2]  # one QP per level plus the final one
