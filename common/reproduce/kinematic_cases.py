@@ -88,7 +88,7 @@ def _run_arm(params: Mapping[str, Any], specs: list[dict], mode: Prioritization,
 
 # --- VI-A: independent tasks ----------------------------------------------------------------------
 def run_independent(params: dict[str, Any]) -> CaseResult:
-    trace = _run_arm(params, _position_specs(LINK_TARGETS, params), Prioritization.FIXED,
+    trace = _run_arm(params, _position_specs(params["targets"], params), Prioritization.FIXED,
                      {0: (params["stack"], 0.0)})
     stack = parse_stack(params["stack"]).tasks
     V = _lyapunov_series(trace, stack, float(params["kappa"]))
@@ -104,7 +104,7 @@ def run_independent(params: dict[str, Any]) -> CaseResult:
 
 
 def run_independent_auto(params: dict[str, Any]) -> CaseResult:
-    trace = _run_arm(params, _position_specs(LINK_TARGETS, params), Prioritization.RELAXED,
+    trace = _run_arm(params, _position_specs(params["targets"], params), Prioritization.RELAXED,
                      {0: (params["stack"], 0.0)})
     v2 = np.nansum(trace.v**2, axis=1)
     series = {"q": trace.q, "u": trace.u, **_h_series(trace, TASKS), "v": trace.v, "v_norm2": v2}
@@ -120,7 +120,7 @@ def run_independent_auto(params: dict[str, Any]) -> CaseResult:
 
 # --- VI-B: dependent tasks ------------------------------------------------------------------------
 def run_dependent(params: dict[str, Any]) -> CaseResult:
-    trace = _run_arm(params, _position_specs(EE_TARGETS, params), Prioritization.RELAXED,
+    trace = _run_arm(params, _position_specs(params["targets"], params), Prioritization.RELAXED,
                      {0: (params["stack"], 0.0)})
     h = {n: trace.h(n) for n in TASKS}
     tail = slice(int(0.9 * len(h["T1"])), None)
@@ -164,7 +164,7 @@ def _continuity(params: dict[str, Any], trace: Trace, rerun) -> tuple[dict[str, 
 
 
 def _switching_trace(params: dict[str, Any]) -> Trace:
-    return _run_arm(params, _position_specs(EE_TARGETS, params), Prioritization.RELAXED,
+    return _run_arm(params, _position_specs(params["targets"], params), Prioritization.RELAXED,
                     _schedule(params, float(params["T"])))
 
 
@@ -296,14 +296,14 @@ _ARM = {"dt": 0.01, "iterations": 1000, "q0": [np.pi / 4] * 3, "gain": 1.0, "k":
 
 register(
     Case("independent", "VI-A: three independent tasks, fixed stack, QP (12)",
-         {**QP_DEFAULTS, **_ARM, "stack": "T1 < T2 < T3"}, run_independent),
+         {**QP_DEFAULTS, **_ARM, "targets": LINK_TARGETS, "stack": "T1 < T2 < T3"}, run_independent),
     Case("independent-auto", "VI-A: three independent tasks, relaxed stack, QP (13)",
-         {**QP_DEFAULTS, **_ARM, "iterations": 2000, "l_delta": 1e4, "stack": "T1 < T2 < T3"}, run_independent_auto),
+         {**QP_DEFAULTS, **_ARM, "iterations": 2000, "l_delta": 1e4, "targets": LINK_TARGETS, "stack": "T1 < T2 < T3"}, run_independent_auto),
     Case("dependent", "VI-B: three dependent end-effector tasks, QP (13), kappa = 1e3",
          {**QP_DEFAULTS, **_ARM, "dt": 0.002, "iterations": 5000, "l_delta": 10.0, "l_v": 1.0, "kappa": 1e3,
-          "stack": "T1 < T2 < T3"}, run_dependent),
+          "targets": EE_TARGETS, "stack": "T1 < T2 < T3"}, run_dependent),
     Case("switching", "VI-C: switching priorities of dependent tasks (eq. 53), Prop. 7 transitions",
-         {**QP_DEFAULTS, **_ARM, "dt": 0.015, "iterations": 1500, "l_delta": 10.0, "l_v": 0.01, "kappa": 1e3,
+         {**QP_DEFAULTS, **_ARM, "dt": 0.015, "iterations": 1500, "l_delta": 10.0, "l_v": 0.01, "kappa": 1e3, "targets": EE_TARGETS,
           "stacks": ["T1 < T2 < T3", "T2 < T3 < T1", "T3 < T1 < T2"], "switch_at": [500, 1000], "T": 0.5},
          run_switching),
     Case("insertion", "VI-D: joint limits, position, orientation replaced by look-at (Prop. 7)",

@@ -1,0 +1,203 @@
+"""Figures of `esb reproduce` (matplotlib Agg): the paper's figure per case, or every series as a fallback.
+
+Arm cases: configurations from light gray to black with the targets as stars, h_i over iterations,
+V or v, and u with the transition intervals shaded.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from esb_common.models import PlanarArm
+from esb_common.reproduce import CaseResult
+
+DPI = 90
+SHADE = dict(color="0.85", zorder=0)
+
+
+def _arm_points(arm: PlanarArm, q: np.ndarray) -> np.ndarray:
+    arm.update(q)
+    return np.vstack([np.zeros(2), *(arm.position(f"link{i + 1}") for i in range(arm.nq))])
+
+
+def _arm_panel(ax, qs: np.ndarray, stars: dict[str, list[float]], title: str, n: int = 12) -> None:
+    arm = PlanarArm()
+    picks = np.unique(np.linspace(0, len(qs) - 1, n).astype(int))
+    for j, k in enumerate(picks):
+        gray = 0.85 * (1 - j / max(len(picks) - 1, 1))
+        pts = _arm_points(arm, qs[k])
+        ax.plot(pts[:, 0], pts[:, 1], "-o", color=str(gray), lw=1.5, ms=2.5, zorder=2 + j)
+    for label, (x, y) in stars.items():
+        ax.plot(x, y, "*", color="tab:red", ms=12, zorder=50)
+        ax.annotate(label, (x, y), xytext=(5, 5), textcoords="offset points", fontsize=8)
+    ax.set_aspect("equal")
+    ax.set_xlim(-1.6, 1.6)
+    ax.set_ylim(-1.6, 1.6)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3)
+
+
+def _shade(ax, windows) -> None:
+    for a, b in windows or ():
+        ax.axvspan(a, b, **SHADE)
+
+
+def _lines(ax, series: dict[str, np.ndarray], ylabel: str, windows=(), log: bool = False) -> None:
+    for label, y in series.items():
+        y = np.asarray(y, float)
+        ax.plot(np.abs(y) if log else y, label=label, lw=1.2)
+    if log:
+        ax.set_yscale("log")
+    _shade(ax, windows)
+    ax.set_xlabel("iteration")
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+
+
+def _u(ax, u: np.ndarray, windows=()) -> None:
+    _lines(ax, {f"u{j + 1}": u[:, j] for j in range(u.shape[1])}, "u = dq/dt [rad/s]", windows)
+
+
+def _h(result: CaseResult, names=None) -> dict[str, np.ndarray]:
+    return {k[2:]: v for k, v in result.series.items() if k.startswith("h/") and (names is None or k[2:] in names)}
+
+
+def _targets(result: CaseResult) -> dict[str, list[float]]:
+    return {name: xy for name, (_, xy) in result.summary["params"]["targets"].items()}
+
+
+def _single_stack(result: CaseResult, third: tuple[str, np.ndarray]) -> plt.Figure:
+    fig, axes = plt.subplots(1, 4, figsize=(16, 3.8))
+    _arm_panel(axes[0], result.series["q"], _targets(result), result.summary["case"])
+    _lines(axes[1], _h(result), "h_i")
+    label, data = third
+    if data.ndim == 1:
+        _lines(axes[2], {label: data}, label, log=True)
+    else:
+        _lines(axes[2], {f"{label}{j + 1}": data[:, j] for j in range(data.shape[1])}, label)
+    _u(axes[3], result.series["u"])
+    return fig
+
+
+def _independent(result: CaseResult) -> plt.Figure:
+    return _single_stack(result, ("V (31)", result.series["V"]))
+
+
+def _relaxed(result: CaseResult) -> plt.Figure:
+    return _single_stack(result, ("v", result.series["v"]))
+
+
+def _segments(result: CaseResult) -> list[tuple[int, int]]:
+    p = result.summary["params"]
+    bounds = [0, *map(int, p["switch_at"]), int(p["iterations"])]
+    return list(itertools.pairwise(bounds))
+
+
+def _switching(result: CaseResult) -> plt.Figure:
+    p, s = result.summary["params"], result.series
+    segs = _segments(result)
+    windows = result.summary["transitions"]
+    fig = plt.figure(figsize=(15, 7))
+    for i, ((a, b), stack) in enumerate(zip(segs, p["stacks"], strict=True)):
+        _arm_panel(fig.add_subplot(2, len(segs), i + 1), s["q"][a : b + 1], _targets(result), stack)
+    _lines(fig.add_subplot(2, 2, 3), _h(result), "h_i", windows)
+    _u(fig.add_subplot(2, 2, 4), s["u"], windows)
+    return fig
+
+
+def _insertion(result: CaseResult) -> plt.Figure:
+    p, s = result.summary["params"], result.series
+    segs = _segments(result)
+    windows = result.summary["transitions"]
+    fig = plt.figure(figsize=(15, 7))
+    stars = {"position": p["position"], "look-at point": p["look_at"]}
+    for i, ((a, b), stack) in enumerate(zip(segs, p["stacks"], strict=True)):
+        ax = fig.add_subplot(2, 2, i + 1)
+        _arm_panel(ax, s["q"][a : b + 1], stars, stack)
+        x, y = p["position"]
+        if i == 0:  # the desired orientation through the desired position
+            d = np.array([np.cos(p["angle"]), np.sin(p["angle"])])
+        else:
+            d = np.subtract(p["look_at"], p["position"]) / np.linalg.norm(np.subtract(p["look_at"], p["position"]))
+        ax.plot([x - 2 * d[0], x + 2 * d[0]], [y - 2 * d[1], y + 2 * d[1]], "--", color="0.6", lw=1)
+    h = _h(result)
+    tasks = {k: v for k, v in h.items() if k in ("pos", "ori", "look")}
+    limits = {f"h{k[0]}{k[1:]}": v for k, v in h.items() if k[0] in "+-"}
+    ax = fig.add_subplot(2, 2, 3)
+    _lines(ax, {**{f"h_{k}": v for k, v in tasks.items()}, **limits}, "h (tasks and joint limits)", windows)
+    ax.legend(fontsize=6, ncol=3)
+    _u(fig.add_subplot(2, 2, 4), s["u"], windows)
+    return fig
+
+
+def _example2(result: CaseResult) -> plt.Figure:
+    s, k = result.series, result.summary.get("rank_loss_iteration")
+    fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
+    axes[0].step(np.arange(len(s["rank"])), s["rank"], where="post", label="rank")
+    axes[0].set_ylabel("rank(K̄ Σᵀ ∂h/∂q), tol 5e-3")
+    axes[0].set_xlabel("iteration")
+    axes[0].grid(alpha=0.3)
+    _lines(axes[1], _h(result), "h_i")
+    _lines(axes[2], {"u_x": s["u"][:, 0], "u_y": s["u"][:, 1]}, "u [m/s]")
+    for ax in axes:
+        if k is not None:
+            ax.axvline(k, ls=":", color="k", lw=1)
+    at = result.summary.get("rank_loss_at")
+    if at is not None:
+        axes[0].set_title(f"rank drops at iteration {k}, x = [{at[0]:.4f}, {at[1]:.1f}]", fontsize=9)
+    return fig
+
+
+def _generic(result: CaseResult) -> plt.Figure:
+    """Every series: 1-D as a line, 2-D as one line per column."""
+    items = [(k, np.asarray(v, float)) for k, v in result.series.items() if np.asarray(v).ndim in (1, 2)]
+    n = max(len(items), 1)
+    cols = min(n, 3)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(5 * cols, 3.2 * rows), squeeze=False)
+    for ax, (name, y) in zip(axes.flat, items, strict=False):
+        if y.ndim == 1:
+            ax.plot(y, lw=1.2, label=name)
+        else:
+            for j in range(y.shape[1]):
+                ax.plot(y[:, j], lw=1.2, label=f"{name}[{j}]")
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("iteration")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    for ax in list(axes.flat)[len(items) :]:
+        ax.axis("off")
+    return fig
+
+
+PLOTS: dict[str, Callable[[CaseResult], plt.Figure]] = {
+    "independent": _independent,
+    "independent-auto": _relaxed,
+    "dependent": _relaxed,
+    "switching": _switching,
+    "insertion": _insertion,
+    "example2": _example2,
+}
+
+
+def plot_case(name: str, result: CaseResult, path: str | Path) -> None:
+    fig = PLOTS.get(name, _generic)(result)
+    claims = result.summary.get("claims", {})
+    failed = [k for k, ok in claims.items() if not ok]
+    fig.suptitle(f"{name}: " + ("all claims hold" if not failed else f"FAILED: {', '.join(failed)}"), fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
