@@ -3,6 +3,7 @@
 import json
 
 import pytest
+
 from esb_common.msgs import esb_pb2 as pb
 from esb_controller.config import ControllerServiceConfig
 from esb_controller.requests import RequestHandler

@@ -1,17 +1,19 @@
 """Configuration of the controller service: command-line flags over environment over defaults.
 
-QP weights (chosen on the simulated iiwa at 3 ms with the paper's tasks, see the report in
-bench/ and tests/test_e2e_paper.py):
+QP weights, chosen on the iiwa 7 model at 3 ms with the paper's tasks and the paper_short timeline
+(kinematic closed loop, q += u dt; figures in the controller report):
 
-* kappa = 1000: at the steady state of two conflicting position tasks (Prop. 6, gamma_1 h_1 =
+* kappa = 1e4: at the steady state of two conflicting position tasks (Prop. 6: gamma_1 h_1 =
   gamma_2 h_2 / kappa) the top one stays d / (1 + sqrt(kappa)) from its target, d = |p1 - p2| =
-  0.41 m: 1.3 cm at kappa = 1000, 4 cm at the core's default 10^2, 10 cm at 10.
-* l_delta = 1e3: a slack on a quadratic task h = -k/2 |e|^2 becomes cheaper than the motion it
-  replaces once |e| < ~1/sqrt(l_delta) (3 cm); larger values were tried (1e4..1e6) and make the
-  solution chatter by several rad/s between cycles when two tasks conflict.
-* l_v = 10: a cheap relaxation v of the priority rows keeps the solution smooth while the lowest
-  task (the vision task) is relaxed; with l_v >= 1e3 and kappa = 1000 u chatters (see above).
-* class-K gains gamma = 1 (the task descriptions' default; a spec's own `gain` wins).
+  0.41 m: 4 mm here, 1.3 cm at kappa = 1000, 4 cm at 100, 10 cm at the core's default 10.
+* l_delta = 300: a slack on a quadratic task h = -k/2 |e|^2 is cheaper than the motion it replaces
+  once |e| < ~1/sqrt(l_delta); 1e3 gives the same accuracy, but 1e4..1e6 make u chatter by
+  1..20 rad/s between cycles when tasks conflict (and OSQP hits its iteration limit).
+* l_v = 10: a cheap relaxation v of the priority rows keeps u smooth (largest per-cycle change
+  0.04 rad/s over the whole scenario); l_v >= 1e3 with kappa >= 1e3 chatters.
+* class-K gains gamma = 1 (the task descriptions' default; a spec's own `gain` wins): gamma = 2 on the
+  position tasks converges faster but raises the per-cycle change of u to 0.3..1.5 rad/s.
+* solver DAQP: exact active set, 150 us median per cycle against OSQP's 300..400 us (same solutions).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from esb_common.zenoh_session import SessionConfig
 
 SERVICE = "controller"
 
-DEFAULT_WEIGHTS = QPWeights(l=1e3, l_delta=1e3, l_v=10.0, kappa=1000.0)
+DEFAULT_WEIGHTS = QPWeights(l=300.0, l_delta=300.0, l_v=10.0, kappa=1e4)
 
 
 def default_model_path() -> Path:
@@ -54,7 +56,7 @@ class ControllerServiceConfig:
     robot: str = DEFAULT_ROBOT
     model_path: Path | None = None  # None: the simulator's iiwa7.xml
     tasks_file: Path | None = None  # a scenario YAML; its tasks and safety sections are loaded at start
-    solver: str = "osqp"
+    solver: str = "daqp"
     prioritization: Prioritization = Prioritization.RELAXED
     weights: QPWeights = field(default_factory=lambda: QPWeights(**vars(DEFAULT_WEIGHTS)))
     transition_time: float = 1.5  # Prop. 7 blend duration T [s]
@@ -83,7 +85,7 @@ class ControllerServiceConfig:
         p.add_argument("--tasks", type=Path, default=env.get("ESB_CONTROLLER_TASKS"),
                        help="scenario YAML whose tasks and safety sections are loaded at start "
                             "(env ESB_CONTROLLER_TASKS; default: none, the supervisor adds them)")
-        p.add_argument("--solver", choices=sorted(SOLVERS), default=env.get("ESB_CONTROLLER_SOLVER", "osqp"),
+        p.add_argument("--solver", choices=sorted(SOLVERS), default=env.get("ESB_CONTROLLER_SOLVER", cls.solver),
                        help="QP solver (env ESB_CONTROLLER_SOLVER, default %(default)s)")
         p.add_argument("--prioritization", choices=[m.value for m in Prioritization],
                        default=Prioritization.RELAXED.value, help="QP (7) none, (12) fixed, (13) relaxed")

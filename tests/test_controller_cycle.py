@@ -1,0 +1,150 @@
+"""The control cycle's safety rules on the real iiwa model and ESB core: q_d, holds, QP failures, status."""
+
+import numpy as np
+import pytest
+
+from esb_common.msgs import esb_pb2 as pb
+from esb_common.tasks import task_from_spec
+from esb_controller.config import ControllerServiceConfig
+from esb_controller.cycle import ControlCycle, MalformedMessageError
+from esb_controller.requests import RequestHandler
+from esb_controller.service import build_controller
+from esb_simulator.model import DEFAULT_Q0
+from esb_supervisor.scenario import SCENARIO_DIR
+
+DT = 0.003
+
+
+@pytest.fixture()
+def setup():
+    config = ControllerServiceConfig(tasks_file=SCENARIO_DIR / "paper_short.yaml", solver="daqp")
+    controller = build_controller(config)
+    return ControlCycle(controller, config), RequestHandler(controller, config.vision_max_age)
+
+
+def state(seq, q, holding=False, qdot=None):
+    msg = pb.JointState(position=list(q), velocity=list(np.zeros(7) if qdot is None else qdot), holding=holding)
+    msg.header.seq, msg.header.stamp = seq, seq * DT
+    return msg
+
+
+def run(cycle, q0, n, start=1, integrate=True):
+    """n cycles of an ideal robot that follows u exactly; returns the outputs and the final q."""
+    q, outs = np.array(q0, float), []
+    for k in range(start, start + n):
+        out = cycle.on_state(state(k, q))
+        outs.append(out)
+        if integrate:
+            q = q + np.array(out.command.velocity) * DT
+    return outs, q
+
+
+def test_start_up_syncs_q_d_and_asks_for_a_rearm(setup):
+    cycle, _ = setup
+    out = cycle.on_state(state(1, DEFAULT_Q0))
+    assert out.rearm and out.command.state_seq == 1 and not out.command.hold
+    assert np.allclose(out.command.position, DEFAULT_Q0)
+    assert [e.kind for e in out.events] == ["resync"]
+    assert not cycle.on_state(state(2, DEFAULT_Q0)).rearm
+
+
+def test_q_d_integrates_u_over_the_state_stamps(setup):
+    cycle, handler = setup
+    handler.handle(pb.Request(command="stack.set", argument="p1"), 0.0)
+    outs, _ = run(cycle, DEFAULT_Q0, 200)
+    u = np.array([o.command.velocity for o in outs])
+    q_d = np.array([o.command.position for o in outs])
+    assert np.abs(u).max() > 1e-3  # it moves
+    assert np.allclose(q_d[1:] - q_d[:-1], u[:-1] * DT, atol=1e-12)
+
+
+def test_status_reports_tasks_limits_and_stack(setup):
+    cycle, handler = setup
+    handler.handle(pb.Request(command="stack.set", argument="p1 < v"), 0.0)
+    outs, _ = run(cycle, DEFAULT_Q0, 50)
+    s = outs[-1].status
+    assert s.stack == "p1 < v" and s.previous_stack == "empty" and 0 < s.transition_progress < 1
+    assert s.qp_count == 2 and s.state_seq == 50 and s.solve_us > 0
+    tasks = {t.name: t for t in s.tasks}
+    assert tasks["p1"].priority == 0 and tasks["v"].priority == 1 and tasks["z3"].priority == -1
+    assert tasks["v"].suspended and np.isnan(tasks["v"].h)  # no tag measurement yet
+    assert tasks["p1"].h < 0 and not tasks["p1"].suspended
+    lim = np.deg2rad([165, 115] * 3 + [165])
+    h = np.array(s.joint_limit_h)
+    assert h.shape == (14,) and np.allclose(h[0::2], lim - DEFAULT_Q0, atol=0.05)
+    assert len(s.ee_position) == 3 and len(s.velocity) == 7 and len(s.position_desired) == 7
+
+
+def test_nan_state_holds_with_q_d_frozen_then_resumes_without_a_jump(setup):
+    cycle, handler = setup
+    handler.handle(pb.Request(command="stack.set", argument="p1"), 0.0)
+    outs, q = run(cycle, DEFAULT_Q0, 100)
+    q_d = np.array(outs[-1].command.position)
+    bad = q.copy()
+    bad[3] = np.nan
+    held = [cycle.on_state(state(k, bad)) for k in (101, 102)]
+    for out in held:
+        assert out.command.hold and "non-finite joint state" in out.command.reason
+        assert out.status.holding and "non-finite" in out.status.hold_reason
+        assert np.allclose(out.command.position, q_d) and not np.any(out.command.velocity)
+    assert [e.kind for e in held[0].events] == ["hold"] and not held[1].events
+    resumed = cycle.on_state(state(103, q))
+    assert resumed.rearm and not resumed.command.hold and np.allclose(resumed.command.position, q)
+    assert not any(np.isnan(resumed.command.position))
+
+
+def test_non_finite_tag_position_holds_until_a_good_one(setup):
+    cycle, handler = setup
+    run(cycle, DEFAULT_Q0, 5)
+    tag = pb.TagDetection(visible=True, position=[0.0, float("inf"), 0.5])
+    tag.header.stamp = 5 * DT
+    cycle.on_detection(tag, handler.vision_tasks())
+    out = cycle.on_state(state(6, DEFAULT_Q0))
+    assert out.command.hold and "tag position" in out.command.reason
+    tag.position[:] = [0.0, 0.05, 0.5]
+    cycle.on_detection(tag, handler.vision_tasks())
+    assert not cycle.on_state(state(7, DEFAULT_Q0)).command.hold
+    assert handler.controller.tasks["v"].available(7 * DT)
+
+
+def test_wrong_size_messages_are_malformed(setup):
+    cycle, handler = setup
+    with pytest.raises(MalformedMessageError):
+        cycle.on_state(state(1, DEFAULT_Q0[:6]))
+    with pytest.raises(MalformedMessageError):
+        cycle.on_detection(pb.TagDetection(visible=True, position=[0.1, 0.2]), handler.vision_tasks())
+
+
+def test_failed_qp_commands_zero_velocity_and_freezes_q_d(setup):
+    cycle, handler = setup
+    controller = handler.controller
+    # Contradictory hard constraints: the limits ask for u >= 0.4 rad/s, the bounds allow 0.1, so no u exists.
+    q = DEFAULT_Q0
+    controller.add_task(task_from_spec({"name": "jl2", "type": "joint_limits", "lower": list(q + 0.1),
+                                        "upper": list(q + 0.2), "k": 4}))
+    controller.add_task(task_from_spec({"name": "slow", "type": "joint_velocity_limits", "max": [0.1] * 7}))
+    first = cycle.on_state(state(1, q))
+    outs, _ = run(cycle, q, 3, start=2, integrate=False)
+    for out in [first, *outs]:
+        assert not np.any(out.command.velocity) and not out.command.hold
+        assert np.allclose(out.command.position, q)
+    assert controller.qp_failures == 4 and outs[-1].status.qp_failures == 4
+    assert "infeasible" in outs[-1].status.qp_status or "violates" in outs[-1].status.qp_status
+
+
+def test_simulator_hold_keeps_q_d_on_the_measured_q(setup):
+    cycle, handler = setup
+    handler.handle(pb.Request(command="stack.set", argument="p1"), 0.0)
+    _, q = run(cycle, DEFAULT_Q0, 100)
+    moved = q + 0.01  # the robot held somewhere else than where q_d went
+    out = cycle.on_state(state(101, moved, holding=True))
+    assert np.allclose(out.command.position, moved) and out.status.holding
+    assert [e.kind for e in out.events] == ["resync"] and not out.rearm
+    assert not cycle.on_state(state(102, moved, holding=True)).events
+
+
+def test_stamp_jump_resyncs(setup):
+    cycle, _ = setup
+    run(cycle, DEFAULT_Q0, 10)
+    out = cycle.on_state(state(2, DEFAULT_Q0 + 0.02))  # the simulator restarted
+    assert [e.kind for e in out.events] == ["resync"] and np.allclose(out.command.position, DEFAULT_Q0 + 0.02)
