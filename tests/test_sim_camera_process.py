@@ -1,0 +1,137 @@
+"""Realtime simulator with its camera process, over Zenoh: frames arrive, and the camera process ends with it."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from itertools import pairwise
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from esb_common import topics
+from esb_common.zenoh_session import SessionConfig, open_session
+from esb_simulator.physics import CYCLE_S
+
+pytestmark = pytest.mark.integration
+
+PORT = 17895
+ROUTER = f"tcp/127.0.0.1:{PORT}"
+CAMERA_HZ = 30.0  # every 11 cycles
+SIZE = (160, 120)
+
+
+def camera_children(pid: int) -> list[int]:
+    """Live (non-zombie) spawned children of pid: the camera process (not multiprocessing's resource tracker)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            cmdline = (entry / "cmdline").read_bytes()
+        except OSError:
+            continue
+        if int(stat[1]) == pid and stat[0] != "Z" and b"spawn_main" in cmdline:
+            found.append(int(entry.name))
+    return found
+
+
+def gone(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+    except OSError:
+        return True
+
+
+def start_simulator(*flags: str) -> subprocess.Popen:
+    env = dict(os.environ, ESB_ZENOH_CONNECT=ROUTER, ESB_ROBOT="iiwa")
+    return subprocess.Popen([sys.executable, "-m", "esb_simulator", "--camera-hz", str(CAMERA_HZ),
+                             "--camera-size", f"{SIZE[0]}x{SIZE[1]}", *flags],
+                            env=env, stderr=subprocess.PIPE, text=True)
+
+
+def wait_for(sub: zenoh.Subscriber, count: int, timeout: float) -> list[zenoh.Sample]:
+    samples: list[zenoh.Sample] = []
+    deadline = time.monotonic() + timeout
+    while len(samples) < count and time.monotonic() < deadline:
+        sample = sub.try_recv()
+        if sample is None:
+            time.sleep(0.005)
+        else:
+            samples.append(sample)
+    return samples
+
+
+@pytest.fixture
+def router():
+    session = open_session(SessionConfig(mode="router", listen=[ROUTER], connect=[]))
+    yield session
+    session.close()
+
+
+def test_camera_process_publishes_frames_and_dies_with_a_killed_simulator(router):
+    images = router.declare_subscriber(topics.CAMERA_IMAGE.key(), zenoh.handlers.FifoChannel(256))
+    calibrations = router.declare_subscriber(topics.CAMERA_CALIBRATION.key(), zenoh.handlers.FifoChannel(16))
+    camera_status = router.declare_subscriber(topics.service_status_key("camera"), zenoh.handlers.FifoChannel(64))
+    proc = start_simulator()
+    try:
+        frames = wait_for(images, 10, timeout=30.0)
+        assert len(frames) == 10, f"{len(frames)} camera images in 30 s; simulator stderr: {proc.poll()}"
+        metas = [topics.parse_attachment(s.attachment.to_bytes()) for s in frames]
+        seqs, stamps = [m[0] for m in metas], [m[1] for m in metas]
+        assert seqs == list(range(seqs[0], seqs[0] + 10)), seqs  # one seq per frame: no gaps on loopback
+        period = round(1.0 / (CAMERA_HZ * CYCLE_S)) * CYCLE_S  # frames on the k-cycle grid of sim time
+        assert all(abs((b - a) / period - round((b - a) / period)) < 1e-6 and b > a
+                   for a, b in pairwise(stamps))
+        image = topics.decode(topics.CAMERA_IMAGE, frames[-1].payload.to_bytes())
+        assert (image.width, image.height, image.encoding) == (*SIZE, "rgb8")
+        assert len(image.data) == SIZE[0] * SIZE[1] * 3
+        assert abs(image.timestamp.ToNanoseconds() * 1e-9 - stamps[-1]) < 1e-6
+        assert wait_for(calibrations, 1, timeout=5.0), "no camera calibration"
+        statuses = wait_for(camera_status, 2, timeout=5.0)  # the first may predate the first frame
+        assert statuses, "no status from the camera process"
+        assert topics.decode(topics.SERVICE_STATUS, statuses[-1].payload.to_bytes()).counters["frames"] > 0
+
+        children = camera_children(proc.pid)
+        assert len(children) == 1, children
+        proc.kill()
+        proc.wait(timeout=5)
+        deadline = time.monotonic() + 10.0
+        while not gone(children[0]) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert gone(children[0]), "the camera process outlived the SIGKILLed simulator"
+        while images.try_recv() is not None:  # frames already on their way
+            pass
+        time.sleep(0.5)
+        assert images.try_recv() is None, "images still published after the simulator was killed"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_simulator_stops_its_camera_process_when_it_ends(router):
+    sim_status = router.declare_subscriber(topics.service_status_key("simulator"), zenoh.handlers.FifoChannel(64))
+    proc = start_simulator("--until", "1.5")
+    try:
+        children: list[int] = []
+        deadline = time.monotonic() + 30.0
+        while not children and proc.poll() is None and time.monotonic() < deadline:
+            children = camera_children(proc.pid)
+            time.sleep(0.05)
+        assert children, "no camera process"
+        assert proc.wait(timeout=30) == 0, proc.stderr.read()
+        assert gone(children[0])
+        last = None
+        while (sample := sim_status.try_recv()) is not None:
+            last = topics.decode(topics.SERVICE_STATUS, sample.payload.to_bytes())
+        assert last is not None and last.counters["camera_frames"] > 0 and last.counters["camera_alive"] == 1.0
+        assert last.counters["camera_render_ms_mean"] > 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
