@@ -1,7 +1,8 @@
 """Wrist camera: off-screen rendering of a simulation snapshot and the Foxglove messages around it.
 
-A CameraRenderer owns its MjData (a copy of the snapshot's qpos), so it can run in its own thread
-while the physics loop keeps stepping; its GL context belongs to the thread that created it.
+A CameraRenderer owns its MjData (a copy of the snapshot's qpos), so it can render in another process
+(esb_simulator.camera_process) while the physics keeps stepping; its GL context belongs to the
+thread that created it.
 """
 
 from __future__ import annotations

@@ -16,8 +16,9 @@ Flags (environment variable in brackets, the flag wins):
   --connect / --listen   Zenoh endpoints [ESB_ZENOH_CONNECT / ESB_ZENOH_LISTEN, see esb_common.zenoh_session]
 
 Publishes joint_state every 3 ms of simulation time, camera_image, camera_calibration (about 1 Hz
-and with the first frame) and transforms at the camera rate, and status/simulator twice a second
-(wall time); subscribes joint_command; answers esb.Request "rearm" and "hold" on
+and with the first frame) and transforms at the camera rate (in realtime mode from a camera process
+of its own, with status/camera and alive/camera: esb_simulator.camera_process), and status/simulator
+twice a second (wall time); subscribes joint_command; answers esb.Request "rearm" and "hold" on
 esb/<robot>/simulator/request. Realtime mode runs the 3 ms cycle on the wall clock; lockstep is
 deterministic (same commands, same states). SIGINT/SIGTERM stop it cleanly.
 """
