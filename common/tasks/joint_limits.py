@@ -7,6 +7,8 @@ q^- <= q <= q^+ is forward invariant (the paper's k_q is the gain).
 
 from __future__ import annotations
 
+from functools import cached_property
+
 import numpy as np
 
 from esb_common.models.base import RobotModel
@@ -31,10 +33,20 @@ class JointLimitTask(Task):
         q, n = model.q, model.nq
         h = np.empty(2 * n)
         h[0::2], h[1::2] = self.upper - q, q - self.lower
+        return TaskValue(h, self._gradient, self._zero_rate)
+
+    @cached_property
+    def _gradient(self) -> np.ndarray:  # constant: rows -e_j, +e_j
+        n = self.lower.size
         dh = np.zeros((2 * n, n))
         idx = np.arange(n)
         dh[2 * idx, idx], dh[2 * idx + 1, idx] = -1.0, 1.0
-        return TaskValue(h, dh, np.zeros(2 * n))
+        dh.flags.writeable = False
+        return dh
+
+    @cached_property
+    def _zero_rate(self) -> np.ndarray:
+        return np.zeros(2 * self.lower.size)
 
     def params(self) -> dict:
         return {"lower": self.lower.tolist(), "upper": self.upper.tolist()}

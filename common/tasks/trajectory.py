@@ -25,11 +25,18 @@ class Trajectory:
     def size(self) -> int:
         return self.start.size
 
+    def __post_init__(self) -> None:
+        self._zero = np.zeros_like(self.start)
+
     def value(self, t: float) -> np.ndarray:
+        if self.kind == "constant":  # the common case, on the 3 ms path
+            return self.start
         w = 2 * np.pi * self.frequency_hz
         return self.start + self.velocity * t + self.amplitude * np.sin(w * t + self.phase)
 
     def rate(self, t: float) -> np.ndarray:
+        if self.kind == "constant":
+            return self._zero
         w = 2 * np.pi * self.frequency_hz
         return self.velocity + self.amplitude * w * np.cos(w * t + self.phase)
 
