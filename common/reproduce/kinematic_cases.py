@@ -240,18 +240,10 @@ def run_example2(params: dict[str, Any]) -> CaseResult:
     trace = simulate(controller, params["q0"], float(params["dt"]), int(params["iterations"]), {0: ("T1 < T2", 0.0)})
     stack = ("T1", "T2")
     K = ordered_prioritization_matrix(stack, stack, float(params["kappa"]))
-    ranks, sv, n_active = [], [], []
-    for k, step in enumerate(trace.steps):
-        a, b = _stack_rows(trace, k, stack)
-        active = active_set(a, b, trace.u[k], np.array([step.delta[n] for n in stack]), K).tasks
-        cond = rank_condition(K, a, active, float(params["rank_tol"]))
-        ranks.append(cond.rank)
-        n_active.append(int(active.sum()))
-        sv.append(float(np.linalg.norm(rank_matrix(K, a, active))))
-    ranks = np.array(ranks)
-    drops = [k for k in range(len(ranks)) if n_active[k] == 2 and ranks[k] < n_active[k] - 1]
     x = trace.q[:-1]
-    at = x[drops[0]] if drops else None
+    ranks, norms, drop_points = _rank_along(specs, params, trace.q, K, stack, int(params["rank_substeps"]))
+    drops = [k for k, pts in enumerate(drop_points) if pts]
+    at = drop_points[drops[0]][0] if drops else None
     du = trace.du
     h1, h2 = trace.h("T1"), trace.h("T2")
     claims: dict[str, bool] = {
@@ -271,15 +263,43 @@ def run_example2(params: dict[str, Any]) -> CaseResult:
         claims["u_continuous"] = bool(jumps[-1] <= 0.05 * jumps[0])
     else:
         claims["h_continuous"] = claims["u_continuous"] = False
-    series = {"x": x, "u": trace.u, "h/T1": h1, "h/T2": h2, "rank": ranks.astype(float),
-              "rank_matrix_norm": np.array(sv)}
+    series = {"x": x, "u": trace.u, "h/T1": h1, "h/T2": h2, "rank": ranks, "rank_matrix_norm": norms}
     extra = {"rank_loss_at": None if at is None else at.tolist(),
              "rank_loss_iteration": drops[0] if drops else None,
              "rank_loss_iterations": len(drops),
+             "rank_loss_points": sum(len(p) for p in drop_points),
              "x_star_paper": X_STAR.tolist(),
              "u_jump_at_rank_loss": dict(zip(("1e-3", "1e-4", "1e-5"), jumps, strict=False)),
              "max_du_near_rank_loss": float(du[max(drops[0] - 5, 0) : drops[0] + 5].max()) if drops else None}
     return CaseResult(summary("example2", params, trace, claims, **extra), series)
+
+
+def _rank_along(specs: list[dict], params: Mapping[str, Any], path: np.ndarray, K: np.ndarray,
+                stack: tuple[str, ...], substeps: int) -> tuple[np.ndarray, np.ndarray, list[list[np.ndarray]]]:
+    """Rank of (24) along the path, at `substeps` points per Euler step: the band where it drops is a few mm
+    wide, narrower than one step at u ~ 1 m/s. Per iteration: the lowest rank, the smallest |K_bar Sigma^T dh/dq|,
+    and the points where rank < |I| - 1 with both tasks active."""
+    probe = make_controller(PointRobot(), specs, params, Prioritization.FIXED)
+    probe.set_stack(" < ".join(stack), 0.0, 0.0)
+    gains = {name: task.gain for name, task in probe.tasks.items()}
+    ranks, norms, drops = [], [], []
+    for x0, x1 in itertools.pairwise(path):
+        low, small, here = np.inf, np.inf, []
+        for j in range(substeps):
+            x = x0 + (x1 - x0) * j / substeps
+            step = probe.step(x, 0.0)
+            a = np.array([step.values[n].dh_dq[0] for n in stack])
+            b = -np.array([gains[n] * step.values[n].h[0] + step.values[n].dh_dt[0] for n in stack])
+            active = active_set(a, b, step.u, np.array([step.delta[n] for n in stack]), K).tasks
+            cond = rank_condition(K, a, active, float(params["rank_tol"]))
+            low = min(low, cond.rank)
+            small = min(small, float(np.linalg.norm(rank_matrix(K, a, active))))
+            if active.all() and not cond.holds:
+                here.append(x.copy())
+        ranks.append(low)
+        norms.append(small)
+        drops.append(here)
+    return np.array(ranks, float), np.array(norms), drops
 
 
 def _solution_jumps(specs: list[dict], params: Mapping[str, Any], x: np.ndarray) -> list[float]:
@@ -298,13 +318,14 @@ register(
     Case("independent", "VI-A: three independent tasks, fixed stack, QP (12)",
          {**QP_DEFAULTS, **_ARM, "targets": LINK_TARGETS, "stack": "T1 < T2 < T3"}, run_independent),
     Case("independent-auto", "VI-A: three independent tasks, relaxed stack, QP (13)",
-         {**QP_DEFAULTS, **_ARM, "iterations": 2000, "l_delta": 1e4, "targets": LINK_TARGETS, "stack": "T1 < T2 < T3"}, run_independent_auto),
+         {**QP_DEFAULTS, **_ARM, "iterations": 2000, "l_delta": 1e4, "targets": LINK_TARGETS, "stack": "T1 < T2 < T3"},
+         run_independent_auto),
     Case("dependent", "VI-B: three dependent end-effector tasks, QP (13), kappa = 1e3",
          {**QP_DEFAULTS, **_ARM, "dt": 0.002, "iterations": 5000, "l_delta": 10.0, "l_v": 1.0, "kappa": 1e3,
           "targets": EE_TARGETS, "stack": "T1 < T2 < T3"}, run_dependent),
     Case("switching", "VI-C: switching priorities of dependent tasks (eq. 53), Prop. 7 transitions",
-         {**QP_DEFAULTS, **_ARM, "dt": 0.015, "iterations": 1500, "l_delta": 10.0, "l_v": 0.01, "kappa": 1e3, "targets": EE_TARGETS,
-          "stacks": ["T1 < T2 < T3", "T2 < T3 < T1", "T3 < T1 < T2"], "switch_at": [500, 1000], "T": 0.5},
+         {**QP_DEFAULTS, **_ARM, "dt": 0.015, "iterations": 1500, "l_delta": 10.0, "l_v": 0.01, "kappa": 1e3,
+          "targets": EE_TARGETS, "stacks": ["T1 < T2 < T3", "T2 < T3 < T1", "T3 < T1 < T2"], "switch_at": [500, 1000], "T": 0.5},
          run_switching),
     Case("insertion", "VI-D: joint limits, position, orientation replaced by look-at (Prop. 7)",
          {**QP_DEFAULTS, **_ARM, "iterations": 600, "q0": [1.5, -1.5, 1.5], "gain": 4.0, "l_delta": 1e4, "k_q": 1.0,
@@ -313,5 +334,6 @@ register(
          run_insertion),
     Case("example2", "Example 2: loss of rank in (24), point robot, QP (12), kappa = 1000",
          {**QP_DEFAULTS, "dt": 0.01, "iterations": 600, "q0": [-2.0, 0.0], "sigma1": [-1.0, 0.0],
-          "sigma2": [1.0, 0.0], "kappa": 1000.0, "gain": 1.0, "k": 1.0, "rank_tol": 5e-3}, run_example2),
+          "sigma2": [1.0, 0.0], "kappa": 1000.0, "gain": 1.0, "k": 1.0, "rank_tol": 5e-3,
+          "rank_substeps": 10}, run_example2),
 )
