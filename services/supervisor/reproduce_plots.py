@@ -109,10 +109,12 @@ def _switching(result: CaseResult) -> plt.Figure:
     segs = _segments(result)
     windows = result.summary["transitions"]
     fig = plt.figure(figsize=(15, 7))
+    n = len(segs)
+    grid = fig.add_gridspec(2, 2 * n)  # n configuration panels above, h and u (n columns each) below
     for i, ((a, b), stack) in enumerate(zip(segs, p["stacks"], strict=True)):
-        _arm_panel(fig.add_subplot(2, len(segs), i + 1), s["q"][a : b + 1], _targets(result), stack)
-    _lines(fig.add_subplot(2, 2, 3), _h(result), "h_i", windows)
-    _u(fig.add_subplot(2, 2, 4), s["u"], windows)
+        _arm_panel(fig.add_subplot(grid[0, 2 * i : 2 * i + 2]), s["q"][a : b + 1], _targets(result), stack)
+    _lines(fig.add_subplot(grid[1, :n]), _h(result), "h_i", windows)
+    _u(fig.add_subplot(grid[1, n:]), s["u"], windows)
     return fig
 
 
