@@ -195,10 +195,12 @@ class ControllerService:
     # --- re-arm -----------------------------------------------------------------------------
     def _poll_rearm(self) -> None:
         if self._rearm_replies is not None:
-            reply = self._rearm_replies.try_recv()
+            try:
+                reply = self._rearm_replies.try_recv()
+            except zenoh.ZError:  # the query finished (timed out) without a reply: try again later
+                self._rearm_replies = None
+                return
             if reply is None:
-                if time.monotonic() - self._rearm_sent > REARM_TIMEOUT_S + 0.5:
-                    self._rearm_replies = None  # timed out without an answer: try again
                 return
             self._rearm_replies = None
             if reply.ok is not None:

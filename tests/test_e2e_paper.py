@@ -1,0 +1,128 @@
+"""The paper's experiment (Section VI-G) end to end: `esb up --lockstep` with paper_short.yaml, read over Zenoh.
+
+Router, simulator (lockstep), vision and controller run as separate processes on loopback; the
+supervisor plays the compressed timeline (empty, p1 < v at 1 s, p1 < z3 < v at 9 s, p1 < p2 < v at
+17 s, p2 < p1 < v at 25 s) until 36 s of simulation time.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from e2e_system import PAPER_SHORT, Capture, Process, free_port, series, service_env, stamps, task_h, wait_for
+
+from esb_common.controller import ControllerConfig, EsbController
+from esb_common.models.pinocchio_model import PinocchioModel
+from esb_common.tasks import task_from_spec
+from esb_controller.config import ControllerServiceConfig
+from esb_simulator.model import model_path
+from esb_supervisor import scenario
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
+
+UNTIL = 36.0
+P1, P2 = np.array([0.3, 0.2, 0.8]), np.array([0.3, -0.2, 0.7])
+LIMITS = np.deg2rad([165, 115, 165, 115, 165, 115, 165])
+SEGMENTS = [(1.0, 9.0, "p1 < v"), (9.0, 17.0, "p1 < z3 < v"), (17.0, 25.0, "p1 < p2 < v"), (25.0, UNTIL, "p2 < p1 < v")]
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    log = tmp_path_factory.mktemp("e2e_paper") / "esb_up.log"
+    up = Process(["esb", "up", "--lockstep", "--scenario", str(PAPER_SHORT), "--until", str(UNTIL), "--no-log",
+                  "--connect", endpoint], service_env(endpoint), log)
+    try:
+        assert wait_for(lambda: "alive: router" in up.output() or up.popen.poll() is not None, 60), up.output()
+        with Capture(endpoint) as capture:
+            finished = wait_for(lambda: up.popen.poll() is not None, 400, capture, poll=0.02)
+        assert finished, f"esb up did not finish:\n{up.output()[-3000:]}"
+        assert up.popen.returncode == 0, up.output()[-3000:]
+    finally:
+        up.stop()
+    capture.statuses = [(w, m) for w, m in capture.statuses if any(t.name == "v" for t in m.tasks)]
+    assert capture.statuses, up.output()[-3000:]
+    return capture
+
+
+def at(run, t: float) -> int:
+    return int(np.searchsorted(stamps(run.statuses), t))
+
+
+def test_the_timeline_was_applied(run):
+    stacks = [e.stack for _, e in run.events if e.kind == "stack"]
+    assert stacks == ["empty"] + [s for _, _, s in SEGMENTS]
+    assert not any(m.holding for _, m in run.statuses)
+    assert all(m.qp_status.endswith("solved") for _, m in run.statuses)
+
+
+def test_end_effector_reaches_p1_then_p2_and_the_top_task_settles(run):
+    ee = series(run.statuses, "ee_position")
+    t = stamps(run.statuses)
+    e1, e2 = np.linalg.norm(ee - P1, axis=1), np.linalg.norm(ee - P2, axis=1)
+    p1_segment = (t >= 1.0) & (t < 25.0)
+    assert e1[p1_segment].min() < 0.01
+    i = at(run, 16.9)
+    assert e1[i] < 0.01  # p1 held while z3 runs below it
+    assert e2[-1] < 0.01  # after the swap
+    for _, end, stack in SEGMENTS:
+        top = stack.split(" < ")[0]
+        h_top = task_h(run.statuses, top)[at(run, end - 0.1)]
+        assert -1e-4 < h_top <= 1e-9, f"{top} in {stack}: h = {h_top}"
+    z3 = task_h(run.statuses, "z3")[at(run, 16.9)]
+    assert z3 > -5e-3, f"z3 below p1 should mostly converge, h = {z3}"  # k_z = 100: 1 cm is h = -5e-3
+
+
+def test_joint_limits_are_never_exceeded(run):
+    h = series(run.statuses, "joint_limit_h")
+    assert h.shape[1] == 14 and h.min() > 0
+    q = np.array([list(m.position) for _, m in run.states])
+    assert np.all(np.abs(q) < LIMITS)
+
+
+def _hard_switch_jump(run, t0: float, old: str, new: str) -> float:
+    """|u_new - u_old| at the measured q and tag of the switch instant: the jump an instant switch makes."""
+    sc = scenario.load(PAPER_SHORT)
+    weights = ControllerServiceConfig().weights
+    controller = EsbController(PinocchioModel.from_file(model_path()), config=ControllerConfig(weights=weights,
+                                                                                            solver="daqp"))
+    for spec in sc.all_tasks:
+        controller.add_task(task_from_spec(json.loads(json.dumps(spec))))
+    state = next(m for _, m in run.states if m.header.stamp >= t0)
+    tag = [m for _, m in run.tags if m.header.stamp <= t0 and m.visible][-1]
+    q, t = np.array(state.position), state.header.stamp
+    controller.tasks["v"].set_measurement(np.array(tag.position), t)
+    controller.set_stack(old, t, duration=0.0)
+    u_old = controller.step(q, t).u
+    controller.set_stack(new, t, duration=0.0)
+    u_new = controller.step(q, t).u
+    return float(np.abs(u_new - u_old).max())
+
+
+@pytest.mark.parametrize("k", range(len(SEGMENTS)))
+def test_u_is_continuous_across_each_transition(run, k):
+    start = SEGMENTS[k][0]
+    old, new = ("empty" if k == 0 else SEGMENTS[k - 1][2]), SEGMENTS[k][2]
+    t = stamps(run.statuses)
+    u = series(run.statuses, "velocity")
+    window = (t[1:] >= start) & (t[1:] <= start + 1.5)
+    suspended = [m for _, m in run.statuses if start - 0.1 <= m.header.stamp <= start + 1.5
+                 and any(k.name == "v" and k.suspended for k in m.tasks)]
+    if suspended:  # the tag's first detection blends v in as well, and each 30 Hz detection steps u
+        pytest.skip(f"vision task suspended during the {old} -> {new} transition (first detection late)")
+    largest_step = np.abs(np.diff(u, axis=0)).max(axis=1)[window].max()
+    jump = _hard_switch_jump(run, start, old, new)
+    print(f"{old} -> {new}: largest per-cycle change {largest_step:.4f} rad/s, hard switch {jump:.4f} rad/s")
+    assert largest_step < 0.5 * jump
+
+
+def test_vision_task_brings_the_bearing_to_s_d(run):
+    for t_end in (8.9, 24.9, UNTIL - 0.1):
+        tag = [m for _, m in run.tags if m.header.stamp <= t_end and m.visible][-1]
+        angle = np.degrees(np.arccos(np.clip(tag.bearing[2], -1.0, 1.0)))
+        assert angle < 3.0, f"bearing {list(tag.bearing)} at {t_end} s is {angle:.1f} deg off s_d"
+    first = next(m.header.stamp for _, m in run.tags if m.visible)
+    assert not any(t.suspended for _, m in run.statuses for t in m.tasks
+                   if t.name == "v" and m.header.stamp > first + 0.25)
