@@ -1,7 +1,7 @@
 """The controller service loop: every esb.JointState answered with an esb.JointCommand and a ControllerStatus.
 
 Everything is polled from one thread (latest-value subscribers for joint_state and vision/tag, a
-FIFO-handled queryable for requests, a ring for re-arm replies); nothing blocks and no callback
+FIFO-handled queryable for requests, a FIFO for re-arm replies); nothing blocks and no callback
 touches Zenoh. Requests are applied between cycles at the sim time of the latest state.
 """
 
@@ -218,8 +218,9 @@ class ControllerService:
         if self._want_rearm and time.monotonic() - self._rearm_sent > REARM_RETRY_S:
             self.counters["rearms"] += 1
             self._rearm_sent = time.monotonic()
+            # A FIFO, not a ring: a ring's buffered replies are lost once the query completes.
             self._rearm_replies = self.session.get(
-                self._rearm_key, zenoh.handlers.RingChannel(4),
+                self._rearm_key, zenoh.handlers.FifoChannel(4),
                 payload=pb.Request(command="rearm").SerializeToString(), timeout=REARM_TIMEOUT_S)
 
     # --- service status ---------------------------------------------------------------------

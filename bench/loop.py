@@ -1,0 +1,125 @@
+"""Realtime closed-loop figures with every service on this machine (`esb up`, no lockstep, paper_short).
+
+    python bench/loop.py [--seconds 30] [--out results/loop.json]
+
+* cycle lateness: JointState publication interval minus the 3 ms period (simulator wall clock);
+* missed deadlines: states whose answering JointCommand did not reach this process within 3 ms
+  of the state's publication (or never did);
+* state -> command round trip: JointState.header.wall_ns to the command's arrival here;
+* camera frame -> tag: TagDetection.latency_ms (image receipt -> detection) and image time (the
+  wall time of the joint state with the image's sim stamp) to the detection's arrival here.
+Arrival times are taken in a Zenoh callback that only stores (time, bytes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from esb_common import topics
+from esb_common.zenoh_session import SessionConfig, open_session
+
+REPO = Path(__file__).resolve().parents[1]
+PERIOD_NS = 3_000_000
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _pct(values, unit: float = 1.0) -> dict[str, float]:
+    a = np.asarray(values, float) / unit
+    if a.size == 0:
+        return {"n": 0}
+    return {"n": int(a.size), "p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),
+            "max": float(a.max())}
+
+
+def measure(seconds: float) -> dict:
+    endpoint = f"tcp/127.0.0.1:{_port()}"
+    env = dict(os.environ, ESB_ZENOH_CONNECT=endpoint, PYTHONUNBUFFERED="1")
+    env.pop("ESB_ZENOH_LISTEN", None)
+    up = subprocess.Popen(["esb", "up", "--scenario", "paper_short", "--until", "1000", "--no-log",
+                           "--connect", endpoint], env=env, cwd=REPO, stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    received: dict[str, list[tuple[int, bytes]]] = {"state": [], "command": [], "tag": []}
+
+    def sink(name):
+        store = received[name]
+        return lambda sample: store.append((time.time_ns(), sample.payload.to_bytes()))
+
+    try:
+        for line in up.stdout:  # wait for every service to be alive and the tasks to be installed
+            if "added" in line and "task(s)" in line:
+                break
+            if up.poll() is not None:
+                raise SystemExit("esb up exited before the system was up")
+        with open_session(SessionConfig(connect=[endpoint])) as session:
+            subs = [session.declare_subscriber(topics.JOINT_STATE.key(), sink("state")),
+                    session.declare_subscriber(topics.JOINT_COMMAND.key(), sink("command")),
+                    session.declare_subscriber(topics.TAG_DETECTION.key(), sink("tag"))]
+            time.sleep(seconds)
+            for sub in subs:
+                sub.undeclare()
+    finally:
+        os.killpg(up.pid, signal.SIGINT)
+        try:
+            up.wait(30)
+        except subprocess.TimeoutExpired:
+            os.killpg(up.pid, signal.SIGKILL)
+    return analyse(received, seconds)
+
+
+def analyse(received: dict, seconds: float) -> dict:
+    states = [(t, topics.decode(topics.JOINT_STATE, b)) for t, b in received["state"]]
+    commands = [(t, topics.decode(topics.JOINT_COMMAND, b)) for t, b in received["command"]]
+    tags = [(t, topics.decode(topics.TAG_DETECTION, b)) for t, b in received["tag"]]
+    state_wall = {m.header.seq: m.header.wall_ns for _, m in states}
+    arrival = {}
+    for t, m in commands:
+        arrival.setdefault(m.state_seq, t)
+    pub = np.array([m.header.wall_ns for _, m in states])
+    lateness = np.clip(np.diff(pub) - PERIOD_NS, 0, None)
+    rtt = [arrival[s] - w for s, w in state_wall.items() if s in arrival]
+    missed = sum(1 for s, w in state_wall.items() if s not in arrival or arrival[s] - w > PERIOD_NS)
+    stamp_to_wall = {round(m.header.stamp, 6): m.header.wall_ns for _, m in states}
+    image_to_tag = [t - stamp_to_wall[round(m.header.stamp, 6)] for t, m in tags
+                    if round(m.header.stamp, 6) in stamp_to_wall]
+    holding = sum(1 for _, m in states if m.holding)
+    return {
+        "seconds": seconds, "states": len(states), "commands": len(commands), "tags": len(tags),
+        "cycle_lateness_us": _pct(lateness, 1e3),
+        "missed_deadlines": missed, "missed_deadlines_percent": 100.0 * missed / max(len(states), 1),
+        "round_trip_us": _pct(rtt, 1e3),
+        "tag_latency_ms": _pct([m.latency_ms for _, m in tags]),
+        "image_to_tag_arrival_ms": _pct(image_to_tag, 1e6),
+        "states_holding": holding,
+        "targets": {"round_trip_p50_us": 600, "round_trip_p99_us": 1500, "missed_deadlines_percent": 0.5},
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--seconds", type=float, default=30.0)
+    parser.add_argument("--out", type=Path, default=REPO / "results" / "loop.json")
+    args = parser.parse_args(argv)
+    result = measure(args.seconds)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
