@@ -2,7 +2,8 @@
 
 The planar 3-link arm (PlanarArm dynamics, gravity in the plane) is integrated with RK4 at the control
 period, the torque held between cycles. Series keys: t, q, tau (applied), tau_qp (QP 50 / blended),
-h1, h2, h1_prime, h2_prime, u_bound, cycle_us, qp_count (per run; the comparison cases prefix them).
+h1, h2, h1_prime, h2_prime, u_bound, cycle_us, qp_count (per run; the comparison cases prefix them with
+the run's label). The summary follows base.py; `saturation` has no transition, so no max_du_* keys.
 """
 
 from __future__ import annotations
@@ -119,13 +120,20 @@ def _min_or_none(values: np.ndarray) -> float | None:
     return None if np.all(np.isnan(values)) else float(np.nanmin(values))
 
 
-def _summary(name: str, p: dict, s: dict, ctl: TorqueController) -> dict[str, Any]:
+def _qp_per_cycle(s: dict, window: np.ndarray | None) -> dict[str, Any]:
+    """Same shape as the kinematic cases: mean over the run, max over the transition (None without one)."""
+    count = s["qp_count"]
+    return {"mean": float(np.mean(count)),
+            "max_in_transition": int(count[window].max()) if window is not None and window.any() else None}
+
+
+def _summary(name: str, p: dict, s: dict, ctl: TorqueController, window: np.ndarray | None) -> dict[str, Any]:
     med, p99 = _stats(s["solve_us"])
     h_final = {k: float(s[k][-1]) for k in sorted(ctl.tasks)}
     return {"case": name, "params": p, "q_final": s["q_final"].tolist(), "h_final": h_final,
             "v_final_norm": float(s["v_norm"][-1]), "min_safety_h": _min_or_none(s["min_safety_h"]),
             "u_max_abs": float(np.abs(s["tau"]).max()), "tau_norm_max": float(np.linalg.norm(s["tau"], axis=1).max()),
-            "qp_per_cycle": float(np.mean(s["qp_count"])), "solve_us_median": med, "solve_us_p99": p99,
+            "qp_per_cycle": _qp_per_cycle(s, window), "solve_us_median": med, "solve_us_p99": p99,
             "cycle_us_median": _stats(s["cycle_us"])[0], "qp_failures": int(np.sum(s["ok"] == 0))}
 
 
@@ -168,9 +176,9 @@ def _window(p: dict, s: dict) -> np.ndarray:
 def run_torque(p: dict) -> CaseResult:
     ctl, s = _run_swap(p)
     _, hard = _run_swap(p, duration=0.0)
-    summary = _summary("torque", p, s, ctl)
-    h = _halves(p, s)
     window = _window(p, s)
+    summary = _summary("torque", p, s, ctl, window)
+    h = _halves(p, s)
     summary |= h | {
         "max_du_transition": _max_step(s["tau"], window), "max_du_hard_switch": _max_step(hard["tau"], window),
         "max_du_qp_transition": _max_step(s["tau_qp"], window),
@@ -207,7 +215,7 @@ def run_saturation(p: dict) -> CaseResult:
         ctl = TorqueController(_arm(p), _tasks(p, [p["target"]]), _config(p, bound))
         runs[label] = (ctl, simulate(ctl, p, [(0.0, "h1", 0.0)]))
     ctl, s = runs["integral"]
-    summary = _summary("saturation", p, s, ctl)
+    summary = _summary("saturation", p, s, ctl, None)
     per_run = {}
     for label, (_, r) in runs.items():
         max_du, tv = _variation(r["tau"])
@@ -238,20 +246,23 @@ def run_saturation(p: dict) -> CaseResult:
 def run_hqp(p: dict) -> CaseResult:
     esb_ctl, esb = _run_swap(p)
     hqp_ctl, hqp = _run_swap(p, HqpTorqueController, TorqueBound.NONE)
+    _, hard = _run_swap(p, duration=0.0)
     window = _window(p, esb)
-    summary = _summary("hqp", p, esb, esb_ctl)
+    summary = _summary("hqp", p, esb, esb_ctl, window)
+    summary |= {"max_du_transition": _max_step(esb["tau"], window),
+                "max_du_hard_switch": _max_step(hard["tau"], window)}
     figures = {}
     for label, ctl, s in (("esb", esb_ctl, esb), ("hqp", hqp_ctl, hqp)):
         sizes = sorted({size for qp in ctl._qps.values() for size in qp_sizes(qp)})
         figures[label] = {
-            "qp_per_cycle_transition": float(np.max(s["qp_count"][window])),
-            "qp_per_cycle": float(np.mean(s["qp_count"])),
+            "qp_per_cycle": _qp_per_cycle(s, window),
             "qp_sizes": [{"variables": v, "constraints": c} for v, c in sizes],
             "solve_us_median": _stats(s["solve_us"])[0], "solve_us_p99": _stats(s["solve_us"])[1],
             "solve_us_median_transition": _stats(s["solve_us"][window])[0],
             "cycle_us_median": _stats(s["cycle_us"])[0], "cycle_us_p99": _stats(s["cycle_us"])[1],
             "cycle_us_median_transition": _stats(s["cycle_us"][window])[0],
             "u_max_abs": float(np.abs(s["tau"]).max()),
+            "max_du_transition": _max_step(s["tau"], window),
             "qp_failures": int(np.sum(s["ok"] == 0)),
             **_halves(p, s),
         }
@@ -260,14 +271,14 @@ def run_hqp(p: dict) -> CaseResult:
     summary["claims"] = {
         "esb_top_task_each_half": all(_top_task_claims(e).values()),
         "hqp_top_task_each_half": all(_top_task_claims(h).values()),
-        "esb_fewer_qps_in_transition": e["qp_per_cycle_transition"] < h["qp_per_cycle_transition"],
+        "esb_fewer_qps_in_transition": e["qp_per_cycle"]["max_in_transition"] < h["qp_per_cycle"]["max_in_transition"],
         "esb_cheaper_per_cycle": e["solve_us_median_transition"] < h["solve_us_median_transition"]
         and e["cycle_us_median_transition"] < h["cycle_us_median_transition"],
         "hqp_within_box": h["u_max_abs"] <= p["u_max"] + 1e-6,
     }
     series = {"t": esb["t"], "u_bound": esb["u_bound"]}
     for label, s in (("esb", esb), ("hqp", hqp)):
-        series |= {f"tau_{label}": s["tau"], f"h1_{label}": s["h1"], f"h2_{label}": s["h2"],
+        series |= {f"q_{label}": s["q"], f"tau_{label}": s["tau"], f"h1_{label}": s["h1"], f"h2_{label}": s["h2"],
                    f"cycle_us_{label}": s["cycle_us"], f"qp_count_{label}": s["qp_count"]}
     return CaseResult(summary, series)
 

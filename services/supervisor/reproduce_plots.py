@@ -1,7 +1,8 @@
 """Figures of `esb reproduce` (matplotlib Agg): the paper's figure per case, or every series as a fallback.
 
 Arm cases: configurations from light gray to black with the targets as stars, h_i over iterations,
-V or v, and u with the transition intervals shaded.
+V or v, and u with the transition intervals shaded. Torque cases (Figs. 2, 8, 9) plot over time [s]
+and draw the joint torques against the ±u_max bound.
 """
 
 from __future__ import annotations
@@ -52,14 +53,17 @@ def _shade(ax, windows) -> None:
         ax.axvspan(a, b, **SHADE)
 
 
-def _lines(ax, series: dict[str, np.ndarray], ylabel: str, windows=(), log: bool = False) -> None:
+def _lines(ax, series: dict[str, np.ndarray], ylabel: str, windows=(), log: bool = False,
+           x: np.ndarray | None = None) -> None:
+    """One line per series over the iteration, or over time x [s] when given."""
     for label, y in series.items():
         y = np.asarray(y, float)
-        ax.plot(np.abs(y) if log else y, label=label, lw=1.2)
+        y = np.abs(y) if log else y
+        ax.plot(*((x, y) if x is not None else (y,)), label=label, lw=1.2)
     if log:
         ax.set_yscale("log")
     _shade(ax, windows)
-    ax.set_xlabel("iteration")
+    ax.set_xlabel("t [s]" if x is not None else "iteration")
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="best")
@@ -161,6 +165,90 @@ def _example2(result: CaseResult) -> plt.Figure:
     return fig
 
 
+def _torques(ax, t: np.ndarray, tau: np.ndarray, u_max: float, windows=(), title: str = "") -> None:
+    _lines(ax, {f"τ{j + 1}": tau[:, j] for j in range(tau.shape[1])}, "τ [Nm]", windows, x=t)
+    for sign in (1, -1):
+        ax.axhline(sign * u_max, color="k", lw=2, ls="--", label="±u_max" if sign > 0 else None)
+    ax.set_ylim(-1.2 * u_max, 1.4 * u_max)  # room for the legend above +u_max
+    ax.legend(fontsize=7, loc="upper right", ncol=4)
+    ax.set_title(title, fontsize=9)
+
+
+def _swap_parts(result: CaseResult) -> tuple[dict, list[tuple[float, float]], np.ndarray]:
+    """Targets as stars, the shaded transition and the masks of the two halves of the swap (VI-E, VI-F)."""
+    p, t = result.summary["params"], result.series["t"]
+    stars = {"T1": p["target_top"], "T2": p["target_bottom"]}
+    return stars, [(p["T"] / 2, p["T"] / 2 + p["transition_time"])], t < p["T"] / 2
+
+
+def _torque(result: CaseResult) -> plt.Figure:
+    s, p = result.series, result.summary["params"]
+    stars, windows, first = _swap_parts(result)
+    fig, axes = plt.subplots(2, 2, figsize=(12, 9))
+    _arm_panel(axes[0, 0], s["q"][first], stars, "(a) T1 < T2, first half")
+    _arm_panel(axes[0, 1], s["q"][~first], stars, "(b) T2 < T1, second half")
+    h = {k: s[k] for k in ("h1", "h2", "h1_prime", "h2_prime")}
+    _lines(axes[1, 0], {k.replace("_prime", "'"): v for k, v in h.items()}, "h, h' (48)", windows, x=s["t"])
+    axes[1, 0].set_title("(c) CBFs; the top task's h and h' go to 0", fontsize=9)
+    _torques(axes[1, 1], s["t"], s["tau"], p["u_max"], windows, "(d) joint torques, integral CBF |τ| ≤ u_max")
+    return fig
+
+
+def _du(tau: np.ndarray) -> np.ndarray:
+    return np.abs(np.diff(tau, axis=0)).max(axis=1)
+
+
+def _saturation(result: CaseResult) -> plt.Figure:
+    s, summary = result.series, result.summary
+    u_max, t = summary["params"]["u_max"], s["t"]
+    stars = {"target": summary["params"]["target"]}
+    # The bound is active only while the arm swings out; zoom the torque rows on that part of the run.
+    busy = [t[1:][_du(s[f"tau_{label}"]) > 0.01 * u_max] for label in ("saturated", "integral")]
+    zoom = min(t[-1], 1.5 * max((b[-1] for b in busy if len(b)), default=t[-1]))
+    fig, axes = plt.subplots(4, 2, figsize=(12, 14), height_ratios=[1.3, 1, 1, 0.8])
+    for col, (label, title) in enumerate((("saturated", "a-posteriori saturation"),
+                                          ("integral", "integral CBF on τ"))):
+        _arm_panel(axes[0, col], s[f"q_{label}"], stars, title)
+        _lines(axes[1, col], {"h1": s[f"h1_{label}"], "h1'": s[f"h1_prime_{label}"]}, "h, h'", x=t)
+        run = summary[label]
+        _torques(axes[2, col], t, s[f"tau_{label}"], u_max, title=f"first {zoom:.2f} s: max |Δτ| per cycle "
+                 f"{run['max_du']:.1f} Nm, total variation {run['total_variation']:.0f} Nm")
+        _lines(axes[3, col], {"max_j |Δτ_j| per cycle": _du(s[f"tau_{label}"])}, "|Δτ| [Nm]", log=True, x=t[1:])
+        for ax in axes[2:, col]:
+            ax.set_xlim(0, zoom)
+    for row in (1, 2, 3):  # shared scales, so the two columns compare at a glance
+        lo = min(ax.get_ylim()[0] for ax in axes[row])
+        hi = max(ax.get_ylim()[1] for ax in axes[row])
+        for ax in axes[row]:
+            ax.set_ylim(lo, hi)
+    return fig
+
+
+def _hqp(result: CaseResult) -> plt.Figure:
+    s, summary = result.series, result.summary
+    stars, windows, first = _swap_parts(result)
+    fig = plt.figure(figsize=(18, 8.5))
+    grid = fig.add_gridspec(2, 4)
+    for row, (label, name) in enumerate((("esb", "ESB (50)"), ("hqp", "HQP"))):
+        q = s[f"q_{label}"]
+        _arm_panel(fig.add_subplot(grid[row, 0]), q[first], stars, f"{name}: T1 < T2")
+        _arm_panel(fig.add_subplot(grid[row, 1]), q[~first], stars, f"{name}: T2 < T1")
+        _torques(fig.add_subplot(grid[row, 2]), s["t"], s[f"tau_{label}"], summary["params"]["u_max"], windows,
+                 f"{name}: joint torques")
+    labels = ("ESB", "HQP")
+    bars = (("QPs per cycle in the transition (max)", [summary[k]["qp_per_cycle"]["max_in_transition"]
+                                                        for k in ("esb", "hqp")]),
+            ("median cycle time in the transition [µs]", [summary[k]["cycle_us_median_transition"]
+                                                           for k in ("esb", "hqp")]))
+    for row, (title, values) in enumerate(bars):
+        ax = fig.add_subplot(grid[row, 3])
+        drawn = ax.bar(labels, values, color=["tab:blue", "tab:orange"], width=0.5)
+        ax.bar_label(drawn, fmt="%.0f", fontsize=8)
+        ax.set_title(title, fontsize=9)
+        ax.grid(alpha=0.3, axis="y")
+    return fig
+
+
 def _generic(result: CaseResult) -> plt.Figure:
     """Every series: 1-D as a line, 2-D as one line per column."""
     items = [(k, np.asarray(v, float)) for k, v in result.series.items() if np.asarray(v).ndim in (1, 2)]
@@ -190,6 +278,9 @@ PLOTS: dict[str, Callable[[CaseResult], plt.Figure]] = {
     "switching": _switching,
     "insertion": _insertion,
     "example2": _example2,
+    "torque": _torque,
+    "saturation": _saturation,
+    "hqp": _hqp,
 }
 
 
