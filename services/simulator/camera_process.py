@@ -36,8 +36,9 @@ from esb_simulator.snapshot_buffer import SnapshotBuffer
 SERVICE = "camera"
 STATUS_PERIOD_S = 0.5
 COUNTERS = ("frames", "skipped", "errors", "render_ms_mean", "render_ms_max", "ready")
-NICE = 5  # the 3 ms loop comes first when both want the CPU; a late frame only costs latency
-LLVMPIPE_THREADS = "1"  # Mesa's CPU rasteriser would otherwise take both cores of a 2-core host at once
+# The 3 ms loop comes first when both want a core; a late frame only costs latency. On the 2-core
+# host, nice 5..15 halved the extra misses of nice 0 (bench/sim_camera.py); pinning to one core did not help.
+NICE = 10
 
 
 class CameraProcess:
@@ -108,7 +109,6 @@ def run(shared_snapshot, shared_counters, wake: Connection, robot: str, session:
     """Entry point of the camera process."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group; the simulator ends us
     os.nice(NICE)
-    os.environ.setdefault("LP_NUM_THREADS", LLVMPIPE_THREADS)  # read when the GL context is created
     try:
         node = CameraNode(SnapshotBuffer.attach(shared_snapshot), shared_counters, robot, session, width, height)
     except Exception as exc:  # e.g. no GL, no router
