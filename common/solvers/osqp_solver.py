@@ -11,8 +11,10 @@ import scipy.sparse as sp
 
 from esb_common.solvers.base import QPResult, QPSolver
 
-# Polishing recovers the exact active-set solution (measured: 3e-12 from DAQP's); eps bounds the rest.
-SETTINGS = dict(verbose=False, eps_abs=1e-6, eps_rel=1e-6, polishing=True, polish_refine_iter=5,
+# ADMM to eps 1e-4, then polishing solves the KKT system of the detected active set exactly: on the
+# iiwa-sized ESB QP that gave DAQP's solution to 2e-14 in 15 iterations (median), where eps 1e-6 without
+# relying on polish took 185. An unpolished solution is not returned as exact (see solve).
+SETTINGS = dict(verbose=False, eps_abs=1e-4, eps_rel=1e-4, polishing=True, polish_refine_iter=5,
                 max_iter=20000, warm_starting=True, adaptive_rho=True, check_termination=5)
 
 
@@ -30,6 +32,12 @@ def quiet_native_output() -> None:
     quiet_native_output.done = True
 
 
+_OSQP_INF = 1e30  # OSQP_INFTY
+_POLISH_OK = 1  # info.status_polish: 1 successful, -1 unsuccessful, 0 not performed
+_RETRY = (osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE, osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE,
+          osqp.SolverStatus.OSQP_MAX_ITER_REACHED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+
+
 class OsqpSolver(QPSolver):
     name = "osqp"
 
@@ -39,6 +47,7 @@ class OsqpSolver(QPSolver):
 
     def setup(self, P: np.ndarray, pattern: np.ndarray) -> None:
         self._P = sp.csc_matrix(np.triu(P))
+        self._P_dense = np.array(P, float)
         # CSC with every pattern entry stored (explicit zeros included) so the structure never changes.
         rows, cols = np.nonzero(pattern.T)  # column-major order
         cols, rows = rows, cols
@@ -52,22 +61,35 @@ class OsqpSolver(QPSolver):
     def _create(self, c, lo, hi) -> None:
         self._solver = osqp.OSQP()
         self._solver.setup(P=self._P, q=c, A=self._A, l=lo, u=hi, **self.settings)
+        self._ext = self._solver._solver  # the compiled solver behind the wrapper
 
     def solve(self, c: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> QPResult:
         self._A.data[:] = A[self._rows, self._cols]
+        lo, hi = np.maximum(lo, -_OSQP_INF), np.minimum(hi, _OSQP_INF)
         if self._solver is None:
             self._create(c, lo, hi)
         else:
-            self._solver.update(q=c, l=lo, u=hi, Ax=self._A.data)
-        res = self._solver.solve(raise_error=False)
-        ok = res.info.status_val == osqp.SolverStatus.OSQP_SOLVED
-        if not ok and res.info.status_val in (osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE,
-                                              osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE,
-                                              osqp.SolverStatus.OSQP_MAX_ITER_REACHED,
-                                              osqp.SolverStatus.OSQP_SOLVED_INACCURATE):
+            # The extension object directly: the Python wrapper's update/solve add ~50 us of bookkeeping per cycle.
+            self._ext.update_data_vec(q=c, l=lo, u=hi)
+            self._ext.update_data_mat(P_x=None, P_i=None, A_x=self._A.data, A_i=None)
+        status = self._run()
+        if status in _RETRY:
             # Tight tolerances can make OSQP report a false infeasibility from a warm start once the
             # residuals are tiny; a cold solver on the same data tells the two apart.
             self._create(c, lo, hi)
-            res = self._solver.solve(raise_error=False)
-            ok = res.info.status_val == osqp.SolverStatus.OSQP_SOLVED
-        return QPResult(res.x.copy() if ok else None, ok, res.info.status, res.info.iter)
+            status = self._run()
+        info = self._ext.info
+        if status != osqp.SolverStatus.OSQP_SOLVED:
+            return QPResult(None, False, info.status, info.iter)
+        if info.status_polish == _POLISH_OK:
+            return QPResult(np.array(self._ext.solution.x), True, info.status, info.iter)
+        # No active set to polish on: then the unconstrained minimiser is the exact optimum if it is feasible.
+        x = np.linalg.solve(self._P_dense, -c)
+        Ax = A @ x
+        if np.all(Ax >= lo - 1e-9) and np.all(Ax <= hi + 1e-9):
+            return QPResult(x, True, "solved (no active constraint)", info.iter)
+        return QPResult(None, False, "solved, but not polished (solution only eps-accurate)", info.iter)
+
+    def _run(self) -> int:
+        self._ext.solve()
+        return self._ext.info.status_val

@@ -13,7 +13,8 @@ QP weights, chosen on the iiwa 7 model at 3 ms with the paper's tasks and the pa
   0.04 rad/s over the whole scenario); l_v >= 1e3 with kappa >= 1e3 chatters.
 * class-K gains gamma = 1 (the task descriptions' default; a spec's own `gain` wins): gamma = 2 on the
   position tasks converges faster but raises the per-cycle change of u to 0.3..1.5 rad/s.
-* solver DAQP: exact active set, 150 us median per cycle against OSQP's 300..400 us (same solutions).
+* solver OSQP (the paper's): polished to the exact active-set solution (it matches DAQP to 2e-14);
+  `--solver daqp` runs the dual active-set solver instead (about 25 us less per cycle, same u).
 """
 
 from __future__ import annotations
@@ -56,7 +57,7 @@ class ControllerServiceConfig:
     robot: str = DEFAULT_ROBOT
     model_path: Path | None = None  # None: the simulator's iiwa7.xml
     tasks_file: Path | None = None  # a scenario YAML; its tasks and safety sections are loaded at start
-    solver: str = "daqp"
+    solver: str = "osqp"
     prioritization: Prioritization = Prioritization.RELAXED
     weights: QPWeights = field(default_factory=lambda: QPWeights(**vars(DEFAULT_WEIGHTS)))
     transition_time: float = 1.5  # Prop. 7 blend duration T [s]
