@@ -134,7 +134,8 @@ def _summary(name: str, p: dict, s: dict, ctl: TorqueController, window: np.ndar
             "v_final_norm": float(s["v_norm"][-1]), "min_safety_h": _min_or_none(s["min_safety_h"]),
             "u_max_abs": float(np.abs(s["tau"]).max()), "tau_norm_max": float(np.linalg.norm(s["tau"], axis=1).max()),
             "qp_per_cycle": _qp_per_cycle(s, window), "solve_us_median": med, "solve_us_p99": p99,
-            "cycle_us_median": _stats(s["cycle_us"])[0], "qp_failures": int(np.sum(s["ok"] == 0))}
+            "cycle_us_median": _stats(s["cycle_us"])[0], "qp_failures": int(np.sum(s["ok"] == 0)),
+            "iterations": len(s["t"])}
 
 
 # --- torque (VI-E) ------------------------------------------------------------------------------

@@ -211,8 +211,8 @@ def _saturation(result: CaseResult) -> plt.Figure:
         _arm_panel(axes[0, col], s[f"q_{label}"], stars, title)
         _lines(axes[1, col], {"h1": s[f"h1_{label}"], "h1'": s[f"h1_prime_{label}"]}, "h, h'", x=t)
         run = summary[label]
-        _torques(axes[2, col], t, s[f"tau_{label}"], u_max, title=f"first {zoom:.2f} s: max |Δτ| per cycle "
-                 f"{run['max_du']:.1f} Nm, total variation {run['total_variation']:.0f} Nm")
+        _torques(axes[2, col], t, s[f"tau_{label}"], u_max, title=f"first {zoom:.2f} s (whole run: max |Δτ| per cycle "
+                 f"{run['max_du']:.1f} Nm, total variation {run['total_variation']:.0f} Nm)")
         _lines(axes[3, col], {"max_j |Δτ_j| per cycle": _du(s[f"tau_{label}"])}, "|Δτ| [Nm]", log=True, x=t[1:])
         for ax in axes[2:, col]:
             ax.set_xlim(0, zoom)
