@@ -108,6 +108,20 @@ def test_measured_look_at_equals_geometric():
         measured.set_measurement(np.array([np.nan, 0, 1]), t=1.3)
 
 
+def test_measurement_with_the_frame_pose_is_held_in_the_world():
+    model = spatial_arm()
+    q0 = RNG.uniform(-1, 1, model.nq)
+    geometric = task_from_spec(dict(name="g", type="look_at", frame="tool", desired=[0, 0, 1], target=[0.9, 0.1, 0.6]))
+    measured = task_from_spec(dict(name="m", type="look_at", frame="tool", desired=[0, 0, 1], source="vision"))
+    model.update(q0)
+    pose = (model.rotation("tool"), model.position("tool"))
+    measured.set_measurement(geometric.target_in_frame(model, 0.0), t=0.0, frame_pose=pose)
+    model.update(q0 + 0.1)  # the frame moved since the image: p follows it, as the geometric task does
+    a, b = geometric.evaluate(model, 0.0), measured.evaluate(model, 0.05)
+    np.testing.assert_allclose(b.h, a.h)
+    np.testing.assert_allclose(b.dh_dq, a.dh_dq, atol=1e-12)
+
+
 def test_joint_limit_rows_are_interleaved():
     arm = PlanarArm()
     arm.update(np.array([0.5, -0.5, 1.0]))

@@ -55,7 +55,7 @@ def test_the_timeline_was_applied(run):
     stacks = [e.stack for _, e in run.events if e.kind == "stack"]
     assert stacks == ["empty"] + [s for _, _, s in SEGMENTS]
     assert not any(m.holding for _, m in run.statuses)
-    assert all(m.qp_status.endswith("solved") for _, m in run.statuses)
+    assert all("solved" in m.qp_status and m.qp_failures == 0 for _, m in run.statuses)
 
 
 def test_end_effector_reaches_p1_then_p2_and_the_top_task_settles(run):

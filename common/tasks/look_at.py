@@ -1,7 +1,9 @@
 """Look-at / bearing: h = -1/2 k |s - s_d|^2 with s = p/|p|, p the target in the (camera) frame.
 
 p comes from geometry (a world point, possibly moving) or from a measurement (the vision service),
-set with ``set_measurement``. With R, o the frame's rotation and origin and p = R^T (p_w - o):
+set with ``set_measurement``. Given the frame's pose at the measurement, the measured point is held
+fixed in the world between measurements (p follows the frame's motion, so u does not step at each
+camera frame); without it, p itself is held. With R, o the frame's rotation and origin and p = R^T (p_w - o):
   3-D:  dp/dq = [p]_x R^T J_omega - R^T J_v        (dp/dt = R^T dp_w/dt)
   2-D:  dp/dq = -E p J_theta - R^T J_v,  E = [[0, -1], [1, 0]]
 and ds/dp = (I - s s^T)/|p|.
@@ -33,6 +35,7 @@ class LookAtTask(Task):
         self.target = target  # None: the target comes from measurements
         self.max_age = float(max_age)
         self._measured: np.ndarray | None = None
+        self._world: np.ndarray | None = None  # the measured point in the world, when the pose was given
         self._measured_at = -np.inf
         self._visible = False
 
@@ -40,16 +43,19 @@ class LookAtTask(Task):
     def measured(self) -> bool:
         return self.target is None
 
-    def set_measurement(self, p: np.ndarray | None, t: float) -> None:
+    def set_measurement(self, p: np.ndarray | None, t: float,
+                        frame_pose: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         """Target position in the frame measured at time t; None when it is not visible.
 
-        The last position is kept after the target is lost, so the task can be blended out smoothly."""
+        frame_pose = (R, o), the frame's rotation and origin when the measurement was taken. The last
+        measurement is kept after the target is lost, so the task can be blended out smoothly."""
         if p is None:
             self._visible = False
             return
         p = np.asarray(p, float)
         if p.shape != self.desired.shape or not np.isfinite(p).all() or np.linalg.norm(p) < 1e-9:
             raise ValueError(f"task {self.name!r}: measurement must be a finite non-zero {self.desired.size}-vector")
+        self._world = None if frame_pose is None else frame_pose[0] @ p + frame_pose[1]
         self._measured, self._measured_at, self._visible = p, float(t), True
 
     def available(self, t: float) -> bool:
@@ -71,9 +77,12 @@ class LookAtTask(Task):
         if self.measured:
             if self._measured is None:
                 raise RuntimeError(f"task {self.name!r} has no measurement")
-            return self._measured
-        R = model.rotation(self.frame)
-        return R.T @ (self.target.value(t) - model.position(self.frame))
+            if self._world is None:
+                return self._measured
+            world = self._world
+        else:
+            world = self.target.value(t)
+        return model.rotation(self.frame).T @ (world - model.position(self.frame))
 
     def evaluate(self, model: RobotModel, t: float) -> TaskValue:
         p = self.target_in_frame(model, t)

@@ -9,11 +9,14 @@ No Zenoh here, so the safety rules are testable on their own:
 * NaN/inf in the state or in a tag measurement: refuse to command motion (hold=True with the
   reason, q_d frozen) until the data are finite again.
 * A failed QP (ControlStep.ok False): u = 0 and q_d frozen for that cycle, counted; the loop goes on.
+* A tag detection is taken with the camera pose at the image's stamp (from the recent joint states),
+  so the look-at task holds the tag fixed in the world between camera frames instead of stepping u.
 """
 
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -53,6 +56,7 @@ class ControlCycle:
         self._sim_holding = False
         self._bad_measurement: tuple[float, str] | None = None  # (stamp, why) of a non-finite detection
         self._seq = 0
+        self._recent: deque[tuple[float, np.ndarray]] = deque(maxlen=200)  # (stamp, q): 0.6 s at 3 ms
 
     # --- inputs -----------------------------------------------------------------------------
     def on_detection(self, msg: pb.TagDetection, vision_tasks) -> None:
@@ -72,9 +76,15 @@ class ControlCycle:
                 task.set_measurement(None, stamp)
             return
         self._bad_measurement = None
+        q_image = self._q_at(stamp)
         for task in vision_tasks:
+            pose = None
+            if q_image is not None:
+                model = self.controller.model  # updated to the current q again by the next step
+                model.update(q_image)
+                pose = (model.rotation(task.frame), model.position(task.frame))
             try:
-                task.set_measurement(p, stamp)
+                task.set_measurement(p, stamp, pose)
             except ValueError as exc:  # e.g. a zero vector: unusable, the task suspends
                 task.set_measurement(None, stamp)
                 raise MalformedMessageError(str(exc)) from None
@@ -89,7 +99,15 @@ class ControlCycle:
         problem = self._problem(q, qdot, t)
         if problem:
             return self._hold(state, problem)
+        self._recent.append((t, q))
         return self._control(state, q, t)
+
+    def _q_at(self, stamp: float) -> np.ndarray | None:
+        """The measured q at a sim stamp (the latest state at or before it), if still in the history."""
+        for t, q in reversed(self._recent):
+            if t <= stamp + 1e-9:
+                return q
+        return None
 
     # --- the two answers --------------------------------------------------------------------
     def _problem(self, q: np.ndarray, qdot: np.ndarray, t: float) -> str:
