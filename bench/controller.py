@@ -25,7 +25,6 @@ from esb_common.controller import ControllerConfig, EsbController
 from esb_common.hqp import HqpTorqueController
 from esb_common.models import PinocchioModel, PlanarArm
 from esb_common.qp import QPWeights
-from esb_common.solvers.osqp_solver import quiet_native_output
 from esb_common.tasks.joint_limits import JointLimitTask
 from esb_common.tasks.position import CoordinateTask, PositionTask
 from esb_common.tasks.trajectory import trajectory_from_spec
@@ -100,7 +99,6 @@ def main() -> None:
     parser.add_argument("--cycles", type=int, default=3000, help="timed cycles per case (>= 2000)")
     parser.add_argument("--out", type=Path, default=ROOT / "results/controller.json")
     args = parser.parse_args()
-    quiet_native_output()
     machine = {"cpu": platform.processor() or platform.machine(), "python": platform.python_version()}
     results: dict = {"machine": machine, "iiwa_model": str(IIWA.relative_to(ROOT))}
     for solver in ("osqp", "daqp"):

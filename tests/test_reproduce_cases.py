@@ -5,15 +5,9 @@ import math
 import pytest
 
 from esb_common.reproduce import CASES, merge_params
-from esb_common.solvers.osqp_solver import quiet_native_output
 
 REQUIRED = ("case", "params", "q_final", "h_final", "v_final_norm", "min_safety_h", "u_max_abs", "qp_per_cycle",
             "solve_us_median", "solve_us_p99", "claims")
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _quiet():
-    quiet_native_output()
 
 
 def _run(name, **overrides):

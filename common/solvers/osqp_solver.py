@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import os
+import io
 import sys
 
 import numpy as np
@@ -18,18 +18,12 @@ SETTINGS = dict(verbose=False, eps_abs=1e-4, eps_rel=1e-4, polishing=True, polis
                 max_iter=20000, warm_starting=True, adaptive_rho=True, check_termination=5)
 
 
-def quiet_native_output() -> None:
-    """Send C-level stdout (OSQP prints "Polishing not needed ..." regardless of verbose) to /dev/null,
-    keeping Python's sys.stdout on the original stream. For service and CLI processes, not libraries."""
-    if getattr(quiet_native_output, "done", False):
-        return
-    sys.stdout.flush()
-    saved = os.dup(1)
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, 1)
-    os.close(devnull)
-    sys.stdout = os.fdopen(saved, "w", buffering=1)
-    quiet_native_output.done = True
+class _Discard(io.TextIOBase):
+    def write(self, text: str) -> int:
+        return len(text)
+
+
+_DISCARD = _Discard()
 
 
 _OSQP_INF = 1e30  # OSQP_INFTY
@@ -91,5 +85,10 @@ class OsqpSolver(QPSolver):
         return QPResult(None, False, "solved, but not polished (solution only eps-accurate)", info.iter)
 
     def _run(self) -> int:
-        self._ext.solve()
+        # OSQP prints "Polishing not needed ..." through Python's sys.stdout whatever `verbose` says.
+        saved, sys.stdout = sys.stdout, _DISCARD
+        try:
+            self._ext.solve()
+        finally:
+            sys.stdout = saved
         return self._ext.info.status_val

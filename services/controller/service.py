@@ -22,7 +22,6 @@ from esb_common.controller import ControllerConfig, EsbController
 from esb_common.models.base import UnknownFrameError
 from esb_common.models.pinocchio_model import PinocchioModel
 from esb_common.msgs import esb_pb2 as pb
-from esb_common.solvers.osqp_solver import quiet_native_output
 from esb_common.tasks import TaskSpecError
 from esb_common.topics import DecodeError
 from esb_common.zenoh_session import declare_publisher, latest_value_subscriber, open_session
@@ -250,7 +249,6 @@ class ControllerService:
 
 def main(argv: list[str] | None = None) -> int:
     config = ControllerServiceConfig.from_args(argv)
-    quiet_native_output()  # OSQP prints to C stdout
     try:
         controller = build_controller(config)
     except (OSError, TaskSpecError, UnknownFrameError, ValueError) as exc:

@@ -18,7 +18,6 @@ from typing import Any
 import numpy as np
 
 from esb_common.reproduce import CASES, Case, CaseResult, ParamError, merge_params
-from esb_common.solvers.osqp_solver import quiet_native_output
 from esb_supervisor.cli import CliError
 
 
@@ -118,7 +117,6 @@ def report(case: Case, result: CaseResult) -> bool:
 
 
 def run(args: argparse.Namespace) -> int:
-    quiet_native_output()
     if args.list:
         width = max(map(len, CASES), default=0)
         for name, case in CASES.items():
