@@ -118,4 +118,6 @@ def test_controller_killed_the_simulator_holds_then_a_restart_resumes_without_a_
     # the tasks were not reinstalled (a new controller starts empty): it holds position, it does not jump
     wait_for(lambda: False, 1.0, cap)
     q_d = np.array([list(m.position) for _, m in cap.commands[n_cmd:]])
-    assert np.abs(np.diff(q_d, axis=0)).max() < 1e-9 and np.abs(q_d[-1] - q_held).max() < 2e-3
+    # q_d follows the measured q while the simulator still holds (the hold creeps by ~1e-7 rad per cycle),
+    # then stays put: no jump anywhere (a jump would be the mrad-sized gap between stale q_d and q).
+    assert np.abs(np.diff(q_d, axis=0)).max() < 1e-5 and np.abs(q_d[-1] - q_held).max() < 2e-3
