@@ -1,0 +1,42 @@
+# One image for every esb service; each service is a command of it (see docker-compose.yml).
+# The default base is the standard Python 3.11 slim image. Without a registry, build a local base from
+# Debian's packages and a wheel folder first: docker/build-offline-base.sh (it then builds this file with
+# BASE_IMAGE=esb-base:bookworm PIP_OFFLINE=1).
+ARG BASE_IMAGE=python:3.11-slim-bookworm
+FROM ${BASE_IMAGE}
+
+# MuJoCo renders the wrist camera off-screen through EGL on Mesa (CPU, no GPU needed); pinocchio needs OpenMP.
+ENV MUJOCO_GL=egl PYOPENGL_PLATFORM=egl PYTHONUNBUFFERED=1 PIP_DISABLE_PIP_VERSION_CHECK=1 \
+    PATH=/opt/esb/bin:$PATH HOME=/home/esb MPLCONFIGDIR=/tmp/matplotlib
+# The offline base already holds these packages (and python3-venv); a stock base installs them here.
+RUN set -eu; pkgs="libegl1 libegl-mesa0 libgl1-mesa-dri libgles2 libgomp1"; \
+    if ! dpkg -s $pkgs >/dev/null 2>&1; then \
+        apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $pkgs \
+        && rm -rf /var/lib/apt/lists/*; \
+    fi; \
+    python3 -m venv /opt/esb; \
+    useradd --uid 1000 --create-home --home-dir /home/esb --shell /bin/bash esb
+
+# Dependencies first (their layer survives source edits). PIP_OFFLINE=1: only the wheels in docker/wheelhouse
+# (they include setuptools and wheel for the project's isolated build).
+# The bracket glob lets the COPY succeed when that folder does not exist (a registry-backed build).
+ARG PIP_OFFLINE=0
+COPY pyproject.toml docker/requirements.py docker/wheelhous[e] /tmp/build/
+RUN set -eu; cd /tmp/build; \
+    if [ "$PIP_OFFLINE" = 1 ]; then set -- --no-index --find-links /tmp/build; else set --; fi; \
+    python3 requirements.py pyproject.toml > requirements.txt; \
+    pip install --quiet "$@" -r requirements.txt
+
+COPY common /src/common
+COPY services /src/services
+COPY pyproject.toml /src/
+RUN set -eu; if [ "$PIP_OFFLINE" = 1 ]; then set -- --no-index --find-links /tmp/build; else set --; fi; \
+    pip install --quiet --no-deps "$@" /src && rm -rf /tmp/build /src /root/.cache
+
+# The container helpers: health check, client-mode shim (docker/sitecustomize.py explains it).
+COPY docker/healthcheck.py /opt/esb-docker/healthcheck.py
+COPY docker/sitecustomize.py /opt/esb/lib/python3.11/site-packages/sitecustomize.py
+
+USER esb
+WORKDIR /home/esb
+CMD ["esb", "--help"]

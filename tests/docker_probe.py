@@ -1,0 +1,70 @@
+"""A Zenoh client run inside a container of the docker tests' compose project; prints one JSON object.
+
+    python docker_probe.py watch SECONDS   joint states, controller statuses and impostor commands seen
+    python docker_probe.py trespass        open a session, publish a JointCommand, ask the controller
+
+It uses whatever credentials the container has (ESB_ZENOH_CONFIG), or none.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+import zenoh
+
+from esb_common import topics
+from esb_common.msgs import esb_pb2 as pb
+from esb_common.zenoh_session import open_session
+
+IMPOSTOR = "docker-test impostor"
+
+
+def watch(seconds: float) -> dict:
+    states, statuses, commands = [], [], []
+
+    def keep(into: list):  # callbacks only append: the decoding happens after the watch
+        return lambda sample: into.append((time.time_ns(), sample.payload.to_bytes()))
+
+    with open_session() as session:
+        subs = [session.declare_subscriber(topics.JOINT_STATE.key(), keep(states)),
+                session.declare_subscriber(topics.CONTROLLER_STATUS.key(), keep(statuses)),
+                session.declare_subscriber(topics.JOINT_COMMAND.key(), keep(commands))]
+        time.sleep(seconds)
+        for sub in subs:
+            sub.undeclare()
+    out: dict = {"states": [], "statuses": [], "commands": 0, "impostor_commands": 0}
+    for wall, data in states:
+        msg = topics.decode(topics.JOINT_STATE, data)
+        out["states"].append({"t": wall, "q": list(msg.position), "q_d": list(msg.position_desired),
+                              "holding": msg.holding, "reason": msg.hold_reason})
+    for wall, data in statuses:
+        msg = topics.decode(topics.CONTROLLER_STATUS, data)
+        out["statuses"].append({"t": wall, "stack": msg.stack,
+                                "suspended": sorted(t.name for t in msg.tasks if t.suspended)})
+    for _, data in commands:
+        out["commands"] += 1
+        out["impostor_commands"] += topics.decode(topics.JOINT_COMMAND, data).reason == IMPOSTOR
+    return out
+
+
+def trespass() -> dict:
+    try:
+        session = open_session()
+    except zenoh.ZError as exc:
+        return {"open": False, "error": str(exc).splitlines()[0]}
+    with session:
+        publisher = session.declare_publisher(topics.JOINT_COMMAND.key())
+        command = pb.JointCommand(velocity=[0.0] * 7, hold=True, reason=IMPOSTOR)
+        for seq in range(1, 31):
+            publisher.put(command.SerializeToString(), attachment=topics.attachment(seq, 0.0, time.time_ns()))
+            time.sleep(0.05)
+        request = pb.Request(command="stack.show").SerializeToString()
+        replies = [r for r in session.get(topics.controller_request_key(), payload=request, timeout=3.0)]
+        return {"open": True, "stack_replies": sum(r.ok is not None for r in replies)}
+
+
+if __name__ == "__main__":
+    mode = sys.argv[1]
+    print(json.dumps(watch(float(sys.argv[2])) if mode == "watch" else trespass()))
