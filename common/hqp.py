@@ -2,13 +2,19 @@
 
 For a stack T1 < T2 < ... < TM with rows a_i u + w_i >= b_i, level k solves
 
-    min |w_k|^2 + eps |u - u_ref|^2   s.t.  a_k u + w_k >= b_k,
-                                    a_i u >= b_i - w_i*   (i < k, optimal slacks frozen),
-                                    safety rows a_s u >= b_s,  u_lower <= u <= u_upper  (hard)
+    min |w_k|^2 + rho_k |u - u_ref|^2   s.t.  a_k u + w_k >= b_k,
+                                      a_i u >= b_i - w_i*   (i < k, optimal slacks frozen),
+                                      safety rows a_s u >= b_s,  u_lower <= u <= u_upper  (hard)
 
 and a last level minimises |u - u_ref|^2 (u_ref: the nominal torque) subject to every frozen row:
-M + 1 QPs per stack. A lower level can never degrade a higher one (up to the solver tolerance). eps
-regularises u so each level's QP is strictly convex (DAQP needs it); it biases w_k by O(eps |u|^2).
+M + 1 QPs per stack. A lower level can never degrade a higher one (up to the solver tolerance).
+
+rho_1 = eps only makes the top QP strictly convex (DAQP needs it): the top task is met exactly when it
+can be, its slack biased by O(eps). The lower levels are damped, rho_k = damping (k > 1), as in damped
+HQP: a task that conflicts with the frozen rows above it trades its slack against the input, as ESB's
+QP does. With rho_k = eps such a level is almost an LP in u: its optimum sits on a vertex of the frozen
+and safety rows, jumps between vertices as the rows move (bursts of tens of Nm per cycle), and the
+frozen row it leaves makes the next level's feasible set degenerate (DAQP then reports it infeasible).
 
 Continuous transition: the controller solves the hierarchies of both stacks and blends their inputs as
 in Prop. 7 (u = s u_1 + (1 - s) u_2), so a swap costs 2 (M + 1) QPs per cycle. Kim et al. use
@@ -25,17 +31,19 @@ from esb_common.stack import Stack
 from esb_common.torque import TimedQP, TorqueController, set_reference
 
 REGULARISATION = 1e-6  # eps
+DAMPING = 1.0  # rho_k of the levels below the top: |w|^2 and |u - u_ref|^2 weighted as in ESB's QP with l_delta = 1
 FREEZE_TOL = 1e-7  # frozen rows are loosened by this (relative) so solver round-off cannot make them infeasible
 
 
 class HierarchicalQP:
     """The QPs of one stack; solve() has PrioritizedQP's signature, so the ESB controller can run it."""
 
-    def __init__(self, n_u: int, n_levels: int, n_safety: int, u_lower=None, u_upper=None, solver: str = "osqp"):
+    def __init__(self, n_u: int, n_levels: int, n_safety: int, u_lower=None, u_upper=None, solver: str = "osqp",
+                 damping: float = DAMPING):
         self.n_u, self.M, self.S = n_u, n_levels, n_safety
-        reg = np.full(n_u, REGULARISATION)
         self.levels = [PrioritizedQP(n_u, 1, n_safety + k, Prioritization.NONE, QPWeights(l=1.0), u_lower, u_upper,
-                                     solver, u_weight=reg) for k in range(n_levels)]
+                                     solver, u_weight=np.full(n_u, damping if k else REGULARISATION))
+                       for k in range(n_levels)]
         self.final = PrioritizedQP(n_u, 0, n_safety + n_levels, Prioritization.NONE, QPWeights(), u_lower, u_upper,
                                    solver)
 
@@ -68,13 +76,17 @@ class HierarchicalQP:
 
 
 class HqpTorqueController(TorqueController):
-    """The torque-mode rows of TorqueController solved by HQP, torque bounds as hard boxes |tau_j| <= u_max."""
+    """The torque-mode rows of TorqueController solved by HQP, torque bounds as hard boxes |tau_j| <= u_max.
+
+    The lower levels' damping is 1 / l_delta: their slack and the torque are weighted as in ESB's QP (13).
+    """
 
     def _qp(self, stack: Stack):
         qp = self._qps.get(stack)
         if qp is None:
             lim = np.full(self.model.nq, self.config.u_max)
-            qp = HierarchicalQP(self.model.nq, len(stack), self._n_safety_rows(), -lim, lim, self.config.solver)
+            qp = HierarchicalQP(self.model.nq, len(stack), self._n_safety_rows(), -lim, lim, self.config.solver,
+                                1.0 / self.config.weights.l_delta)
             self._qps[stack] = qp
         return TimedQP(qp, self)
 

@@ -3,8 +3,10 @@
 import numpy as np
 import pytest
 
-from esb_common.hqp import HierarchicalQP
+from esb_common.hqp import HierarchicalQP, HqpTorqueController
 from esb_common.qp import Prioritization, PrioritizedQP, QPWeights
+from esb_common.reproduce.torque_cases import TORQUE_DEFAULTS, _halves, _max_step, _run_swap, _top_task_claims, _window
+from esb_common.torque import TorqueBound
 
 
 @pytest.mark.parametrize("solver", ["osqp", "daqp"])
@@ -28,3 +30,16 @@ def test_box_bounds_are_hard_and_the_last_level_minimises_the_input():
     np.testing.assert_allclose(sol.u, [5.0, 0.0], atol=1e-6)  # box-limited; u_y free, so 0
     assert sol.delta[0] == pytest.approx(5.0, abs=1e-5)
     assert [s[0] for s in hqp.sizes()] == [3, 2]  # one QP per level plus the final one
+
+
+def test_hqp_torques_on_the_torque_swap_are_as_smooth_as_esb():
+    # Undamped lower levels jumped between vertices of the joint-limit rows: 17 Nm per cycle in the blend,
+    # 53 Nm outside it, and 6 infeasible last levels; ESB's largest steps are 0.006 / 0.04 Nm.
+    p = dict(TORQUE_DEFAULTS)
+    _, esb = _run_swap(p)
+    _, hqp = _run_swap(p, HqpTorqueController, TorqueBound.NONE)
+    window = _window(p, esb)
+    assert np.all(hqp["ok"] == 1)
+    for mask in (window, ~window):
+        assert _max_step(hqp["tau"], mask) < 2.0 * _max_step(esb["tau"], mask)
+    assert all(_top_task_claims(_halves(p, hqp)).values())  # strict priority kept
