@@ -9,6 +9,9 @@ publishes image, calibration and transforms over its own Zenoh session with the 
 and attachments, plus its own status ("camera") and liveliness token. Its counters also go back
 through shared memory into the simulator's status. It ends at end-of-file on the pipe: the
 simulator closed it, or died (the kernel closes the files of a SIGKILLed process).
+
+As with any "spawn" child, a script that builds a SimulatorService must do so under
+`if __name__ == "__main__":` (the child imports the main script; `python -m esb_simulator` is fine).
 """
 
 from __future__ import annotations
