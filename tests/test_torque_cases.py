@@ -9,6 +9,7 @@ from esb_common.reproduce import CASES, merge_params
 REQUIRED = ("case", "params", "q_final", "h_final", "v_final_norm", "min_safety_h", "u_max_abs", "qp_per_cycle",
             "solve_us_median", "solve_us_p99", "claims")
 TRANSITION = ("max_du_transition", "max_du_hard_switch")  # only where the case has a transition
+TIMING_CLAIMS = {"esb_cheaper_per_cycle"}  # wall-clock comparisons belong to bench/controller.py, not to a test
 
 
 @pytest.mark.slow
@@ -17,7 +18,7 @@ def test_case_claims(name):
     case = CASES[name]
     result = case.run(merge_params(case, {}))
     s = result.summary
-    claims = s["claims"]
+    claims = {k: v for k, v in s["claims"].items() if k not in TIMING_CLAIMS}
     assert claims and all(claims.values()), {k: v for k, v in claims.items() if not v}
     has_transition = name != "saturation"
     for key in REQUIRED + (TRANSITION if has_transition else ()):
