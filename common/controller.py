@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from esb_common.models.base import RobotModel
+from esb_common.models.base import RobotModel, UnknownFrameError
 from esb_common.qp import Prioritization, PrioritizedQP, QPWeights
 from esb_common.stack import Stack, StackError, parse_stack
 from esb_common.tasks.base import Task, TaskKind, TaskSpecError, TaskValue
@@ -72,7 +72,10 @@ class EsbController:
             self.bounds[task.name] = task
             self._qps.clear()
             return
-        task.validate(self.model)
+        try:
+            task.validate(self.model)
+        except UnknownFrameError as exc:
+            raise TaskSpecError(f"task {task.name!r}: {exc}") from None
         if task.kind is TaskKind.SAFETY:
             self.safety[task.name] = task
             self._qps.clear()

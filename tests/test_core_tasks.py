@@ -139,7 +139,7 @@ def test_joint_limit_rows_are_interleaved():
 ])
 def test_tasks_that_do_not_fit_the_robot(spec, words):
     task = task_from_spec({"name": "t", **spec})
-    with pytest.raises((TaskSpecError, KeyError), match=words):
+    with pytest.raises(ValueError, match=words):
         task.validate(PlanarArm())
 
 

@@ -11,7 +11,7 @@ from abc import ABC, abstractmethod
 import numpy as np
 
 
-class UnknownFrameError(KeyError):
+class UnknownFrameError(ValueError):
     def __init__(self, frame: str, known: tuple[str, ...]):
         super().__init__(f"unknown frame {frame!r}; this robot has: {', '.join(known)}")
 

@@ -12,7 +12,6 @@ from dataclasses import dataclass
 from typing import Any
 
 from esb_common.controller import EsbController
-from esb_common.models.base import UnknownFrameError
 from esb_common.msgs import esb_pb2 as pb
 from esb_common.stack import StackError
 from esb_common.tasks import LookAtTask, TaskSpecError
@@ -85,8 +84,8 @@ class RequestHandler:
         try:
             task = build_task(spec_from_json(arg), self.vision_max_age)
             c.add_task(task)
-        except (TaskSpecError, UnknownFrameError) as exc:
-            raise RequestRejectedError(_message(exc)) from None
+        except TaskSpecError as exc:
+            raise RequestRejectedError(str(exc)) from None
         spec = task.spec()
         return {"added": spec}, Event("task_added", str(c.stack), str(c.stack), json.dumps(spec))
 
@@ -102,7 +101,3 @@ class RequestHandler:
     def _status_cmd(self, _arg: str, _t: float) -> tuple[Any, None]:
         return self._status(), None
 
-
-def _message(exc: Exception) -> str:
-    # KeyError subclasses (UnknownFrameError) quote their message; show it plainly.
-    return str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)

@@ -19,7 +19,6 @@ import zenoh
 
 from esb_common import topics
 from esb_common.controller import ControllerConfig, EsbController
-from esb_common.models.base import UnknownFrameError
 from esb_common.models.pinocchio_model import PinocchioModel
 from esb_common.msgs import esb_pb2 as pb
 from esb_common.tasks import TaskSpecError
@@ -44,7 +43,7 @@ def build_controller(config: ControllerServiceConfig) -> EsbController:
         for spec in load_scenario_specs(config.tasks_file):
             try:
                 controller.add_task(build_task(spec, config.vision_max_age))
-            except (TaskSpecError, UnknownFrameError) as exc:
+            except TaskSpecError as exc:
                 raise TaskSpecError(f"{config.tasks_file}: {exc}") from None
     return controller
 
@@ -251,8 +250,8 @@ def main(argv: list[str] | None = None) -> int:
     config = ControllerServiceConfig.from_args(argv)
     try:
         controller = build_controller(config)
-    except (OSError, TaskSpecError, UnknownFrameError, ValueError) as exc:
-        print(f"esb_controller: error: {exc.args[0] if isinstance(exc, KeyError) else exc}", file=sys.stderr)
+    except (OSError, ValueError) as exc:  # TaskSpecError and UnknownFrameError are ValueErrors
+        print(f"esb_controller: error: {exc}", file=sys.stderr)
         return 2
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
