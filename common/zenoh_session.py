@@ -7,8 +7,12 @@ file named by ESB_ZENOH_CONFIG, or the default router at tcp/127.0.0.1:7447.
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
+import signal
+import sys
+import threading
 from dataclasses import dataclass, field
 
 import zenoh
@@ -77,3 +81,32 @@ def declare_publisher(session: zenoh.Session, topic: Topic, key: str) -> zenoh.P
 def latest_value_subscriber(session: zenoh.Session, key: str) -> zenoh.Subscriber:
     """A subscriber the loop polls with try_recv(); it keeps only the newest sample, never blocks."""
     return session.declare_subscriber(key, zenoh.handlers.RingChannel(1))
+
+
+def open_service_session(service: str, config: SessionConfig) -> zenoh.Session | None:
+    """Open a service's session, or print why it cannot be opened and return None."""
+    try:
+        return open_session(config)
+    except zenoh.ZError as exc:
+        print(f"esb_{service}: error: cannot open the Zenoh session ({exc}); check ESB_ZENOH_CONNECT / "
+              "ESB_ZENOH_CONFIG", file=sys.stderr)
+        return None
+
+
+def stop_on_signals() -> threading.Event:
+    """An event set by SIGINT or SIGTERM: service loops run until it is set, then close cleanly."""
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    return stop
+
+
+def positive_float(text: str) -> float:
+    """argparse type for rates, periods and sizes."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be positive")
+    return value

@@ -28,7 +28,7 @@ from esb_common.qp import Prioritization, QPWeights
 from esb_common.scene import EE_SITE
 from esb_common.solvers import SOLVERS
 from esb_common.topics import DEFAULT_ROBOT
-from esb_common.zenoh_session import SessionConfig
+from esb_common.zenoh_session import SessionConfig, positive_float
 
 SERVICE = "controller"
 
@@ -40,16 +40,6 @@ def default_model_path() -> Path:
     from esb_simulator.model import model_path
 
     return model_path()
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be positive")
-    return value
 
 
 @dataclass
@@ -90,11 +80,11 @@ class ControllerServiceConfig:
                        help="QP solver (env ESB_CONTROLLER_SOLVER, default %(default)s)")
         p.add_argument("--prioritization", choices=[m.value for m in Prioritization],
                        default=Prioritization.RELAXED.value, help="QP (7) none, (12) fixed, (13) relaxed")
-        p.add_argument("--l-delta", type=_positive, default=d.l_delta, help="slack weight (default %(default)g)")
-        p.add_argument("--l-v", type=_positive, default=d.l_v, help="relaxation weight (default %(default)g)")
-        p.add_argument("--kappa", type=_positive, default=d.kappa, help="priority ratio (default %(default)g)")
+        p.add_argument("--l-delta", type=positive_float, default=d.l_delta, help="slack weight (default %(default)g)")
+        p.add_argument("--l-v", type=positive_float, default=d.l_v, help="relaxation weight (default %(default)g)")
+        p.add_argument("--kappa", type=positive_float, default=d.kappa, help="priority ratio (default %(default)g)")
         p.add_argument("--transition-time", type=float, default=1.5, help="stack blend T [s] (default 1.5)")
-        p.add_argument("--vision-max-age", type=_positive, default=cls.vision_max_age,
+        p.add_argument("--vision-max-age", type=positive_float, default=cls.vision_max_age,
                        help="oldest usable tag detection [s of sim time] (default %(default)s)")
         p.add_argument("--lockstep", action="store_true", help="the simulator runs in lockstep (informational)")
         a = p.parse_args(argv)

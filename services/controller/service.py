@@ -8,7 +8,6 @@ touches Zenoh. Requests are applied between cycles at the sim time of the latest
 from __future__ import annotations
 
 import collections
-import signal
 import sys
 import threading
 import time
@@ -23,7 +22,12 @@ from esb_common.models.pinocchio_model import PinocchioModel
 from esb_common.msgs import esb_pb2 as pb
 from esb_common.tasks import TaskSpecError
 from esb_common.topics import DecodeError
-from esb_common.zenoh_session import declare_publisher, latest_value_subscriber, open_session
+from esb_common.zenoh_session import (
+    declare_publisher,
+    latest_value_subscriber,
+    open_service_session,
+    stop_on_signals,
+)
 from esb_controller.config import SERVICE, ControllerServiceConfig, default_model_path
 from esb_controller.cycle import ControlCycle, CycleOutput, MalformedMessageError
 from esb_controller.requests import Event, RequestHandler
@@ -253,14 +257,9 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, ValueError) as exc:  # TaskSpecError and UnknownFrameError are ValueErrors
         print(f"esb_controller: error: {exc}", file=sys.stderr)
         return 2
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    try:
-        session = open_session(config.session)
-    except zenoh.ZError as exc:
-        print(f"esb_controller: error: cannot open the Zenoh session ({exc}); check ESB_ZENOH_CONNECT / "
-              f"ESB_ZENOH_CONFIG", file=sys.stderr)
+    stop = stop_on_signals()
+    session = open_service_session("controller", config.session)
+    if session is None:
         return 1
     with session:
         print(f"esb_controller: robot {config.robot}, solver {config.solver}, kappa {config.weights.kappa:g}, "

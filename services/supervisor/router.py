@@ -7,15 +7,13 @@ Like every service it declares a liveliness token and publishes esb.ServiceStatu
 from __future__ import annotations
 
 import json
-import signal
-import threading
 import time
 
 import zenoh
 
 from esb_common import topics
 from esb_common.msgs import esb_pb2 as pb
-from esb_common.zenoh_session import SessionConfig, declare_publisher
+from esb_common.zenoh_session import SessionConfig, declare_publisher, stop_on_signals
 from esb_supervisor.cli import CliError
 from esb_supervisor.client import zenoh_reason
 
@@ -34,13 +32,6 @@ def router_config(listen: list[str] | None, connect: list[str] | None) -> Sessio
     return config
 
 
-def _stop_on_signals() -> threading.Event:
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    return stop
-
-
 def _listen_endpoints(conf: zenoh.Config) -> str:
     endpoints = json.loads(conf.get_json("listen/endpoints"))
     if isinstance(endpoints, dict):  # per-mode form {router: [...], peer: [...]}
@@ -49,7 +40,7 @@ def _listen_endpoints(conf: zenoh.Config) -> str:
 
 
 def run_router(config: SessionConfig, robot: str) -> int:
-    stop = _stop_on_signals()
+    stop = stop_on_signals()
     started = time.monotonic()
     conf = config.to_zenoh()
     endpoints = _listen_endpoints(conf)

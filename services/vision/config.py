@@ -8,20 +8,10 @@ from dataclasses import dataclass, field
 
 from esb_common.scene import TAG_ID, TAG_SIZE_M
 from esb_common.topics import DEFAULT_ROBOT
-from esb_common.zenoh_session import SessionConfig
+from esb_common.zenoh_session import SessionConfig, positive_float
 from esb_vision.detector import Backend
 
 SERVICE = "vision"
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be positive")
-    return value
 
 
 @dataclass
@@ -43,9 +33,9 @@ class VisionConfig:
         parser.add_argument("--robot", default=os.environ.get("ESB_ROBOT", DEFAULT_ROBOT),
                             help="robot name in the Zenoh keys (env ESB_ROBOT, default %(default)s)")
         parser.add_argument("--tag-id", type=int, default=TAG_ID, help="tag36h11 id (default %(default)s)")
-        parser.add_argument("--tag-size", type=_positive, default=TAG_SIZE_M,
+        parser.add_argument("--tag-size", type=positive_float, default=TAG_SIZE_M,
                             help="edge of the tag's outer black square [m] (default %(default)s)")
-        parser.add_argument("--max-rate", type=_positive, default=cls.max_rate_hz,
+        parser.add_argument("--max-rate", type=positive_float, default=cls.max_rate_hz,
                             help="most frames processed per second (default %(default)s)")
         parser.add_argument("--backend", choices=[b.value for b in Backend], default=Backend.ARUCO.value,
                             help="tag detector (default %(default)s)")

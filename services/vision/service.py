@@ -9,8 +9,6 @@ topic until a camera calibration has arrived.
 from __future__ import annotations
 
 import collections
-import signal
-import sys
 import threading
 import time
 
@@ -20,7 +18,12 @@ import zenoh
 from esb_common import topics
 from esb_common.msgs import esb_pb2 as pb
 from esb_common.topics import DecodeError
-from esb_common.zenoh_session import declare_publisher, latest_value_subscriber, open_session
+from esb_common.zenoh_session import (
+    declare_publisher,
+    latest_value_subscriber,
+    open_service_session,
+    stop_on_signals,
+)
 from esb_vision.config import SERVICE, VisionConfig
 from esb_vision.detector import Detection, TagDetector
 from esb_vision.frames import Intrinsics, decode_calibration, decode_image, stamp_seconds
@@ -147,14 +150,9 @@ class VisionService:
 
 def main(argv: list[str] | None = None) -> int:
     config = VisionConfig.from_args(argv)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    try:
-        session = open_session(config.session)
-    except zenoh.ZError as exc:
-        print(f"esb_vision: error: cannot open the Zenoh session ({exc}); check ESB_ZENOH_CONNECT / "
-              f"ESB_ZENOH_CONFIG", file=sys.stderr)
+    stop = stop_on_signals()
+    session = open_service_session("vision", config.session)
+    if session is None:
         return 1
     with session:
         VisionService(config, session).run(stop)
