@@ -33,9 +33,10 @@ COPY pyproject.toml /src/
 RUN set -eu; if [ "$PIP_OFFLINE" = 1 ]; then set -- --no-index --find-links /tmp/build; else set --; fi; \
     pip install --quiet --no-deps "$@" /src && rm -rf /tmp/build /src /root/.cache
 
-# The container helpers: health check, client-mode shim (docker/sitecustomize.py explains it).
+# The container helpers: health check, client-mode shim (docker/esb_client_mode.py explains it).
 COPY docker/healthcheck.py /opt/esb-docker/healthcheck.py
-COPY docker/sitecustomize.py /opt/esb/lib/python3.11/site-packages/sitecustomize.py
+COPY docker/esb_client_mode.py /opt/esb/lib/python3.11/site-packages/
+RUN echo "import esb_client_mode" > /opt/esb/lib/python3.11/site-packages/esb_client_mode.pth
 
 USER esb
 WORKDIR /home/esb

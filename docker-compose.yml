@@ -4,13 +4,13 @@
 # which authenticates each one (user/password) and enforces the access control of docker/gen_credentials.py.
 #
 # Variables: ESB_SCENARIO (shipped name or path in the image; default paper = eq. 56, paper_short for
-# tests), ESB_ROBOT, ESB_UID/ESB_GID (owner of the files in ./logs), ESB_LOGS, ESB_SECRETS,
+# tests), ESB_SIM_LOCKSTEP, ESB_SIM_WATCHDOG_CYCLES, ESB_ROBOT, ESB_UID/ESB_GID (owner of the files in ./logs), ESB_LOGS, ESB_SECRETS,
 # ESB_FOXGLOVE_PUBLISH (host address:port of the live view, default 127.0.0.1:8765), ESB_IMAGE.
 
 x-esb-env: &esb-env
   ESB_ROBOT: ${ESB_ROBOT:-iiwa}
   ESB_ZENOH_CONNECT: tcp/router:7447
-  ESB_ZENOH_MODE: client             # all traffic through the router (docker/sitecustomize.py)
+  ESB_ZENOH_MODE: client             # all traffic through the router (docker/esb_client_mode.py)
   ESB_ZENOH_CONFIG: /etc/esb/zenoh/zenoh.json5
 
 x-esb-service: &esb-service
@@ -50,6 +50,13 @@ services:
   simulator:
     <<: *esb-service
     command: ["python", "-m", "esb_simulator"]
+    environment:
+      <<: *esb-env
+      ESB_SIM_LOCKSTEP: ${ESB_SIM_LOCKSTEP:-0}                # 1: steps only when the controller answered
+      ESB_SIM_WATCHDOG_CYCLES: ${ESB_SIM_WATCHDOG_CYCLES:-5}  # hold after this many cycles without a command
+    depends_on:                      # the controller first: its first answers are not late
+      router: {condition: service_healthy}
+      controller: {condition: service_healthy}
     volumes: ["${ESB_SECRETS:-./docker/secrets}/simulator:/etc/esb/zenoh:ro"]
     restart: on-failure              # a restart re-initialises the robot: do not loop on a bug
     healthcheck:

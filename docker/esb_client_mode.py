@@ -3,8 +3,9 @@
 The router enforces access control only on traffic it forwards, and a zenoh 1.x router does not forward
 between peers (peers are expected to reach each other directly, which would bypass it). So in the
 containers every service is a client of the router. SessionConfig takes its mode from the code, not the
-environment; until esb_common.zenoh_session reads ESB_ZENOH_MODE itself, this module (installed as the
-image's sitecustomize, imported at interpreter start) applies it. Routers keep their mode.
+environment; until esb_common.zenoh_session reads ESB_ZENOH_MODE itself, this module applies it. The
+image imports it at interpreter start through a .pth file (not sitecustomize: Debian's own shadows it).
+Routers keep their mode.
 """
 
 import os

@@ -1,0 +1,115 @@
+"""Helpers of the docker tests: the offline image build, a compose project in a temporary folder, probes."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+IMAGE = "esb-stack:test"
+PROBE = Path(__file__).with_name("docker_probe.py")
+SERVICES = ("router", "simulator", "vision", "controller", "recorder")  # the long-running ones
+
+
+def run(cmd: list[str], timeout: float = 120, check: bool = True, env: dict | None = None) -> str:
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"{' '.join(cmd)} failed ({proc.returncode}):\n"
+                             f"{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
+    return proc.stdout
+
+
+def compose_command() -> list[str]:
+    """The Compose v2 plugin where present, else the standalone docker-compose (both read the same file)."""
+    if subprocess.run(["docker", "compose", "version"], capture_output=True).returncode == 0:
+        return ["docker", "compose"]
+    if shutil.which("docker-compose"):
+        return ["docker-compose"]
+    raise AssertionError("neither `docker compose` nor `docker-compose` is installed")
+
+
+def build_image() -> None:
+    """Offline base + wheels + project image; each step reuses its cached result when inputs are unchanged."""
+    env = {**os.environ, "ESB_IMAGE": IMAGE}
+    out = run(["bash", str(ROOT / "docker" / "build-offline-base.sh")], timeout=1800, env=env)
+    print(out)
+
+
+@dataclass
+class Stack:
+    """One compose project (unique name, own secrets and logs folders) of the test image."""
+
+    workdir: Path
+    env_overrides: dict[str, str] = field(default_factory=dict)
+    name: str = field(default_factory=lambda: f"esbtest{uuid.uuid4().hex[:8]}")
+
+    def __post_init__(self) -> None:
+        self.secrets = self.workdir / "secrets"
+        self.logs = self.workdir / "logs"
+        self.logs.mkdir()
+        os.chmod(self.logs, 0o777)  # the containers' user (uid 1000) writes here, whoever runs the tests
+        run(["python3", str(ROOT / "docker" / "gen_credentials.py"), "--dir", str(self.secrets)])
+        self.env = {**os.environ, "ESB_IMAGE": IMAGE, "ESB_SECRETS": str(self.secrets), "ESB_LOGS": str(self.logs),
+                    "ESB_FOXGLOVE_PUBLISH": "127.0.0.1:", **self.env_overrides}
+        self.base = [*compose_command(), "-f", str(ROOT / "docker-compose.yml"), "-p", self.name]
+
+    def compose(self, *args: str, timeout: float = 180, check: bool = True) -> str:
+        return run([*self.base, *args], timeout=timeout, check=check, env=self.env)
+
+    def container(self, service: str) -> str:
+        return self.compose("ps", "-q", service).strip()
+
+    def state(self, service: str) -> dict:
+        return json.loads(run(["docker", "inspect", "-f", "{{json .State}}", self.container(service)]))
+
+    def wait_healthy(self, services=SERVICES, timeout: float = 180) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            health = {s: self.state(s).get("Health", {}).get("Status") for s in services}
+            if all(h == "healthy" for h in health.values()):
+                return
+            time.sleep(2)
+        raise AssertionError(f"not healthy after {timeout} s: {health}\n{self.compose('logs', '--tail', '30')}")
+
+    def wait_exit(self, service: str, timeout: float) -> int:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            state = self.state(service)
+            if state["Status"] == "exited":
+                return state["ExitCode"]
+            time.sleep(2)
+        raise AssertionError(f"{service} still running after {timeout} s:\n{self.compose('logs', '--tail', '40')}")
+
+    @property
+    def network(self) -> str:
+        return f"{self.name}_esb"
+
+    def probe(self, *args: str, credentials: str | None, detach: bool = False):
+        """tests/docker_probe.py in a container on the project's network, as `credentials` (a service) or none."""
+        cmd = ["docker", "run", "--rm", "--network", self.network, "-e", "ESB_ZENOH_CONNECT=tcp/router:7447",
+               "-e", "ESB_ZENOH_MODE=client", "-v", f"{PROBE}:/probe.py:ro"]
+        if credentials:
+            cmd += ["-e", "ESB_ZENOH_CONFIG=/etc/esb/zenoh/zenoh.json5",
+                    "-v", f"{self.secrets / credentials}:/etc/esb/zenoh:ro"]
+        cmd += [IMAGE, "python", "/probe.py", *args]
+        if detach:
+            return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        return json.loads(run(cmd, timeout=60).strip().splitlines()[-1])
+
+    def project_containers(self) -> list[str]:
+        return run(["docker", "ps", "-aq", "--filter", f"label=com.docker.compose.project={self.name}"]).split()
+
+    def down(self) -> None:
+        self.compose("down", "-t", "30", "--remove-orphans", timeout=240, check=False)
+
+
+def finish(proc: subprocess.Popen, timeout: float = 90) -> dict:
+    out, err = proc.communicate(timeout=timeout)
+    assert proc.returncode == 0, f"probe failed: {err[-2000:]}"
+    return json.loads(out.strip().splitlines()[-1])

@@ -1,0 +1,120 @@
+"""The whole system under `docker compose`: built offline, secured by the router's ACL, fault-tested.
+
+One compose project (unique name, temporary secrets and logs) runs through the tests of this module in
+order: the short scenario completes, sessions without rights are refused, a vision network cut and a
+controller kill are survived, and `down` leaves nothing running and a complete log.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from docker_support import Stack, build_image, finish, run
+
+from esb_common import topics
+from esb_simulator.model import POSITION_LIMITS
+from esb_supervisor.log_read import LogFile
+
+pytestmark = [pytest.mark.docker, pytest.mark.slow, pytest.mark.timeout(1800)]
+
+SCENARIO_TIMEOUT_S = 240  # paper_short is 33 s of simulation time
+
+
+@pytest.fixture(scope="module")
+def stack(tmp_path_factory):
+    build_image()
+    # Lockstep: the simulator waits for each command, so a busy CI machine does not trip the watchdog by
+    # being late; a dead controller still makes it hold (each cycle then runs as a miss after 1 s).
+    s = Stack(tmp_path_factory.mktemp("docker"), {"ESB_SCENARIO": "paper_short", "ESB_SIM_LOCKSTEP": "1"})
+    try:
+        s.compose("up", "-d", timeout=300)
+        yield s
+    finally:
+        s.down()
+
+
+def test_up_every_service_healthy_and_the_scenario_completes(stack):
+    stack.wait_healthy()
+    assert stack.wait_exit("supervisor", SCENARIO_TIMEOUT_S) == 0, stack.compose("logs", "supervisor")
+    played = stack.compose("logs", "supervisor")
+    assert "stack 'p2 < p1 < v': applied" in played, played
+    stack.wait_healthy()  # the others keep running after the scenario
+
+
+def test_sessions_without_rights_are_refused(stack):
+    watcher = stack.probe("watch", "12", credentials="recorder", detach=True)
+    time.sleep(3)
+    anonymous = stack.probe("trespass", credentials=None)
+    vision = stack.probe("trespass", credentials="vision")
+    supervisor = stack.probe("trespass", credentials="supervisor")
+    seen = finish(watcher)
+    assert anonymous["open"] is False, anonymous  # no user/password: the router refuses the session
+    assert vision["open"] and supervisor["open"]
+    assert seen["commands"] > 0, "the watcher saw no joint commands at all: the test proves nothing"
+    assert seen["impostor_commands"] == 0, seen  # only the controller may command the robot
+    assert vision["stack_replies"] == 0, vision  # only the supervisor may change the stack...
+    assert supervisor["stack_replies"] == 1, supervisor  # ...and it can
+
+
+def _suspended(status: dict) -> bool:
+    return "v" in status["suspended"]
+
+
+def test_vision_network_cut_suspends_and_resumes_the_vision_task(stack):
+    vision = stack.container("vision")
+    watcher = stack.probe("watch", "24", credentials="recorder", detach=True)
+    time.sleep(4)
+    cut = time.time_ns()
+    run(["docker", "network", "disconnect", stack.network, vision])
+    time.sleep(8)
+    back = time.time_ns()
+    run(["docker", "network", "connect", "--alias", "vision", stack.network, vision])
+    seen = finish(watcher)
+    statuses = seen["statuses"]
+    before = [s for s in statuses if s["t"] < cut]
+    during = [s for s in statuses if cut + 3e9 < s["t"] < back]
+    after = [s for s in statuses if s["t"] > back + 8e9]
+    assert before and during and after, (len(before), len(during), len(after))
+    assert not any(_suspended(s) for s in before), "vision task suspended before the cut"
+    assert all(_suspended(s) for s in during), "vision task not suspended while vision was cut off"
+    assert not _suspended(after[-1]), "vision task still suspended after the reconnect"
+    # The controller kept its period: its statuses kept coming through the cut, without a long gap.
+    stamps = np.array([s["t"] for s in statuses if cut < s["t"] < back]) / 1e9
+    assert len(stamps) > 100 and np.diff(stamps).max() < 1.0, np.diff(stamps).max()
+
+
+def test_controller_kill_holds_the_robot_and_start_resumes_without_a_jump(stack):
+    watcher = stack.probe("watch", "30", credentials="recorder", detach=True)
+    time.sleep(4)
+    killed = time.time_ns()
+    stack.compose("kill", "controller")
+    time.sleep(10)
+    started = time.time_ns()
+    stack.compose("start", "controller")
+    seen = finish(watcher)
+    states = seen["states"]
+    q = np.array([s["q"] for s in states])
+    assert np.all(np.abs(q) <= POSITION_LIMITS), "a joint limit was exceeded"
+    held = [s for s in states if killed < s["t"] < started and s["holding"]]
+    assert held, "the simulator did not hold while the controller was dead"
+    resumed = [s for s in states if s["t"] > started and not s["holding"]]
+    assert resumed, "the simulator did not resume after the controller came back"
+    # No jump in q_d across the resume: consecutive desired positions stay close.
+    q_d = np.array([s["q_d"] for s in states if s["t"] > killed])
+    assert np.abs(np.diff(q_d, axis=0)).max() < 0.02, np.abs(np.diff(q_d, axis=0)).max()
+
+
+def test_down_leaves_no_container_and_a_complete_log(stack):
+    stack.down()
+    assert stack.project_containers() == []
+    logs = sorted(stack.logs.glob("*.mcap"))
+    assert len(logs) == 1, logs
+    with LogFile(logs[0]) as log:  # raises unless the MCAP file is complete (summary written on SIGTERM)
+        recorded = {c.topic for c in log.channels}
+    for topic in topics.TOPICS:
+        if topic is not topics.SERVICE_STATUS:
+            assert topic.key() in recorded, f"{topic.key()} missing from the log"
+    for service in ("router", "simulator", "vision", "controller", "recorder", "camera"):
+        assert topics.service_status_key(service) in recorded
