@@ -11,8 +11,11 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 IMAGE = "esb-stack:test"
+BASE_IMAGE = "esb-base:bookworm"  # the default of docker/build-offline-base.sh
 PROBE = Path(__file__).with_name("docker_probe.py")
 SERVICES = ("router", "simulator", "vision", "controller", "recorder")  # the long-running ones
 
@@ -36,6 +39,10 @@ def compose_command() -> list[str]:
 
 def build_image() -> None:
     """Offline base + wheels + project image; each step reuses its cached result when inputs are unchanged."""
+    base_missing = subprocess.run(["docker", "image", "inspect", BASE_IMAGE], capture_output=True).returncode != 0
+    if base_missing and (os.geteuid() != 0 or not shutil.which("debootstrap")):
+        pytest.skip(f"no {BASE_IMAGE} image and building it needs root and debootstrap: "
+                    "run `sudo docker/build-offline-base.sh` once")
     env = {**os.environ, "ESB_IMAGE": IMAGE}
     out = run(["bash", str(ROOT / "docker" / "build-offline-base.sh")], timeout=1800, env=env)
     print(out)

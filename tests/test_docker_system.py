@@ -116,5 +116,5 @@ def test_down_leaves_no_container_and_a_complete_log(stack):
     for topic in topics.TOPICS:
         if topic is not topics.SERVICE_STATUS:
             assert topic.key() in recorded, f"{topic.key()} missing from the log"
-    for service in ("router", "simulator", "vision", "controller", "recorder", "camera"):
+    for service in ("router", "simulator", "vision", "controller", "recorder"):  # no camera process in lockstep
         assert topics.service_status_key(service) in recorded
