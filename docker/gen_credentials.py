@@ -9,8 +9,10 @@ Writes, under --dir (git-ignored, never committed):
 Each container mounts only its own folder. Every session must authenticate (usrpwd), so every admitted
 session has one of these user names; the ACL is deny-by-default and allows:
   everyone:    publish/subscribe/liveliness on esb/**, queries on the simulator's request key, replies;
-  controller:  the only publisher of esb/<robot>/joint_command (explicit deny for all others);
+  controller:  the only publisher of esb/<robot>/joint_command and the only server of stack requests
+               (explicit denials for all others);
   supervisor:  the only one that may query esb/<robot>/controller/request (stack and task changes).
+A query on a wider key expression (esb/**) matches no allowance and is refused too.
 Rotate: run again with --force, then `docker compose up -d --force-recreate` (the router reads the
 dictionary at start, so every service must restart with its new password).
 """
