@@ -2,7 +2,8 @@
 
 Sessions are peers connected to a router (`esb router`); multicast scouting is off. Endpoints come
 from, in order: an explicit argument, ESB_ZENOH_CONNECT / ESB_ZENOH_LISTEN (comma-separated), a JSON5
-file named by ESB_ZENOH_CONFIG, or the default router at tcp/127.0.0.1:7447.
+file named by ESB_ZENOH_CONFIG, or the default router at tcp/127.0.0.1:7447. ESB_ZENOH_MODE=client makes
+services clients of the router, so that all traffic passes it (where it enforces access control).
 """
 
 from __future__ import annotations
@@ -39,6 +40,8 @@ class SessionConfig:
     def from_env(cls, mode: str = "peer", connect: list[str] | None = None,
                  listen: list[str] | None = None) -> SessionConfig:
         env = os.environ
+        if mode != "router":
+            mode = env.get("ESB_ZENOH_MODE") or mode
         return cls(
             mode=mode,
             connect=connect if connect is not None else (_split(env.get("ESB_ZENOH_CONNECT")) or
