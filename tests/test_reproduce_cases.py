@@ -50,5 +50,5 @@ def test_claims_can_fail():
 def test_dependent_top_task_floor_is_prop6():
     """h_1 ends near h_2 / kappa (Prop. 6's set), far from h_2 and h_3."""
     s = _run("dependent", iterations=3000).summary
-    h = s["h_final"]
+    h = dict(zip(s["tasks"], s["h_final"], strict=True))
     assert abs(h["T1"]) < 2 * abs(h["T2"]) / s["params"]["kappa"]

@@ -1,9 +1,10 @@
 """What a reproduction case is: default parameters, a run that returns a summary and time series.
 
 `esb reproduce CASE --json FILE` writes `summary`; `--plot` draws `series` (plots live in the supervisor,
-this package stays free of I/O). Required summary keys: case, params, q_final, h_final, v_final_norm,
-min_safety_h, u_max_abs, qp_per_cycle, solve_us_median, solve_us_p99, claims (name -> bool), plus
-max_du_transition / max_du_hard_switch where there is a transition.
+this package stays free of I/O). Required summary keys: case, params, q_final, tasks, h_final (a list in
+the order of `tasks`), v_final_norm, min_safety_h, u_max_abs, qp_per_cycle, solve_us_median,
+solve_us_p99, claims (name -> bool), plus max_du_transition / max_du_hard_switch where there is a
+transition.
 """
 
 from __future__ import annotations

@@ -129,8 +129,9 @@ def _qp_per_cycle(s: dict, window: np.ndarray | None) -> dict[str, Any]:
 
 def _summary(name: str, p: dict, s: dict, ctl: TorqueController, window: np.ndarray | None) -> dict[str, Any]:
     med, p99 = _stats(s["solve_us"])
-    h_final = {k: float(s[k][-1]) for k in sorted(ctl.tasks)}
-    return {"case": name, "params": p, "q_final": s["q_final"].tolist(), "h_final": h_final,
+    tasks = sorted(ctl.tasks)
+    return {"case": name, "params": p, "q_final": s["q_final"].tolist(), "tasks": tasks,
+            "h_final": [float(s[k][-1]) for k in tasks],
             "v_final_norm": float(s["v_norm"][-1]), "min_safety_h": _min_or_none(s["min_safety_h"]),
             "u_max_abs": float(np.abs(s["tau"]).max()), "tau_norm_max": float(np.linalg.norm(s["tau"], axis=1).max()),
             "qp_per_cycle": _qp_per_cycle(s, window), "solve_us_median": med, "solve_us_p99": p99,

@@ -106,7 +106,9 @@ def report(case: Case, result: CaseResult) -> bool:
     median, p99 = s.get("solve_us_median", float("nan")), s.get("solve_us_p99", float("nan"))
     timing = f"solve {median:.0f} us median, {p99:.0f} p99"
     print(f"  {s.get('iterations', '?')} iterations, {timing}, QP failures {s.get('qp_failures', 0)}")
-    for key in ("h_final", "v_final_norm", "max_du_transition", "max_du_hard_switch", "rank_loss_at", "min_safety_h"):
+    if isinstance(s.get("h_final"), list) and "tasks" in s:
+        print("  h_final: " + ", ".join(f"{n} {h:.3g}" for n, h in zip(s["tasks"], s["h_final"], strict=True)))
+    for key in ("v_final_norm", "max_du_transition", "max_du_hard_switch", "rank_loss_at", "min_safety_h"):
         if s.get(key) is not None:
             value = s[key]
             shown = {k: f"{v:.3g}" for k, v in value.items()} if isinstance(value, dict) else value
