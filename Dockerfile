@@ -3,8 +3,8 @@
 # Debian's packages and a wheel folder first: docker/build-offline-base.sh (it then builds this file with
 # BASE_IMAGE=esb-base:bookworm PIP_OFFLINE=1).
 ARG BASE_IMAGE=python:3.11-slim-bookworm
-FROM ${BASE_IMAGE}
 
+FROM ${BASE_IMAGE} AS system
 # MuJoCo renders the wrist camera off-screen through EGL on Mesa (CPU, no GPU needed); pinocchio needs OpenMP.
 ENV MUJOCO_GL=egl PYOPENGL_PLATFORM=egl PYTHONUNBUFFERED=1 PIP_DISABLE_PIP_VERSION_CHECK=1 \
     PATH=/opt/esb/bin:$PATH HOME=/home/esb MPLCONFIGDIR=/tmp/matplotlib
@@ -14,24 +14,30 @@ RUN set -eu; pkgs="libegl1 libegl-mesa0 libgl1-mesa-dri libgles2 libgomp1"; \
         apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $pkgs \
         && rm -rf /var/lib/apt/lists/*; \
     fi; \
-    python3 -m venv /opt/esb; \
     useradd --uid 1000 --create-home --home-dir /home/esb --shell /bin/bash esb
 
-# Dependencies first (their layer survives source edits). PIP_OFFLINE=1: only the wheels in docker/wheelhouse
-# (they include setuptools and wheel for the project's isolated build).
+# The build stage holds the wheels; the final image gets only the virtual environment and the project wheel.
+FROM system AS build
+# PIP_OFFLINE=1: only the wheels in docker/wheelhouse (with setuptools and wheel for the project's build).
 # The bracket glob lets the COPY succeed when that folder does not exist (a registry-backed build).
 ARG PIP_OFFLINE=0
 COPY pyproject.toml docker/requirements.py docker/wheelhous[e] /tmp/build/
 RUN set -eu; cd /tmp/build; \
     if [ "$PIP_OFFLINE" = 1 ]; then set -- --no-index --find-links /tmp/build; else set --; fi; \
+    python3 -m venv /opt/esb; \
     python3 requirements.py pyproject.toml > requirements.txt; \
     pip install --quiet "$@" -r requirements.txt
-
 COPY common /src/common
 COPY services /src/services
 COPY pyproject.toml /src/
 RUN set -eu; if [ "$PIP_OFFLINE" = 1 ]; then set -- --no-index --find-links /tmp/build; else set --; fi; \
-    pip install --quiet --no-deps "$@" /src && rm -rf /tmp/build /src /root/.cache
+    pip wheel --quiet --no-deps "$@" --wheel-dir /tmp/dist /src
+
+FROM system
+# Dependencies first: this layer is reused as long as they do not change.
+COPY --from=build /opt/esb /opt/esb
+COPY --from=build /tmp/dist /tmp/dist
+RUN pip install --quiet --no-deps --no-index /tmp/dist/*.whl && rm -rf /tmp/dist /root/.cache
 
 # The container helpers: health check, client-mode shim (docker/esb_client_mode.py explains it).
 COPY docker/healthcheck.py /opt/esb-docker/healthcheck.py
