@@ -92,6 +92,7 @@ class TorqueController(EsbController):
         self._t_prev = 0.0
         self._dyn: _Dynamics | None = None
         self._drift: dict[str, np.ndarray] = {}
+        self._row_cache: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self._solve_s = 0.0
         self._sizes: list[tuple[int, int]] = []
 
@@ -108,7 +109,7 @@ class TorqueController(EsbController):
         nominal = (model.gravity(q) if cfg.gravity_compensation else np.zeros(model.nq)) - cfg.damping * qd
         self._dyn = _Dynamics(qd, np.linalg.inv(model.mass_matrix(q)),
                               -model.nonlinear_effects(q, qd) - model.friction * qd, nominal)
-        self._solve_s, self._sizes = 0.0, []
+        self._solve_s, self._sizes, self._row_cache = 0.0, [], {}
         base = super().step(q, t)  # evaluates at q, builds rows below, solves, blends (Prop. 7)
         tau_qp = base.u if base.ok else model.gravity(q)  # a failed QP holds the arm against gravity
         tau = self._bound(tau_qp, t)
@@ -121,10 +122,17 @@ class TorqueController(EsbController):
 
     # --- rows of QP (50) ----------------------------------------------------------------------
     def _task_rows(self, stack: Stack, values: dict[str, TaskValue]) -> tuple[np.ndarray, np.ndarray]:
-        rows = [self._rows(values[name], self._drift[name], self.tasks[name].gain) for name in stack.tasks]
+        rows = [self._task_row(name, values[name]) for name in stack.tasks]
         if not rows:
             return np.zeros((0, self.model.nq)), np.zeros(0)
         return np.vstack([r[0] for r in rows]), np.concatenate([r[1] for r in rows])
+
+    def _task_row(self, name: str, val: TaskValue) -> tuple[np.ndarray, np.ndarray]:
+        """A task's row, computed once per cycle however many stacks (transitions) use it."""
+        row = self._row_cache.get(name)
+        if row is None:
+            row = self._row_cache[name] = self._rows(val, self._drift[name], self.tasks[name].gain)
+        return row
 
     def _safety_rows(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         rows = [self._rows(task.evaluate(self.model, t), self._drift[name], task.gain)

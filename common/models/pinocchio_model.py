@@ -5,6 +5,7 @@ Frames are pinocchio frames: MJCF bodies and sites keep their names.
 
 from __future__ import annotations
 
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -22,8 +23,13 @@ class PinocchioDynamics(DynamicModel):
     data: pin.Data
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        M = pin.crba(self.model, self.data, np.asarray(q, float))
-        return np.triu(M) + np.triu(M, 1).T  # crba fills the upper triangle
+        M = pin.crba(self.model, self.data, np.asarray(q, float)).copy()
+        M[self._lower] = M.T[self._lower]  # crba fills the upper triangle only
+        return M
+
+    @cached_property
+    def _lower(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.tril_indices(self.model.nv, -1)
 
     def nonlinear_effects(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         return pin.nonLinearEffects(self.model, self.data, np.asarray(q, float), np.asarray(qd, float))
