@@ -4,8 +4,9 @@
 # which authenticates each one (user/password) and enforces the access control of docker/gen_credentials.py.
 #
 # Variables: ESB_SCENARIO (shipped name or path in the image; default paper = eq. 56, paper_short for
-# tests), ESB_SIM_LOCKSTEP, ESB_SIM_WATCHDOG_CYCLES, ESB_ROBOT, ESB_UID/ESB_GID (owner of the files in ./logs), ESB_LOGS, ESB_SECRETS,
-# ESB_FOXGLOVE_PUBLISH (host address:port of the live view, default 127.0.0.1:8765), ESB_IMAGE.
+# tests), ESB_SIM_LOCKSTEP, ESB_SIM_WATCHDOG_CYCLES, ESB_ROBOT, ESB_UID/ESB_GID (owner of the files in
+# ./logs), ESB_LOGS, ESB_SECRETS, ESB_FOXGLOVE_PUBLISH (host address:port of the live view, default
+# 127.0.0.1:8765), ESB_IMAGE; for `build`: ESB_BASE_IMAGE, ESB_PIP_OFFLINE.
 
 x-esb-env: &esb-env
   ESB_ROBOT: ${ESB_ROBOT:-iiwa}
