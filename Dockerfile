@@ -39,10 +39,7 @@ COPY --from=build /opt/esb /opt/esb
 COPY --from=build /tmp/dist /tmp/dist
 RUN pip install --quiet --no-deps --no-index /tmp/dist/*.whl && rm -rf /tmp/dist /root/.cache
 
-# The container helpers: health check, client-mode shim (docker/esb_client_mode.py explains it).
 COPY docker/healthcheck.py /opt/esb-docker/healthcheck.py
-COPY docker/esb_client_mode.py /opt/esb/lib/python3.11/site-packages/
-RUN echo "import esb_client_mode" > /opt/esb/lib/python3.11/site-packages/esb_client_mode.pth
 
 USER esb
 WORKDIR /home/esb

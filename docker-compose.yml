@@ -11,7 +11,7 @@
 x-esb-env: &esb-env
   ESB_ROBOT: ${ESB_ROBOT:-iiwa}
   ESB_ZENOH_CONNECT: tcp/router:7447
-  ESB_ZENOH_MODE: client             # all traffic through the router (docker/esb_client_mode.py)
+  ESB_ZENOH_MODE: client             # all traffic through the router, which enforces the ACL
   ESB_ZENOH_CONFIG: /etc/esb/zenoh/zenoh.json5
 
 x-esb-service: &esb-service
