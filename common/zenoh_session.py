@@ -9,6 +9,7 @@ services clients of the router, so that all traffic passes it (where it enforces
 from __future__ import annotations
 
 import argparse
+import collections
 import json
 import os
 import signal
@@ -81,9 +82,36 @@ def declare_publisher(session: zenoh.Session, topic: Topic, key: str) -> zenoh.P
     return session.declare_publisher(key, **_QOS[topic.qos])
 
 
-def latest_value_subscriber(session: zenoh.Session, key: str) -> zenoh.Subscriber:
-    """A subscriber the loop polls with try_recv(); it keeps only the newest sample, never blocks."""
-    return session.declare_subscriber(key, zenoh.handlers.RingChannel(1))
+def latest_value_subscriber(session: zenoh.Session, key: str, wake: threading.Event | None = None):
+    """A subscriber the loop polls with try_recv(); it keeps only the newest sample, never blocks.
+
+    With `wake`, each sample also sets that event, so an idle loop can wait on it instead of sleeping."""
+    if wake is None:
+        return session.declare_subscriber(key, zenoh.handlers.RingChannel(1))
+    return LatestSample(session, key, wake)
+
+
+class LatestSample:
+    """The newest sample of a key. The callback only appends to a one-slot deque (atomic under the GIL)
+    and sets an event: it never blocks and never calls Zenoh."""
+
+    def __init__(self, session: zenoh.Session, key: str, wake: threading.Event):
+        self._slot: collections.deque[zenoh.Sample] = collections.deque(maxlen=1)
+        self._wake = wake
+        self._subscriber = session.declare_subscriber(key, self._on_sample)
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        self._slot.append(sample)
+        self._wake.set()
+
+    def try_recv(self) -> zenoh.Sample | None:
+        try:
+            return self._slot.popleft()
+        except IndexError:
+            return None
+
+    def undeclare(self) -> None:
+        self._subscriber.undeclare()
 
 
 def open_service_session(service: str, config: SessionConfig) -> zenoh.Session | None:

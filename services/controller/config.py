@@ -56,7 +56,7 @@ class ControllerServiceConfig:
     max_tracking_error: float = 0.2  # |q_d - q| per joint [rad] kept by clamping q_d (no wind-up while blocked)
     resync_gap: float = 0.5  # a jump in state stamps larger than this [s] (or backwards) re-synchronises q_d
     status_period_s: float = 0.5  # ServiceStatus
-    poll_s: float = 1e-4  # idle sleep of the loop
+    poll_s: float = 2e-3  # longest idle wait of the loop (a state or tag sample ends it at once)
     lockstep: bool = False  # informational: the simulator waits for each command
     session: SessionConfig = field(default_factory=SessionConfig.from_env)
 

@@ -60,8 +60,9 @@ class ControllerService:
         self.cycle = ControlCycle(controller, config)
         self.requests = RequestHandler(controller, config.vision_max_age, self.summary)
         robot = config.robot
-        self._state_sub = latest_value_subscriber(session, topics.JOINT_STATE.key(robot))
-        self._tag_sub = latest_value_subscriber(session, topics.TAG_DETECTION.key(robot))
+        self._wake = threading.Event()  # set by every state or tag sample: the idle loop waits on it
+        self._state_sub = latest_value_subscriber(session, topics.JOINT_STATE.key(robot), self._wake)
+        self._tag_sub = latest_value_subscriber(session, topics.TAG_DETECTION.key(robot), self._wake)
         self._queryable = session.declare_queryable(topics.controller_request_key(robot),
                                                     zenoh.handlers.FifoChannel(64))
         self._command_pub = declare_publisher(session, topics.JOINT_COMMAND, topics.JOINT_COMMAND.key(robot))
@@ -86,6 +87,7 @@ class ControllerService:
     # --- loop -------------------------------------------------------------------------------
     def run(self, stop: threading.Event) -> None:
         while not stop.is_set():
+            self._wake.clear()  # before polling, so a sample arriving meanwhile still wakes the wait below
             worked = self._poll_tag()
             worked = self._poll_state() or worked
             worked = self._poll_requests() or worked
@@ -95,7 +97,7 @@ class ControllerService:
                 self._publish_service_status()
                 self._next_service_status = now + self.config.status_period_s
             if not worked:
-                time.sleep(self.config.poll_s)
+                self._wake.wait(self.config.poll_s)
 
     def _drop(self, why: str) -> None:
         self.counters["dropped_messages"] += 1
