@@ -22,8 +22,9 @@ def setup():
     return ControlCycle(controller, config), RequestHandler(controller, config.vision_max_age)
 
 
-def state(seq, q, holding=False, qdot=None):
-    msg = pb.JointState(position=list(q), velocity=list(np.zeros(7) if qdot is None else qdot), holding=holding)
+def state(seq, q, holding=False, qdot=None, reason="operator asked to hold"):
+    msg = pb.JointState(position=list(q), velocity=list(np.zeros(7) if qdot is None else qdot), holding=holding,
+                        hold_reason=reason if holding else "")
     msg.header.seq, msg.header.stamp = seq, seq * DT
     return msg
 
@@ -141,6 +142,18 @@ def test_simulator_hold_keeps_q_d_on_the_measured_q(setup):
     assert np.allclose(out.command.position, moved) and out.status.holding
     assert [e.kind for e in out.events] == ["resync"] and not out.rearm
     assert not cycle.on_state(state(102, moved, holding=True)).events
+
+
+def test_a_watchdog_hold_for_late_commands_is_re_armed_explicitly(setup):
+    cycle, handler = setup
+    handler.handle(pb.Request(command="stack.set", argument="p1"), 0.0)
+    _, q = run(cycle, DEFAULT_Q0, 100)
+    late = cycle.on_state(state(101, q, holding=True, reason="no fresh command for 5 cycles"))
+    assert late.rearm and np.allclose(late.command.position, q)  # q_d on the held q before the re-arm
+    stale = cycle.on_state(state(102, q, holding=True, reason="stale command: answers state 90, 12 cycles old"))
+    assert stale.rearm
+    nan = cycle.on_state(state(103, q, holding=True, reason="invalid command: NaN or inf in velocity or position"))
+    assert not nan.rearm  # not a stall: the operator decides
 
 
 def test_stamp_jump_resyncs(setup):

@@ -56,6 +56,7 @@ class ControllerServiceConfig:
     max_tracking_error: float = 0.2  # |q_d - q| per joint [rad] kept by clamping q_d (no wind-up while blocked)
     resync_gap: float = 0.5  # a jump in state stamps larger than this [s] (or backwards) re-synchronises q_d
     status_period_s: float = 0.5  # ServiceStatus
+    rearm_after_watchdog: bool = True  # re-arm a simulator that held because our commands came late
     poll_s: float = 2e-3  # longest idle wait of the loop (a state or tag sample ends it at once)
     lockstep: bool = False  # informational: the simulator waits for each command
     session: SessionConfig = field(default_factory=SessionConfig.from_env)
@@ -87,6 +88,10 @@ class ControllerServiceConfig:
         p.add_argument("--vision-max-age", type=positive_float, default=cls.vision_max_age,
                        help="oldest usable tag detection [s of sim time] (default %(default)s)")
         p.add_argument("--lockstep", action="store_true", help="the simulator runs in lockstep (informational)")
+        p.add_argument("--no-rearm-after-watchdog", dest="rearm_after_watchdog", action="store_false",
+                       default=env.get("ESB_CONTROLLER_REARM_AFTER_WATCHDOG", "1") != "0",
+                       help="leave a simulator held for late commands holding until `esb sim rearm` "
+                            "(env ESB_CONTROLLER_REARM_AFTER_WATCHDOG=0)")
         a = p.parse_args(argv)
         if a.transition_time < 0:
             p.error("--transition-time must be >= 0")
@@ -95,4 +100,5 @@ class ControllerServiceConfig:
         weights = QPWeights(l=a.l_delta, l_delta=a.l_delta, l_v=a.l_v, kappa=a.kappa)
         return cls(robot=a.robot, model_path=a.model, tasks_file=a.tasks, solver=a.solver,
                    prioritization=Prioritization(a.prioritization), weights=weights,
-                   transition_time=a.transition_time, vision_max_age=a.vision_max_age, lockstep=a.lockstep)
+                   transition_time=a.transition_time, vision_max_age=a.vision_max_age, lockstep=a.lockstep,
+                   rearm_after_watchdog=a.rearm_after_watchdog)

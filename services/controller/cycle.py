@@ -5,7 +5,8 @@ No Zenoh here, so the safety rules are testable on their own:
 * q_d is the integral of the commanded u over the states' sim stamps, clamped to within
   ``max_tracking_error`` of the measured q; it is re-synchronised to the measured q at start-up,
   after a jump in the stamps, while the simulator holds and after the controller's own hold, so a
-  resumed robot never jumps. After a start-up or an own hold the simulator is asked to re-arm.
+  resumed robot never jumps. After a start-up, an own hold, or a watchdog hold caused by late
+  commands (a stall), the simulator is asked to re-arm (at most every 0.5 s).
 * NaN/inf in the state or in a tag measurement: refuse to command motion (hold=True with the
   reason, q_d frozen) until the data are finite again.
 * A failed QP (ControlStep.ok False): u = 0 and q_d frozen for that cycle, counted; the loop goes on.
@@ -26,6 +27,10 @@ from esb_common.msgs import esb_pb2 as pb
 from esb_common.tasks import JointLimitTask
 from esb_controller.config import ControllerServiceConfig
 from esb_controller.requests import Event
+
+# The simulator's hold reasons for late commands (esb_simulator.watchdog); other holds (NaN, an operator's
+# hold) are never re-armed by the controller.
+WATCHDOG_HOLD_REASONS = ("no fresh command", "stale command")
 
 
 class MalformedMessageError(ValueError):
@@ -135,7 +140,7 @@ class ControlCycle:
         rearm = False
         resync = self._resync_reason(state, t)
         if resync:
-            rearm = not self._started or bool(self.hold_reason)
+            rearm = not self._started or bool(self.hold_reason) or self._watchdog_tripped(state)
             if not (resync == "simulator holding" and self._sim_holding):
                 events.append(Event("resync", str(self.controller.stack), "", resync))
                 self.resyncs += 1
@@ -161,6 +166,12 @@ class ControlCycle:
         status.holding = state.holding
         status.hold_reason = f"simulator: {state.hold_reason}" if state.holding else ""
         return CycleOutput(cmd, status, events, rearm)
+
+    def _watchdog_tripped(self, state: pb.JointState) -> bool:
+        """The simulator holds because our commands came late (a stall of this non-real-time machine):
+        q_d is re-synchronised to the held q, and we ask for the re-arm explicitly."""
+        return (self.config.rearm_after_watchdog and state.holding
+                and state.hold_reason.startswith(WATCHDOG_HOLD_REASONS))
 
     def _resync_reason(self, state: pb.JointState, t: float) -> str:
         if self.q_d is None:
