@@ -54,6 +54,7 @@ download_wheels() {
         step "wheels in $wheels: current, reused"; return
     fi
     step "pip download into $wheels (CPython 3.11, manylinux x86_64)"
+    mkdir -p "$wheels"
     python3 "$here/requirements.py" "$root/pyproject.toml" > "$wheels/requirements.txt"
     # setuptools and wheel: the project's build backend, for pip's isolated build in the image.
     python3 -m pip download --quiet --dest "$wheels" --only-binary=:all: \
