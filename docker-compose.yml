@@ -1,6 +1,6 @@
 # The whole esb stack in containers: `docker compose up` (or docker-compose 1.29+; no version key, no
 # features newer than both). Before the first run: python3 docker/gen_credentials.py && mkdir -p logs
-# (docker/README-section.md). Every service is a command of one image and a Zenoh *client* of the router,
+# (README.md, "Run with Docker"). Every service is a command of one image and a Zenoh *client* of the router,
 # which authenticates each one (user/password) and enforces the access control of docker/gen_credentials.py.
 #
 # Variables: ESB_SCENARIO (shipped name or path in the image; default paper = eq. 56, paper_short for
