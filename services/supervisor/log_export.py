@@ -12,8 +12,7 @@ from google.protobuf import json_format
 from google.protobuf.descriptor import FieldDescriptor
 from google.protobuf.message import Message
 
-from esb_supervisor.cli import CliError
-from esb_supervisor.log_read import LogFile, LoggedMessage
+from esb_supervisor.log_read import LogFile, LoggedMessage, make_output_directory
 
 INLINE_BYTES = 64  # longer bytes fields (image data) are shown as their size only
 
@@ -73,10 +72,7 @@ def export_csv(log: LogFile, directory: Path) -> list[tuple[Path, int]]:
     rows: dict[str, list[dict[str, Any]]] = {c.topic: [] for c in log.channels}
     for m in log.messages():
         rows[m.topic].append(_row(m))
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise CliError(f"cannot create {directory}: {exc.strerror or exc}") from exc
+    make_output_directory(directory)
     written = []
     for topic, topic_rows in rows.items():
         columns = list(dict.fromkeys(col for row in topic_rows for col in row)) or ["log_time_ns"]

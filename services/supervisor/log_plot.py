@@ -17,7 +17,7 @@ import numpy as np
 from matplotlib.axes import Axes
 
 from esb_supervisor.cli import CliError
-from esb_supervisor.log_read import LogFile
+from esb_supervisor.log_read import LogFile, make_output_directory
 
 DPI = 100
 FIGURES: dict[str, tuple[float, float]] = {  # file name -> size in inches (pixels = inches * DPI)
@@ -173,10 +173,7 @@ def plot_log(log: LogFile, directory: Path) -> list[Path]:
     series = read_series(log)
     if not series.t:
         raise CliError(f"{log.path}: no esb.ControllerStatus messages, nothing to plot")
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise CliError(f"cannot create {directory}: {exc.strerror or exc}") from exc
+    make_output_directory(directory)
     written = []
     for name, draw in _DRAW.items():
         fig = plt.figure(figsize=FIGURES[name], dpi=DPI, layout="constrained")

@@ -142,3 +142,11 @@ class LogFile:
 
 def open_log(path: str | Path) -> LogFile:
     return LogFile(Path(path))
+
+
+def make_output_directory(directory: Path) -> None:
+    """Create a folder for `esb log plot/export` output, or say why it cannot be."""
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CliError(f"cannot create {directory}: {exc.strerror or exc}") from exc
