@@ -158,14 +158,23 @@ class TorqueController(EsbController):
 
     def _drifts(self, q: np.ndarray, qd: np.ndarray, t: float) -> dict[str, np.ndarray]:
         """r of every task: d/de [dh/dq(q + e qd, t + e) qd + dh/dt(q + e qd, t + e)] at e = 0."""
-        eps = FD_STEP / np.sqrt(1.0 + float(qd @ qd))
         tasks = {name: task for name, task in self.tasks.items() if task.available(t)} | self.safety
-        rates = []
-        for sign in (1.0, -1.0):
-            self.model.update(q + sign * eps * qd)
-            ts = t + sign * eps
-            rates.append({name: h_rate(task.evaluate(self.model, ts), qd) for name, task in tasks.items()})
-        return {name: (rates[0][name] - rates[1][name]) / (2.0 * eps) for name in tasks}
+        self.model.update(q)
+        drifts: dict[str, np.ndarray] = {}
+        for name, task in tasks.items():  # analytic where the task and the model can (J-dot qd)
+            r = task.drift(self.model, qd, t)
+            if r is not None:
+                drifts[name] = np.atleast_1d(np.asarray(r, float))
+        numeric = {name: task for name, task in tasks.items() if name not in drifts}
+        if numeric:  # the rest by a central difference of the analytic gradient along (qd, 1)
+            eps = FD_STEP / np.sqrt(1.0 + float(qd @ qd))
+            rates = []
+            for sign in (1.0, -1.0):
+                self.model.update(q + sign * eps * qd)
+                rates.append({name: h_rate(task.evaluate(self.model, t + sign * eps), qd)
+                              for name, task in numeric.items()})
+            drifts |= {name: (rates[0][name] - rates[1][name]) / (2.0 * eps) for name in numeric}
+        return drifts
 
     # --- torque bounds ------------------------------------------------------------------------
     def _bound(self, tau_qp: np.ndarray, t: float) -> np.ndarray:

@@ -182,3 +182,30 @@ def test_point_robot_is_identity():
     robot.update(np.array([-2.0, 0.0]))
     np.testing.assert_allclose(robot.position("ee"), [-2, 0])
     np.testing.assert_allclose(robot.jacobian("ee"), np.eye(2))
+
+
+DRIFT_SPECS = [
+    (PlanarArm, dict(type="position", frame="link2", target=[0.5, 0.5])),
+    (PlanarArm, dict(type="coordinate", frame="ee", axis="y",
+                     target={"type": "sine", "center": [0.2], "amplitude": [0.1], "frequency_hz": 0.3})),
+    (spatial_arm, dict(type="position", frame="tool",
+                       target={"type": "sine", "center": [0.3, 0.2, 0.8], "amplitude": [0.1, 0, 0.1],
+                               "frequency_hz": 0.4})),
+    (spatial_arm, dict(type="coordinate", frame="mid", axis="z", target=0.45, k=100)),
+]
+
+
+@pytest.mark.parametrize("make_model, spec", DRIFT_SPECS, ids=lambda x: x["type"] if isinstance(x, dict) else "")
+def test_analytic_drift_matches_the_derivative_of_hdot(make_model, spec):
+    """d/dt [dh/dq qd + dh/dt] at zero joint acceleration, from J-dot qd, against a central difference."""
+    model = make_model()
+    task = task_from_spec({"name": "t", **spec})
+    for _ in range(5):
+        q, qd, t, eps = RNG.uniform(-1.5, 1.5, model.nq), RNG.uniform(-2, 2, model.nq), float(RNG.uniform(0, 3)), 1e-6
+        rates = []
+        for sign in (1, -1):
+            model.update(q + sign * eps * qd)
+            v = task.evaluate(model, t + sign * eps)
+            rates.append(float(v.dh_dq[0] @ qd + v.dh_dt[0]))
+        model.update(q)
+        assert task.drift(model, qd, t) == pytest.approx((rates[0] - rates[1]) / (2 * eps), rel=1e-6, abs=1e-7)

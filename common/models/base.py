@@ -54,6 +54,11 @@ class RobotModel(ABC):
     def angular_jacobian(self, frame: str) -> np.ndarray:
         """World angular velocity of the frame per joint velocity: (1, nq) planar, (3, nq) spatial."""
 
+    def drift(self, frame: str, qd: np.ndarray) -> np.ndarray | None:
+        """J-dot qd: the frame origin's acceleration at zero joint acceleration, at the current q; None if
+        this model cannot tell (torque mode then differentiates numerically)."""
+        return None
+
 
 class DynamicModel(ABC):
     """D(q) qdd + C(q, qd) qd + Fv qd + g(q) = tau (paper eq. 44)."""

@@ -99,3 +99,8 @@ class PinocchioModel(RobotModel, PinocchioDynamics):
 
     def angular_jacobian(self, frame: str) -> np.ndarray:
         return self._frame_jacobian(frame)[3:]
+
+    def drift(self, frame: str, qd: np.ndarray) -> np.ndarray:
+        fid = self.frame_id(frame)
+        pin.forwardKinematics(self.model, self.data, self.q, np.asarray(qd, float), np.zeros(self.model.nv))
+        return pin.getFrameClassicalAcceleration(self.model, self.data, fid, _WORLD_ALIGNED).linear.copy()

@@ -61,6 +61,12 @@ class PlanarArm(RobotModel, PinocchioDynamics):
         J[1, :k] = tail[:, 0]
         return J
 
+    def drift(self, frame: str, qd: np.ndarray) -> np.ndarray:
+        # p_k = sum_i steps_i with phi_i = q_1 + ... + q_i, so at zero qdd: -sum_i phidot_i^2 steps_i.
+        k = self._index(frame)
+        phidot = np.cumsum(np.asarray(qd, float))[:k]
+        return -(phidot**2) @ self._steps[:k]
+
     def angle(self, frame: str) -> float:
         return float(self._phi[self._index(frame) - 1])
 

@@ -56,6 +56,11 @@ class Task(ABC):
     def spec(self) -> dict[str, Any]:
         return {"name": self.name, "type": self.type_name, **self.params(), "gain": self.gain}
 
+    def drift(self, model: RobotModel, qd: np.ndarray, t: float) -> float | np.ndarray | None:
+        """d/dt of hdot at zero joint acceleration, at the model's q (torque mode, eq. 48); None: not
+        available analytically, torque mode differentiates numerically."""
+        return None
+
     def available(self, t: float) -> bool:
         """False while the task should be suspended (e.g. a measured target that is missing or stale)."""
         return True

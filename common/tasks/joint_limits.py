@@ -48,6 +48,9 @@ class JointLimitTask(Task):
     def _zero_rate(self) -> np.ndarray:
         return np.zeros(2 * self.lower.size)
 
+    def drift(self, model: RobotModel, qd: np.ndarray, t: float) -> np.ndarray:
+        return self._zero_rate  # h is linear in q
+
     def params(self) -> dict:
         return {"lower": self.lower.tolist(), "upper": self.upper.tolist()}
 

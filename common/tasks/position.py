@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from esb_common.models.base import RobotModel
 from esb_common.tasks.base import Task, TaskSpecError, TaskValue, scalar
 from esb_common.tasks.trajectory import Trajectory
@@ -26,6 +28,15 @@ class PositionTask(Task):
         dh_dq = -self.k * e @ model.jacobian(self.frame)
         dh_dt = self.k * float(e @ self.target.rate(t))
         return scalar(h, dh_dq, dh_dt)
+
+    def drift(self, model: RobotModel, qd: np.ndarray, t: float) -> float | None:
+        """d/dt of hdot at zero joint acceleration (torque mode's q'^T grad^2 h q' term and time terms)."""
+        acc = model.drift(self.frame, qd)
+        if acc is None:
+            return None
+        e = model.position(self.frame) - self.target.value(t)
+        v = model.jacobian(self.frame) @ qd - self.target.rate(t)
+        return -self.k * float(v @ v + e @ (acc - self.target.acceleration(t)))
 
     def params(self) -> dict:
         return {"frame": self.frame, "target": self.target.to_spec(), "k": self.k}
@@ -55,6 +66,15 @@ class CoordinateTask(Task):
         e = float(model.position(self.frame)[i] - self.target.value(t)[0])
         dh_dq = -self.k * e * model.jacobian(self.frame)[i]
         return scalar(-0.5 * self.k * e * e, dh_dq, self.k * e * float(self.target.rate(t)[0]))
+
+    def drift(self, model: RobotModel, qd: np.ndarray, t: float) -> float | None:
+        acc = model.drift(self.frame, qd)
+        if acc is None:
+            return None
+        i = self.AXES[self.axis]
+        e = float(model.position(self.frame)[i] - self.target.value(t)[0])
+        v = float(model.jacobian(self.frame)[i] @ qd - self.target.rate(t)[0])
+        return -self.k * (v * v + e * float(acc[i] - self.target.acceleration(t)[0]))
 
     def params(self) -> dict:
         return {"frame": self.frame, "axis": self.axis, "target": self.target.to_spec(), "k": self.k}

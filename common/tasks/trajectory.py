@@ -40,6 +40,12 @@ class Trajectory:
         w = 2 * np.pi * self.frequency_hz
         return self.velocity + self.amplitude * w * np.cos(w * t + self.phase)
 
+    def acceleration(self, t: float) -> np.ndarray:
+        if self.kind == "constant":
+            return self._zero
+        w = 2 * np.pi * self.frequency_hz
+        return -self.amplitude * w * w * np.sin(w * t + self.phase)
+
     def to_spec(self) -> Any:
         if self.kind == "constant":
             return self.start.tolist() if self.size > 1 else float(self.start[0])
