@@ -37,6 +37,7 @@ class ControlStep:
     qp_count: int
     values: dict[str, TaskValue]  # tasks evaluated at this q: the available ones and those being blended out
     suspended: set[str]  # tasks of the requested stack that are unavailable now
+    safety: dict[str, TaskValue]  # every safety task, evaluated at this q
     delta: dict[str, float]  # slack of each task in the target stack
     v: np.ndarray  # prioritisation relaxation of the target stack
     stack: Stack  # the requested stack
@@ -115,7 +116,8 @@ class EsbController:
         needed = {name for stack in stacks for name in stack.tasks}
         values = {name: task.evaluate(self.model, t) for name, task in self.tasks.items()
                   if (name in needed or task.available(t)) and task.can_evaluate()}
-        safety_a, safety_b = self._safety_rows(t)
+        safety = {name: task.evaluate(self.model, t) for name, task in self.safety.items()}
+        safety_a, safety_b = self._safety_rows(safety)
         solutions = {}
         for stack in stacks:
             a, b = self._task_rows(stack, values)
@@ -129,14 +131,11 @@ class EsbController:
             u = self.transition.combine(t, {s: sol.u for s, sol in solutions.items()})
         return ControlStep(
             u=u, ok=not failed, status="; ".join(failed) if failed else target.status,
-            qp_count=len(solutions), values=values,
+            qp_count=len(solutions), values=values, safety=safety,
             suspended={name for name in self.stack.tasks if not self.tasks[name].available(t)},
             delta={name: float(d) for name, d in zip(self.transition.target.tasks, target.delta, strict=True)},
             v=target.v, stack=self.stack, previous=self.transition.source, progress=self.transition.progress(t),
         )
-
-    def safety_values(self, t: float) -> dict[str, TaskValue]:
-        return {name: task.evaluate(self.model, t) for name, task in self.safety.items()}
 
     # --- rows (the kinematic model; the torque controller overrides these) --------------------
     def _task_rows(self, stack: Stack, values: dict[str, TaskValue]) -> tuple[np.ndarray, np.ndarray]:
@@ -149,9 +148,8 @@ class EsbController:
             b[i] = -gain * val.h[0] - val.dh_dt[0]
         return a, b
 
-    def _safety_rows(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        rows = [(v.dh_dq, -task.gain * v.h - v.dh_dt)
-                for task, v in ((task, task.evaluate(self.model, t)) for task in self.safety.values())]
+    def _safety_rows(self, values: dict[str, TaskValue]) -> tuple[np.ndarray, np.ndarray]:
+        rows = [(v.dh_dq, -self.safety[name].gain * v.h - v.dh_dt) for name, v in values.items()]
         if not rows:
             return np.zeros((0, self.model.nq)), np.zeros(0)
         return np.vstack([r[0] for r in rows]), np.concatenate([r[1] for r in rows])

@@ -134,9 +134,8 @@ class TorqueController(EsbController):
             row = self._row_cache[name] = self._rows(val, self._drift[name], self.tasks[name].gain)
         return row
 
-    def _safety_rows(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        rows = [self._rows(task.evaluate(self.model, t), self._drift[name], task.gain)
-                for name, task in self.safety.items()]
+    def _safety_rows(self, values: dict[str, TaskValue]) -> tuple[np.ndarray, np.ndarray]:
+        rows = [self._rows(v, self._drift[name], self.safety[name].gain) for name, v in values.items()]
         if not rows:
             return np.zeros((0, self.model.nq)), np.zeros(0)
         return np.vstack([r[0] for r in rows]), np.concatenate([r[1] for r in rows])

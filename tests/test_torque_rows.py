@@ -37,7 +37,7 @@ def test_rows_predict_the_simulated_derivative_of_h_prime(seed):
     q, qd, tau, t = rng.uniform(-1, 1, 3), rng.normal(size=3), rng.normal(size=3) * 5, 0.7
     step = ctl.step(q, qd, t)
     a, b = ctl._task_rows(ctl.stack, step.values)
-    sa, sb = ctl._safety_rows(t)
+    sa, sb = ctl._safety_rows(step.safety)
     dt = 1e-5
     q_p, qd_p = rk4_step(arm, q, qd, tau, dt)
     q_m, qd_m = rk4_step(arm, q, qd, tau, -dt)

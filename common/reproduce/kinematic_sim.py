@@ -78,7 +78,7 @@ def simulate(controller: EsbController, q0, dt: float, iterations: int,
         start = time.perf_counter()
         step = controller.step(q, t)
         times.append((time.perf_counter() - start) * 1e6)
-        safety.append(np.concatenate([v.h for v in controller.safety_values(t).values()] or [np.zeros(0)]))
+        safety.append(np.concatenate([v.h for v in step.safety.values()] or [np.zeros(0)]))
         q = q + dt * step.u
         qs.append(q.copy())
         us.append(step.u.copy())

@@ -89,7 +89,7 @@ def simulate(controller: TorqueController, p: dict, schedule: list[tuple[float, 
         rec["cycle_us"].append((time.perf_counter() - start) * 1e6)
         rec["solve_us"].append(step.solve_s * 1e6)
         rec["qp_count"].append(len(step.qp_sizes))
-        safety = controller.safety_values(t)
+        safety = step.safety
         rec["min_safety_h"].append(min((float(v.h.min()) for v in safety.values()), default=np.nan))
         for key, value in (("t", t), ("q", q), ("tau", step.tau), ("tau_qp", step.u), ("ok", step.ok),
                            ("v_norm", np.linalg.norm(step.v))):

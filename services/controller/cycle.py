@@ -217,7 +217,7 @@ class ControlCycle:
             status.tasks.add(name=name, type=task.type_name, h=step.h(name), delta=step.delta.get(name, 0.0),
                              priority=stacked.index(name) if name in stacked else -1,
                              suspended=name not in step.values)
-        for name, value in c.safety_values(t).items():
+        for name, value in step.safety.items():
             task = c.safety[name]
             status.tasks.add(name=name, type=task.type_name, h=float(np.min(value.h)), priority=-1)
             if isinstance(task, JointLimitTask) and not status.joint_limit_h:
