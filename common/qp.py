@@ -15,7 +15,7 @@ from enum import Enum
 
 import numpy as np
 
-from esb_common.solvers import QPSolver, make_solver
+from esb_common.solvers import QPResult, QPSolver, make_solver
 from esb_common.stack import prioritization_matrix, relaxation_matrix
 
 CONSTRAINT_TOL = 1e-6
@@ -110,26 +110,29 @@ class PrioritizedQP:
             lo[M : M + S] = safety_b
         if not (np.isfinite(A).all() and np.isfinite(lo[: M + S]).all()):
             return self._failed("non-finite constraint data")
-        sol = self._solve_with(self.solver)
+        sol, _ = self._solve_with(self.solver)
         if not sol.ok and self.fallback is not None:
             self.fallbacks += 1
-            second = self._solve_with(self.fallback)
+            second, res = self._solve_with(self.fallback)
             second.status = f"{sol.status}; fallback {second.status}"
+            if second.ok and res is not None:
+                self.solver.warm_start(res.x, res.duals)  # the next cycle starts from the exact answer
             sol = second
         return sol
 
-    def _solve_with(self, solver: QPSolver) -> QPSolution:
+    def _solve_with(self, solver: QPSolver) -> tuple[QPSolution, QPResult | None]:
         n_u, M, A, lo = self.n_u, self.M, self.A, self.lo
         res = solver.solve(self.c, A, lo, self.hi)
         if not res.ok:
-            return self._failed(f"{solver.name}: {res.status}")
+            return self._failed(f"{solver.name}: {res.status}"), None
         x = res.x
         Ax = A @ x
         violation = float(max(np.max(lo - Ax, initial=0.0), np.max(Ax - self.hi, initial=0.0)))
         scale = max(1.0, float(np.max(np.abs(lo[np.isfinite(lo)]), initial=1.0)))
         if violation > CONSTRAINT_TOL * scale:
-            return self._failed(f"{solver.name}: solution violates constraints by {violation:.2e}")
-        return QPSolution(x[:n_u], x[n_u : n_u + M], x[n_u + M :], True, f"{solver.name}: {res.status}", violation)
+            return self._failed(f"{solver.name}: solution violates constraints by {violation:.2e}"), None
+        return (QPSolution(x[:n_u], x[n_u : n_u + M], x[n_u + M :], True, f"{solver.name}: {res.status}", violation),
+                res)
 
     def _failed(self, status: str) -> QPSolution:
         return QPSolution(np.zeros(self.n_u), np.zeros(self.M), np.zeros(self.n_v), False, status, np.inf)

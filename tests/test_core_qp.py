@@ -87,3 +87,33 @@ def test_infeasible_safety_constraints_are_reported(solver):
     sol = qp.solve(np.array([[1.0]]), np.array([0.0]), np.array([[1.0], [-1.0]]), np.array([1.0, 1.0]))
     assert not sol.ok
     np.testing.assert_array_equal(sol.u, 0.0)
+
+
+def _iiwa_like_problem(rng):
+    n, M, S = 7, 3, 14
+    a = rng.normal(size=(M, n))
+    b = rng.normal(size=M) * 2
+    sa = np.vstack([-np.eye(n), np.eye(n)])
+    sb = -rng.uniform(0.1, 2.0, S)
+    return a, b, sa, sb
+
+
+def test_osqp_over_its_iteration_budget_gets_the_exact_fallback_and_restarts_from_it():
+    """A solve that needs more than max_iter ADMM iterations is answered by DAQP (same solution), and OSQP
+    warm-started from that answer then converges within its budget on the same data."""
+    from esb_common.solvers import OsqpSolver
+
+    rng = np.random.default_rng(11)
+    n = 7
+    weights = QPWeights(l_delta=300.0, l_v=10.0, kappa=1e4)
+    tight = PrioritizedQP(n, 3, 14, Prioritization.RELAXED, weights, solver=OsqpSolver(max_iter=1, polishing=True))
+    exact = PrioritizedQP(n, 3, 14, Prioritization.RELAXED, weights, solver="daqp", fallback=None)
+    a, b, sa, sb = _iiwa_like_problem(rng)
+    sol = tight.solve(a, b, sa, sb)
+    assert sol.ok and "fallback daqp" in sol.status and tight.fallbacks == 1
+    np.testing.assert_allclose(sol.u, exact.solve(a, b, sa, sb).u, atol=1e-9)
+    tight.solver._solver.update_settings(max_iter=200)  # the osqp.OSQP wrapper behind our solver
+    again = tight.solve(a, b, sa, sb)
+    assert again.ok and "fallback" not in again.status, again.status
+    assert tight.solver._ext.info.iter <= 50
+    np.testing.assert_allclose(again.u, sol.u, atol=1e-6)

@@ -17,6 +17,7 @@ class QPResult:
     ok: bool
     status: str
     iterations: int = 0
+    duals: np.ndarray | None = None  # constraint multipliers (> 0: upper bound active, < 0: lower)
 
 
 class QPSolver(ABC):
@@ -29,3 +30,6 @@ class QPSolver(ABC):
     @abstractmethod
     def solve(self, c: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> QPResult:
         """A is dense (m x n); entries outside the pattern must be zero."""
+
+    def warm_start(self, x: np.ndarray, duals: np.ndarray | None) -> None:
+        """Start the next solve from this solution (e.g. the fallback's); solvers without state ignore it."""

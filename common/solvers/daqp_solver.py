@@ -28,4 +28,5 @@ class DaqpSolver(QPSolver):
                                       np.ascontiguousarray(hi), np.ascontiguousarray(lo), self._sense)
         ok = flag in (1, 2)  # optimal / soft optimal
         status = _STATUS.get(flag, f"exit flag {flag}")
-        return QPResult(np.array(x) if ok else None, ok, status, int(info["iterations"]))
+        return QPResult(np.array(x) if ok else None, ok, status, int(info["iterations"]),
+                        np.array(info["lam"]) if ok else None)

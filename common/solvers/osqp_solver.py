@@ -1,4 +1,12 @@
-"""OSQP (the paper's solver): CSC pattern fixed at setup, A's values and bounds updated in place, warm start."""
+"""OSQP (the paper's solver): CSC pattern fixed at setup, A's values and bounds updated in place, warm start.
+
+Real-time budget: ADMM converges slowly on the relaxed-priority rows once kappa is large (K and V span
+kappa^-1..kappa^(M-3)). On the iiwa scenario at kappa = 1e4 a warm-started solve took 5 iterations in a
+steady stack but 5,000-20,000 (3-10 ms) for much of a Prop. 7 transition, although a cold solve of the
+same data needs 25. So each solve gets `max_iter` (200, about 100 us) and a solution counts only if its
+polished active set passes a KKT check; otherwise the caller's exact fallback answers, and
+``warm_start`` restarts ADMM from that answer, which keeps the next cycles fast.
+"""
 
 from __future__ import annotations
 
@@ -15,7 +23,8 @@ from esb_common.solvers.base import QPResult, QPSolver
 # iiwa-sized ESB QP that gave DAQP's solution to 2e-14 in 15 iterations (median), where eps 1e-6 without
 # relying on polish took 185. An unpolished solution is not returned as exact (see solve).
 SETTINGS = dict(verbose=False, eps_abs=1e-4, eps_rel=1e-4, polishing=True, polish_refine_iter=5,
-                max_iter=20000, warm_starting=True, adaptive_rho=True, check_termination=5)
+                max_iter=200, warm_starting=True, adaptive_rho=True, check_termination=5)
+KKT_TOL = 1e-6  # stationarity of the polished solution, relative to the size of the cost and multipliers
 
 
 class _Discard(io.TextIOBase):
@@ -28,8 +37,7 @@ _DISCARD = _Discard()
 
 _OSQP_INF = 1e30  # OSQP_INFTY
 _POLISH_OK = 1  # info.status_polish: 1 successful, -1 unsuccessful, 0 not performed
-_RETRY = (osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE, osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE,
-          osqp.SolverStatus.OSQP_MAX_ITER_REACHED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+_RETRY = (osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE, osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE)
 
 
 class OsqpSolver(QPSolver):
@@ -76,13 +84,35 @@ class OsqpSolver(QPSolver):
         if status != osqp.SolverStatus.OSQP_SOLVED:
             return QPResult(None, False, info.status, info.iter)
         if info.status_polish == _POLISH_OK:
-            return QPResult(np.array(self._ext.solution.x), True, info.status, info.iter)
+            x, y = np.array(self._ext.solution.x), np.array(self._ext.solution.y)
+            problem = self._kkt_problem(c, A, lo, hi, x, y)
+            if problem:
+                return QPResult(None, False, f"polished, but {problem}", info.iter)
+            return QPResult(x, True, info.status, info.iter, y)
         # No active set to polish on: then the unconstrained minimiser is the exact optimum if it is feasible.
         x = np.linalg.solve(self._P_dense, -c)
         Ax = A @ x
         if np.all(Ax >= lo - 1e-9) and np.all(Ax <= hi + 1e-9):
             return QPResult(x, True, "solved (no active constraint)", info.iter)
         return QPResult(None, False, "solved, but not polished (solution only eps-accurate)", info.iter)
+
+    def _kkt_problem(self, c, A, lo, hi, x, y) -> str:
+        """Polishing solves the KKT system of a guessed active set; a wrong guess can still pass the primal
+        check (a multiplier of the wrong sign: a suboptimal point). Checks stationarity and signs."""
+        Ax = A @ x
+        residual = float(np.max(np.abs(self._P_dense @ x + c + A.T @ y)))
+        scale = max(1.0, float(np.max(np.abs(c))), float(np.max(np.abs(y), initial=0.0)))
+        if residual > KKT_TOL * scale:
+            return f"not stationary ({residual:.1e})"
+        slack = 1e-7 * scale
+        if np.any((y > KKT_TOL) & (Ax < hi - slack)) or np.any((y < -KKT_TOL) & (Ax > lo + slack)):
+            return "a multiplier has the wrong sign (wrong active set)"
+        return ""
+
+    def warm_start(self, x: np.ndarray, duals: np.ndarray | None) -> None:
+        if self._solver is not None:
+            self._ext.warm_start(x=np.ascontiguousarray(x, float),
+                                 y=np.ascontiguousarray(duals if duals is not None else np.zeros(self._m), float))
 
     def _run(self) -> int:
         # OSQP prints "Polishing not needed ..." through Python's sys.stdout whatever `verbose` says.
