@@ -1,14 +1,18 @@
 """Realtime closed-loop figures with every service on this machine (`esb up`, no lockstep, paper_short).
 
-    python bench/loop.py [--seconds 30] [--out results/loop.json]
+    python bench/loop.py [--seconds 30] [--rt-priority N] [--out results/loop.json]
 
 * cycle lateness: JointState publication interval minus the 3 ms period (simulator wall clock);
 * missed deadlines: states whose answering JointCommand did not reach this process within 3 ms
   of the state's publication (or never did);
-* state -> command round trip: JointState.header.wall_ns to the command's arrival here;
+* state -> command round trip: JointState.header.wall_ns to the command's arrival here, split into
+  state -> command publication (JointCommand.header.wall_ns: transport in, the control cycle) and
+  command publication -> arrival here (transport out);
 * camera frame -> tag: TagDetection.latency_ms (image receipt -> detection) and image time (the
   wall time of the joint state with the image's sim stamp) to the detection's arrival here.
-Arrival times are taken in a Zenoh callback that only stores (time, bytes).
+Arrival times are taken in a Zenoh callback that only stores (time, bytes). --rt-priority is passed
+to `esb up` (its default, SCHED_FIFO 50 for the controller and 51 for the simulator, when omitted; 0
+for normal scheduling); this process runs at normal priority either way.
 """
 
 from __future__ import annotations
@@ -46,12 +50,13 @@ def _pct(values, unit: float = 1.0) -> dict[str, float]:
             "max": float(a.max())}
 
 
-def measure(seconds: float) -> dict:
+def measure(seconds: float, rt_priority: int | None = None) -> dict:
     endpoint = f"tcp/127.0.0.1:{_port()}"
     env = dict(os.environ, ESB_ZENOH_CONNECT=endpoint, PYTHONUNBUFFERED="1")
     env.pop("ESB_ZENOH_LISTEN", None)
+    rt = [] if rt_priority is None else ["--rt-priority", str(rt_priority)]
     up = subprocess.Popen(["esb", "up", "--scenario", "paper_short", "--until", "1000", "--no-log",
-                           "--connect", endpoint], env=env, cwd=REPO, stdout=subprocess.PIPE,
+                           "--connect", endpoint, *rt], env=env, cwd=REPO, stdout=subprocess.PIPE,
                           stderr=subprocess.STDOUT, text=True, start_new_session=True)
     received: dict[str, list[tuple[int, bytes]]] = {"state": [], "command": [], "tag": []}
 
@@ -86,12 +91,15 @@ def analyse(received: dict, seconds: float) -> dict:
     commands = [(t, topics.decode(topics.JOINT_COMMAND, b)) for t, b in received["command"]]
     tags = [(t, topics.decode(topics.TAG_DETECTION, b)) for t, b in received["tag"]]
     state_wall = {m.header.seq: m.header.wall_ns for _, m in states}
-    arrival = {}
+    arrival, published = {}, {}
     for t, m in commands:
         arrival.setdefault(m.state_seq, t)
+        published.setdefault(m.state_seq, m.header.wall_ns)
     pub = np.array([m.header.wall_ns for _, m in states])
     lateness = np.clip(np.diff(pub) - PERIOD_NS, 0, None)
     rtt = [arrival[s] - w for s, w in state_wall.items() if s in arrival]
+    to_command = [published[s] - w for s, w in state_wall.items() if s in published]
+    command_transit = [arrival[s] - published[s] for s in state_wall if s in arrival]
     missed = sum(1 for s, w in state_wall.items() if s not in arrival or arrival[s] - w > PERIOD_NS)
     stamp_to_wall = {round(m.header.stamp, 6): m.header.wall_ns for _, m in states}
     image_to_tag = [t - stamp_to_wall[round(m.header.stamp, 6)] for t, m in tags
@@ -102,6 +110,8 @@ def analyse(received: dict, seconds: float) -> dict:
         "cycle_lateness_us": _pct(lateness, 1e3),
         "missed_deadlines": missed, "missed_deadlines_percent": 100.0 * missed / max(len(states), 1),
         "round_trip_us": _pct(rtt, 1e3),
+        "state_to_command_publish_us": _pct(to_command, 1e3),
+        "command_publish_to_arrival_us": _pct(command_transit, 1e3),
         "tag_latency_ms": _pct([m.latency_ms for _, m in tags]),
         "image_to_tag_arrival_ms": _pct(image_to_tag, 1e6),
         "states_holding": holding,
@@ -112,9 +122,12 @@ def analyse(received: dict, seconds: float) -> dict:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seconds", type=float, default=30.0)
+    parser.add_argument("--rt-priority", type=int, default=None, metavar="N",
+                        help="passed to esb up (default: esb up's own, SCHED_FIFO 50; 0: normal scheduling)")
     parser.add_argument("--out", type=Path, default=REPO / "results" / "loop.json")
     args = parser.parse_args(argv)
-    result = measure(args.seconds)
+    result = measure(args.seconds, args.rt_priority)
+    result["rt_priority"] = args.rt_priority if args.rt_priority is not None else "esb up default (50)"
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps(result, indent=2))

@@ -31,6 +31,13 @@ def test_service_table():
     assert list(logged)[:2] == ["router", "recorder"]
     assert logged["recorder"][logged["recorder"].index("--log") + 1] == "x.mcap"
     assert "--lockstep" not in logged["simulator"]
+    # Lockstep needs no deadline: normal scheduling; realtime runs put the simulator above the controller.
+    assert commands["controller"][-2:] == commands["simulator"][-2:] == ["--rt-priority", "0"]
+    realtime_run = launcher.service_commands(launcher.UpOptions(**{**OPTS.__dict__, "lockstep": False,
+                                                                   "rt_priority": 50}))
+    assert realtime_run["controller"][-2:] == ["--rt-priority", "50"]
+    assert realtime_run["simulator"][-2:] == ["--rt-priority", "51"]
+    assert "--rt-priority" not in realtime_run["vision"]
     env = launcher.service_env(OPTS)
     assert env["ESB_ZENOH_CONNECT"] == "tcp/127.0.0.1:17000" and "ESB_ZENOH_LISTEN" not in env
 

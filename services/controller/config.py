@@ -24,6 +24,7 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from esb_common import realtime
 from esb_common.qp import Prioritization, QPWeights
 from esb_common.scene import EE_SITE
 from esb_common.solvers import SOLVERS
@@ -59,6 +60,7 @@ class ControllerServiceConfig:
     rearm_after_watchdog: bool = True  # re-arm a simulator that held because our commands came late
     poll_s: float = 2e-3  # longest idle wait of the loop (a state or tag sample ends it at once)
     lockstep: bool = False  # informational: the simulator waits for each command
+    rt_priority: int = 0  # SCHED_FIFO priority of every thread (esb_common.realtime); 0: normal scheduling
     session: SessionConfig = field(default_factory=SessionConfig.from_env)
 
     @classmethod
@@ -92,6 +94,7 @@ class ControllerServiceConfig:
                        default=env.get("ESB_CONTROLLER_REARM_AFTER_WATCHDOG", "1") != "0",
                        help="leave a simulator held for late commands holding until `esb sim rearm` "
                             "(env ESB_CONTROLLER_REARM_AFTER_WATCHDOG=0)")
+        realtime.add_priority_flag(p)
         a = p.parse_args(argv)
         if a.transition_time < 0:
             p.error("--transition-time must be >= 0")
@@ -101,4 +104,4 @@ class ControllerServiceConfig:
         return cls(robot=a.robot, model_path=a.model, tasks_file=a.tasks, solver=a.solver,
                    prioritization=Prioritization(a.prioritization), weights=weights,
                    transition_time=a.transition_time, vision_max_age=a.vision_max_age, lockstep=a.lockstep,
-                   rearm_after_watchdog=a.rearm_after_watchdog)
+                   rearm_after_watchdog=a.rearm_after_watchdog, rt_priority=a.rt_priority)

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from esb_common import topics
+from esb_common import realtime, topics
 from esb_common.controller import ControllerConfig, EsbController
 from esb_common.models.pinocchio_model import PinocchioModel
 from esb_common.msgs import esb_pb2 as pb
@@ -267,7 +267,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"esb_controller: robot {config.robot}, solver {config.solver}, kappa {config.weights.kappa:g}, "
               f"l_delta {config.weights.l_delta:g}, l_v {config.weights.l_v:g}, T {config.transition_time:g} s, "
               f"{len(controller.task_names())} task(s) loaded", flush=True)
-        ControllerService(config, session, controller).run(stop)
+        service = ControllerService(config, session, controller)
+        realtime.quiet_gc()
+        print(f"esb_controller: {realtime.make_realtime(config.rt_priority).describe()}", flush=True)
+        service.run(stop)
     return 0
 
 

@@ -30,6 +30,7 @@ from google.protobuf.message import Message
 
 from esb_common import topics
 from esb_common.msgs import esb_pb2 as pb
+from esb_common.realtime import best_effort
 from esb_common.zenoh_session import SessionConfig, declare_publisher, open_session
 from esb_simulator import model as iiwa
 from esb_simulator.camera_stream import CameraStream
@@ -111,7 +112,7 @@ def run(shared_snapshot, shared_counters, wake: Connection, robot: str, session:
         width: int, height: int) -> None:
     """Entry point of the camera process."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group; the simulator ends us
-    os.nice(NICE)
+    best_effort(NICE)  # never SCHED_FIFO, whatever the simulator runs at
     try:
         node = CameraNode(SnapshotBuffer.attach(shared_snapshot), shared_counters, robot, session, width, height)
     except Exception as exc:  # e.g. no GL, no router

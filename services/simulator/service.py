@@ -13,6 +13,7 @@ Flags (environment variable in brackets, the flag wins):
   --watchdog-cycles N    hold after N cycles without a fresh command [ESB_SIM_WATCHDOG_CYCLES, 5]
   --q0 Q1,...,Q7         start configuration [rad] [ESB_SIM_Q0, esb_simulator.model.DEFAULT_Q0]
   --until SECONDS        stop by itself at this simulation time
+  --rt-priority N        SCHED_FIFO priority of the loop (esb_common.realtime) [ESB_RT_PRIORITY, 0: off]
   --connect / --listen   Zenoh endpoints [ESB_ZENOH_CONNECT / ESB_ZENOH_LISTEN, see esb_common.zenoh_session]
 
 Publishes joint_state every 3 ms of simulation time, camera_image, camera_calibration (about 1 Hz
@@ -37,7 +38,7 @@ import numpy as np
 import zenoh
 from google.protobuf.message import Message
 
-from esb_common import topics
+from esb_common import realtime, topics
 from esb_common.msgs import esb_pb2 as pb
 from esb_common.zenoh_session import SessionConfig, declare_publisher, latest_value_subscriber, open_session
 from esb_simulator import model as iiwa
@@ -66,6 +67,7 @@ class SimulatorConfig:
     watchdog_cycles: int = 5
     q0: tuple[float, ...] = tuple(iiwa.DEFAULT_Q0)
     until_s: float | None = None
+    rt_priority: int = 0  # SCHED_FIFO priority of every thread (esb_common.realtime); 0: normal scheduling
     session: SessionConfig = field(default_factory=SessionConfig.from_env)
 
     @property
@@ -85,6 +87,7 @@ class SimulatorConfig:
         p.add_argument("--watchdog-cycles", type=int, default=int(env.get("ESB_SIM_WATCHDOG_CYCLES", "5")))
         p.add_argument("--q0", default=env.get("ESB_SIM_Q0"))
         p.add_argument("--until", type=float, default=None)
+        realtime.add_priority_flag(p)
         p.add_argument("--connect", default=None, help="comma-separated Zenoh endpoints")
         p.add_argument("--listen", default=None, help="comma-separated Zenoh endpoints")
         a = p.parse_args(argv)
@@ -109,7 +112,7 @@ class SimulatorConfig:
             raise ConfigError("--lockstep-timeout must be > 0 and --camera-hz >= 0")
         return cls(robot=a.robot, lockstep=a.lockstep, lockstep_timeout_s=a.lockstep_timeout,
                    camera_hz=a.camera_hz, camera_width=width, camera_height=height,
-                   watchdog_cycles=a.watchdog_cycles, q0=q0, until_s=a.until,
+                   watchdog_cycles=a.watchdog_cycles, q0=q0, until_s=a.until, rt_priority=a.rt_priority,
                    session=SessionConfig.from_env(connect=_endpoints(a.connect), listen=_endpoints(a.listen)))
 
 
@@ -257,6 +260,9 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     signal.signal(signal.SIGINT, service.stop)
     signal.signal(signal.SIGTERM, service.stop)
+    # After start-up (the camera process already runs: it must not inherit SCHED_FIFO).
+    realtime.quiet_gc()
+    print(f"esb_simulator: {realtime.make_realtime(config.rt_priority).describe()}", flush=True)
     try:
         service.run()
     finally:

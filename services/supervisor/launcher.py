@@ -21,11 +21,13 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from esb_common import realtime
 from esb_common.zenoh_session import DEFAULT_ROUTER, SessionConfig, open_session
 from esb_supervisor import client, scenario
 from esb_supervisor.cli import CliError
 from esb_supervisor.player import ScenarioPlayer
 
+DEFAULT_RT_PRIORITY = 50
 STARTUP_TIMEOUT_S = 60.0  # the simulator builds its model and renderer before it is alive
 STOP_STEPS = ((signal.SIGINT, 5.0), (signal.SIGTERM, 3.0), (signal.SIGKILL, 2.0))
 TAIL_LINES = 20
@@ -40,6 +42,7 @@ class UpOptions:
     log: Path | None
     foxglove: bool
     scenario: Path  # attached to the log
+    rt_priority: int = 0  # controller's SCHED_FIFO priority (the simulator runs one above); 0: off
 
 
 def service_commands(opts: UpOptions) -> dict[str, list[str]]:
@@ -52,9 +55,12 @@ def service_commands(opts: UpOptions) -> dict[str, list[str]]:
         commands["recorder"] = [*py, "esb_supervisor", "record", *robot, "--attach", str(opts.scenario),
                                 *(["--log", str(opts.log)] if opts.log is not None else []),
                                 *(["--foxglove"] if opts.foxglove else [])]
-    commands["simulator"] = [*py, "esb_simulator", *robot, *lockstep]
+    # The 3 ms loops preempt camera, vision, recorder and router (esb_common.realtime); the simulator,
+    # standing in for the robot, one level above the controller.
+    rt = opts.rt_priority
+    commands["simulator"] = [*py, "esb_simulator", *robot, *lockstep, "--rt-priority", str(rt + 1 if rt else 0)]
     commands["vision"] = [*py, "esb_vision", *robot]
-    commands["controller"] = [*py, "esb_controller", *robot, *lockstep]
+    commands["controller"] = [*py, "esb_controller", *robot, *lockstep, "--rt-priority", str(rt)]
     return commands
 
 
@@ -185,6 +191,10 @@ def register(parser: argparse.ArgumentParser) -> None:
     log.add_argument("--log", type=Path, metavar="FILE.mcap", help="log file (default: logs/run-<time>.mcap)")
     log.add_argument("--no-log", action="store_true", help="do not start the recorder")
     parser.add_argument("--foxglove", action="store_true", help="serve the live data to Foxglove (recorder)")
+    parser.add_argument("--rt-priority", type=realtime.priority_arg, metavar="N",
+                        help="SCHED_FIFO priority of the controller (the simulator gets N+1) in realtime runs; "
+                             f"0: normal scheduling (default {DEFAULT_RT_PRIORITY}; 0 with --lockstep, which "
+                             "needs no deadline)")
     parser.add_argument("--dry-run", action="store_true", help="print the command lines and exit")
 
 
@@ -192,8 +202,9 @@ def options(args: argparse.Namespace, sc: scenario.Scenario) -> UpOptions:
     log = None if args.no_log else (args.log or Path("logs") / f"run-{time.strftime('%Y%m%d-%H%M%S')}.mcap")
     connect = [e.strip() for v in args.connect or [] for e in v.split(",") if e.strip()]
     router = connect[0] if connect else (SessionConfig.from_env().connect or [DEFAULT_ROUTER])[0]
+    rt = args.rt_priority if args.rt_priority is not None else (0 if args.lockstep else DEFAULT_RT_PRIORITY)
     return UpOptions(args.robot, router, args.lockstep, sc.until if args.until is None else args.until,
-                     log, args.foxglove, sc.path)
+                     log, args.foxglove, sc.path, min(rt, realtime.MAX_PRIORITY - 1))
 
 
 def run_up(args: argparse.Namespace) -> int:
