@@ -3,11 +3,13 @@
     python bench/loop.py [--seconds 30] [--rt-priority N] [--out results/loop.json]
 
 * cycle lateness: JointState publication interval minus the 3 ms period (simulator wall clock);
-* missed deadlines: states whose answering JointCommand did not reach this process within 3 ms
-  of the state's publication (or never did);
-* state -> command round trip: JointState.header.wall_ns to the command's arrival here, split into
-  state -> command publication (JointCommand.header.wall_ns: transport in, the control cycle) and
-  command publication -> arrival here (transport out);
+* round trip, at the simulator (the robot's view, JointState.command_latency_us): from the publication
+  of state N to the arrival there of the command answering it;
+* missed deadlines: states N whose answer was not applied in cycle N + 1 (JointState N + 1 does not
+  carry command_state_seq N): the command came late, or never;
+* where the time goes, from ControllerStatus: receive_us (state publication -> taken by the controller
+  loop) and cycle_us (taken -> command published); and the same round trip seen by this process
+  (observer_round_trip_us: the command's arrival here);
 * camera frame -> tag: TagDetection.latency_ms (image receipt -> detection) and image time (the
   wall time of the joint state with the image's sim stamp) to the detection's arrival here.
 Arrival times are taken in a Zenoh callback that only stores (time, bytes). --rt-priority is passed
@@ -58,7 +60,7 @@ def measure(seconds: float, rt_priority: int | None = None) -> dict:
     up = subprocess.Popen(["esb", "up", "--scenario", "paper_short", "--until", "1000", "--no-log",
                            "--connect", endpoint, *rt], env=env, cwd=REPO, stdout=subprocess.PIPE,
                           stderr=subprocess.STDOUT, text=True, start_new_session=True)
-    received: dict[str, list[tuple[int, bytes]]] = {"state": [], "command": [], "tag": []}
+    received: dict[str, list[tuple[int, bytes]]] = {"state": [], "command": [], "tag": [], "status": []}
 
     def sink(name):
         store = received[name]
@@ -73,7 +75,8 @@ def measure(seconds: float, rt_priority: int | None = None) -> dict:
         with open_session(SessionConfig(connect=[endpoint])) as session:
             subs = [session.declare_subscriber(topics.JOINT_STATE.key(), sink("state")),
                     session.declare_subscriber(topics.JOINT_COMMAND.key(), sink("command")),
-                    session.declare_subscriber(topics.TAG_DETECTION.key(), sink("tag"))]
+                    session.declare_subscriber(topics.TAG_DETECTION.key(), sink("tag")),
+                    session.declare_subscriber(topics.CONTROLLER_STATUS.key(), sink("status"))]
             time.sleep(seconds)
             for sub in subs:
                 sub.undeclare()
@@ -90,31 +93,34 @@ def analyse(received: dict, seconds: float) -> dict:
     states = [(t, topics.decode(topics.JOINT_STATE, b)) for t, b in received["state"]]
     commands = [(t, topics.decode(topics.JOINT_COMMAND, b)) for t, b in received["command"]]
     tags = [(t, topics.decode(topics.TAG_DETECTION, b)) for t, b in received["tag"]]
-    state_wall = {m.header.seq: m.header.wall_ns for _, m in states}
-    arrival, published = {}, {}
+    statuses = [topics.decode(topics.CONTROLLER_STATUS, b) for _, b in received["status"]]
+    by_seq = {m.header.seq: m for _, m in states}
+    answered = {m.command_state_seq: m.command_latency_us for m in by_seq.values() if m.command_state_seq}
+    # State N counts once state N + 1 is here: answered in time if N + 1 applied N's answer.
+    judged = [s for s in by_seq if s + 1 in by_seq]
+    missed = sum(1 for s in judged if by_seq[s + 1].command_state_seq != s)
+    state_wall = {s: m.header.wall_ns for s, m in by_seq.items()}
+    arrival = {}
     for t, m in commands:
         arrival.setdefault(m.state_seq, t)
-        published.setdefault(m.state_seq, m.header.wall_ns)
+    observer_rtt = [arrival[s] - w for s, w in state_wall.items() if s in arrival]
     pub = np.array([m.header.wall_ns for _, m in states])
     lateness = np.clip(np.diff(pub) - PERIOD_NS, 0, None)
-    rtt = [arrival[s] - w for s, w in state_wall.items() if s in arrival]
-    to_command = [published[s] - w for s, w in state_wall.items() if s in published]
-    command_transit = [arrival[s] - published[s] for s in state_wall if s in arrival]
-    missed = sum(1 for s, w in state_wall.items() if s not in arrival or arrival[s] - w > PERIOD_NS)
     stamp_to_wall = {round(m.header.stamp, 6): m.header.wall_ns for _, m in states}
     image_to_tag = [t - stamp_to_wall[round(m.header.stamp, 6)] for t, m in tags
                     if round(m.header.stamp, 6) in stamp_to_wall]
-    holding = sum(1 for _, m in states if m.holding)
     return {
         "seconds": seconds, "states": len(states), "commands": len(commands), "tags": len(tags),
         "cycle_lateness_us": _pct(lateness, 1e3),
-        "missed_deadlines": missed, "missed_deadlines_percent": 100.0 * missed / max(len(states), 1),
-        "round_trip_us": _pct(rtt, 1e3),
-        "state_to_command_publish_us": _pct(to_command, 1e3),
-        "command_publish_to_arrival_us": _pct(command_transit, 1e3),
+        "round_trip_us": _pct(list(answered.values())),
+        "missed_deadlines": missed, "missed_deadlines_percent": 100.0 * missed / max(len(judged), 1),
+        "controller_receive_us": _pct([m.receive_us for m in statuses if m.cycle_us]),
+        "controller_cycle_us": _pct([m.cycle_us for m in statuses if m.cycle_us]),
+        "controller_step_us": _pct([m.solve_us for m in statuses if m.solve_us]),
+        "observer_round_trip_us": _pct(observer_rtt, 1e3),
         "tag_latency_ms": _pct([m.latency_ms for _, m in tags]),
         "image_to_tag_arrival_ms": _pct(image_to_tag, 1e6),
-        "states_holding": holding,
+        "states_holding": sum(1 for _, m in states if m.holding),
         "targets": {"round_trip_p50_us": 600, "round_trip_p99_us": 1500, "missed_deadlines_percent": 0.5},
     }
 

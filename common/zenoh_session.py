@@ -15,6 +15,7 @@ import os
 import signal
 import sys
 import threading
+import time
 from dataclasses import dataclass, field
 
 import zenoh
@@ -82,29 +83,27 @@ def declare_publisher(session: zenoh.Session, topic: Topic, key: str) -> zenoh.P
     return session.declare_publisher(key, **_QOS[topic.qos])
 
 
-def latest_value_subscriber(session: zenoh.Session, key: str, wake: threading.Event | None = None):
+def latest_value_subscriber(session: zenoh.Session, key: str):
     """A subscriber the loop polls with try_recv(); it keeps only the newest sample, never blocks.
 
-    With `wake`, each sample also sets that event, so an idle loop can wait on it instead of sleeping."""
-    if wake is None:
-        return session.declare_subscriber(key, zenoh.handlers.RingChannel(1))
-    return LatestSample(session, key, wake)
+    A ring channel, not a Python callback: a callback runs on a thread of its own and needs the GIL
+    for every sample, which the 3 ms loops cannot afford (esb_controller.service measures it)."""
+    return session.declare_subscriber(key, zenoh.handlers.RingChannel(1))
 
 
-class LatestSample:
-    """The newest sample of a key. The callback only appends to a one-slot deque (atomic under the GIL)
-    and sets an event: it never blocks and never calls Zenoh."""
+class StampedLatest:
+    """The newest sample and the wall time (time.time_ns) it arrived, for latency accounting (the simulator's
+    command round trip). The callback only appends to a one-slot deque, atomic under the GIL; the stamp is
+    taken once the callback holds the GIL, so it is the arrival as this process's Python sees it."""
 
-    def __init__(self, session: zenoh.Session, key: str, wake: threading.Event):
-        self._slot: collections.deque[zenoh.Sample] = collections.deque(maxlen=1)
-        self._wake = wake
+    def __init__(self, session: zenoh.Session, key: str):
+        self._slot: collections.deque[tuple[int, zenoh.Sample]] = collections.deque(maxlen=1)
         self._subscriber = session.declare_subscriber(key, self._on_sample)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        self._slot.append(sample)
-        self._wake.set()
+        self._slot.append((time.time_ns(), sample))
 
-    def try_recv(self) -> zenoh.Sample | None:
+    def try_recv(self) -> tuple[int, zenoh.Sample] | None:
         try:
             return self._slot.popleft()
         except IndexError:

@@ -17,7 +17,7 @@ class Header(_message.Message):
     def __init__(self, seq: _Optional[int] = ..., stamp: _Optional[float] = ..., wall_ns: _Optional[int] = ...) -> None: ...
 
 class JointState(_message.Message):
-    __slots__ = ("header", "names", "position", "velocity", "effort", "position_desired", "holding", "hold_reason", "last_command_seq", "lockstep")
+    __slots__ = ("header", "names", "position", "velocity", "effort", "position_desired", "holding", "hold_reason", "last_command_seq", "lockstep", "command_state_seq", "command_latency_us")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     NAMES_FIELD_NUMBER: _ClassVar[int]
     POSITION_FIELD_NUMBER: _ClassVar[int]
@@ -28,6 +28,8 @@ class JointState(_message.Message):
     HOLD_REASON_FIELD_NUMBER: _ClassVar[int]
     LAST_COMMAND_SEQ_FIELD_NUMBER: _ClassVar[int]
     LOCKSTEP_FIELD_NUMBER: _ClassVar[int]
+    COMMAND_STATE_SEQ_FIELD_NUMBER: _ClassVar[int]
+    COMMAND_LATENCY_US_FIELD_NUMBER: _ClassVar[int]
     header: Header
     names: _containers.RepeatedScalarFieldContainer[str]
     position: _containers.RepeatedScalarFieldContainer[float]
@@ -38,7 +40,9 @@ class JointState(_message.Message):
     hold_reason: str
     last_command_seq: int
     lockstep: bool
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., effort: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., last_command_seq: _Optional[int] = ..., lockstep: _Optional[bool] = ...) -> None: ...
+    command_state_seq: int
+    command_latency_us: float
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., effort: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., last_command_seq: _Optional[int] = ..., lockstep: _Optional[bool] = ..., command_state_seq: _Optional[int] = ..., command_latency_us: _Optional[float] = ...) -> None: ...
 
 class JointCommand(_message.Message):
     __slots__ = ("header", "state_seq", "velocity", "position", "hold", "reason")
@@ -95,7 +99,7 @@ class TaskStatus(_message.Message):
     def __init__(self, name: _Optional[str] = ..., type: _Optional[str] = ..., h: _Optional[float] = ..., delta: _Optional[float] = ..., priority: _Optional[int] = ..., suspended: _Optional[bool] = ...) -> None: ...
 
 class ControllerStatus(_message.Message):
-    __slots__ = ("header", "stack", "previous_stack", "transition_progress", "tasks", "v", "joint_limit_h", "velocity", "position_desired", "ee_position", "solve_us", "qp_status", "qp_count", "qp_failures", "dropped_messages", "holding", "hold_reason", "state_seq")
+    __slots__ = ("header", "stack", "previous_stack", "transition_progress", "tasks", "v", "joint_limit_h", "velocity", "position_desired", "ee_position", "solve_us", "qp_status", "qp_count", "qp_failures", "dropped_messages", "holding", "hold_reason", "state_seq", "receive_us", "cycle_us")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     STACK_FIELD_NUMBER: _ClassVar[int]
     PREVIOUS_STACK_FIELD_NUMBER: _ClassVar[int]
@@ -114,6 +118,8 @@ class ControllerStatus(_message.Message):
     HOLDING_FIELD_NUMBER: _ClassVar[int]
     HOLD_REASON_FIELD_NUMBER: _ClassVar[int]
     STATE_SEQ_FIELD_NUMBER: _ClassVar[int]
+    RECEIVE_US_FIELD_NUMBER: _ClassVar[int]
+    CYCLE_US_FIELD_NUMBER: _ClassVar[int]
     header: Header
     stack: str
     previous_stack: str
@@ -132,7 +138,9 @@ class ControllerStatus(_message.Message):
     holding: bool
     hold_reason: str
     state_seq: int
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., stack: _Optional[str] = ..., previous_stack: _Optional[str] = ..., transition_progress: _Optional[float] = ..., tasks: _Optional[_Iterable[_Union[TaskStatus, _Mapping]]] = ..., v: _Optional[_Iterable[float]] = ..., joint_limit_h: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., ee_position: _Optional[_Iterable[float]] = ..., solve_us: _Optional[float] = ..., qp_status: _Optional[str] = ..., qp_count: _Optional[int] = ..., qp_failures: _Optional[int] = ..., dropped_messages: _Optional[int] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., state_seq: _Optional[int] = ...) -> None: ...
+    receive_us: float
+    cycle_us: float
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., stack: _Optional[str] = ..., previous_stack: _Optional[str] = ..., transition_progress: _Optional[float] = ..., tasks: _Optional[_Iterable[_Union[TaskStatus, _Mapping]]] = ..., v: _Optional[_Iterable[float]] = ..., joint_limit_h: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., ee_position: _Optional[_Iterable[float]] = ..., solve_us: _Optional[float] = ..., qp_status: _Optional[str] = ..., qp_count: _Optional[int] = ..., qp_failures: _Optional[int] = ..., dropped_messages: _Optional[int] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., state_seq: _Optional[int] = ..., receive_us: _Optional[float] = ..., cycle_us: _Optional[float] = ...) -> None: ...
 
 class ControllerEvent(_message.Message):
     __slots__ = ("header", "kind", "stack", "previous_stack", "detail")

@@ -1,8 +1,13 @@
 """The controller service loop: every esb.JointState answered with an esb.JointCommand and a ControllerStatus.
 
-Everything is polled from one thread (latest-value subscribers for joint_state and vision/tag, a
-FIFO-handled queryable for requests, a FIFO for re-arm replies); nothing blocks and no callback
-touches Zenoh. Requests are applied between cycles at the sim time of the latest state.
+Everything is polled from one thread (latest-value ring channels for joint_state and vision/tag, a
+FIFO-handled queryable for requests, a FIFO for re-arm replies); nothing blocks and no Python callback
+runs. Requests are applied between cycles at the sim time of the latest state.
+
+Waiting: a Python callback costs a thread hop and a GIL hand-over per sample (about 150 us of the
+round trip here), so the loop polls the ring channels itself: every FAST_POLL_S from just before the
+next state is due (the observed state interval: 3 ms in realtime, the answer time in lockstep) and
+for a while after, otherwise in sleeps of at most `poll_s`.
 """
 
 from __future__ import annotations
@@ -33,6 +38,9 @@ from esb_controller.cycle import ControlCycle, CycleOutput, MalformedMessageErro
 from esb_controller.requests import Event, RequestHandler
 from esb_controller.task_specs import build_task, load_scenario_specs
 
+FAST_POLL_S = 20e-6
+STATE_EARLY_S = 300e-6  # start polling fast this long before the next state is due
+FAST_WINDOW_S = 2e-3  # and keep at it this long after, before falling back to poll_s
 REARM_RETRY_S = 0.5
 REARM_TIMEOUT_S = 1.0
 _SOLVE_WINDOW = 1000  # cycles behind the solve-time figures of the ServiceStatus
@@ -60,9 +68,10 @@ class ControllerService:
         self.cycle = ControlCycle(controller, config)
         self.requests = RequestHandler(controller, config.vision_max_age, self.summary)
         robot = config.robot
-        self._wake = threading.Event()  # set by every state or tag sample: the idle loop waits on it
-        self._state_sub = latest_value_subscriber(session, topics.JOINT_STATE.key(robot), self._wake)
-        self._tag_sub = latest_value_subscriber(session, topics.TAG_DETECTION.key(robot), self._wake)
+        self._state_sub = latest_value_subscriber(session, topics.JOINT_STATE.key(robot))
+        self._tag_sub = latest_value_subscriber(session, topics.TAG_DETECTION.key(robot))
+        self._state_at = -np.inf  # monotonic time the latest state was taken
+        self._state_interval = 3e-3  # smoothed interval between states (the wait schedule)
         self._queryable = session.declare_queryable(topics.controller_request_key(robot),
                                                     zenoh.handlers.FifoChannel(64))
         self._command_pub = declare_publisher(session, topics.JOINT_COMMAND, topics.JOINT_COMMAND.key(robot))
@@ -87,7 +96,6 @@ class ControllerService:
     # --- loop -------------------------------------------------------------------------------
     def run(self, stop: threading.Event) -> None:
         while not stop.is_set():
-            self._wake.clear()  # before polling, so a sample arriving meanwhile still wakes the wait below
             worked = self._poll_tag()
             worked = self._poll_state() or worked
             worked = self._poll_requests() or worked
@@ -97,7 +105,13 @@ class ControllerService:
                 self._publish_service_status()
                 self._next_service_status = now + self.config.status_period_s
             if not worked:
-                self._wake.wait(self.config.poll_s)
+                time.sleep(self._idle_sleep(time.monotonic()))
+
+    def _idle_sleep(self, now: float) -> float:
+        due = self._state_at + self._state_interval - STATE_EARLY_S
+        if now < due:
+            return min(due - now, self.config.poll_s)
+        return FAST_POLL_S if now - due < FAST_WINDOW_S else self.config.poll_s
 
     def _drop(self, why: str) -> None:
         self.counters["dropped_messages"] += 1
@@ -118,20 +132,27 @@ class ControllerService:
         sample = self._state_sub.try_recv()
         if sample is None:
             return False
+        now = time.monotonic()
+        if now - self._state_at < 0.1:  # not after a pause: that would stretch the schedule
+            self._state_interval += 0.1 * (now - self._state_at - self._state_interval)
+        self._state_at = now
+        taken_ns = time.time_ns()
         try:
             state = topics.decode(topics.JOINT_STATE, sample.payload.to_bytes())
             out = self.cycle.on_state(state)
         except (DecodeError, MalformedMessageError) as exc:
             self._drop(str(exc))
             return True
-        self._publish_cycle(state, out)
+        self._publish_cycle(state, out, taken_ns)
         return True
 
-    def _publish_cycle(self, state: pb.JointState, out: CycleOutput) -> None:
+    def _publish_cycle(self, state: pb.JointState, out: CycleOutput, taken_ns: int) -> None:
         wall_ns = time.time_ns()
         out.command.header.wall_ns = wall_ns
         self._command_pub.put(out.command.SerializeToString(),
                               attachment=topics.attachment(out.command.header.seq, state.header.stamp, wall_ns))
+        out.status.receive_us = (taken_ns - state.header.wall_ns) / 1e3
+        out.status.cycle_us = (wall_ns - taken_ns) / 1e3
         seq = state.header.seq
         if self._last_state_seq is not None and seq > self._last_state_seq + 1:
             self.counters["skipped_states"] += seq - self._last_state_seq - 1

@@ -40,7 +40,7 @@ from google.protobuf.message import Message
 
 from esb_common import realtime, topics
 from esb_common.msgs import esb_pb2 as pb
-from esb_common.zenoh_session import SessionConfig, declare_publisher, latest_value_subscriber, open_session
+from esb_common.zenoh_session import SessionConfig, StampedLatest, declare_publisher, open_session
 from esb_simulator import model as iiwa
 from esb_simulator.camera_process import CameraProcess
 from esb_simulator.camera_stream import CameraStream
@@ -137,7 +137,9 @@ class SimulatorService:
                                 topics.TRANSFORMS)}
         self._status_pub = declare_publisher(self.session, topics.SERVICE_STATUS,
                                              topics.service_status_key(SERVICE, robot))
-        self._commands = latest_value_subscriber(self.session, topics.JOINT_COMMAND.key(robot))
+        self._commands = StampedLatest(self.session, topics.JOINT_COMMAND.key(robot))
+        self._published: dict[int, int] = {}  # state seq -> publication wall_ns, for the command round trip
+        self._arrived: tuple[pb.JointCommand, int] | None = None  # newest command and its arrival wall_ns
         self._requests = self.session.declare_queryable(topics.simulator_request_key(robot),
                                                         zenoh.handlers.FifoChannel(16))
         self._token = self.session.liveliness().declare_token(topics.liveliness_key(SERVICE, robot))
@@ -158,8 +160,7 @@ class SimulatorService:
 
     def run(self) -> None:
         cfg = self.config
-        self._put(topics.JOINT_STATE, self.robot.joint_state(time.time_ns()), self.robot.seq,
-                  self.robot.physics.time)
+        self._publish_state(None)
         next_status = 0.0
         while self._running:
             wake = self.pacer.wait(self._poll_command, self.robot.seq)
@@ -167,8 +168,7 @@ class SimulatorService:
             self._serve_requests()
             self.robot.cycle(wake.command)
             self.counters["cycles"] += 1
-            self._put(topics.JOINT_STATE, self.robot.joint_state(time.time_ns()), self.robot.seq,
-                      self.robot.physics.time)
+            self._publish_state(wake.command)
             if self.camera is not None and self.robot.seq % cfg.camera_every == 0:
                 self.camera.submit(self.robot.snapshot())
             if time.monotonic() >= next_status:
@@ -187,15 +187,29 @@ class SimulatorService:
     def _put(self, topic: topics.Topic, msg: Message, seq: int, stamp: float) -> None:
         self._pubs[topic.name].put(msg.SerializeToString(), attachment=topics.attachment(seq, stamp, time.time_ns()))
 
+    def _publish_state(self, command: pb.JointCommand | None) -> None:
+        state = self.robot.joint_state(time.time_ns())
+        if command is not None and self._arrived is not None and self._arrived[0] is command:
+            published = self._published.get(command.state_seq)
+            state.command_state_seq = command.state_seq
+            if published is not None:
+                state.command_latency_us = (self._arrived[1] - published) / 1e3
+        self._published[state.header.seq] = state.header.wall_ns
+        self._published.pop(state.header.seq - 64, None)  # 0.2 s of history is plenty
+        self._put(topics.JOINT_STATE, state, self.robot.seq, self.robot.physics.time)
+
     def _poll_command(self) -> pb.JointCommand | None:
-        sample = self._commands.try_recv()
-        if sample is None:
+        got = self._commands.try_recv()
+        if got is None:
             return None
+        arrived_ns, sample = got
         try:
-            return topics.decode(topics.JOINT_COMMAND, sample.payload.to_bytes())
+            command = topics.decode(topics.JOINT_COMMAND, sample.payload.to_bytes())
         except topics.DecodeError:
             self.counters["dropped_messages"] += 1
             return None
+        self._arrived = (command, arrived_ns)
+        return command
 
     def _account(self, wake: Wake) -> None:
         self.counters["deadline_misses"] += int(wake.missed)
