@@ -152,6 +152,8 @@ class EsbController:
         rows = [(v.dh_dq, -self.safety[name].gain * v.h - v.dh_dt) for name, v in values.items()]
         if not rows:
             return np.zeros((0, self.model.nq)), np.zeros(0)
+        if len(rows) == 1:  # the usual case (joint limits only): no copy
+            return rows[0]
         return np.vstack([r[0] for r in rows]), np.concatenate([r[1] for r in rows])
 
     def _input_bounds(self) -> tuple[np.ndarray | None, np.ndarray | None]:

@@ -127,8 +127,8 @@ class PrioritizedQP:
             return self._failed(f"{solver.name}: {res.status}"), None
         x = res.x
         Ax = A @ x
-        violation = float(max(np.max(lo - Ax, initial=0.0), np.max(Ax - self.hi, initial=0.0)))
-        scale = max(1.0, float(np.max(np.abs(lo[np.isfinite(lo)]), initial=1.0)))
+        violation = max(float((lo - Ax).max(initial=0.0)), float((Ax - self.hi).max(initial=0.0)))
+        scale = max(1.0, float(np.abs(lo[np.isfinite(lo)]).max(initial=1.0)))
         if violation > CONSTRAINT_TOL * scale:
             return self._failed(f"{solver.name}: solution violates constraints by {violation:.2e}"), None
         return (QPSolution(x[:n_u], x[n_u : n_u + M], x[n_u + M :], True, f"{solver.name}: {res.status}", violation),

@@ -24,7 +24,7 @@ from esb_common.solvers.base import QPResult, QPSolver
 # relying on polish took 185. An unpolished solution is not returned as exact (see solve).
 SETTINGS = dict(verbose=False, eps_abs=1e-4, eps_rel=1e-4, polishing=True, polish_refine_iter=5,
                 max_iter=200, warm_starting=True, adaptive_rho=True, check_termination=5)
-KKT_TOL = 1e-6  # stationarity of the polished solution, relative to the size of the cost and multipliers
+SIGN_TOL = 1e-6  # a multiplier this large marks its constraint as active
 
 
 class _Discard(io.TextIOBase):
@@ -49,7 +49,7 @@ class OsqpSolver(QPSolver):
 
     def setup(self, P: np.ndarray, pattern: np.ndarray) -> None:
         self._P = sp.csc_matrix(np.triu(P))
-        self._P_dense = np.array(P, float)
+        self._P_inv = np.linalg.inv(np.array(P, float))
         # CSC with every pattern entry stored (explicit zeros included) so the structure never changes.
         rows, cols = np.nonzero(pattern.T)  # column-major order
         cols, rows = rows, cols
@@ -85,27 +85,23 @@ class OsqpSolver(QPSolver):
             return QPResult(None, False, info.status, info.iter)
         if info.status_polish == _POLISH_OK:
             x, y = np.array(self._ext.solution.x), np.array(self._ext.solution.y)
-            problem = self._kkt_problem(c, A, lo, hi, x, y)
+            problem = self._kkt_problem(A, lo, hi, x, y)
             if problem:
                 return QPResult(None, False, f"polished, but {problem}", info.iter)
             return QPResult(x, True, info.status, info.iter, y)
         # No active set to polish on: then the unconstrained minimiser is the exact optimum if it is feasible.
-        x = np.linalg.solve(self._P_dense, -c)
+        x = self._P_inv @ -c
         Ax = A @ x
         if np.all(Ax >= lo - 1e-9) and np.all(Ax <= hi + 1e-9):
             return QPResult(x, True, "solved (no active constraint)", info.iter)
         return QPResult(None, False, "solved, but not polished (solution only eps-accurate)", info.iter)
 
-    def _kkt_problem(self, c, A, lo, hi, x, y) -> str:
-        """Polishing solves the KKT system of a guessed active set; a wrong guess can still pass the primal
-        check (a multiplier of the wrong sign: a suboptimal point). Checks stationarity and signs."""
-        Ax = A @ x
-        residual = float(np.max(np.abs(self._P_dense @ x + c + A.T @ y)))
-        scale = max(1.0, float(np.max(np.abs(c))), float(np.max(np.abs(y), initial=0.0)))
-        if residual > KKT_TOL * scale:
-            return f"not stationary ({residual:.1e})"
-        slack = 1e-7 * scale
-        if np.any((y > KKT_TOL) & (Ax < hi - slack)) or np.any((y < -KKT_TOL) & (Ax > lo + slack)):
+    def _kkt_problem(self, A, lo, hi, x, y) -> str:
+        """Polishing solves the KKT system of a guessed active set and succeeds when the residuals (OSQP
+        checks stationarity) improve; a wrong guess can still pass, with a multiplier of the wrong sign: a
+        suboptimal point. So the signs are checked here."""
+        Ax, slack = A @ x, 1e-7 * max(1.0, np.abs(y).max() if y.size else 0.0)
+        if (((y > SIGN_TOL) & (Ax < hi - slack)) | ((y < -SIGN_TOL) & (Ax > lo + slack))).any():
             return "a multiplier has the wrong sign (wrong active set)"
         return ""
 

@@ -86,18 +86,17 @@ class LookAtTask(Task):
 
     def evaluate(self, model: RobotModel, t: float) -> TaskValue:
         p = self.target_in_frame(model, t)
-        R = model.rotation(self.frame)
+        Rt = model.rotation(self.frame).T
         if model.dim == 3:
-            dp_dq = skew(p) @ R.T @ model.angular_jacobian(self.frame) - R.T @ model.jacobian(self.frame)
+            dp_dq = skew(p) @ (Rt @ model.angular_jacobian(self.frame)) - Rt @ model.jacobian(self.frame)
         else:
-            dp_dq = -np.outer(_E @ p, model.angular_jacobian(self.frame)[0]) - R.T @ model.jacobian(self.frame)
-        dp_dt = np.zeros_like(p) if self.target is None else R.T @ self.target.rate(t)
-        r = float(np.linalg.norm(p))
+            dp_dq = -np.outer(_E @ p, model.angular_jacobian(self.frame)[0]) - Rt @ model.jacobian(self.frame)
+        r = float(np.sqrt(p @ p))
         s = p / r
-        ds_dp = (np.eye(p.size) - np.outer(s, s)) / r
         e = s - self.desired
-        g = -self.k * e @ ds_dp  # dh/dp
-        return scalar(-0.5 * self.k * float(e @ e), g @ dp_dq, float(g @ dp_dt))
+        g = (-self.k / r) * (e - (e @ s) * s)  # dh/dp = -k e^T (I - s s^T) / r
+        dh_dt = 0.0 if self.target is None else float(g @ (Rt @ self.target.rate(t)))
+        return scalar(-0.5 * self.k * float(e @ e), g @ dp_dq, dh_dt)
 
     def params(self) -> dict:
         out = {"frame": self.frame, "desired": self.desired.tolist(), "k": self.k}

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -39,10 +40,21 @@ class MalformedMessageError(ValueError):
 
 @dataclass
 class CycleOutput:
+    """The command, and the status built on first access: the service sends the command before it pays for
+    the status (a few dozen protobuf fields), so the status costs the round trip nothing. Read the status
+    before the next input reaches the cycle (it reads the controller's current model and stack)."""
+
     command: pb.JointCommand
-    status: pb.ControllerStatus
+    build_status: Callable[[], pb.ControllerStatus]
     events: list[Event] = field(default_factory=list)
     rearm: bool = False  # ask the simulator to re-arm (after start-up or an own hold)
+    _status: pb.ControllerStatus | None = field(default=None, repr=False)
+
+    @property
+    def status(self) -> pb.ControllerStatus:
+        if self._status is None:
+            self._status = self.build_status()
+        return self._status
 
 
 class ControlCycle:
@@ -131,8 +143,12 @@ class ControlCycle:
         self.holds += 1
         self.u = np.zeros(self.nq)
         cmd = self._command(state, self.u, hold=True, reason=reason)
-        status = self._status_base(state, cmd)
-        status.holding, status.hold_reason = True, reason
+
+        def status() -> pb.ControllerStatus:
+            msg = self._status_base(state, cmd)
+            msg.holding, msg.hold_reason = True, reason
+            return msg
+
         return CycleOutput(cmd, status, events)
 
     def _control(self, state: pb.JointState, q: np.ndarray, t: float) -> CycleOutput:
@@ -160,11 +176,15 @@ class ControlCycle:
         else:
             self.u = np.zeros(self.nq)  # q_d stays where it is (frozen) until the QP succeeds again
         cmd = self._command(state, self.u)
-        status = self._status_base(state, cmd)
-        self._fill_tasks(status, step, t)
-        status.solve_us = solve_us
-        status.holding = state.holding
-        status.hold_reason = f"simulator: {state.hold_reason}" if state.holding else ""
+
+        def status() -> pb.ControllerStatus:
+            msg = self._status_base(state, cmd)
+            self._fill_tasks(msg, step, t)
+            msg.solve_us = solve_us
+            msg.holding = state.holding
+            msg.hold_reason = f"simulator: {state.hold_reason}" if state.holding else ""
+            return msg
+
         return CycleOutput(cmd, status, events, rearm)
 
     def _watchdog_tripped(self, state: pb.JointState) -> bool:
