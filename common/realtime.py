@@ -22,7 +22,7 @@ import gc
 import os
 from dataclasses import dataclass
 
-MCL_CURRENT, MCL_FUTURE = 1, 2
+MCL_CURRENT = 1
 CPU_DMA_LATENCY = "/dev/cpu_dma_latency"
 _latency_fd: int | None = None  # held open for the life of the process: closing it lifts the request
 MAX_PRIORITY = 98  # 99 is left to the kernel's own watchdog threads
@@ -54,12 +54,14 @@ def _threads() -> list[int]:
 
 
 def _lock_memory() -> str:
-    """mlockall: no page fault in the loop after start-up. Failing this is not fatal."""
+    """mlockall of what is mapped now (code, libraries, the start-up heap): nothing of it can be paged out.
+    Not MCL_FUTURE: that populates every later mapping when it is made, and Python maps arenas as it goes;
+    the first control cycle after it took 115 ms instead of 1.5 ms. Failing this is not fatal."""
     try:
         libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
     except OSError as exc:
         return f"mlockall unavailable: {exc}"
-    if libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
+    if libc.mlockall(MCL_CURRENT) != 0:
         return f"mlockall failed: {os.strerror(ctypes.get_errno())} (raise the memlock ulimit)"
     return ""
 
