@@ -35,7 +35,7 @@ class ControlStep:
     ok: bool
     status: str
     qp_count: int
-    values: dict[str, TaskValue]  # tasks evaluated at this q: the available ones and those being blended out
+    values: dict[str, TaskValue]  # evaluated at this q: the blended stacks' tasks (evaluate_all: every available one)
     suspended: set[str]  # tasks of the requested stack that are unavailable now
     safety: dict[str, TaskValue]  # every safety task, evaluated at this q
     delta: dict[str, float]  # slack of each task in the target stack
@@ -106,7 +106,9 @@ class EsbController:
         return stack
 
     # --- one cycle --------------------------------------------------------------------------
-    def step(self, q: np.ndarray, t: float) -> ControlStep:
+    def step(self, q: np.ndarray, t: float, evaluate_all: bool = True) -> ControlStep:
+        """One cycle at (q, t). evaluate_all=False evaluates only the tasks of the blended stacks (the QPs need
+        no more); the service evaluates the others for its status after the command is out (evaluate_rest)."""
         self.model.update(q)
         effective = self._effective(self.stack, t)
         if effective != self.transition.target:
@@ -115,7 +117,7 @@ class EsbController:
         stacks = self.transition.stacks()
         needed = {name for stack in stacks for name in stack.tasks}
         values = {name: task.evaluate(self.model, t) for name, task in self.tasks.items()
-                  if (name in needed or task.available(t)) and task.can_evaluate()}
+                  if (name in needed or (evaluate_all and task.available(t))) and task.can_evaluate()}
         safety = {name: task.evaluate(self.model, t) for name, task in self.safety.items()}
         safety_a, safety_b = self._safety_rows(safety)
         solutions = {}
@@ -136,6 +138,15 @@ class EsbController:
             delta={name: float(d) for name, d in zip(self.transition.target.tasks, target.delta, strict=True)},
             v=target.v, stack=self.stack, previous=self.transition.source, progress=self.transition.progress(t),
         )
+
+    def evaluate_rest(self, step: ControlStep, t: float) -> dict[str, TaskValue]:
+        """step.values plus every other available task, at the model's current q (call it before the next
+        step or model update): what step(evaluate_all=True) would have returned."""
+        values = dict(step.values)
+        for name, task in self.tasks.items():
+            if name not in values and task.available(t) and task.can_evaluate():
+                values[name] = task.evaluate(self.model, t)
+        return values
 
     # --- rows (the kinematic model; the torque controller overrides these) --------------------
     def _task_rows(self, stack: Stack, values: dict[str, TaskValue]) -> tuple[np.ndarray, np.ndarray]:

@@ -70,6 +70,12 @@ def test_status_reports_tasks_limits_and_stack(setup):
     assert tasks["p1"].priority == 0 and tasks["v"].priority == 1 and tasks["z3"].priority == -1
     assert tasks["v"].suspended and np.isnan(tasks["v"].h)  # no tag measurement yet
     assert tasks["p1"].h < 0 and not tasks["p1"].suspended
+    assert tasks["z3"].h < 0 and not tasks["z3"].suspended  # outside the stacks: evaluated for the status
+    first = outs[0].status  # built after 49 more cycles: still at its own q (the start, DEFAULT_Q0)
+    model = cycle.controller.model
+    model.update(DEFAULT_Q0)
+    assert first.state_seq == 1 and np.allclose(first.ee_position, model.position("ee"))
+    assert not np.allclose(s.ee_position, first.ee_position, atol=1e-4)  # the arm did move meanwhile
     lim = np.deg2rad([165, 115] * 3 + [165])
     h = np.array(s.joint_limit_h)
     assert h.shape == (14,) and np.allclose(h[0::2], lim - DEFAULT_Q0, atol=0.05)

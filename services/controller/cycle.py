@@ -41,8 +41,9 @@ class MalformedMessageError(ValueError):
 @dataclass
 class CycleOutput:
     """The command, and the status built on first access: the service sends the command before it pays for
-    the status (a few dozen protobuf fields), so the status costs the round trip nothing. Read the status
-    before the next input reaches the cycle (it reads the controller's current model and stack)."""
+    the status (the tasks outside the stacks, a few dozen protobuf fields), so the status costs the round
+    trip nothing. Built late, it puts the model back to this cycle's q first; the stack fields are the
+    controller's at build time."""
 
     command: pb.JointCommand
     build_status: Callable[[], pb.ControllerStatus]
@@ -167,7 +168,7 @@ class ControlCycle:
         self._sim_holding = state.holding
         self.t = t
         t0 = time.perf_counter()
-        step = self.controller.step(q, t)
+        step = self.controller.step(q, t, evaluate_all=False)  # the rest is evaluated for the status
         solve_us = (time.perf_counter() - t0) * 1e6
         if step.ok:
             self.u = step.u
@@ -178,6 +179,8 @@ class ControlCycle:
         cmd = self._command(state, self.u)
 
         def status() -> pb.ControllerStatus:
+            if not np.array_equal(self.controller.model.q, q):  # built late (after another input): back to q
+                self.controller.model.update(q)
             msg = self._status_base(state, cmd)
             self._fill_tasks(msg, step, t)
             msg.solve_us = solve_us
@@ -233,10 +236,12 @@ class ControlCycle:
         status.qp_count = step.qp_count
         status.v.extend(np.asarray(step.v, float).tolist())
         stacked = c.stack.tasks
+        values = c.evaluate_rest(step, t)
         for name, task in c.tasks.items():
-            status.tasks.add(name=name, type=task.type_name, h=step.h(name), delta=step.delta.get(name, 0.0),
-                             priority=stacked.index(name) if name in stacked else -1,
-                             suspended=name not in step.values)
+            value = values.get(name)
+            status.tasks.add(name=name, type=task.type_name, h=float(value.h[0]) if value else float("nan"),
+                             delta=step.delta.get(name, 0.0), priority=stacked.index(name) if name in stacked else -1,
+                             suspended=value is None)
         for name, value in step.safety.items():
             task = c.safety[name]
             status.tasks.add(name=name, type=task.type_name, h=float(np.min(value.h)), priority=-1)

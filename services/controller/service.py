@@ -38,8 +38,8 @@ from esb_controller.cycle import ControlCycle, CycleOutput, MalformedMessageErro
 from esb_controller.requests import Event, RequestHandler
 from esb_controller.task_specs import build_task, load_scenario_specs
 
-FAST_POLL_S = 20e-6
-STATE_EARLY_S = 300e-6  # start polling fast this long before the next state is due
+FAST_POLL_S = 0.0
+STATE_EARLY_S = 200e-6  # start polling (spinning) this long before the next state is due
 FAST_WINDOW_S = 2e-3  # and keep at it this long after, before falling back to poll_s
 REARM_RETRY_S = 0.5
 REARM_TIMEOUT_S = 1.0
