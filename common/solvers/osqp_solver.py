@@ -24,6 +24,7 @@ from esb_common.solvers.base import QPResult, QPSolver
 # relying on polish took 185. An unpolished solution is not returned as exact (see solve).
 SETTINGS = dict(verbose=False, eps_abs=1e-4, eps_rel=1e-4, polishing=True, polish_refine_iter=5,
                 max_iter=200, warm_starting=True, adaptive_rho=True, check_termination=5)
+PROBE_ITER = 25  # budget of the solve after a failed one (see OsqpSolver._set_budget)
 SIGN_TOL = 1e-6  # a multiplier this large marks its constraint as active
 
 
@@ -64,8 +65,21 @@ class OsqpSolver(QPSolver):
         self._solver = osqp.OSQP()
         self._solver.setup(P=self._P, q=c, A=self._A, l=lo, u=hi, **self.settings)
         self._ext = self._solver._solver  # the compiled solver behind the wrapper
+        self._budget = self.settings["max_iter"]
 
     def solve(self, c: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> QPResult:
+        result = self._solve(c, A, lo, hi)
+        self._set_budget(PROBE_ITER if not result.ok else self.settings["max_iter"])
+        return result
+
+    def _set_budget(self, max_iter: int) -> None:
+        """After a failure the next solve only probes: warm-started from the fallback's exact answer, OSQP
+        either converges within a few dozen iterations or (measured) not within 200 either."""
+        if self._solver is not None and max_iter != self._budget:
+            self._solver.update_settings(max_iter=max_iter)
+            self._budget = max_iter
+
+    def _solve(self, c: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> QPResult:
         self._A.data[:] = A[self._rows, self._cols]
         lo, hi = np.maximum(lo, -_OSQP_INF), np.minimum(hi, _OSQP_INF)
         if self._solver is None:
