@@ -20,13 +20,12 @@ import ctypes
 import ctypes.util
 import gc
 import os
-import threading
 from dataclasses import dataclass
 
 MCL_CURRENT = 1
 CPU_DMA_LATENCY = "/dev/cpu_dma_latency"
 _latency_fd: int | None = None  # held open for the life of the process: closing it lifts the request
-MAX_LOOP_PRIORITY = 97  # the loop's I/O threads run one higher; 99 is left to the kernel's watchdog threads
+MAX_PRIORITY = 98  # 99 is left to the kernel's own watchdog threads
 
 
 @dataclass(frozen=True)
@@ -41,7 +40,7 @@ class RealtimeResult:
         if self.priority == 0:
             text = "normal scheduling"
         else:
-            text = (f"SCHED_FIFO {self.priority} (I/O threads {self.priority + 1}) on {self.threads} thread(s), memory "
+            text = (f"SCHED_FIFO {self.priority} on {self.threads} thread(s), memory "
                     f"{'locked' if self.memory_locked else 'not locked'}, CPUs "
                     f"{'kept out of deep idle' if self.no_deep_idle else 'may idle deeply'}")
         return f"{text} ({'; '.join(self.problems)})" if self.problems else text
@@ -91,23 +90,19 @@ def quiet_gc() -> None:
 
 
 def make_realtime(priority: int, lock_memory: bool = True) -> RealtimeResult:
-    """SCHED_FIFO for every thread of this process, locked memory and no deep CPU idle; 0 leaves everything
-    alone. What cannot be applied is listed in the result, never raised.
-
-    The calling thread (the loop) gets `priority`, every other thread (Zenoh's I/O and runtime threads,
-    and those they start later) one more: a loop that spin-polls for its next input must never keep the
-    thread delivering that input off its CPU (equal SCHED_FIFO priorities do not time-slice)."""
+    """SCHED_FIFO at `priority` (1..98) for every thread of this process, locked memory and no deep CPU
+    idle; 0 leaves everything alone. What cannot be applied is listed in the result, never raised."""
     if priority <= 0:
         return RealtimeResult(0, 0, False, False)
-    if priority > MAX_LOOP_PRIORITY:
-        raise ValueError(f"real-time priority {priority}: use 1..{MAX_LOOP_PRIORITY} (0 turns it off)")
+    if priority > MAX_PRIORITY:
+        raise ValueError(f"real-time priority {priority}: use 1..{MAX_PRIORITY} (0 turns it off)")
     if not hasattr(os, "sched_setscheduler"):
         return RealtimeResult(0, 0, False, False, ("this platform has no SCHED_FIFO",))
-    me = threading.get_native_id()
+    param = os.sched_param(priority)
     raised = 0
-    for tid in sorted(_threads(), key=lambda t: t == me):  # the loop thread last: the others inherit nothing
+    for tid in _threads():
         try:
-            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority if tid == me else priority + 1))
+            os.sched_setscheduler(tid, os.SCHED_FIFO, param)
             raised += 1
         except PermissionError:
             return RealtimeResult(0, 0, False, False, ("SCHED_FIFO not permitted: run as root, or grant CAP_SYS_NICE "
@@ -138,8 +133,8 @@ def priority_arg(text: str) -> int:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if not 0 <= value <= MAX_LOOP_PRIORITY:
-        raise argparse.ArgumentTypeError(f"{value}: use 1..{MAX_LOOP_PRIORITY}, or 0 for normal scheduling")
+    if not 0 <= value <= MAX_PRIORITY:
+        raise argparse.ArgumentTypeError(f"{value}: use 1..{MAX_PRIORITY}, or 0 for normal scheduling")
     return value
 
 
@@ -147,6 +142,5 @@ def add_priority_flag(parser: argparse.ArgumentParser, env: str = "ESB_RT_PRIORI
     """--rt-priority N [env ESB_RT_PRIORITY, default 0]: the one definition the 3 ms services share."""
     # A string default goes through `type` as well, so a bad ESB_RT_PRIORITY is reported like a bad flag.
     parser.add_argument("--rt-priority", type=priority_arg, default=os.environ.get(env, "0").strip() or "0",
-                        metavar="N", help=f"SCHED_FIFO priority 1..{MAX_LOOP_PRIORITY} of the 3 ms loop (its I/O "
-                                          f"threads one higher), locked memory, no deep CPU idle; 0: normal "
-                                          f"scheduling (env {env}, default 0)")
+                        metavar="N", help=f"SCHED_FIFO priority 1..{MAX_PRIORITY} of the 3 ms loop, locked memory, "
+                                          f"no deep CPU idle; 0: normal scheduling (env {env}, default 0)")

@@ -15,24 +15,17 @@ from esb_common import realtime
 
 # Run in a child: the pytest process itself must not become SCHED_FIFO.
 CHILD = """
-import json, os, queue, threading, time
+import json, os, threading, time
 from esb_common import realtime
-orders = queue.Queue()
-def io_thread():  # stands for Zenoh's runtime: it starts another thread once asked
-    orders.get()
-    threading.Thread(target=time.sleep, args=(0.5,)).start()
-    time.sleep(1)
-threading.Thread(target=io_thread).start()
+before = threading.Thread(target=time.sleep, args=(2,)); before.start()
 result = realtime.make_realtime(7)
-orders.put("start one")
-time.sleep(0.3)
-me = str(threading.get_native_id())
+after = threading.Thread(target=time.sleep, args=(0.5,)); after.start()
 policies = {t: os.sched_getscheduler(int(t)) for t in os.listdir("/proc/self/task")}
 prios = {t: os.sched_getparam(int(t)).sched_priority for t in policies}
 realtime.best_effort()
 reset = {t: os.sched_getscheduler(int(t)) for t in os.listdir("/proc/self/task")}
 print(json.dumps(dict(priority=result.priority, threads=result.threads, problems=result.problems,
-                      text=result.describe(), policies=policies, prios=prios, me=me, reset=reset)))
+                      text=result.describe(), policies=policies, prios=prios, reset=reset)))
 """
 
 
@@ -54,21 +47,17 @@ def test_every_thread_becomes_sched_fifo_and_best_effort_undoes_it():
         assert set(out["policies"].values()) == {os.SCHED_OTHER}
         return
     assert out["priority"] == 7 and out["threads"] >= 2, out
-    assert len(out["policies"]) >= 3  # the loop, the I/O thread, the one it started afterwards
-    assert set(out["policies"].values()) == {os.SCHED_FIFO}
-    # The loop (calling) thread at 7; every other thread, and those they start later, one above, so a
-    # spinning loop never keeps its I/O off the CPU.
-    prios = out["prios"]
-    assert prios.pop(out["me"]) == 7 and set(prios.values()) == {8}
+    assert len(out["policies"]) >= 3  # main, the thread from before, the one started after
+    assert set(out["policies"].values()) == {os.SCHED_FIFO} and set(out["prios"].values()) == {7}
     assert set(out["reset"].values()) == {os.SCHED_OTHER}
-    assert out["text"].startswith("SCHED_FIFO 7 (I/O threads 8) on ")
+    assert out["text"].startswith("SCHED_FIFO 7 on ")
 
 
 def test_priority_zero_changes_nothing_and_out_of_range_is_refused():
     result = realtime.make_realtime(0)
     assert result.priority == 0 and result.describe() == "normal scheduling"
     assert os.sched_getscheduler(0) == os.SCHED_OTHER
-    with pytest.raises(ValueError, match=r"1\.\.97"):
+    with pytest.raises(ValueError, match=r"1\.\.98"):
         realtime.make_realtime(99)
 
 
@@ -82,7 +71,7 @@ def test_the_flag_takes_the_environment_and_rejects_bad_values(monkeypatch, caps
     assert parse([]) == 0 and parse(["--rt-priority", "40"]) == 40
     monkeypatch.setenv("ESB_RT_PRIORITY", "30")
     assert parse([]) == 30 and parse(["--rt-priority", "0"]) == 0
-    for bad in (["--rt-priority", "98"], ["--rt-priority", "high"]):
+    for bad in (["--rt-priority", "120"], ["--rt-priority", "high"]):
         with pytest.raises(SystemExit):
             parse(bad)
         assert "--rt-priority" in capsys.readouterr().err

@@ -36,7 +36,7 @@ def test_service_table():
     realtime_run = launcher.service_commands(launcher.UpOptions(**{**OPTS.__dict__, "lockstep": False,
                                                                    "rt_priority": 50}))
     assert realtime_run["controller"][-2:] == ["--rt-priority", "50"]
-    assert realtime_run["simulator"][-2:] == ["--rt-priority", "52"]
+    assert realtime_run["simulator"][-2:] == ["--rt-priority", "51"]
     assert "--rt-priority" not in realtime_run["vision"]
     env = launcher.service_env(OPTS)
     assert env["ESB_ZENOH_CONNECT"] == "tcp/127.0.0.1:17000" and "ESB_ZENOH_LISTEN" not in env

@@ -42,7 +42,7 @@ class UpOptions:
     log: Path | None
     foxglove: bool
     scenario: Path  # attached to the log
-    rt_priority: int = 0  # controller's SCHED_FIFO priority (the simulator runs two above); 0: off
+    rt_priority: int = 0  # controller's SCHED_FIFO priority (the simulator runs one above); 0: off
 
 
 def service_commands(opts: UpOptions) -> dict[str, list[str]]:
@@ -56,9 +56,9 @@ def service_commands(opts: UpOptions) -> dict[str, list[str]]:
                                 *(["--log", str(opts.log)] if opts.log is not None else []),
                                 *(["--foxglove"] if opts.foxglove else [])]
     # The 3 ms loops preempt camera, vision, recorder and router (esb_common.realtime); the simulator,
-    # standing in for the robot, above the controller (and its I/O threads, which run one higher).
+    # standing in for the robot, one level above the controller.
     rt = opts.rt_priority
-    commands["simulator"] = [*py, "esb_simulator", *robot, *lockstep, "--rt-priority", str(rt + 2 if rt else 0)]
+    commands["simulator"] = [*py, "esb_simulator", *robot, *lockstep, "--rt-priority", str(rt + 1 if rt else 0)]
     commands["vision"] = [*py, "esb_vision", *robot]
     commands["controller"] = [*py, "esb_controller", *robot, *lockstep, "--rt-priority", str(rt)]
     return commands
@@ -192,7 +192,7 @@ def register(parser: argparse.ArgumentParser) -> None:
     log.add_argument("--no-log", action="store_true", help="do not start the recorder")
     parser.add_argument("--foxglove", action="store_true", help="serve the live data to Foxglove (recorder)")
     parser.add_argument("--rt-priority", type=realtime.priority_arg, metavar="N",
-                        help="SCHED_FIFO priority of the controller (the simulator gets N+2) in realtime runs; "
+                        help="SCHED_FIFO priority of the controller (the simulator gets N+1) in realtime runs; "
                              f"0: normal scheduling (default {DEFAULT_RT_PRIORITY}; 0 with --lockstep, which "
                              "needs no deadline)")
     parser.add_argument("--dry-run", action="store_true", help="print the command lines and exit")
@@ -204,7 +204,7 @@ def options(args: argparse.Namespace, sc: scenario.Scenario) -> UpOptions:
     router = connect[0] if connect else (SessionConfig.from_env().connect or [DEFAULT_ROUTER])[0]
     rt = args.rt_priority if args.rt_priority is not None else (0 if args.lockstep else DEFAULT_RT_PRIORITY)
     return UpOptions(args.robot, router, args.lockstep, sc.until if args.until is None else args.until,
-                     log, args.foxglove, sc.path, min(rt, realtime.MAX_LOOP_PRIORITY - 2))
+                     log, args.foxglove, sc.path, min(rt, realtime.MAX_PRIORITY - 1))
 
 
 def run_up(args: argparse.Namespace) -> int:
