@@ -5,14 +5,16 @@ FIFO-handled queryable for requests, a FIFO for re-arm replies); nothing blocks 
 runs. Requests are applied between cycles at the sim time of the latest state.
 
 Waiting: a Python callback costs a thread hop and a GIL hand-over per sample (about 150 us of the
-round trip here), so the loop polls the ring channels itself: every FAST_POLL_S from just before the
-next state is due (the observed state interval: 3 ms in realtime, the answer time in lockstep) and
-for a while after, otherwise in sleeps of at most `poll_s`.
+round trip here), so the loop polls the ring channels itself: it spins (sched_yield) from just before
+the next state is due (the observed state interval: 3 ms in realtime, the answer time in lockstep)
+and for a while after, otherwise it sleeps at most `poll_s`. Spinning beat 20 us sleeps by 80 us of
+receive latency (bench/loop.py); it costs about a tenth of a core.
 """
 
 from __future__ import annotations
 
 import collections
+import os
 import sys
 import threading
 import time
@@ -38,7 +40,6 @@ from esb_controller.cycle import ControlCycle, CycleOutput, MalformedMessageErro
 from esb_controller.requests import Event, RequestHandler
 from esb_controller.task_specs import build_task, load_scenario_specs
 
-FAST_POLL_S = 0.0
 STATE_EARLY_S = 200e-6  # start polling (spinning) this long before the next state is due
 FAST_WINDOW_S = 2e-3  # and keep at it this long after, before falling back to poll_s
 REARM_RETRY_S = 0.5
@@ -105,13 +106,17 @@ class ControllerService:
                 self._publish_service_status()
                 self._next_service_status = now + self.config.status_period_s
             if not worked:
-                time.sleep(self._idle_sleep(time.monotonic()))
+                delay = self._idle_sleep(time.monotonic())
+                if delay > 0:
+                    time.sleep(delay)
+                else:  # spinning: yield, or a Zenoh thread of equal SCHED_FIFO priority on this CPU waits
+                    os.sched_yield()
 
     def _idle_sleep(self, now: float) -> float:
         due = self._state_at + self._state_interval - STATE_EARLY_S
         if now < due:
             return min(due - now, self.config.poll_s)
-        return FAST_POLL_S if now - due < FAST_WINDOW_S else self.config.poll_s
+        return 0.0 if now - due < FAST_WINDOW_S else self.config.poll_s
 
     def _drop(self, why: str) -> None:
         self.counters["dropped_messages"] += 1
