@@ -71,8 +71,9 @@ class ControllerService:
         robot = config.robot
         self._state_sub = latest_value_subscriber(session, topics.JOINT_STATE.key(robot))
         self._tag_sub = latest_value_subscriber(session, topics.TAG_DETECTION.key(robot))
-        self._state_at = -np.inf  # monotonic time the latest state was taken
-        self._state_interval = 3e-3  # smoothed interval between states (the wait schedule)
+        self._state_wall_ns = 0  # publication time (JointState.header.wall_ns) of the latest state
+        self._state_interval_ns = 3_000_000  # smoothed interval between publications
+        self._next_state_ns = 0  # when the next state is due (wall clock)
         self._queryable = session.declare_queryable(topics.controller_request_key(robot),
                                                     zenoh.handlers.FifoChannel(64))
         self._command_pub = declare_publisher(session, topics.JOINT_COMMAND, topics.JOINT_COMMAND.key(robot))
@@ -97,8 +98,8 @@ class ControllerService:
     # --- loop -------------------------------------------------------------------------------
     def run(self, stop: threading.Event) -> None:
         while not stop.is_set():
-            worked = self._poll_tag()
-            worked = self._poll_state() or worked
+            worked = self._poll_state()  # first: a tag detection can wait a cycle, the state cannot
+            worked = self._poll_tag() or worked
             worked = self._poll_requests() or worked
             self._poll_rearm()
             now = time.monotonic()
@@ -106,17 +107,19 @@ class ControllerService:
                 self._publish_service_status()
                 self._next_service_status = now + self.config.status_period_s
             if not worked:
-                delay = self._idle_sleep(time.monotonic())
+                delay = self._idle_sleep(time.time_ns())
                 if delay > 0:
                     time.sleep(delay)
                 else:  # spinning: yield, or a Zenoh thread of equal SCHED_FIFO priority on this CPU waits
                     os.sched_yield()
 
-    def _idle_sleep(self, now: float) -> float:
-        due = self._state_at + self._state_interval - STATE_EARLY_S
-        if now < due:
-            return min(due - now, self.config.poll_s)
-        return 0.0 if now - due < FAST_WINDOW_S else self.config.poll_s
+    def _idle_sleep(self, now_ns: int) -> float:
+        """Seconds to sleep before polling again; 0: spin. The schedule follows the simulator's publication
+        times, not ours: a state taken late must not push the wait for the next one later too."""
+        early = (self._next_state_ns - now_ns) / 1e9 - STATE_EARLY_S
+        if early > 0:
+            return min(early, self.config.poll_s)
+        return 0.0 if -early < FAST_WINDOW_S else self.config.poll_s
 
     def _drop(self, why: str) -> None:
         self.counters["dropped_messages"] += 1
@@ -137,19 +140,25 @@ class ControllerService:
         sample = self._state_sub.try_recv()
         if sample is None:
             return False
-        now = time.monotonic()
-        if now - self._state_at < 0.1:  # not after a pause: that would stretch the schedule
-            self._state_interval += 0.1 * (now - self._state_at - self._state_interval)
-        self._state_at = now
         taken_ns = time.time_ns()
         try:
             state = topics.decode(topics.JOINT_STATE, sample.payload.to_bytes())
+            published = state.header.wall_ns
+            # The simulator's clock, unless it disagrees with ours (another host): then our receipt time.
+            self._schedule(published if 0 <= taken_ns - published < 20_000_000 else taken_ns)
             out = self.cycle.on_state(state)
         except (DecodeError, MalformedMessageError) as exc:
             self._drop(str(exc))
             return True
         self._publish_cycle(state, out, taken_ns)
         return True
+
+    def _schedule(self, published_ns: int) -> None:
+        gap = published_ns - self._state_wall_ns
+        if 0 < gap < 100_000_000:  # not across a pause: that would stretch the schedule
+            self._state_interval_ns += (gap - self._state_interval_ns) // 10
+        self._state_wall_ns = published_ns
+        self._next_state_ns = published_ns + self._state_interval_ns
 
     def _publish_cycle(self, state: pb.JointState, out: CycleOutput, taken_ns: int) -> None:
         wall_ns = time.time_ns()
