@@ -13,8 +13,10 @@ QP weights, chosen on the iiwa 7 model at 3 ms with the paper's tasks and the pa
   0.04 rad/s over the whole scenario); l_v >= 1e3 with kappa >= 1e3 chatters.
 * class-K gains gamma = 1 (the task descriptions' default; a spec's own `gain` wins): gamma = 2 on the
   position tasks converges faster but raises the per-cycle change of u to 0.3..1.5 rad/s.
-* solver OSQP (the paper's): polished to the exact active-set solution (it matches DAQP to 2e-14);
-  `--solver daqp` runs the dual active-set solver instead (about 25 us less per cycle, same u).
+* solver OSQP (the paper's): polished to the exact active-set solution, within a 200-iteration budget; what
+  it cannot solve in time (30-45 % of the QPs in the conflicting stacks at kappa = 1e4) DAQP answers
+  (esb_common.solvers.osqp_solver). `--solver daqp` makes DAQP the primary solver (same u; the ESB step
+  about 70 us shorter in the realtime loop, bench/loop.py).
 """
 
 from __future__ import annotations

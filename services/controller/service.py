@@ -4,11 +4,9 @@ Everything is polled from one thread (latest-value ring channels for joint_state
 FIFO-handled queryable for requests, a FIFO for re-arm replies); nothing blocks and no Python callback
 runs. Requests are applied between cycles at the sim time of the latest state.
 
-Waiting: a Python callback costs a thread hop and a GIL hand-over per sample (about 150 us of the
-round trip here), so the loop polls the ring channels itself: it spins (sched_yield) from just before
-the next state is due (the observed state interval: 3 ms in realtime, the answer time in lockstep)
-and for a while after, otherwise it sleeps at most `poll_s`. Spinning beat 20 us sleeps by 80 us of
-receive latency (bench/loop.py); it costs about a tenth of a core.
+Waiting (esb_controller.schedule): the loop spins, yielding the CPU, from just before the next state
+is due and sleeps otherwise. Spinning beat 20 us sleeps by 80 us of receive latency (bench/loop.py);
+it costs about a tenth of a core.
 """
 
 from __future__ import annotations
@@ -38,10 +36,9 @@ from esb_common.zenoh_session import (
 from esb_controller.config import SERVICE, ControllerServiceConfig, default_model_path
 from esb_controller.cycle import ControlCycle, CycleOutput, MalformedMessageError
 from esb_controller.requests import Event, RequestHandler
+from esb_controller.schedule import StateSchedule
 from esb_controller.task_specs import build_task, load_scenario_specs
 
-STATE_EARLY_S = 200e-6  # start polling (spinning) this long before the next state is due
-FAST_WINDOW_S = 2e-3  # and keep at it this long after, before falling back to poll_s
 REARM_RETRY_S = 0.5
 REARM_TIMEOUT_S = 1.0
 _SOLVE_WINDOW = 1000  # cycles behind the solve-time figures of the ServiceStatus
@@ -71,9 +68,7 @@ class ControllerService:
         robot = config.robot
         self._state_sub = latest_value_subscriber(session, topics.JOINT_STATE.key(robot))
         self._tag_sub = latest_value_subscriber(session, topics.TAG_DETECTION.key(robot))
-        self._state_wall_ns = 0  # publication time (JointState.header.wall_ns) of the latest state
-        self._state_interval_ns = 3_000_000  # smoothed interval between publications
-        self._next_state_ns = 0  # when the next state is due (wall clock)
+        self._schedule = StateSchedule(idle_poll_s=config.poll_s)
         self._queryable = session.declare_queryable(topics.controller_request_key(robot),
                                                     zenoh.handlers.FifoChannel(64))
         self._command_pub = declare_publisher(session, topics.JOINT_COMMAND, topics.JOINT_COMMAND.key(robot))
@@ -107,19 +102,11 @@ class ControllerService:
                 self._publish_service_status()
                 self._next_service_status = now + self.config.status_period_s
             if not worked:
-                delay = self._idle_sleep(time.time_ns())
+                delay = self._schedule.sleep_for(time.time_ns())
                 if delay > 0:
                     time.sleep(delay)
                 else:  # spinning: yield, or a Zenoh thread of equal SCHED_FIFO priority on this CPU waits
                     os.sched_yield()
-
-    def _idle_sleep(self, now_ns: int) -> float:
-        """Seconds to sleep before polling again; 0: spin. The schedule follows the simulator's publication
-        times, not ours: a state taken late must not push the wait for the next one later too."""
-        early = (self._next_state_ns - now_ns) / 1e9 - STATE_EARLY_S
-        if early > 0:
-            return min(early, self.config.poll_s)
-        return 0.0 if -early < FAST_WINDOW_S else self.config.poll_s
 
     def _drop(self, why: str) -> None:
         self.counters["dropped_messages"] += 1
@@ -143,22 +130,13 @@ class ControllerService:
         taken_ns = time.time_ns()
         try:
             state = topics.decode(topics.JOINT_STATE, sample.payload.to_bytes())
-            published = state.header.wall_ns
-            # The simulator's clock, unless it disagrees with ours (another host): then our receipt time.
-            self._schedule(published if 0 <= taken_ns - published < 20_000_000 else taken_ns)
+            self._schedule.observe(state.header.wall_ns, taken_ns)
             out = self.cycle.on_state(state)
         except (DecodeError, MalformedMessageError) as exc:
             self._drop(str(exc))
             return True
         self._publish_cycle(state, out, taken_ns)
         return True
-
-    def _schedule(self, published_ns: int) -> None:
-        gap = published_ns - self._state_wall_ns
-        if 0 < gap < 100_000_000:  # not across a pause: that would stretch the schedule
-            self._state_interval_ns += (gap - self._state_interval_ns) // 10
-        self._state_wall_ns = published_ns
-        self._next_state_ns = published_ns + self._state_interval_ns
 
     def _publish_cycle(self, state: pb.JointState, out: CycleOutput, taken_ns: int) -> None:
         wall_ns = time.time_ns()

@@ -1,0 +1,44 @@
+"""When the controller loop polls for the next joint state: spin just before it is due, sleep otherwise.
+
+A Python callback costs a thread hop and a GIL hand-over per sample (about 150 us of the round trip on
+the project's VM), so the loop polls its ring channels itself. The schedule follows the simulator's
+publication times (JointState.header.wall_ns), not the controller's receipt times, so a state taken late
+does not push the wait for the next one later too; where the two clocks disagree (another host) it falls
+back to receipt times. The interval is learnt (3 ms in realtime, the answer time in lockstep).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+SPIN_EARLY_S = 200e-6  # start spinning this long before the next state is due
+SPIN_WINDOW_S = 2e-3  # and keep at it this long after, before falling back to the idle poll
+CLOCK_AGREEMENT_NS = 20_000_000  # receipt within this of publication: the clocks agree
+PAUSE_NS = 100_000_000  # a longer gap between states is a pause, not an interval
+
+
+@dataclass
+class StateSchedule:
+    idle_poll_s: float = 2e-3  # longest sleep while no state is due
+    interval_ns: int = 3_000_000  # smoothed interval between states
+    next_ns: int = 0  # when the next state is due (wall clock); 0: unknown, spin
+
+    def __post_init__(self) -> None:
+        self._last_ns = 0
+
+    def observe(self, published_ns: int, taken_ns: int) -> None:
+        """A state published at published_ns (its header.wall_ns; 0 if missing) was taken at taken_ns."""
+        agree = published_ns > 0 and 0 <= taken_ns - published_ns < CLOCK_AGREEMENT_NS
+        reference = published_ns if agree else taken_ns
+        gap = reference - self._last_ns
+        if 0 < gap < PAUSE_NS:
+            self.interval_ns += (gap - self.interval_ns) // 10
+        self._last_ns = reference
+        self.next_ns = reference + self.interval_ns
+
+    def sleep_for(self, now_ns: int) -> float:
+        """Seconds to sleep before polling again; 0.0: spin (poll, yield, poll)."""
+        early = (self.next_ns - now_ns) / 1e9 - SPIN_EARLY_S
+        if early > 0:
+            return min(early, self.idle_poll_s)
+        return 0.0 if -early < SPIN_WINDOW_S else self.idle_poll_s
