@@ -1,6 +1,6 @@
 """Realtime closed-loop figures with every service on this machine (`esb up`, no lockstep, paper_short).
 
-    python bench/loop.py [--seconds 30] [--rt-priority N] [--out results/loop.json]
+    python bench/loop.py [--seconds 30] [--rt-priority N] [--record] [--out results/loop.json]
 
 * cycle lateness: JointState publication interval minus the 3 ms period (simulator wall clock);
 * round trip, at the simulator (the robot's view, JointState.command_latency_us): from the publication
@@ -14,7 +14,8 @@
   wall time of the joint state with the image's sim stamp) to the detection's arrival here.
 Arrival times are taken in a Zenoh callback that only stores (time, bytes). --rt-priority is passed
 to `esb up` (its default, SCHED_FIFO 50 for the controller and 51 for the simulator, when omitted; 0
-for normal scheduling); this process runs at normal priority either way.
+for normal scheduling); this process runs at normal priority either way. --record runs the MCAP
+recorder too (into a temporary file), as a plain `esb up` does.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -52,12 +54,13 @@ def _pct(values, unit: float = 1.0) -> dict[str, float]:
             "max": float(a.max())}
 
 
-def measure(seconds: float, rt_priority: int | None = None) -> dict:
+def measure(seconds: float, rt_priority: int | None = None, record: Path | None = None) -> dict:
     endpoint = f"tcp/127.0.0.1:{_port()}"
     env = dict(os.environ, ESB_ZENOH_CONNECT=endpoint, PYTHONUNBUFFERED="1")
     env.pop("ESB_ZENOH_LISTEN", None)
     rt = [] if rt_priority is None else ["--rt-priority", str(rt_priority)]
-    up = subprocess.Popen(["esb", "up", "--scenario", "paper_short", "--until", "1000", "--no-log",
+    log = ["--log", str(record)] if record is not None else ["--no-log"]
+    up = subprocess.Popen(["esb", "up", "--scenario", "paper_short", "--until", "1000", *log,
                            "--connect", endpoint, *rt], env=env, cwd=REPO, stdout=subprocess.PIPE,
                           stderr=subprocess.STDOUT, text=True, start_new_session=True)
     received: dict[str, list[tuple[int, bytes]]] = {"state": [], "command": [], "tag": [], "status": []}
@@ -130,9 +133,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=30.0)
     parser.add_argument("--rt-priority", type=int, default=None, metavar="N",
                         help="passed to esb up (default: esb up's own, SCHED_FIFO 50; 0: normal scheduling)")
+    parser.add_argument("--record", action="store_true", help="run the MCAP recorder as well (temporary file)")
     parser.add_argument("--out", type=Path, default=REPO / "results" / "loop.json")
     args = parser.parse_args(argv)
-    result = measure(args.seconds, args.rt_priority)
+    with tempfile.TemporaryDirectory() as tmp:
+        result = measure(args.seconds, args.rt_priority, Path(tmp) / "loop.mcap" if args.record else None)
+    result["recorder"] = args.record
     result["rt_priority"] = args.rt_priority if args.rt_priority is not None else "esb up default (50)"
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")

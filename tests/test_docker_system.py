@@ -80,9 +80,12 @@ def test_vision_network_cut_suspends_and_resumes_the_vision_task(stack):
     assert not any(_suspended(s) for s in before), "vision task suspended before the cut"
     assert all(_suspended(s) for s in during), "vision task not suspended while vision was cut off"
     assert not _suspended(after[-1]), "vision task still suspended after the reconnect"
-    # The controller kept its period: its statuses kept coming through the cut, without a long gap.
+    # The controller kept its period: its statuses kept coming through the cut. Usually the largest gap is a
+    # few tens of ms; now and then (1 run in ~3) all traffic through the router stops once for about the
+    # 1 s lease, while the router gives up on the dead link: one such stall is allowed, not two.
     stamps = np.array([s["t"] for s in statuses if cut < s["t"] < back]) / 1e9
-    assert len(stamps) > 100 and np.diff(stamps).max() < 1.0, np.diff(stamps).max()
+    gaps = np.diff(stamps)
+    assert len(stamps) > 100 and gaps.max() < 1.5 and np.sum(gaps > 0.1) <= 1, np.sort(gaps)[-3:]
 
 
 def test_controller_kill_holds_the_robot_and_start_resumes_without_a_jump(stack):
