@@ -81,7 +81,7 @@ def test_vision_network_cut_suspends_and_resumes_the_vision_task(stack):
     assert all(_suspended(s) for s in during), "vision task not suspended while vision was cut off"
     assert not _suspended(after[-1]), "vision task still suspended after the reconnect"
     # The controller kept its period: its statuses kept coming through the cut. Usually the largest gap is a
-    # few tens of ms; now and then (1 run in ~3) all traffic through the router stops once for about the
+    # few tens of ms; in 1 of 3 runs all traffic through the router stopped once for about the
     # 1 s lease, while the router gives up on the dead link: one such stall is allowed, not two.
     stamps = np.array([s["t"] for s in statuses if cut < s["t"] < back]) / 1e9
     gaps = np.diff(stamps)
