@@ -123,6 +123,10 @@ def test_lockstep_watchdog_rejection_and_rearm(client):
     states = drive(c, 60, [0.0, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0])
     assert [s.header.seq for s in states] == list(range(nxt.header.seq + 1, nxt.header.seq + 61))
     assert all(s.last_command_seq == c.seq - 59 + i for i, s in enumerate(states))
+    # Each state says which state the command it applied answered, and that command's round trip: from
+    # the answered state's publication (its wall_ns) to the command's arrival at the simulator.
+    assert all(s.command_state_seq == s.header.seq - 1 for s in states)
+    assert all(0 < s.command_latency_us < TIMEOUT_S * 1e6 for s in states)
     assert states[-1].position[3] - states[0].position[3] > 0.03 and not states[-1].holding
 
     # (b) no more commands: it holds within the watchdog time and q stays put
