@@ -133,6 +133,7 @@ def test_log_info_reports_channels_cycles_and_timeline(recording: tuple[Path, Co
     assert f"esb/iiwa/joint_state        esb.JointState            {n_states:>6}" in out
     assert f"cycles ({n_states} joint states" in out
     assert "watchdog holds  1" in out
+    assert "at the robot    round trip median 0.500 ms  p99 0.500 ms  answers not applied in the next cycle 0" in out
     assert "p1 < v -> p1 < z3 < v" in out
     assert 'unknown keys ["esb/iiwa/debug/raw"]' in out
 

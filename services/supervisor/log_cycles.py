@@ -2,7 +2,9 @@
 
 Period and lateness come from the publisher wall clock of each JointState (its attachment);
 a state misses its deadline when no command answering it (JointCommand.state_seq) was published
-within one period; a watchdog hold is a JointState.holding transition from false to true.
+within one period; a watchdog hold is a JointState.holding transition from false to true. The robot's
+own view comes from each JointState's command_state_seq / command_latency_us: the round trip of the
+command it applied, and whether state N + 1 applied the answer to state N.
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ class StateSample:
     publish_ns: int
     holding: bool
     hold_reason: str
+    command_state_seq: int = 0  # the state the applied command answered (0: none arrived)
+    command_latency_us: float = 0.0  # that command's round trip, as the simulator saw it
 
 
 @dataclass(frozen=True)
@@ -46,6 +50,9 @@ class CycleStats:
     response_median_ms: float | None  # state published -> command published
     response_p99_ms: float | None
     missed_deadlines: int  # no answer within one nominal period
+    robot_round_trip_median_ms: float | None = None  # JointState.command_latency_us
+    robot_round_trip_p99_ms: float | None = None
+    not_applied_next_cycle: int = 0  # states N whose answer state N + 1 did not apply
     holds: list[Hold] = field(default_factory=list)
 
 
@@ -78,6 +85,10 @@ def cycle_stats(
     responses = np.array([(answers_ns[s.seq] - s.publish_ns) / 1e6 for s in states if s.seq in answers_ns])
     missed = sum(1 for s in states if s.seq not in answers_ns or answers_ns[s.seq] - s.publish_ns > period_s * 1e9)
     seqs = np.array([s.seq for s in states], dtype=np.int64)
+    by_seq = {s.seq: s for s in states}
+    round_trips = np.array([s.command_latency_us / 1e3 for s in states if s.command_state_seq])
+    judged = [q for q in by_seq if q + 1 in by_seq]
+    reported = bool(len(round_trips))  # logs from before these fields carry none
     return CycleStats(
         states=len(states),
         period_median_ms=float(np.median(wall)),
@@ -92,5 +103,8 @@ def cycle_stats(
         response_median_ms=float(np.median(responses)) if len(responses) else None,
         response_p99_ms=float(np.percentile(responses, 99)) if len(responses) else None,
         missed_deadlines=missed,
+        robot_round_trip_median_ms=float(np.median(round_trips)) if reported else None,
+        robot_round_trip_p99_ms=float(np.percentile(round_trips, 99)) if reported else None,
+        not_applied_next_cycle=sum(1 for q in judged if by_seq[q + 1].command_state_seq != q) if reported else 0,
         holds=_holds(states),
     )

@@ -55,6 +55,8 @@ class SyntheticRun:
             hold_reason="command timeout" if holding else "",
             last_command_seq=max(seq - 1, 0),
             lockstep=True,
+            command_state_seq=max(seq - 1, 0),  # the answer to the previous state, applied in this cycle
+            command_latency_us=500.0 if seq > 1 else 0.0,
         )
         msg.header.seq, msg.header.stamp = seq, t
         return msg
