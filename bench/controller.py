@@ -14,12 +14,12 @@ ESB >= 2x cheaper than HQP per cycle during a transition.
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import time
 from pathlib import Path
 
 import numpy as np
+from bench_support import write_results
 
 from esb_common.controller import ControllerConfig, EsbController
 from esb_common.hqp import HqpTorqueController
@@ -123,8 +123,7 @@ def main() -> None:
             print(f"{name:32s} p50 {r['p50_us']:7.1f} us  p99 {r['p99_us']:7.1f} us{extra}")
     for name, value in ratios.items():
         print(f"{name:32s} {value:5.2f}")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=2) + "\n")
+    write_results(args.out, results)
     print(f"wrote {args.out}")
 
 

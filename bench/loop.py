@@ -24,7 +24,6 @@ import argparse
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -32,18 +31,13 @@ import time
 from pathlib import Path
 
 import numpy as np
+from bench_support import free_port, write_results
 
 from esb_common import topics
 from esb_common.zenoh_session import SessionConfig, open_session
 
 REPO = Path(__file__).resolve().parents[1]
 PERIOD_NS = 3_000_000
-
-
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _pct(values, unit: float = 1.0) -> dict[str, float]:
@@ -55,7 +49,7 @@ def _pct(values, unit: float = 1.0) -> dict[str, float]:
 
 
 def measure(seconds: float, rt_priority: int | None = None, record: Path | None = None) -> dict:
-    endpoint = f"tcp/127.0.0.1:{_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     env = dict(os.environ, ESB_ZENOH_CONNECT=endpoint, PYTHONUNBUFFERED="1")
     env.pop("ESB_ZENOH_LISTEN", None)
     rt = [] if rt_priority is None else ["--rt-priority", str(rt_priority)]
@@ -140,8 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         result = measure(args.seconds, args.rt_priority, Path(tmp) / "loop.mcap" if args.record else None)
     result["recorder"] = args.record
     result["rt_priority"] = args.rt_priority if args.rt_priority is not None else "esb up default (50)"
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    write_results(args.out, result)
     print(json.dumps(result, indent=2))
     return 0
 

@@ -15,7 +15,6 @@ import argparse
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -23,6 +22,7 @@ import time
 from pathlib import Path
 
 import zenoh
+from bench_support import free_port, write_results
 
 from esb_common import topics
 from esb_common.msgs import esb_pb2 as pb
@@ -33,12 +33,6 @@ from esb_supervisor.log_synthetic import SyntheticRun
 RAMP_HZ = (1_000, 2_000, 5_000, 10_000, 20_000, 40_000)
 STEP_S = 2.0
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def cpu_seconds(pid: int) -> float:
@@ -183,8 +177,7 @@ def main() -> int:
         "machine": f"{os.cpu_count()} cores",
         "python": sys.version.split()[0],
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    write_results(args.out, result)
     print(
         f"sustained without drops: {sustained} msg/s; nominal mix: {mix['file_bytes_per_s'] / 1e6:.2f} MB/s "
         f"of file, recorder CPU {mix['recorder_cpu_share']:.2f} of a core; written {args.out}"

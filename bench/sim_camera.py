@@ -12,20 +12,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import socket
 import subprocess
 import sys
 
 import zenoh
+from bench_support import free_port
 
 from esb_common import topics
 from esb_common.zenoh_session import SessionConfig, open_session
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def run(until_s: float, camera_hz: float, size: str) -> dict[str, dict[str, float]]:

@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -21,18 +20,13 @@ from pathlib import Path
 
 import numpy as np
 import zenoh
+from bench_support import free_port, write_results
 
 from esb_common import realtime
 from esb_common.zenoh_session import SessionConfig, open_session
 
 REPO = Path(__file__).resolve().parents[1]
 QOS = dict(express=True, priority=zenoh.Priority.REAL_TIME, congestion_control=zenoh.CongestionControl.DROP)
-
-
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _poll(sub, deadline_ns: int):
@@ -57,7 +51,7 @@ def echo(endpoint: str, rt_priority: int, seconds: float) -> None:
 
 
 def ping(count: int, rt_priority: int) -> dict:
-    endpoint = f"tcp/127.0.0.1:{_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     with open_session(SessionConfig(listen=[endpoint], connect=[])) as session:
         pub = session.declare_publisher("bench/ping", **QOS)
         sub = session.declare_subscriber("bench/pong", zenoh.handlers.RingChannel(1))
@@ -94,8 +88,7 @@ def main(argv: list[str] | None = None) -> int:
         echo(args.echo, args.rt_priority, args.seconds)
         return 0
     result = ping(args.count, args.rt_priority)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    write_results(args.out, result)
     print(json.dumps(result, indent=2))
     return 0
 
