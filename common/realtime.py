@@ -114,6 +114,14 @@ def make_realtime(priority: int, lock_memory: bool = True) -> RealtimeResult:
     return RealtimeResult(priority, raised, locked, _latency_fd is not None, tuple(problems))
 
 
+def enter_loop(service: str, priority: int) -> RealtimeResult:
+    """What a 3 ms service does once started, right before its loop: quiet the GC, raise its threads, say so."""
+    quiet_gc()
+    result = make_realtime(priority)
+    print(f"esb_{service}: {result.describe()}", flush=True)
+    return result
+
+
 def best_effort(nice: int = 0) -> None:
     """Normal scheduling for every thread of this process (undoes an inherited SCHED_FIFO), then `nice`."""
     if hasattr(os, "sched_setscheduler"):

@@ -83,11 +83,11 @@ def declare_publisher(session: zenoh.Session, topic: Topic, key: str) -> zenoh.P
     return session.declare_publisher(key, **_QOS[topic.qos])
 
 
-def latest_value_subscriber(session: zenoh.Session, key: str):
+def latest_value_subscriber(session: zenoh.Session, key: str) -> zenoh.Subscriber:
     """A subscriber the loop polls with try_recv(); it keeps only the newest sample, never blocks.
 
     A ring channel, not a Python callback: a callback runs on a thread of its own and needs the GIL
-    for every sample, which the 3 ms loops cannot afford (esb_controller.service measures it)."""
+    for every sample, which the 3 ms loops cannot afford (measured: esb_controller.schedule)."""
     return session.declare_subscriber(key, zenoh.handlers.RingChannel(1))
 
 

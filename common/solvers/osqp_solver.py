@@ -4,8 +4,8 @@ Real-time budget: ADMM converges slowly on the relaxed-priority rows once kappa 
 kappa^-1..kappa^(M-3)). On the iiwa scenario at kappa = 1e4 a warm-started solve took 5 iterations in a
 steady stack but 5,000-20,000 (3-10 ms) for much of a Prop. 7 transition, although a cold solve of the
 same data needs 25. So each solve gets `max_iter` (200, about 100 us) and a solution counts only if its
-polished active set passes a KKT check; otherwise the caller's exact fallback answers, and
-``warm_start`` restarts ADMM from that answer, which keeps the next cycles fast.
+polished active set has multipliers of the right signs; otherwise the caller's exact fallback answers,
+and ``warm_start`` restarts ADMM from that answer, which keeps the next cycles fast.
 """
 
 from __future__ import annotations
@@ -99,7 +99,7 @@ class OsqpSolver(QPSolver):
             return QPResult(None, False, info.status, info.iter)
         if info.status_polish == _POLISH_OK:
             x, y = np.array(self._ext.solution.x), np.array(self._ext.solution.y)
-            problem = self._kkt_problem(A, lo, hi, x, y)
+            problem = self._wrong_signs(A, lo, hi, x, y)
             if problem:
                 return QPResult(None, False, f"polished, but {problem}", info.iter)
             return QPResult(x, True, info.status, info.iter, y)
@@ -110,7 +110,7 @@ class OsqpSolver(QPSolver):
             return QPResult(x, True, "solved (no active constraint)", info.iter)
         return QPResult(None, False, "solved, but not polished (solution only eps-accurate)", info.iter)
 
-    def _kkt_problem(self, A, lo, hi, x, y) -> str:
+    def _wrong_signs(self, A, lo, hi, x, y) -> str:
         """Polishing solves the KKT system of a guessed active set and succeeds when the residuals (OSQP
         checks stationarity) improve; a wrong guess can still pass, with a multiplier of the wrong sign: a
         suboptimal point. So the signs are checked here."""

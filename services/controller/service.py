@@ -281,8 +281,7 @@ def main(argv: list[str] | None = None) -> int:
               f"l_delta {config.weights.l_delta:g}, l_v {config.weights.l_v:g}, T {config.transition_time:g} s, "
               f"{len(controller.task_names())} task(s) loaded", flush=True)
         service = ControllerService(config, session, controller)
-        realtime.quiet_gc()
-        print(f"esb_controller: {realtime.make_realtime(config.rt_priority).describe()}", flush=True)
+        realtime.enter_loop(SERVICE, config.rt_priority)
         service.run(stop)
     return 0
 

@@ -275,8 +275,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, service.stop)
     signal.signal(signal.SIGTERM, service.stop)
     # After start-up (the camera process already runs: it must not inherit SCHED_FIFO).
-    realtime.quiet_gc()
-    print(f"esb_simulator: {realtime.make_realtime(config.rt_priority).describe()}", flush=True)
+    realtime.enter_loop(SERVICE, config.rt_priority)
     try:
         service.run()
     finally:
