@@ -167,3 +167,20 @@ def test_stamp_jump_resyncs(setup):
     run(cycle, DEFAULT_Q0, 10)
     out = cycle.on_state(state(2, DEFAULT_Q0 + 0.02))  # the simulator restarted
     assert [e.kind for e in out.events] == ["resync"] and np.allclose(out.command.position, DEFAULT_Q0 + 0.02)
+
+
+def test_a_stale_tag_reports_the_vision_task_suspended_while_it_blends_out(setup):
+    cycle, handler = setup
+    handler.handle(pb.Request(command="stack.set", argument="p1 < v"), 0.0)
+    tag = pb.TagDetection(visible=True, position=[0.0, 0.05, 0.5])
+    tag.header.stamp = DT
+    cycle.on_detection(tag, handler.vision_tasks())
+    run(cycle, DEFAULT_Q0, 20)
+    assert handler.controller.tasks["v"].available(20 * DT)
+    max_age = handler.controller.tasks["v"].max_age
+    stale = int(max_age / DT) + 5  # no newer detection: the task goes unavailable and blends out over T
+    outs, _ = run(cycle, DEFAULT_Q0, 20, start=stale)
+    s = outs[-1].status
+    v = next(t for t in s.tasks if t.name == "v")
+    assert 0 < s.transition_progress < 1  # still blending v out: the task is evaluated, h is a number...
+    assert np.isfinite(v.h) and v.suspended  # ...yet it is suspended, and the status says so

@@ -241,7 +241,7 @@ class ControlCycle:
             value = values.get(name)
             status.tasks.add(name=name, type=task.type_name, h=float(value.h[0]) if value else float("nan"),
                              delta=step.delta.get(name, 0.0), priority=stacked.index(name) if name in stacked else -1,
-                             suspended=value is None)
+                             suspended=name in step.suspended or value is None)
         for name, value in step.safety.items():
             task = c.safety[name]
             status.tasks.add(name=name, type=task.type_name, h=float(np.min(value.h)), priority=-1)
