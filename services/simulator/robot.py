@@ -29,8 +29,10 @@ class SimulatedRobot:
 
     def joint_state(self, wall_ns: int = 0) -> pb.JointState:
         wd = self.watchdog
-        msg = pb.JointState(names=JOINT_NAMES, position=self.physics.q, velocity=self.physics.qdot,
-                            effort=self.physics.effort, position_desired=wd.setpoint.q_d,
+        data = self.physics.data  # lists, not arrays: protobuf fills a repeated field from a list in half the time
+        msg = pb.JointState(names=JOINT_NAMES, position=data.qpos.tolist(), velocity=data.qvel.tolist(),
+                            effort=np.asarray(self.physics.effort).tolist(),
+                            position_desired=np.asarray(wd.setpoint.q_d).tolist(),
                             holding=wd.holding, hold_reason=wd.hold_reason,
                             last_command_seq=wd.last_command_seq, lockstep=self.lockstep)
         msg.header.seq = self.seq
