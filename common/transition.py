@@ -25,7 +25,7 @@ class _Blend:
     def s(self, t: float) -> float:
         if self.duration <= 0:
             return 0.0
-        return float(np.clip(1.0 - (t - self.t0) / self.duration, 0.0, 1.0))
+        return min(max(1.0 - (t - self.t0) / self.duration, 0.0), 1.0)  # a float; np.clip costs ~3 us a call
 
 
 def _target(node: Stack | _Blend) -> Stack:

@@ -173,7 +173,7 @@ class ControlCycle:
         if step.ok:
             self.u = step.u
             err = self.config.max_tracking_error
-            self.q_d = np.clip(self.q_d, q - err, q + err)
+            self.q_d = np.minimum(np.maximum(self.q_d, q - err), q + err)  # np.clip: 3x the cost
         else:
             self.u = np.zeros(self.nq)  # q_d stays where it is (frozen) until the QP succeeds again
         cmd = self._command(state, self.u)
