@@ -48,6 +48,9 @@ class ControlStep:
         return float(self.values[name].h[0]) if name in self.values else float("nan")
 
 
+SPARE_QPS = 2  # per stack size: the two stacks of a transition can have the same size
+
+
 class EsbController:
     def __init__(self, model: RobotModel, tasks: Iterable[Task | JointVelocityLimit] = (),
                  config: ControllerConfig | None = None):
@@ -59,6 +62,7 @@ class EsbController:
         self.stack = Stack(())  # as requested
         self.transition = StackTransition(Stack(()), self.config.transition_time)
         self._qps: dict[Stack, PrioritizedQP] = {}
+        self._spares: dict[int, list[PrioritizedQP]] = {}  # never-solved QPs by stack size (build_spare_qp)
         self.qp_failures = 0
         for task in tasks:
             self.add_task(task)
@@ -71,7 +75,7 @@ class EsbController:
             if task.maximum.size != self.model.nq:
                 raise TaskSpecError(f"{task.name!r}: {task.maximum.size} maxima for {self.model.nq} joints")
             self.bounds[task.name] = task
-            self._qps.clear()
+            self._forget_qps()
             return
         try:
             task.validate(self.model)
@@ -79,7 +83,7 @@ class EsbController:
             raise TaskSpecError(f"task {task.name!r}: {exc}") from None
         if task.kind is TaskKind.SAFETY:
             self.safety[task.name] = task
-            self._qps.clear()
+            self._forget_qps()
         else:
             self.tasks[task.name] = task
 
@@ -89,7 +93,7 @@ class EsbController:
         for group in (self.tasks, self.safety, self.bounds):
             if name in group:
                 del group[name]
-                self._qps.clear()
+                self._forget_qps()
                 return
         raise TaskSpecError(f"no task named {name!r}; defined: {', '.join(self.task_names()) or 'none'}")
 
@@ -176,14 +180,35 @@ class EsbController:
     def _n_safety_rows(self) -> int:
         return sum(task.evaluate(self.model, 0.0).h.size for task in self.safety.values())
 
+    def build_spare_qp(self) -> bool:
+        """Set up one QP ahead of need, for a stack size (0 to the number of stability tasks) that has fewer
+        than SPARE_QPS spares; False when none is missing. For a real-time caller's idle time: a stack
+        change, or a task turning unavailable or available again, then takes a spare instead of setting a
+        QP up in the very cycle that first needs it. A spare is a QP never solved: the same as a new one."""
+        for size in range(len(self.tasks) + 1):
+            spares = self._spares.setdefault(size, [])
+            if len(spares) < SPARE_QPS:
+                spares.append(self._new_qp(size))
+                return True
+        return False
+
     def _qp(self, stack: Stack) -> PrioritizedQP:
         qp = self._qps.get(stack)
         if qp is None:
-            lo, hi = self._input_bounds()
-            qp = PrioritizedQP(self.model.nq, len(stack), self._n_safety_rows(), self.config.prioritization,
-                               self.config.weights, lo, hi, self.config.solver)
+            spares = self._spares.get(len(stack))
+            qp = spares.pop() if spares else self._new_qp(len(stack))
             self._qps[stack] = qp
         return qp
+
+    def _new_qp(self, size: int) -> PrioritizedQP:
+        lo, hi = self._input_bounds()
+        return PrioritizedQP(self.model.nq, size, self._n_safety_rows(), self.config.prioritization,
+                             self.config.weights, lo, hi, self.config.solver)
+
+    def _forget_qps(self) -> None:
+        """The safety rows or input bounds changed: every QP, spares included, has the wrong shape now."""
+        self._qps.clear()
+        self._spares.clear()
 
     def _effective(self, stack: Stack, t: float) -> Stack:
         return stack.without(name for name in stack.tasks if not self.tasks[name].available(t))

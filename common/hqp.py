@@ -81,6 +81,9 @@ class HqpTorqueController(TorqueController):
     The lower levels' damping is 1 / l_delta: their slack and the torque are weighted as in ESB's QP (13).
     """
 
+    def build_spare_qp(self) -> bool:
+        return False  # its QPs are hierarchies of levels, set up on demand
+
     def _qp(self, stack: Stack):
         qp = self._qps.get(stack)
         if qp is None:

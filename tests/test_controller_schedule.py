@@ -18,6 +18,14 @@ def test_sleeps_until_just_before_the_next_state_then_spins_then_idles():
     assert s.sleep_for(spin_end + 100_000) == 2e-3  # overdue for long (the simulator stopped?): idle poll
 
 
+def test_due_in_counts_down_to_the_next_state_and_is_zero_when_unknown_or_past():
+    s = StateSchedule()
+    assert s.due_in_s(5 * MS) == 0.0  # no state yet
+    s.observe(published_ns=100 * MS, taken_ns=100 * MS + 200_000)
+    assert abs(s.due_in_s(101 * MS) - 2e-3) < 1e-12
+    assert s.due_in_s(104 * MS) == 0.0
+
+
 def test_a_state_taken_late_does_not_delay_the_wait_for_the_next():
     s = StateSchedule()
     s.observe(100 * MS, 100 * MS + 200_000)

@@ -62,7 +62,8 @@ class OsqpSolver(QPSolver):
         self._solver = None  # created on first solve with real data
 
     def _create(self, c, lo, hi) -> None:
-        self._solver = osqp.OSQP()
+        # algebra named: the default probes for CUDA and MKL builds first, two failed imports (~0.4 ms)
+        self._solver = osqp.OSQP(algebra="builtin")
         self._solver.setup(P=self._P, q=c, A=self._A, l=lo, u=hi, **self.settings)
         self._ext = self._solver._solver  # the compiled solver behind the wrapper
         self._budget = self.settings["max_iter"]

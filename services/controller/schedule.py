@@ -36,6 +36,10 @@ class StateSchedule:
         self._last_ns = reference
         self.next_ns = reference + self.interval_ns
 
+    def due_in_s(self, now_ns: int) -> float:
+        """Seconds until the next state is due; 0.0 while that is unknown (no state yet) or past."""
+        return max(self.next_ns - now_ns, 0) / 1e9 if self.next_ns else 0.0
+
     def sleep_for(self, now_ns: int) -> float:
         """Seconds to sleep before polling again; 0.0: spin (poll, yield, poll)."""
         early = (self.next_ns - now_ns) / 1e9 - SPIN_EARLY_S

@@ -42,6 +42,7 @@ from esb_controller.task_specs import build_task, load_scenario_specs
 REARM_RETRY_S = 0.5
 REARM_TIMEOUT_S = 1.0
 _SOLVE_WINDOW = 1000  # cycles behind the solve-time figures of the ServiceStatus
+SPARE_QP_MIN_IDLE_S = 1e-3  # set up a spare QP (about 0.3 ms) only this long before the next state is due
 
 
 def build_controller(config: ControllerServiceConfig) -> EsbController:
@@ -92,6 +93,8 @@ class ControllerService:
 
     # --- loop -------------------------------------------------------------------------------
     def run(self, stop: threading.Event) -> None:
+        while self.controller.build_spare_qp():  # before the first state: no cycle has to set one up
+            pass
         while not stop.is_set():
             worked = self._poll_state()  # first: a tag detection can wait a cycle, the state cannot
             worked = self._poll_tag() or worked
@@ -101,6 +104,8 @@ class ControllerService:
             if now >= self._next_service_status:
                 self._publish_service_status()
                 self._next_service_status = now + self.config.status_period_s
+            if not worked and self._schedule.due_in_s(time.time_ns()) > SPARE_QP_MIN_IDLE_S:
+                worked = self.controller.build_spare_qp()  # one at a time, in the idle part of the period
             if not worked:
                 delay = self._schedule.sleep_for(time.time_ns())
                 if delay > 0:
