@@ -10,6 +10,8 @@
 * where the time goes, from ControllerStatus: receive_us (state publication -> taken by the controller
   loop) and cycle_us (taken -> command published); and the same round trip seen by this process
   (observer_round_trip_us: the command's arrival here);
+* stack changes: the controller's first cycle in each new stack (cycle_us, step_us) and whether its
+  command was applied in time;
 * camera frame -> tag: TagDetection.latency_ms (image receipt -> detection) and image time (the
   wall time of the joint state with the image's sim stamp) to the detection's arrival here.
 Arrival times are taken in a Zenoh callback that only stores (time, bytes). --rt-priority is passed
@@ -117,9 +119,23 @@ def analyse(received: dict, seconds: float) -> dict:
         "observer_round_trip_us": _pct(observer_rtt, 1e3),
         "tag_latency_ms": _pct([m.latency_ms for _, m in tags]),
         "image_to_tag_arrival_ms": _pct(image_to_tag, 1e6),
+        "stack_change_cycles": _stack_changes(statuses, by_seq),
         "states_holding": sum(1 for _, m in states if m.holding),
         "targets": {"round_trip_p50_us": 600, "round_trip_p99_us": 1500, "missed_deadlines_percent": 0.5},
     }
+
+
+def _stack_changes(statuses: list, by_seq: dict) -> list[dict]:
+    """The controller's first cycle in each new stack: its cost, and whether the simulator applied it in time."""
+    out, stack = [], None
+    for m in sorted(statuses, key=lambda m: m.header.seq):
+        if stack is not None and m.stack != stack and m.cycle_us:
+            after = by_seq.get(m.state_seq + 1)
+            out.append({"stack": m.stack, "stamp": round(m.header.stamp, 3), "cycle_us": round(m.cycle_us, 1),
+                        "step_us": round(m.solve_us, 1),
+                        "in_time": None if after is None else after.command_state_seq == m.state_seq})
+        stack = m.stack
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
