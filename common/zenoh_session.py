@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import argparse
 import collections
+import contextlib
 import json
 import os
 import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import zenoh
@@ -123,12 +125,50 @@ def open_service_session(service: str, config: SessionConfig) -> zenoh.Session |
         return None
 
 
+PARENT_ENV = "ESB_PARENT_PID"  # set by `esb up` for the services it starts
+PARENT_POLL_S = 0.2
+
+
 def stop_on_signals() -> threading.Event:
-    """An event set by SIGINT or SIGTERM: service loops run until it is set, then close cleanly."""
+    """An event set by SIGINT or SIGTERM, or once the `esb up` that started this service is gone
+    (watch_parent): service loops run until it is set, then close cleanly."""
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    watch_parent(stop.set)
     return stop
+
+
+def watch_parent(on_gone: Callable[[], object]) -> None:
+    """Call on_gone() once the process named by ESB_PARENT_PID is no longer this one's parent.
+
+    `esb up` starts each service in a session of its own (so one Ctrl-C does not hit them all at once) and
+    stops them itself; killed with SIGKILL it cannot, and its services would run on, the simulator and
+    controller at real-time priority. Watching the parent id needs no signal and works on every POSIX
+    system. Nothing happens without the variable (a service started by hand, or in a container)."""
+    value = os.environ.get(PARENT_ENV)
+    if not value:
+        return
+    try:
+        parent = int(value)
+    except ValueError:
+        print(f"{_process_name()}: ignoring {PARENT_ENV}={value!r} (not a process id)", file=sys.stderr, flush=True)
+        return
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_S)
+        on_gone()
+        with contextlib.suppress(OSError):  # our output went to the parent: most likely a broken pipe now
+            print(f"{_process_name()}: the esb up that started it (pid {parent}) is gone; stopping",
+                  file=sys.stderr, flush=True)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def _process_name() -> str:
+    argv = sys.orig_argv  # python -m esb_controller ...: the module's name
+    return argv[argv.index("-m") + 1] if "-m" in argv[:-1] else os.path.basename(sys.argv[0])
 
 
 def positive_float(text: str) -> float:

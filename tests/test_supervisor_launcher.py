@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import os
 import signal
 import subprocess
 import sys
@@ -12,7 +13,9 @@ from pathlib import Path
 import pytest
 from supervisor_support import free_port
 
+from esb_common import topics
 from esb_supervisor import launcher, scenario
+from esb_supervisor.log_read import LogFile
 
 OPTS = launcher.UpOptions(robot="r2", router="tcp/127.0.0.1:17000", lockstep=True, until=3.0, log=None,
                           foxglove=False, scenario=scenario.DEFAULT_SCENARIO)
@@ -92,3 +95,58 @@ def test_up_lockstep_short_scenario_runs_to_the_end():
     assert "esb up: alive: controller, router, simulator, vision" in result.stdout
     assert "stack 'p1 < v': applied" in result.stdout
     assert "esb up: reached t=" in result.stdout
+
+
+def _children(pid: int) -> list[int]:
+    """Processes whose parent is pid (from /proc: Linux)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _start_up(log: Path) -> tuple[subprocess.Popen, list[int]]:
+    up = subprocess.Popen([sys.executable, "-m", "esb_supervisor", "up", "--lockstep", "--scenario", "paper_short",
+                           "--until", "1000", "--log", str(log), "--connect", f"tcp/127.0.0.1:{free_port()}"],
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    for line in up.stdout:
+        if "esb up: alive:" in line and "controller" in line:  # the second: every service
+            break
+    else:
+        raise AssertionError(f"esb up ended before its services were alive (code {up.wait()})")
+    services = _children(up.pid)
+    assert len(services) == 5, services  # router, simulator, vision, controller, recorder
+    return up, services
+
+
+@pytest.mark.integration
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table from /proc")
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGHUP], ids=["killed", "terminal-closed"])
+def test_no_service_outlives_esb_up(sig, tmp_path):
+    log = tmp_path / "run.mcap"
+    up, services = _start_up(log)
+    try:
+        os.kill(up.pid, sig)  # SIGKILL: no chance to stop them; SIGHUP: it stops them itself
+        up.wait(60)
+        deadline = time.monotonic() + 20
+        while any(_alive(p) for p in services) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not [p for p in services if _alive(p)], "services still running after esb up ended"
+        with LogFile(log) as recorded:  # raises unless the recorder finished the file (summary written)
+            assert topics.JOINT_STATE.key() in {c.topic for c in recorded.channels}
+    finally:
+        for pid in services:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)

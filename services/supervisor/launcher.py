@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from esb_common import realtime
-from esb_common.zenoh_session import DEFAULT_ROUTER, SessionConfig, open_session
+from esb_common.zenoh_session import DEFAULT_ROUTER, PARENT_ENV, SessionConfig, open_session
 from esb_supervisor import client, scenario
 from esb_supervisor.cli import CliError
 from esb_supervisor.player import ScenarioPlayer
@@ -65,7 +65,8 @@ def service_commands(opts: UpOptions) -> dict[str, list[str]]:
 
 
 def service_env(opts: UpOptions) -> dict[str, str]:
-    env = dict(os.environ, ESB_ROBOT=opts.robot, ESB_ZENOH_CONNECT=opts.router, PYTHONUNBUFFERED="1")
+    env = dict(os.environ, ESB_ROBOT=opts.robot, ESB_ZENOH_CONNECT=opts.router, PYTHONUNBUFFERED="1",
+               **{PARENT_ENV: str(os.getpid())})  # the services stop by themselves if this process is killed
     env.pop("ESB_ZENOH_LISTEN", None)  # each service would otherwise try to bind the same port
     return env
 
@@ -144,7 +145,8 @@ def _raise_interrupt(*_: object) -> None:
 def up(opts: UpOptions, sc: scenario.Scenario) -> int:
     env = service_env(opts)
     services = [ServiceProcess(n, c) for n, c in service_commands(opts).items()]
-    signal.signal(signal.SIGTERM, _raise_interrupt)  # a terminated `esb up` still stops its services
+    for sig in (signal.SIGTERM, signal.SIGHUP):  # terminated, or its terminal closed: still stop the services
+        signal.signal(sig, _raise_interrupt)
     player, died = None, None
     try:
         services[0].start(env)

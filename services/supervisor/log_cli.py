@@ -96,8 +96,8 @@ def _read_json_object(path: Path) -> dict:
 
 
 def _record(args: argparse.Namespace) -> int:
-    from esb_common.zenoh_session import SessionConfig
-    from esb_supervisor.recorder import Recorder, RecorderConfig, default_log_path, stop_on_signals
+    from esb_common.zenoh_session import SessionConfig, stop_on_signals
+    from esb_supervisor.recorder import Recorder, RecorderConfig, default_log_path
 
     path = args.log or default_log_path(args.dir or Path("logs"), args.robot)
     if path.exists():

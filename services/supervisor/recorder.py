@@ -8,7 +8,6 @@ second and waits for SIGINT/SIGTERM, then finishes the file (summary and index).
 from __future__ import annotations
 
 import json
-import signal
 import threading
 import time
 from dataclasses import dataclass, field
@@ -172,14 +171,6 @@ class Recorder:
         if self._writer_error is not None:
             raise RuntimeError(f"writing {self.config.path} failed: {self._writer_error}") from self._writer_error
         return self.counters()
-
-
-def stop_on_signals() -> threading.Event:
-    """An event set by SIGINT or SIGTERM (the main thread then finishes the file)."""
-    stop = threading.Event()
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stop.set())
-    return stop
 
 
 def default_log_path(directory: Path, robot: str) -> Path:
