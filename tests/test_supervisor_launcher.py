@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.util
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -122,7 +123,7 @@ def _start_up(log: Path) -> tuple[subprocess.Popen, list[int]]:
                            "--until", "1000", "--log", str(log), "--connect", f"tcp/127.0.0.1:{free_port()}"],
                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     for line in up.stdout:
-        if "esb up: alive:" in line and "controller" in line:  # the second: every service
+        if "stack 'empty': applied" in line:  # every service up, tasks installed, the scenario playing
             break
     else:
         raise AssertionError(f"esb up ended before its services were alive (code {up.wait()})")
@@ -143,10 +144,24 @@ def test_no_service_outlives_esb_up(sig, tmp_path):
         deadline = time.monotonic() + 20
         while any(_alive(p) for p in services) and time.monotonic() < deadline:
             time.sleep(0.2)
-        assert not [p for p in services if _alive(p)], "services still running after esb up ended"
+        left = [Path(f"/proc/{p}/cmdline").read_bytes().replace(b"\0", b" ") for p in services if _alive(p)]
+        assert not left, f"still running after esb up ended: {left}"
         with LogFile(log) as recorded:  # raises unless the recorder finished the file (summary written)
             assert topics.JOINT_STATE.key() in {c.topic for c in recorded.channels}
     finally:
         for pid in services:
             if _alive(pid):
                 os.kill(pid, signal.SIGKILL)
+
+
+def test_up_refuses_a_router_endpoint_already_in_use():
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        result = subprocess.run([sys.executable, "-m", "esb_supervisor", "up", "--lockstep", "--until", "1",
+                                 "--no-log", "--connect", f"tcp/127.0.0.1:{port}"],
+                                capture_output=True, text=True, timeout=60)
+    assert result.returncode != 0
+    assert f"tcp/127.0.0.1:{port} is in use" in result.stderr and "--connect" in result.stderr, result.stderr
+    assert "alive" not in result.stdout  # refused before anything started

@@ -182,6 +182,7 @@ class SimulatorService:
         if self.camera is not None:
             self.camera.close()
         self._token.undeclare()
+        self._commands.undeclare()  # its callback thread would otherwise keep the process from exiting
         self.session.close()
 
     def _put(self, topic: topics.Topic, msg: Message, seq: int, stamp: float) -> None:

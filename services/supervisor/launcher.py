@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import argparse
 import collections
+import errno
 import os
 import shlex
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -142,7 +144,29 @@ def _raise_interrupt(*_: object) -> None:
     raise KeyboardInterrupt
 
 
+def check_endpoint_free(endpoint: str) -> None:
+    """Raise CliError if something already listens on the router's TCP endpoint. Otherwise our router would
+    fail to start while every service of ours found the *other* system there and took it for its own: a
+    second `esb up` would steer the first one's robot."""
+    proto, _, address = endpoint.partition("/")
+    host, _, port = address.rpartition(":")
+    if proto != "tcp" or not port.isdigit():
+        return  # only TCP is checked; other transports fail at the router's start
+    with socket.socket(socket.AF_INET6 if ":" in host.strip("[]") else socket.AF_INET) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # a closed run's TIME_WAIT is no conflict
+        try:
+            probe.bind((host.strip("[]"), int(port)))
+        except OSError as exc:
+            if exc.errno != errno.EADDRINUSE:
+                return  # not an address of this host, say: the router's own start reports it
+            raise CliError(f"{endpoint} is in use ({exc.strerror}): another `esb up` or router runs there "
+                           "(`esb status` shows it). Stop it, or give this system its own router with "
+                           "--connect tcp/127.0.0.1:PORT") from None
+
+
 def up(opts: UpOptions, sc: scenario.Scenario) -> int:
+    check_endpoint_free(opts.router)
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # even when started with SIGINT ignored (a script's &)
     env = service_env(opts)
     services = [ServiceProcess(n, c) for n, c in service_commands(opts).items()]
     for sig in (signal.SIGTERM, signal.SIGHUP):  # terminated, or its terminal closed: still stop the services
