@@ -130,13 +130,19 @@ PARENT_POLL_S = 0.2
 
 
 def stop_on_signals() -> threading.Event:
-    """An event set by SIGINT or SIGTERM, or once the `esb up` that started this service is gone
-    (watch_parent): service loops run until it is set, then close cleanly."""
+    """An event set when the service is asked to stop (on_stop_request): service loops run until it is
+    set, then close cleanly."""
     stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    watch_parent(stop.set)
+    on_stop_request(stop.set)
     return stop
+
+
+def on_stop_request(stop: Callable[[], object]) -> None:
+    """What stops a service, in one place: SIGINT, SIGTERM, or the `esb up` that started it being gone
+    (watch_parent). `stop` runs once per request and must only flag the loop to end."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop())
+    watch_parent(stop)
 
 
 def watch_parent(on_gone: Callable[[], object]) -> None:

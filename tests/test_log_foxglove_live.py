@@ -7,7 +7,6 @@ from __future__ import annotations
 import base64
 import json
 import os
-import socket
 import struct
 import subprocess
 import sys
@@ -17,6 +16,7 @@ from pathlib import Path
 
 import pytest
 from google.protobuf import descriptor_pb2
+from supervisor_support import free_port
 from websockets.sync.client import connect
 
 from esb_common import topics
@@ -27,12 +27,6 @@ from esb_supervisor.log_synthetic import SyntheticRun
 pytestmark = pytest.mark.integration
 SUBPROTOCOL = "foxglove.sdk.v1"
 MESSAGE_DATA = 0x01  # binary opcode: subscription id (u32), log time (u64), payload
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture()

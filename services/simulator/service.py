@@ -29,7 +29,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -40,7 +39,7 @@ from google.protobuf.message import Message
 
 from esb_common import realtime, topics
 from esb_common.msgs import esb_pb2 as pb
-from esb_common.zenoh_session import SessionConfig, StampedLatest, declare_publisher, open_session, watch_parent
+from esb_common.zenoh_session import SessionConfig, StampedLatest, declare_publisher, on_stop_request, open_session
 from esb_simulator import model as iiwa
 from esb_simulator.camera_process import CameraProcess
 from esb_simulator.camera_stream import CameraStream
@@ -273,9 +272,7 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # e.g. no router reachable, no GL
         print(f"esb_simulator: cannot start: {exc}", file=sys.stderr)
         return 1
-    signal.signal(signal.SIGINT, service.stop)
-    signal.signal(signal.SIGTERM, service.stop)
-    watch_parent(service.stop)
+    on_stop_request(service.stop)
     # After start-up (the camera process already runs: it must not inherit SCHED_FIFO).
     realtime.enter_loop(SERVICE, config.rt_priority)
     try:
