@@ -49,6 +49,7 @@ WRITERS = {
     topics.CAMERA_CALIBRATION.key(ROBOT): "simulator",
     topics.TRANSFORMS.key(ROBOT): "simulator",
     topics.TAG_DETECTION.key(ROBOT): "vision",
+    topics.TRUE_TAG.key(ROBOT): "simulator",
     topics.JOINT_COMMAND.key(ROBOT): "controller",
     topics.CONTROLLER_STATUS.key(ROBOT): "controller",
     topics.CONTROLLER_EVENT.key(ROBOT): "controller",
@@ -63,6 +64,7 @@ READERS = {
     topics.JOINT_COMMAND.key(ROBOT): {"simulator"},
     topics.JOINT_STATE.key(ROBOT): {"controller"},
     topics.TAG_DETECTION.key(ROBOT): {"controller"},
+    topics.TRUE_TAG.key(ROBOT): {"controller"},
     topics.CAMERA_IMAGE.key(ROBOT): {"vision"},
     topics.CAMERA_CALIBRATION.key(ROBOT): {"vision"},
 }  # and the recorder and the supervisor: everything

@@ -117,7 +117,7 @@ def test_down_leaves_no_container_and_a_complete_log(stack):
     with LogFile(logs[0]) as log:  # raises unless the MCAP file is complete (summary written on SIGTERM)
         recorded = {c.topic for c in log.channels}
     for topic in topics.TOPICS:
-        if topic is not topics.SERVICE_STATUS:
+        if topic not in (topics.SERVICE_STATUS, topics.TRUE_TAG):  # the true tag only without a camera
             assert topic.key() in recorded, f"{topic.key()} missing from the log"
     for service in ("router", "simulator", "vision", "controller", "recorder"):  # no camera process in lockstep
         assert topics.service_status_key(service) in recorded

@@ -1,8 +1,9 @@
 """Lockstep is deterministic: the same scenario, played twice by `esb up --lockstep`, records bit-identical
-joint states, joint commands and controller statuses once the wall-clock fields are cleared.
+joint states, joint commands, controller statuses and tag detections once the wall-clock fields are cleared.
 
-The scenario is paper_short's without the look-at task: vision's detection reaches the controller whenever
-vision is done with the image, which the lockstep simulator does not wait for (README, "Deterministic").
+The scenario is paper_short's with its timeline compressed to 5 s, the look-at task included: with the camera
+and vision (each frame's detection applied 10 cycles after the frame, esb_controller.lockstep_tags), and with
+--no-camera (the simulator's true tag pose, the same way).
 
 Messages are matched by header.seq: every topic drops on congestion (a publisher never blocks on a slow
 reader), so the recorder may miss one now and then, which says nothing about the run; a few are allowed.
@@ -27,28 +28,30 @@ WALL_FIELDS = {  # per message type: the fields that hold wall-clock time (esb.p
     "JointState": ("command_latency_us",),
     "JointCommand": (),
     "ControllerStatus": ("solve_us", "receive_us", "cycle_us"),
+    "TagDetection": ("latency_ms",),
 }
-COMPARED = (topics.JOINT_STATE, topics.JOINT_COMMAND, topics.CONTROLLER_STATUS)
+STATES = (topics.JOINT_STATE, topics.JOINT_COMMAND, topics.CONTROLLER_STATUS)  # one per cycle
+TAGS = {True: topics.TAG_DETECTION, False: topics.TRUE_TAG}  # one per frame, with and without the camera
 MAX_UNRECORDED = 5  # per topic and run: messages the recorder may have missed (dropped on congestion)
 
 
 def _scenario(tmp_path: Path) -> Path:
     paper = yaml.safe_load(scenario_path("paper_short").read_text())
-    paper["name"] = "paper_short_without_vision"
-    paper["tasks"] = [t for t in paper["tasks"] if t["name"] != "v"]
+    paper["name"] = "paper_short_in_5_s"
     paper["timeline"] = [
         {"time": 0, "stack": "empty"},
-        {"time": 1, "stack": "p1"},
-        {"time": 2.5, "stack": "p1 < z3"},
-        {"time": 4, "stack": "p1 < p2"},
+        {"time": 1, "stack": "p1 < v"},
+        {"time": 2.5, "stack": "p1 < z3 < v"},
+        {"time": 4, "stack": "p1 < p2 < v"},
     ]
     paper["until"] = UNTIL
-    path = tmp_path / "no_vision.yaml"
+    path = tmp_path / "paper_5s.yaml"
     path.write_text(yaml.safe_dump(paper))
     return path
 
 
-def _run(scenario: Path, log: Path) -> dict[str, dict[int, bytes]]:
+def _run(scenario: Path, log: Path, camera: bool) -> dict[str, dict[int, bytes]]:
+    compared = (*STATES, TAGS[camera])
     result = subprocess.run(
         [
             sys.executable,
@@ -64,6 +67,7 @@ def _run(scenario: Path, log: Path) -> dict[str, dict[int, bytes]]:
             str(log),
             "--on-failure",
             "stop",
+            *([] if camera else ["--no-camera"]),
             "--connect",
             f"tcp/127.0.0.1:{free_port()}",
         ],
@@ -72,35 +76,43 @@ def _run(scenario: Path, log: Path) -> dict[str, dict[int, bytes]]:
         timeout=300,
     )
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
-    out: dict[str, dict[int, bytes]] = {t.name: {} for t in COMPARED}
-    by_key = {t.key(): t for t in COMPARED}
+    out: dict[str, dict[int, bytes]] = {t.name: {} for t in compared}
+    by_key = {t.key(): t for t in compared}
+    looking = 0  # cycles in which the look-at task steered (in the stack, with a measurement)
     with LogFile(log) as recorded:
         for m in recorded.messages(list(by_key)):
             msg = m.decoded
             assert msg is not None, m.topic
             if msg.header.stamp > UNTIL - 0.1:  # after the end each run stops at its own moment
                 continue
+            if type(msg).__name__ == "ControllerStatus":  # decoded with the log's own schema, not esb_pb2
+                looking += any(t.name == "v" and t.priority >= 0 and not t.suspended for t in msg.tasks)
             msg.header.wall_ns = 0
             for name in WALL_FIELDS[type(msg).__name__]:
                 msg.ClearField(name)
             seq = msg.header.seq
             assert seq not in out[by_key[m.topic].name], (m.topic, seq)  # recorded once
             out[by_key[m.topic].name][seq] = msg.SerializeToString(deterministic=True)
+    # From 1 s on v is in every stack, and it is only suspended without a recent detection.
+    assert looking > 0.9 * (UNTIL - 1.1) / 0.003, f"the look-at task steered in only {looking} cycles"
     return out
 
 
 @pytest.mark.integration
 @pytest.mark.slow
-def test_two_lockstep_runs_record_the_same_bits(tmp_path):
+@pytest.mark.parametrize("camera", [True, False], ids=["camera_and_vision", "no_camera"])
+def test_two_lockstep_runs_record_the_same_bits(tmp_path, camera):
     scenario = _scenario(tmp_path)
-    first = _run(scenario, tmp_path / "first.mcap")
-    second = _run(scenario, tmp_path / "second.mcap")
+    first = _run(scenario, tmp_path / "first.mcap", camera)
+    second = _run(scenario, tmp_path / "second.mcap", camera)
     cycles = int((UNTIL - 0.1) / 0.003) + 1  # from cycle 0, the simulator's first state (seq 0 or 1)
-    for topic in COMPARED:
+    frames = cycles // 11  # the camera's 30 Hz: a frame every 11 cycles
+    for topic in (*STATES, TAGS[camera]):
         a, b = first[topic.name], second[topic.name]
         common = sorted(set(a) & set(b))
-        assert len(common) >= cycles - 2 * MAX_UNRECORDED, (topic.name, len(a), len(b), cycles)
-        assert max(common) - min(common) + 1 <= cycles + 1, (topic.name, min(common), max(common))  # each cycle once
+        expected = frames if topic in TAGS.values() else cycles
+        assert len(common) >= expected - 2 * MAX_UNRECORDED, (topic.name, len(a), len(b), expected)
+        assert max(common) - min(common) + 1 <= expected + 1, (topic.name, min(common), max(common))  # each once
         differing = [seq for seq in common if a[seq] != b[seq]]
         assert not differing, (
             f"{topic.name}: {len(differing)} of {len(common)} messages differ, the first with seq {differing[0]}"

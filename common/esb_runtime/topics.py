@@ -105,6 +105,14 @@ TAG_DETECTION = Topic(
     30.0,
     "AprilTag position and bearing in the camera frame, or not visible (vision)",
 )
+TRUE_TAG = Topic(
+    "true_tag",
+    "simulator/tag",
+    pb.TagDetection,
+    Qos.REALTIME,
+    30.0,
+    "the tag's true position in the camera frame, instead of vision's (simulator, esb up --no-camera)",
+)
 SERVICE_STATUS = Topic(
     "service_status", "status/*", pb.ServiceStatus, Qos.STATUS, 2.0, "counters and state of each service (all)"
 )
@@ -118,6 +126,7 @@ TOPICS: tuple[Topic[Any], ...] = (
     CAMERA_CALIBRATION,
     TRANSFORMS,
     TAG_DETECTION,
+    TRUE_TAG,
     SERVICE_STATUS,
 )
 

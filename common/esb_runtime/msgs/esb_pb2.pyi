@@ -17,7 +17,7 @@ class Header(_message.Message):
     def __init__(self, seq: _Optional[int] = ..., stamp: _Optional[float] = ..., wall_ns: _Optional[int] = ...) -> None: ...
 
 class JointState(_message.Message):
-    __slots__ = ("header", "names", "position", "velocity", "effort", "position_desired", "holding", "hold_reason", "last_command_seq", "lockstep", "command_state_seq", "command_latency_us")
+    __slots__ = ("header", "names", "position", "velocity", "effort", "position_desired", "holding", "hold_reason", "last_command_seq", "lockstep", "command_state_seq", "command_latency_us", "camera_frame")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     NAMES_FIELD_NUMBER: _ClassVar[int]
     POSITION_FIELD_NUMBER: _ClassVar[int]
@@ -30,6 +30,7 @@ class JointState(_message.Message):
     LOCKSTEP_FIELD_NUMBER: _ClassVar[int]
     COMMAND_STATE_SEQ_FIELD_NUMBER: _ClassVar[int]
     COMMAND_LATENCY_US_FIELD_NUMBER: _ClassVar[int]
+    CAMERA_FRAME_FIELD_NUMBER: _ClassVar[int]
     header: Header
     names: _containers.RepeatedScalarFieldContainer[str]
     position: _containers.RepeatedScalarFieldContainer[float]
@@ -42,7 +43,8 @@ class JointState(_message.Message):
     lockstep: bool
     command_state_seq: int
     command_latency_us: float
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., effort: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., last_command_seq: _Optional[int] = ..., lockstep: _Optional[bool] = ..., command_state_seq: _Optional[int] = ..., command_latency_us: _Optional[float] = ...) -> None: ...
+    camera_frame: bool
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., effort: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., last_command_seq: _Optional[int] = ..., lockstep: _Optional[bool] = ..., command_state_seq: _Optional[int] = ..., command_latency_us: _Optional[float] = ..., camera_frame: _Optional[bool] = ...) -> None: ...
 
 class JointCommand(_message.Message):
     __slots__ = ("header", "state_seq", "velocity", "position", "hold", "reason")
@@ -61,7 +63,7 @@ class JointCommand(_message.Message):
     def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., state_seq: _Optional[int] = ..., velocity: _Optional[_Iterable[float]] = ..., position: _Optional[_Iterable[float]] = ..., hold: _Optional[bool] = ..., reason: _Optional[str] = ...) -> None: ...
 
 class TagDetection(_message.Message):
-    __slots__ = ("header", "visible", "tag_id", "position", "bearing", "orientation", "image_seq", "latency_ms", "reprojection_error_px")
+    __slots__ = ("header", "visible", "tag_id", "position", "bearing", "orientation", "image_seq", "latency_ms", "reprojection_error_px", "source")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     VISIBLE_FIELD_NUMBER: _ClassVar[int]
     TAG_ID_FIELD_NUMBER: _ClassVar[int]
@@ -71,6 +73,7 @@ class TagDetection(_message.Message):
     IMAGE_SEQ_FIELD_NUMBER: _ClassVar[int]
     LATENCY_MS_FIELD_NUMBER: _ClassVar[int]
     REPROJECTION_ERROR_PX_FIELD_NUMBER: _ClassVar[int]
+    SOURCE_FIELD_NUMBER: _ClassVar[int]
     header: Header
     visible: bool
     tag_id: int
@@ -80,7 +83,8 @@ class TagDetection(_message.Message):
     image_seq: int
     latency_ms: float
     reprojection_error_px: float
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., visible: _Optional[bool] = ..., tag_id: _Optional[int] = ..., position: _Optional[_Iterable[float]] = ..., bearing: _Optional[_Iterable[float]] = ..., orientation: _Optional[_Iterable[float]] = ..., image_seq: _Optional[int] = ..., latency_ms: _Optional[float] = ..., reprojection_error_px: _Optional[float] = ...) -> None: ...
+    source: str
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., visible: _Optional[bool] = ..., tag_id: _Optional[int] = ..., position: _Optional[_Iterable[float]] = ..., bearing: _Optional[_Iterable[float]] = ..., orientation: _Optional[_Iterable[float]] = ..., image_seq: _Optional[int] = ..., latency_ms: _Optional[float] = ..., reprojection_error_px: _Optional[float] = ..., source: _Optional[str] = ...) -> None: ...
 
 class TaskStatus(_message.Message):
     __slots__ = ("name", "type", "h", "delta", "priority", "suspended")

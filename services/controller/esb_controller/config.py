@@ -36,6 +36,7 @@ from esb_runtime.topics import DEFAULT_ROBOT
 
 SERVICE = "controller"
 
+TAG_SOURCES = ("vision", "simulator")
 DEFAULT_WEIGHTS = QPWeights(l=300.0, l_delta=300.0, l_v=10.0, kappa=1e4)
 
 
@@ -63,7 +64,10 @@ class ControllerServiceConfig:
     resync_gap: float = 0.5  # a jump in state stamps larger than this [s] (or backwards) re-synchronises q_d
     status_period_s: float = STATUS_PERIOD_S  # [s] between ServiceStatus reports
     poll_s: float = 2e-3  # longest idle wait of the loop (a state or tag sample ends it at once)
-    lockstep: bool = False  # informational: the simulator waits for each command
+    lockstep: bool = False  # the simulator waits for each command; tag detections are applied by lockstep_tags
+    tag_source: str = "vision"  # whose tag detections the look-at tasks take: "vision" or "simulator" (true pose)
+    lockstep_tag_delay: int = 10  # [cycles] lockstep: a frame's detection is applied this many cycles after it
+    lockstep_tag_timeout: float = 1.0  # [s of wall time] lockstep: longest wait for a frame's detection
     rt_priority: int = 0  # SCHED_FIFO priority of every thread (esb_runtime.realtime); 0: normal scheduling
     session: SessionConfig = field(default_factory=SessionConfig.from_env)
 
@@ -133,7 +137,36 @@ class ControllerServiceConfig:
             help="most tasks and limits the controller holds; task.add beyond it is refused "
             "(env ESB_CONTROLLER_MAX_TASKS, default %(default)s)",
         )
-        p.add_argument("--lockstep", action="store_true", help="the simulator runs in lockstep (informational)")
+        p.add_argument(
+            "--lockstep",
+            action="store_true",
+            default=env.get("ESB_SIM_LOCKSTEP", "0") == "1",
+            help="the simulator runs in lockstep: each frame's tag detection is applied a fixed number of "
+            "cycles after the frame (--lockstep-tag-delay), waiting for it if need be (env ESB_SIM_LOCKSTEP=1)",
+        )
+        p.add_argument(
+            "--tag-source",
+            choices=TAG_SOURCES,
+            default=env.get("ESB_CONTROLLER_TAG_SOURCE", cls.tag_source),
+            help="vision: the tag as vision finds it in the camera images (vision/tag); simulator: the tag's "
+            "true pose from the simulator (simulator/tag, `esb up --no-camera`) "
+            "(env ESB_CONTROLLER_TAG_SOURCE, default %(default)s)",
+        )
+        p.add_argument(
+            "--lockstep-tag-delay",
+            type=int,
+            default=cls.lockstep_tag_delay,
+            metavar="CYCLES",
+            help="lockstep: cycles between a camera frame and the cycle its detection is applied in, the "
+            "latency of the camera pipeline the run models (default %(default)s: 30 ms)",
+        )
+        p.add_argument(
+            "--lockstep-tag-timeout",
+            type=positive_float,
+            default=cls.lockstep_tag_timeout,
+            metavar="S",
+            help="lockstep: wall time to wait for a frame's detection before going on without it (default %(default)s)",
+        )
         realtime.add_priority_flag(p)
         a = p.parse_args(argv)
         if a.transition_time < 0:
@@ -142,6 +175,8 @@ class ControllerServiceConfig:
             p.error("--kappa must be > 1")
         if a.max_tasks < 1:
             p.error("--max-tasks must be >= 1")
+        if a.lockstep_tag_delay < 1:
+            p.error("--lockstep-tag-delay must be >= 1 cycle")
         weights = QPWeights(l=a.l_delta, l_delta=a.l_delta, l_v=a.l_v, kappa=a.kappa)
         return cls(
             robot=a.robot,
@@ -154,6 +189,9 @@ class ControllerServiceConfig:
             transition_time=a.transition_time,
             vision_max_age=a.vision_max_age,
             lockstep=a.lockstep,
+            tag_source=a.tag_source,
+            lockstep_tag_delay=a.lockstep_tag_delay,
+            lockstep_tag_timeout=a.lockstep_tag_timeout,
             rt_priority=a.rt_priority,
             max_tasks=a.max_tasks,
         )

@@ -1,9 +1,11 @@
 """The controller service loop: every esb.JointState answered with an esb.JointCommand and a ControllerStatus.
 
-Everything is polled from one thread (latest-value ring channels for joint_state and vision/tag, a
-FIFO-handled queryable for requests); nothing blocks and no Python callback
-runs. Requests are applied between cycles at the sim time of the latest state; a stack.set with an effective
-time is applied by the first cycle at or after it (esb_controller.requests), before that cycle's step.
+Everything is polled from one thread (latest-value ring channels for joint_state and vision/tag, or
+simulator/tag with --tag-source simulator; in lockstep a FIFO for the tag, whose detections
+esb_controller.lockstep_tags applies a fixed number of cycles after their frame; a FIFO-handled queryable for
+requests); nothing blocks and no Python callback runs. Requests are applied between cycles at the sim time of
+the latest state; a stack.set with an effective time is applied by the first cycle at or after it
+(esb_controller.requests), before that cycle's step.
 
 Waiting (esb_controller.schedule): the loop spins, yielding the CPU, from just before the next state
 is due and sleeps otherwise: a sleep wakes up later than asked, a spinning loop takes the state as
@@ -23,6 +25,7 @@ import zenoh
 
 from esb_controller.config import SERVICE, ControllerServiceConfig, default_model_path
 from esb_controller.cycle import ControlCycle, CycleOutput, MalformedMessageError
+from esb_controller.lockstep_tags import LockstepTags
 from esb_controller.requests import Event, RequestHandler
 from esb_controller.schedule import StateSchedule
 from esb_controller.task_specs import add_from_spec, load_scenario_specs
@@ -72,7 +75,13 @@ class ControllerService:
         self.requests = RequestHandler(controller, config.vision_max_age, self.summary)
         robot = config.robot
         self._state_sub = latest_value_subscriber(session, topics.JOINT_STATE.key(robot))
-        self._tag_sub = latest_value_subscriber(session, topics.TAG_DETECTION.key(robot))
+        tag_key = (topics.TRUE_TAG if config.tag_source == "simulator" else topics.TAG_DETECTION).key(robot)
+        self.lockstep_tags: LockstepTags | None = None
+        if config.lockstep:  # every detection kept until its frame is due: none may be overwritten
+            self.lockstep_tags = LockstepTags(config.lockstep_tag_delay, config.lockstep_tag_timeout)
+            self._tag_sub = session.declare_subscriber(tag_key, zenoh.handlers.FifoChannel(64))
+        else:
+            self._tag_sub = latest_value_subscriber(session, tag_key)
         self._schedule = StateSchedule(idle_poll_s=config.poll_s)
         self._queryable = session.declare_queryable(
             topics.controller_request_key(robot), zenoh.handlers.FifoChannel(64)
@@ -117,10 +126,38 @@ class ControllerService:
             return False
         try:
             msg = topics.decode(topics.TAG_DETECTION, sample.payload.to_bytes())
-            self.cycle.on_detection(msg, self.requests.vision_tasks())
-        except (DecodeError, MalformedMessageError) as exc:
+        except DecodeError as exc:
             self._drop(str(exc))
+            return True
+        if self.lockstep_tags is not None:
+            self.lockstep_tags.on_detection(msg)  # applied when its frame is due (_apply_due_tags)
+        else:
+            self._apply_tag(msg)
         return True
+
+    def _next_tag(self) -> pb.TagDetection | None:
+        """The next decodable detection received, or None (lockstep_tags' poll)."""
+        while (sample := self._tag_sub.try_recv()) is not None:
+            try:
+                return topics.decode(topics.TAG_DETECTION, sample.payload.to_bytes())
+            except DecodeError as exc:
+                self._drop(str(exc))
+        return None
+
+    def _apply_tag(self, msg: pb.TagDetection) -> None:
+        try:
+            self.cycle.on_detection(msg, self.requests.vision_tasks())
+        except MalformedMessageError as exc:
+            self._drop(str(exc))
+
+    def _apply_due_tags(self, state: pb.JointState) -> None:
+        """Lockstep: the detections due at this state, in frame order, before it is answered."""
+        gate = self.lockstep_tags
+        if gate is None:
+            return
+        gate.on_state(state)
+        for msg in gate.due(state.header.seq, self._next_tag, wanted=bool(self.requests.vision_tasks())):
+            self._apply_tag(msg)
 
     def _poll_state(self) -> bool:
         sample = self._state_sub.try_recv()
@@ -131,6 +168,7 @@ class ControllerService:
         try:
             state = topics.decode(topics.JOINT_STATE, sample.payload.to_bytes())
             self._schedule.observe(state.header.wall_ns, taken_ns)
+            self._apply_due_tags(state)
             due = self.requests.apply_due(state.header.stamp)  # stack changes effective at this cycle's stamp
             out = self.cycle.on_state(state)
         except (DecodeError, MalformedMessageError) as exc:
@@ -232,6 +270,9 @@ class ControllerService:
             state, message = "holding", s.hold_reason
         else:
             state, message = "running", self._last_drop
+        gate = self.lockstep_tags
+        if gate is not None and gate.message:
+            message = f"{message}; {gate.message}" if message else gate.message
         counters: dict[str, float] = dict(
             self.counters,
             cycles=self.cycle.cycles,
@@ -239,6 +280,8 @@ class ControllerService:
             hold_cycles=self.cycle.holds,
             resyncs=self.cycle.resyncs,
         )
+        if gate is not None:
+            counters.update(late_tags=gate.late, tag_wait_s=gate.waited_s)
         if self._solve_us:
             values = np.fromiter(self._solve_us, dtype=float)
             counters["solve_us_p50"] = float(np.percentile(values, 50))
@@ -265,6 +308,12 @@ def main(argv: list[str] | None = None) -> int:
             f"{len(controller.task_names())} task(s) loaded",
             flush=True,
         )
+        if config.tag_source == "simulator":
+            print(
+                f"esb_controller: tag source: the simulator's true tag pose ({topics.TRUE_TAG.key(config.robot)}), "
+                "not vision",
+                flush=True,
+            )
         loop = ControllerService(config, service, controller)
         service.enter_realtime()
         loop.run()

@@ -47,7 +47,8 @@ from esb_simulator.physics import Snapshot
 from esb_simulator.snapshot_buffer import SnapshotBuffer
 
 SERVICE = "camera"
-COUNTERS = ("frames", "skipped", "errors", "render_ms_mean", "render_ms_max", "ready")
+# "seen": how many snapshots the buffer had when the camera process last took one (lockstep waits on it).
+COUNTERS = ("frames", "skipped", "errors", "render_ms_mean", "render_ms_max", "ready", "seen")
 # The 3 ms loop comes first when both want a core; a late frame only costs latency. A raised nice value
 # cut the loop's extra misses (bench/sim_camera.py compares them); pinning to one core did not help.
 NICE = 10
@@ -85,9 +86,14 @@ class CameraProcess:
         nq: int,
         startup_timeout_s: float = 60.0,
         policy: BackoffPolicy | None = None,
+        nice: int = NICE,
     ) -> None:
+        """`nice`: the camera process's nice value (lockstep runs give it 0: there the run waits for its frames)."""
         self._ctx = mp.get_context("spawn")
         self._args = (robot, session, width, height)
+        self._nice = nice
+        self._written = 0  # snapshots submitted
+        self.waited_s = 0.0  # wall time submit() spent waiting for the camera to take the previous snapshot
         self._startup_timeout_s = startup_timeout_s
         self._buffer = SnapshotBuffer(self._ctx, nq)
         # One pipe for every child: each gets a copy of the read end; the simulator keeps one too, so that
@@ -116,7 +122,7 @@ class CameraProcess:
             target=run,
             name="esb-camera",
             daemon=True,
-            args=(self._buffer.shared, counters, self._wake_reader, *self._args, int(base[0])),
+            args=(self._buffer.shared, counters, self._wake_reader, *self._args, int(base[0]), self._nice),
         )
         process.start()
         return _Child(process, counters, time.monotonic(), base)
@@ -232,10 +238,22 @@ class CameraProcess:
         """The camera process runs and has started (a flag of the helper thread: no system call)."""
         return self._alive
 
-    def submit(self, snapshot: Snapshot) -> None:
+    def submit(self, snapshot: Snapshot, wait_s: float = 0.0) -> None:
+        """Hand `snapshot` to the camera process; never blocks unless `wait_s` > 0 (lockstep, where no frame may be
+        skipped): then it first waits, up to wait_s of wall time, until the camera process took the previous one."""
+        if wait_s > 0 and self._behind():
+            start = time.perf_counter()
+            while self._behind() and time.perf_counter() - start <= wait_s:  # past it: overwritten, "skipped"
+                time.sleep(50e-6)
+            self.waited_s += time.perf_counter() - start
+        self._written += 1
         self._buffer.write(snapshot)
         with contextlib.suppress(BlockingIOError, BrokenPipeError):  # behind by a full pipe, or down
             os.write(self._wake.fileno(), b"\0")
+
+    def _behind(self) -> bool:
+        """The running camera process has not yet taken every snapshot written."""
+        return self._alive and self._child.counter("seen") < self._written
 
     def close(self) -> None:
         self._stop.set()
@@ -269,10 +287,11 @@ def run(
     width: int,
     height: int,
     seq_offset: int = 0,
+    nice: int = NICE,
 ) -> None:
     """Entry point of the camera process."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group; the simulator ends us
-    best_effort(NICE)  # never SCHED_FIFO, whatever the simulator runs at
+    best_effort(nice)  # never SCHED_FIFO, whatever the simulator runs at
     # No stop handling of its own: it ends with the pipe (and ESB_PARENT_PID names the simulator's parent).
     service = Service.open(SERVICE, robot, session, handle_stop=False)
     if service is None:
@@ -335,6 +354,7 @@ class CameraNode:
         count, snapshot = got
         self.stream.skipped += count - self._seen - 1
         self._seen, self._latest = count, snapshot
+        self._share("seen", count)  # taken: the simulator may write the next one
         self.stream.submit(snapshot)
         s = self.stream
         for name, value in (

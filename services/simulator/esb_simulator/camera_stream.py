@@ -1,7 +1,7 @@
 """Camera frames, calibration and frame transforms of one snapshot at a time, with their counters.
 
-Used as is by lockstep runs, synchronously in the loop every k cycles (deterministic), and by the
-camera process in realtime runs (esb_simulator.camera_process), so both publish the same messages.
+Used by the camera process (esb_simulator.camera_process), which renders each snapshot the simulator hands it,
+in realtime and in lockstep runs alike.
 """
 
 from __future__ import annotations

@@ -6,11 +6,14 @@ cycle missed its deadline and how late it started.
   deadline miss, and the schedule restarts from now rather than bursting to catch up.
 * Lockstep: a cycle starts as soon as the command answering the latest state arrives; after
   `timeout_s` of wall time without it the cycle counts as missed and runs anyway, so the watchdog
-  still trips and a dead controller cannot deadlock the simulation.
+  still trips and a dead controller cannot deadlock the simulation. It polls yielding the CPU for the
+  first `spin_s` (a controller's answer normally comes within it: a sleep would wake up later than the
+  answer, bench/lockstep.py), then sleeping between polls.
 """
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -44,9 +47,10 @@ class RealtimePacer:
 
 
 class LockstepPacer:
-    def __init__(self, timeout_s: float, poll_interval_s: float = 50e-6) -> None:
+    def __init__(self, timeout_s: float, poll_interval_s: float = 50e-6, spin_s: float = 2e-3) -> None:
         self.timeout_s = timeout_s
         self.poll_interval_s = poll_interval_s
+        self.spin_s = spin_s
 
     def wait(self, poll: Poll, state_seq: int) -> Wake:
         start = time.perf_counter()
@@ -58,4 +62,7 @@ class LockstepPacer:
             waited = time.perf_counter() - start
             if waited >= self.timeout_s:
                 return Wake(latest, True, waited)
-            time.sleep(self.poll_interval_s)
+            if waited < self.spin_s:
+                os.sched_yield()
+            else:
+                time.sleep(self.poll_interval_s)

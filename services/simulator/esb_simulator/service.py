@@ -1,6 +1,6 @@
 """The simulator service: MuJoCo iiwa 7 behind an FRI-like joint interface, over Zenoh.
 
-    python -m esb_simulator [--lockstep] [--lockstep-timeout S] [--camera-hz HZ] [--camera-size WxH]
+    python -m esb_simulator [--lockstep] [--lockstep-timeout S] [--camera-hz HZ] [--camera-size WxH] [--true-tag]
                             [--watchdog-cycles N] [--q0 Q1,...,Q7] [--until SECONDS] [--robot NAME]
                             [--connect EP,...] [--listen EP,...] [--rt-priority N]
 
@@ -10,6 +10,8 @@ Flags (environment variable in brackets, the flag wins):
   --lockstep-timeout S   wall time a lockstep cycle waits before it runs anyway, as a miss [default 1.0]
   --camera-hz HZ         camera rate in simulation time; 0 turns the camera off [ESB_SIM_CAMERA_HZ, 30]
   --camera-size WxH      rendered size [ESB_SIM_CAMERA_SIZE, 320x240]
+  --true-tag             no camera: publish the tag's true pose in the camera frame at the camera rate on
+                         simulator/tag instead (esb_simulator.true_tag) [ESB_SIM_TRUE_TAG=1]
   --watchdog-cycles N    hold after N cycles without a fresh command [ESB_SIM_WATCHDOG_CYCLES, 5]
   --q0 Q1,...,Q7         start configuration [rad] [ESB_SIM_Q0, esb_robots.iiwa7.DEFAULT_Q0]
   --until SECONDS        stop by itself at this simulation time
@@ -18,11 +20,14 @@ Flags (environment variable in brackets, the flag wins):
                          see esb_runtime.session]
 
 Publishes joint_state every 3 ms of simulation time, camera_image, camera_calibration (about 1 Hz
-and with the first frame) and transforms at the camera rate (in realtime mode from a camera process
-of its own, with status/camera and alive/camera, restarted when it dies: esb_simulator.camera_process),
-and status/simulator twice a second (wall time); subscribes joint_command; answers esb.Request "rearm" and "hold" on
-esb/<robot>/simulator/request. Realtime mode runs the 3 ms cycle on the wall clock; lockstep is
-deterministic (same commands, same states). SIGINT/SIGTERM stop it cleanly.
+and with the first frame) and transforms at the camera rate (from a camera process of its own, with
+status/camera and alive/camera, restarted when it dies: esb_simulator.camera_process), or with --true-tag
+the tag's true pose on simulator/tag, and status/simulator twice a second (wall time); subscribes
+joint_command; answers esb.Request "rearm" and "hold" on esb/<robot>/simulator/request. Realtime mode runs the
+3 ms cycle on the wall clock; lockstep is deterministic (same commands, same states): each cycle waits for
+the command answering the last state, and no camera frame is skipped (a state says when one is taken of it,
+JointState.camera_frame, so that the controller applies its detection a fixed number of cycles later).
+SIGINT/SIGTERM stop it cleanly.
 """
 
 from __future__ import annotations
@@ -45,10 +50,11 @@ from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.service import Service, Status
 from esb_runtime.session import SessionConfig, StampedLatest, declare_publisher, parse_endpoints, positive_float
 from esb_runtime.topics import CYCLE_S
+from esb_simulator import camera_process
 from esb_simulator.camera_process import CameraProcess
-from esb_simulator.camera_stream import CameraStream
 from esb_simulator.pacing import LockstepPacer, RealtimePacer, Wake
 from esb_simulator.robot import SimulatedRobot
+from esb_simulator.true_tag import TrueTag
 
 SERVICE = "simulator"
 
@@ -65,6 +71,7 @@ class SimulatorConfig:
     camera_hz: float = 30.0
     camera_width: int = 320
     camera_height: int = 240
+    true_tag: bool = False  # no camera: the tag's true pose on simulator/tag at the camera rate
     watchdog_cycles: int = 5
     q0: tuple[float, ...] = tuple(iiwa.DEFAULT_Q0)
     until_s: float | None = None
@@ -85,6 +92,7 @@ class SimulatorConfig:
         p.add_argument("--lockstep-timeout", type=positive_float, default=1.0)
         p.add_argument("--camera-hz", type=float, default=float(env.get("ESB_SIM_CAMERA_HZ", "30")))
         p.add_argument("--camera-size", default=env.get("ESB_SIM_CAMERA_SIZE", "320x240"))
+        p.add_argument("--true-tag", action="store_true", default=env.get("ESB_SIM_TRUE_TAG", "0") == "1")
         p.add_argument("--watchdog-cycles", type=int, default=int(env.get("ESB_SIM_WATCHDOG_CYCLES", "5")))
         p.add_argument("--q0", default=env.get("ESB_SIM_Q0"))
         p.add_argument("--until", type=float, default=None)
@@ -120,6 +128,7 @@ class SimulatorConfig:
             camera_hz=a.camera_hz,
             camera_width=width,
             camera_height=height,
+            true_tag=a.true_tag,
             watchdog_cycles=a.watchdog_cycles,
             q0=q0,
             until_s=a.until,
@@ -143,7 +152,11 @@ class SimulatorService:
             camera_frames=0,
             camera_frames_skipped=0,
             camera_errors=0,
+            true_tags=0,
         )
+        # Where the loop's wall time goes [s in all]: the physics, publishing the states, waiting for the
+        # command (lockstep) or the next period (realtime), and waiting for the camera to take a snapshot.
+        self.time_s = dict(physics=0.0, publish=0.0, wait=0.0, frame=0.0)
         self._lateness_sum = 0.0
         self._lateness_n = 0
         self._last_command_header_seq: int | None = None
@@ -152,7 +165,13 @@ class SimulatorService:
         self._status = service.status
         self._pubs = {
             t.name: declare_publisher(self.session, t, t.key(robot))
-            for t in (topics.JOINT_STATE, topics.CAMERA_IMAGE, topics.CAMERA_CALIBRATION, topics.TRANSFORMS)
+            for t in (
+                topics.JOINT_STATE,
+                topics.CAMERA_IMAGE,
+                topics.CAMERA_CALIBRATION,
+                topics.TRANSFORMS,
+                topics.TRUE_TAG,
+            )
         }
         # Registered: undeclared before the session closes, or its callback thread can keep the process alive.
         self._commands = service.register(StampedLatest(self.session, topics.JOINT_COMMAND.key(robot)))
@@ -161,35 +180,60 @@ class SimulatorService:
         self._requests = self.session.declare_queryable(
             topics.simulator_request_key(robot), zenoh.handlers.FifoChannel(16)
         )
-        self.camera = self._start_camera() if config.camera_every else None
+        frames = bool(config.camera_every)
+        self.camera = self._start_camera() if frames and not config.true_tag else None
+        self.true_tag = None
+        if frames and config.true_tag:
+            self.true_tag = TrueTag(self.robot.physics.model, config.camera_width, config.camera_height)
         # after the camera's start-up (about a second), or the first cycle would count as a miss
         self.pacer = LockstepPacer(config.lockstep_timeout_s) if config.lockstep else RealtimePacer(CYCLE_S)
 
-    def _start_camera(self) -> CameraStream | CameraProcess:
-        """Lockstep renders in the loop (deterministic); realtime in a process of its own (no GIL shared)."""
+    def _start_camera(self) -> CameraProcess:
+        """Rendering in a process of its own: no GIL shared with the loop, and in lockstep it overlaps the
+        controller's step (the image depends only on the snapshot, so lockstep stays deterministic)."""
         cfg = self.config
+        nice = 0 if cfg.lockstep else camera_process.NICE  # lockstep waits for every frame: no lower share
         model = self.robot.physics.model
-        if cfg.lockstep:
-            return CameraStream(model, cfg.camera_width, cfg.camera_height, self._put)
-        return CameraProcess(cfg.robot, cfg.session, cfg.camera_width, cfg.camera_height, model.nq)
+        return CameraProcess(cfg.robot, cfg.session, cfg.camera_width, cfg.camera_height, model.nq, nice=nice)
 
     def run(self, stop: threading.Event) -> None:
         """Cycle until `stop` is set or the simulation time reaches --until."""
         cfg = self.config
-        self._publish_state(None)
+        every = cfg.camera_every if (self.camera or self.true_tag) else 0
+        spent = self.time_s
+        clock = time.perf_counter
+        self._publish_state(None, False)
         while not stop.is_set():
+            t0 = clock()
             wake = self.pacer.wait(self._poll_command, self.robot.seq)
+            t1 = clock()
             self._account(wake)
             self._serve_requests()
             self.robot.cycle(wake.command)
             self.counters["cycles"] += 1
-            self._publish_state(wake.command)
-            if self.camera is not None and self.robot.seq % cfg.camera_every == 0:
-                self.camera.submit(self.robot.snapshot())
+            t2 = clock()
+            frame = every > 0 and self.robot.seq % every == 0
+            self._publish_state(wake.command, frame)
+            t3 = clock()
+            if frame:
+                self._take_frame()
+            spent["wait"] += t1 - t0
+            spent["physics"] += t2 - t1
+            spent["publish"] += t3 - t2
+            spent["frame"] += clock() - t3
             self._status.maybe_publish(time.monotonic(), self._status_report)
             if cfg.until_s is not None and self.robot.physics.time >= cfg.until_s - 1e-9:
                 break
         self._status.publish(self._status_report())
+
+    def _take_frame(self) -> None:
+        snapshot = self.robot.snapshot()
+        if self.camera is not None:  # lockstep: no frame may be skipped, the controller waits for its detection
+            self.camera.submit(snapshot, self.config.lockstep_timeout_s if self.config.lockstep else 0.0)
+        if self.true_tag is not None:
+            msg = self.true_tag.detection(snapshot)
+            self._put(topics.TRUE_TAG, msg, msg.header.seq, snapshot.stamp)
+            self.counters["true_tags"] += 1
 
     def close(self) -> None:
         """Stop the camera; the service closes the Zenoh side."""
@@ -199,8 +243,9 @@ class SimulatorService:
     def _put(self, topic: topics.Topic, msg: Message, seq: int, stamp: float) -> None:
         self._pubs[topic.name].put(msg.SerializeToString(), attachment=topics.attachment(seq, stamp, time.time_ns()))
 
-    def _publish_state(self, command: pb.JointCommand | None) -> None:
+    def _publish_state(self, command: pb.JointCommand | None, frame: bool) -> None:
         state = self.robot.joint_state(time.time_ns())
+        state.camera_frame = frame and self.config.lockstep
         if command is not None and self._arrived is not None and self._arrived[0] is command:
             published = self._published.get(command.state_seq)
             state.command_state_seq = command.state_seq
@@ -269,6 +314,10 @@ class SimulatorService:
             )
         if self._lateness_n:
             c["lateness_ms_mean"] = self._lateness_sum / self._lateness_n
+        if c["cycles"]:
+            c.update({f"{name}_us_mean": s / c["cycles"] * 1e6 for name, s in self.time_s.items()})
+        if isinstance(cam, CameraProcess):
+            c["camera_wait_s"] = cam.waited_s
         counters = dict(
             c,
             holds=wd.holds,

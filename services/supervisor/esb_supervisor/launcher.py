@@ -52,6 +52,7 @@ class UpOptions:
     rt_priority: int = 0  # controller's SCHED_FIFO priority (the simulator runs one above); 0: off
     on_failure: str = "restart"  # a service dying while the system runs: restart it, or "stop" them all
     secure: Path | None = None  # --secure: this run's credentials folder (esb_supervisor.secure); None: open
+    camera: bool = True  # False (--no-camera): no rendering, no vision; the tag's true pose from the simulator
 
 
 def service_commands(opts: UpOptions) -> dict[str, list[str]]:
@@ -73,8 +74,18 @@ def service_commands(opts: UpOptions) -> dict[str, list[str]]:
     # The 3 ms loops preempt camera, vision, recorder and router (esb_runtime.realtime); the simulator,
     # standing in for the robot, one level above the controller.
     rt = opts.rt_priority
-    commands["simulator"] = [*py, "esb_simulator", *robot, *lockstep, "--rt-priority", str(rt + 1 if rt else 0)]
-    commands["vision"] = [*py, "esb_vision", *robot]
+    true_tag = [] if opts.camera else ["--true-tag"]
+    commands["simulator"] = [
+        *py,
+        "esb_simulator",
+        *robot,
+        *lockstep,
+        *true_tag,
+        "--rt-priority",
+        str(rt + 1 if rt else 0),
+    ]
+    if opts.camera:
+        commands["vision"] = [*py, "esb_vision", *robot, *lockstep]
     # The scenario's safety section (the robot's hard limits) is the controller's start-up configuration:
     # fixed, no request can remove it; the player adds the rest.
     commands["controller"] = [
@@ -84,6 +95,7 @@ def service_commands(opts: UpOptions) -> dict[str, list[str]]:
         *lockstep,
         "--safety",
         str(opts.scenario),
+        *([] if opts.camera else ["--tag-source", "simulator"]),
         "--rt-priority",
         str(rt),
     ]
@@ -427,6 +439,12 @@ def register(parser: argparse.ArgumentParser) -> None:
     log.add_argument("--no-log", action="store_true", help="do not start the recorder")
     parser.add_argument("--foxglove", action="store_true", help="serve the live data to Foxglove (recorder)")
     parser.add_argument(
+        "--no-camera",
+        action="store_true",
+        help="no camera images and no vision: the look-at task follows the tag's true pose, which the "
+        "simulator publishes on simulator/tag at the camera rate (faster, and not a test of vision)",
+    )
+    parser.add_argument(
         "--rt-priority",
         type=realtime.priority_arg,
         metavar="N",
@@ -474,7 +492,7 @@ def run_up(args: argparse.Namespace) -> int:
         sc = scenario.load(args.scenario)
     except scenario.ScenarioError as exc:
         raise CliError(str(exc)) from exc
-    opts = dataclasses.replace(options(args, sc), on_failure=args.on_failure)
+    opts = dataclasses.replace(options(args, sc), on_failure=args.on_failure, camera=not args.no_camera)
     if args.dry_run:
         env = service_env(opts)
         print(f"ESB_ROBOT={env['ESB_ROBOT']} ESB_ZENOH_CONNECT={env['ESB_ZENOH_CONNECT']}")
@@ -489,6 +507,12 @@ def run_up(args: argparse.Namespace) -> int:
         return 0
     if opts.log is not None:
         opts.log.parent.mkdir(parents=True, exist_ok=True)
+    if not opts.camera:
+        print(
+            "esb up: --no-camera: no camera images and no vision; the look-at task follows the tag's true pose "
+            f"from the simulator ({topics.TRUE_TAG.key(opts.robot)})",
+            flush=True,
+        )
     if not args.secure:
         return up(opts, sc)
     with secure.LocalCredentials(opts.router) as credentials:

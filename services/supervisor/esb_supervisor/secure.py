@@ -9,7 +9,7 @@ subjects are those user names. Each key has one writer:
 
     service      puts (esb/<robot>/...)                              serves               queries
     simulator    joint_state, camera/image, camera/calibration, tf,  simulator/request    -
-                 status/simulator, status/camera
+                 simulator/tag, status/simulator, status/camera
     vision       vision/tag, status/vision                           -                    -
     controller   joint_command, controller/status,                   controller/request   -
                  controller/event, status/controller
@@ -73,7 +73,15 @@ class Grants:
 
 GRANTS: dict[str, Grants] = {
     "simulator": Grants(
-        puts=("joint_state", "camera/image", "camera/calibration", "tf", "status/simulator", "status/camera"),
+        puts=(
+            "joint_state",
+            "camera/image",
+            "camera/calibration",
+            "tf",
+            "simulator/tag",
+            "status/simulator",
+            "status/camera",
+        ),
         subscribes=("joint_command",),
         tokens=("alive/simulator", "alive/camera"),
         serves=("simulator/request",),
@@ -85,7 +93,7 @@ GRANTS: dict[str, Grants] = {
     ),
     "controller": Grants(
         puts=("joint_command", "controller/status", "controller/event", "status/controller"),
-        subscribes=("joint_state", "vision/tag"),
+        subscribes=("joint_state", "vision/tag", "simulator/tag"),
         tokens=("alive/controller",),
         serves=("controller/request",),
     ),

@@ -22,6 +22,7 @@ class VisionConfig:
     tag_size: float = TAG_SIZE_M  # edge of the outer black square [m]
     max_rate_hz: float = 30.0  # newer frames arriving faster are skipped (and counted)
     backend: Backend = Backend.ARUCO
+    lockstep: bool = False  # every frame processed, in order, however fast they come (no max_rate)
     status_period_s: float = STATUS_PERIOD_S  # [s] between ServiceStatus reports
     session: SessionConfig = field(default_factory=SessionConfig.from_env)
 
@@ -56,6 +57,13 @@ class VisionConfig:
             default=Backend.ARUCO.value,
             help="tag detector (default %(default)s)",
         )
+        parser.add_argument(
+            "--lockstep",
+            action="store_true",
+            default=os.environ.get("ESB_SIM_LOCKSTEP", "0") == "1",
+            help="the simulator runs in lockstep: process every frame, in order, without --max-rate (the "
+            "controller waits for each frame's detection) (env ESB_SIM_LOCKSTEP=1)",
+        )
         args = parser.parse_args(argv)
         return cls(
             robot=args.robot,
@@ -63,4 +71,5 @@ class VisionConfig:
             tag_size=args.tag_size,
             max_rate_hz=args.max_rate,
             backend=Backend(args.backend),
+            lockstep=args.lockstep,
         )

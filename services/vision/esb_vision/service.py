@@ -2,8 +2,10 @@
 
 It polls latest-value subscribers and never blocks on Zenoh. Frames that arrive while one is being
 processed, or faster than ``max_rate_hz``, are overwritten in the subscriber's ring and counted as
-skipped from the gaps in the images' attachment sequence numbers. Nothing is published on the tag
-topic until a camera calibration has arrived.
+skipped from the gaps in the images' attachment sequence numbers. In lockstep (--lockstep) every frame is
+processed, in order, however fast frames come: images queue in a FIFO and no rate limit applies, because the
+controller waits for the detection of each frame (esb_controller.lockstep_tags). Nothing is published on the
+tag topic until a camera calibration has arrived.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import collections
 import time
 
 import numpy as np
+import zenoh
 
 from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
@@ -23,6 +26,7 @@ from esb_vision.detector import Detection, TagDetector
 from esb_vision.frames import Intrinsics, decode_calibration, decode_image, stamp_seconds
 
 _IDLE_S = 0.001
+_LOCKSTEP_IDLE_S = 0.0001  # the lockstep controller may be waiting for the next detection
 _LATENCY_WINDOW = 300  # frames behind the mean / p99 in the status (10 s at 30 Hz)
 
 
@@ -34,7 +38,12 @@ class VisionService:
         self.detector = TagDetector(config.tag_id, config.tag_size, config.backend)
         robot, session = config.robot, service.session
         self._service = service
-        self._image_sub = latest_value_subscriber(session, topics.CAMERA_IMAGE.key(robot))
+        image_key = topics.CAMERA_IMAGE.key(robot)
+        if config.lockstep:
+            self._image_sub = session.declare_subscriber(image_key, zenoh.handlers.FifoChannel(16))
+        else:
+            self._image_sub = latest_value_subscriber(session, image_key)
+        self._idle_s = _LOCKSTEP_IDLE_S if config.lockstep else _IDLE_S
         self._calib_sub = latest_value_subscriber(session, topics.CAMERA_CALIBRATION.key(robot))
         self._tag_pub = declare_publisher(session, topics.TAG_DETECTION, topics.TAG_DETECTION.key(robot))
         self.intrinsics: Intrinsics | None = None
@@ -56,7 +65,7 @@ class VisionService:
             worked = self.intrinsics is not None and now >= self._next_frame and self._poll_image(now)
             status.maybe_publish(now, self._status)
             if not worked:
-                time.sleep(_IDLE_S)
+                time.sleep(self._idle_s)
 
     def _drop(self, reason: str) -> None:
         self.counters["dropped_messages"] += 1
@@ -79,7 +88,8 @@ class VisionService:
         if sample is None:
             return False
         received_ns = time.time_ns()
-        self._next_frame = now + 1.0 / self.config.max_rate_hz
+        if not self.config.lockstep:
+            self._next_frame = now + 1.0 / self.config.max_rate_hz
         attached = sample.attachment.to_bytes() if sample.attachment is not None else None
         meta = topics.parse_attachment(attached)
         image_seq = meta[0] if meta else 0
@@ -106,7 +116,7 @@ class VisionService:
 
     def _publish_detection(self, det: Detection | None, stamp: float, image_seq: int, received_ns: int) -> None:
         self._seq += 1
-        msg = pb.TagDetection(tag_id=self.config.tag_id, image_seq=image_seq)
+        msg = pb.TagDetection(tag_id=self.config.tag_id, image_seq=image_seq, source="vision")
         msg.header.seq = self._seq
         msg.header.stamp = stamp
         msg.visible = det is not None
