@@ -1,0 +1,71 @@
+"""esb_controller.lockstep_tags: a frame's detection is applied exactly `delay` cycles after the frame, whenever it
+arrives; waits are bounded and a missing vision does not make the run crawl."""
+
+import collections
+import time
+
+import pytest
+
+from esb_controller.lockstep_tags import LockstepTags
+from esb_runtime.msgs import esb_pb2 as pb
+
+DELAY = 3
+
+
+def _state(seq: int, frame: bool) -> pb.JointState:
+    msg = pb.JointState(camera_frame=frame)
+    msg.header.seq, msg.header.stamp = seq, 0.003 * seq
+    return msg
+
+
+def _detection(seq: int) -> pb.TagDetection:
+    msg = pb.TagDetection(visible=True, image_seq=seq)
+    # the stamp as an image carries it: through integer nanoseconds, so not always the same double
+    msg.header.stamp = round(0.003 * seq * 1e9) / 1e9
+    return msg
+
+
+def _run(tags: LockstepTags, arrivals: dict[int, list[int]], cycles: int, wanted: bool = True) -> dict[int, list[int]]:
+    """Feed states 1..cycles (a frame at every 5th); `arrivals[n]`: frames whose detection arrives while state n is
+    answered (through the poll, or else by the loop after it). Returns the frames applied at each state."""
+    inbox: collections.deque[pb.TagDetection] = collections.deque()
+    applied = {}
+    for n in range(1, cycles + 1):
+        inbox.extend(_detection(f) for f in arrivals.get(n, []))
+        tags.on_state(_state(n, n % 5 == 0))
+        got = tags.due(n, lambda: inbox.popleft() if inbox else None, wanted)
+        if got:
+            applied[n] = [round(m.header.stamp / 0.003) for m in got]
+        while inbox:  # what the service's loop polls between states
+            tags.on_detection(inbox.popleft())
+    return applied
+
+
+def test_each_detection_is_applied_delay_cycles_after_its_frame_however_early_or_late_it_arrives():
+    early = {5: [5], 10: [10], 15: [15]}  # at once
+    late = {8: [5], 13: [10], 18: [15]}  # just in time: while the due state is being answered
+    for arrivals in (early, late):
+        assert _run(LockstepTags(DELAY, timeout_s=1.0), arrivals, 20) == {8: [5], 13: [10], 18: [15]}
+
+
+def test_a_missing_detection_is_given_up_after_the_timeout_and_not_waited_for_again_until_one_arrives():
+    tags = LockstepTags(DELAY, timeout_s=0.05)
+    start = time.perf_counter()
+    applied = _run(tags, {17: [15]}, 20)  # frames 5 and 10 never come; 15 comes while its state is answered
+    assert applied == {18: [15]}
+    assert tags.late == 1  # frame 5 timed out; frame 10 was not waited for (vision silent since)
+    assert "no longer deterministic" in tags.message and "t=0.015 s" in tags.message
+    assert time.perf_counter() - start < 1.0
+    assert tags.waited_s == pytest.approx(0.05, abs=0.04)
+
+
+def test_without_a_task_using_the_tag_nothing_waits():
+    tags = LockstepTags(DELAY, timeout_s=5.0)
+    start = time.perf_counter()
+    assert _run(tags, {}, 20, wanted=False) == {}
+    assert time.perf_counter() - start < 1.0 and tags.late == 0
+
+
+def test_a_delay_below_one_cycle_is_refused():
+    with pytest.raises(ValueError, match="at least 1 cycle"):
+        LockstepTags(0, timeout_s=1.0)
