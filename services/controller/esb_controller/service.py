@@ -39,6 +39,7 @@ from esb_runtime.session import declare_publisher, latest_value_subscriber
 from esb_runtime.topics import DecodeError
 
 _SOLVE_WINDOW = 1000  # cycles behind the solve-time figures of the ServiceStatus
+LOCKSTEP_POLL_S = 1e-4  # [s] longest idle sleep of the loop in lockstep
 SPARE_QP_MIN_IDLE_S = 1e-3  # [s] set up a spare QP only this long before the next state is due: it must fit
 
 
@@ -79,10 +80,12 @@ class ControllerService:
         self.lockstep_tags: LockstepTags | None = None
         if config.lockstep:  # every detection kept until its frame is due: none may be overwritten
             self.lockstep_tags = LockstepTags(config.lockstep_tag_delay, config.lockstep_tag_timeout)
-            self._tag_sub = session.declare_subscriber(tag_key, zenoh.handlers.FifoChannel(64))
+            self._tag_sub = session.declare_subscriber(tag_key, zenoh.handlers.RingChannel(64))  # a ring never blocks
         else:
             self._tag_sub = latest_value_subscriber(session, tag_key)
-        self._schedule = StateSchedule(idle_poll_s=config.poll_s)
+        # Lockstep: the next state comes as soon as the simulator has stepped, or later when it waits for its
+        # camera: a long idle sleep would then delay the answer by up to that sleep.
+        self._schedule = StateSchedule(idle_poll_s=LOCKSTEP_POLL_S if config.lockstep else config.poll_s)
         self._queryable = session.declare_queryable(
             topics.controller_request_key(robot), zenoh.handlers.FifoChannel(64)
         )

@@ -36,6 +36,10 @@ class CommandLimits:
     position: np.ndarray = field(default_factory=lambda: _vector(iiwa.POSITION_LIMITS))
     velocity: np.ndarray = field(default_factory=lambda: _vector(iiwa.VELOCITY_LIMITS))
     names: tuple[str, ...] = JOINT_NAMES
+    both: np.ndarray = field(init=False, repr=False)  # position then velocity: one comparison for a whole command
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "both", np.concatenate((self.position, self.velocity)))
 
 
 IIWA7_LIMITS = CommandLimits()
@@ -74,10 +78,11 @@ def command_problem(
             f"invalid command: {len(command.velocity)} velocities and {len(command.position)} positions, "
             f"expected {n} each"
         )
-    u = np.array(command.velocity, dtype=float)
-    q_d = np.array(command.position, dtype=float)
-    if not (np.isfinite(u).all() and np.isfinite(q_d).all()):
+    values = np.array([*command.position, *command.velocity], dtype=float)
+    if (np.abs(values) <= limits.both).all():  # the common case, in four calls: NaN compares False, so it fails
+        return None
+    if not np.isfinite(values).all():
         return "invalid command: NaN or inf in velocity or position"
-    return _beyond("q_d", q_d, limits.position, "rad", limits.names) or _beyond(
-        "u", u, limits.velocity, "rad/s", limits.names
+    return _beyond("q_d", values[:n], limits.position, "rad", limits.names) or _beyond(
+        "u", values[n:], limits.velocity, "rad/s", limits.names
     )

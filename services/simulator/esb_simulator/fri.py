@@ -93,6 +93,7 @@ class JointGuard:
     _stop: np.ndarray = field(init=False, repr=False)
     _speed: np.ndarray = field(init=False, repr=False)
     _open: np.ndarray = field(init=False, repr=False)
+    _within: np.ndarray = field(init=False, repr=False)  # speed, speed, open: within()'s bounds in one vector
 
     def __post_init__(self) -> None:
         if not (
@@ -111,6 +112,7 @@ class JointGuard:
         object.__setattr__(
             self, "_open", stop - np.maximum(speed**2 / (2.0 * self.deceleration), speed * self.approach_time)
         )
+        object.__setattr__(self, "_within", np.concatenate((speed, speed, self._open)))
 
     def allowed(self, distance: np.ndarray) -> np.ndarray:
         """The largest velocity [rad/s] allowed towards a stop point ``distance`` [rad] ahead (negative:
@@ -121,8 +123,7 @@ class JointGuard:
     def within(self, q: np.ndarray, qdot: np.ndarray, r: np.ndarray) -> bool:
         """True when the steered-to velocity r and qdot [rad/s] are within the bounds at q [rad] for sure,
         without evaluating them: every |q_i| where the envelope is open and |r_i|, |qdot_i| below the speed."""
-        speed = self._speed
-        return bool((np.abs(r) <= speed).all() and (np.abs(qdot) <= speed).all() and (np.abs(q) <= self._open).all())
+        return bool((np.abs(np.concatenate((r, qdot, q))) <= self._within).all())  # 4 calls, every physics step
 
     def bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper bound [rad/s] on the steered-to velocity at joint positions q [rad]."""
@@ -155,8 +156,9 @@ def guarded_fri_torque(
     limit: the joints are decoupled (with eq. 55 per joint, the others' reaction torques carried a braking
     heavy joint past its speed limit) and a joint beyond its bound always decelerates.
     """
-    tau = gains.k_u * (u - qdot) + gains.k_q * (q_d - q) + gravity
-    r = u + (gains.k_q / gains.k_u) * (q_d - q)
+    error = q_d - q
+    tau = gains.k_u * (u - qdot) + gains.k_q * error + gravity
+    r = u + (gains.k_q / gains.k_u) * error
     if guard.within(q, qdot, r):
         return np.minimum(np.maximum(tau, -torque_limits), torque_limits), False
     lower, upper = guard.bounds(q)

@@ -40,7 +40,8 @@ class VisionService:
         self._service = service
         image_key = topics.CAMERA_IMAGE.key(robot)
         if config.lockstep:
-            self._image_sub = session.declare_subscriber(image_key, zenoh.handlers.FifoChannel(16))
+            # a ring, not a FIFO: a full FIFO blocks the session's receiving thread, and with it the calibration
+            self._image_sub = session.declare_subscriber(image_key, zenoh.handlers.RingChannel(16))
         else:
             self._image_sub = latest_value_subscriber(session, image_key)
         self._idle_s = _LOCKSTEP_IDLE_S if config.lockstep else _IDLE_S
