@@ -114,10 +114,10 @@ class ControlCycle:
     def on_state(self, state: pb.JointState) -> CycleOutput:
         """Answer one joint state: the command, and the status (built when first read); MalformedMessageError
         for a state of the wrong size."""
-        q = np.array(state.position, dtype=float)
+        q = np.array([*state.position], dtype=float)  # [*field]: numpy's path for a protobuf field is slower
         if q.size != self.nq:
             raise MalformedMessageError(f"joint state with {q.size} positions, this robot has {self.nq} joints")
-        qdot = np.array(state.velocity, dtype=float)
+        qdot = np.array([*state.velocity], dtype=float)
         t = state.header.stamp
         self.cycles += 1
         problem = self._problem(q, qdot, t)

@@ -36,6 +36,15 @@ class Simulation:
         self.guard_steps = 0  # physics steps in which the joint guard acted (esb_simulator.fri)
         self._base = self.model.body("link0").id
         self._jac = np.zeros((3, self.model.nv))
+        # Read once: each attribute access through the bindings builds a new array object, every physics step.
+        self._mass = float(self.model.body_subtreemass[self._base])
+        self._g = self.model.opt.gravity.copy()
+        self._qpos, self._qvel, self._bias, self._ctrl = (
+            self.data.qpos,
+            self.data.qvel,
+            self.data.qfrc_bias,
+            self.data.ctrl,
+        )
         self.data.qpos[:] = q0
         mujoco.mj_forward(self.model, self.data)
         self.effort = self.gravity()
@@ -55,7 +64,7 @@ class Simulation:
     def gravity(self) -> np.ndarray:
         """g(q): the joint torques that hold the robot against gravity (from the current kinematics)."""
         mujoco.mj_jacSubtreeCom(self.model, self.data, self._jac, self._base)
-        return -self.model.body_subtreemass[self._base] * self._jac.T @ self.model.opt.gravity
+        return -self._mass * self._jac.T @ self._g
 
     def _mul_inertia(self, accel: np.ndarray) -> np.ndarray:
         """M(q) accel [Nm] for a joint acceleration [rad/s^2], M from the current step's kinematics."""
@@ -66,23 +75,24 @@ class Simulation:
     def step(self, setpoint: Setpoint) -> None:
         """One cycle: the torque law is evaluated at every physics step with the same setpoint."""
         tau = self.effort  # replaced by the last step's torque: substeps >= 1 (__init__)
+        model, data = self.model, self.data
         for _ in range(self.substeps):
-            mujoco.mj_step1(self.model, self.data)  # kinematics of the current state
+            mujoco.mj_step1(model, data)  # kinematics of the current state
             tau, guarded = guarded_fri_torque(
                 setpoint.u,
                 setpoint.q_d,
-                self.data.qpos,
-                self.data.qvel,
+                self._qpos,
+                self._qvel,
                 self.gravity(),
-                self.data.qfrc_bias,
+                self._bias,
                 self._mul_inertia,
                 iiwa.TORQUE_LIMITS,
                 self.guard,
                 self.gains,
             )
             self.guard_steps += guarded
-            self.data.ctrl[:] = tau
-            mujoco.mj_step2(self.model, self.data)
+            self._ctrl[:] = tau
+            mujoco.mj_step2(model, data)
         self.effort = tau
 
     def snapshot(self, seq: int) -> Snapshot:

@@ -149,7 +149,8 @@ class Watchdog:
             return
         self.state = WatchdogState.RUNNING
         self.hold_reason = ""
-        self.setpoint = Setpoint(np.array(command.velocity, dtype=float), np.array(command.position, dtype=float))
+        # [*field]: numpy reads a protobuf repeated field through its array protocol, several times slower
+        self.setpoint = Setpoint(np.array([*command.velocity], dtype=float), np.array([*command.position], dtype=float))
 
     def _hold(self, q: np.ndarray, state: WatchdogState, reason: str) -> None:
         if not self.holding:  # a hold in force keeps its position: the robot is already on it
