@@ -137,6 +137,7 @@ def test_the_hard_limits_cannot_be_removed_from_a_running_system():
             "esb_supervisor",
             "up",
             "--lockstep",
+            "--no-camera",  # the limits are the subject, not vision
             "--scenario",
             "paper_short",
             "--until",

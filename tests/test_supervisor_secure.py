@@ -160,6 +160,8 @@ def test_secure_up_runs_the_short_scenario_and_refuses_the_others(tmp_path):
             "--lockstep",
             "--scenario",
             "paper_short",
+            "--until",
+            "10",  # its first three stacks: camera, vision and controller at work under the access rules
             "--log",
             str(log),
             "--connect",

@@ -1,6 +1,6 @@
 """A task type of one's own, end to end, with nothing changed in the package.
 
-PostureTask is defined here, in this test module. `esb up --lockstep` runs router, simulator, vision and
+PostureTask is defined here, in this test module. `esb up --lockstep --no-camera` runs router, simulator and
 controller as separate processes with ESB_TASK_MODULES naming this module (its folder on PYTHONPATH): the
 supervisor reads the type in the scenario file, the controller builds it, and `esb task add` adds a second
 one while the system runs. The scenario's safety list also holds joint velocity limits, an input limit.
@@ -117,7 +117,9 @@ def run(tmp_path_factory):
         )
 
     up = Process(
-        ["esb", "up", "--lockstep", "--scenario", str(path), "--until", str(UNTIL), "--no-log", "--connect", endpoint],
+        # --no-camera: no camera and no vision (the posture task does not look; the run is faster)
+        ["esb", "up", "--lockstep", "--no-camera", "--scenario", str(path), "--until", str(UNTIL), "--no-log"]
+        + ["--connect", endpoint],
         env,
         tmp / "esb_up.log",
     )
