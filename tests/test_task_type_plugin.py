@@ -118,8 +118,11 @@ def run(tmp_path_factory):
 
     up = Process(
         # --no-camera: no camera and no vision (the posture task does not look; the run is faster)
-        ["esb", "up", "--lockstep", "--no-camera", "--scenario", str(path), "--until", str(UNTIL), "--no-log"]
-        + ["--connect", endpoint],
+        [
+            *("esb", "up", "--lockstep", "--no-camera", "--scenario", str(path), "--until", str(UNTIL), "--no-log"),
+            "--connect",
+            endpoint,
+        ],
         env,
         tmp / "esb_up.log",
     )
