@@ -103,7 +103,7 @@ class TaskStatus(_message.Message):
     def __init__(self, name: _Optional[str] = ..., type: _Optional[str] = ..., h: _Optional[float] = ..., delta: _Optional[float] = ..., priority: _Optional[int] = ..., suspended: _Optional[bool] = ...) -> None: ...
 
 class ControllerStatus(_message.Message):
-    __slots__ = ("header", "stack", "previous_stack", "transition_progress", "tasks", "v", "joint_limit_h", "velocity", "position_desired", "ee_position", "solve_us", "qp_status", "qp_count", "qp_failures", "dropped_messages", "holding", "hold_reason", "state_seq", "receive_us", "cycle_us")
+    __slots__ = ("header", "stack", "previous_stack", "transition_progress", "tasks", "v", "joint_limit_h", "velocity", "position_desired", "ee_position", "solve_us", "qp_status", "qp_count", "qp_failures", "dropped_messages", "holding", "hold_reason", "state_seq", "receive_us", "cycle_us", "yielding", "conflict_tol", "relations", "relations_stamp", "controller", "qp_solve_us")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     STACK_FIELD_NUMBER: _ClassVar[int]
     PREVIOUS_STACK_FIELD_NUMBER: _ClassVar[int]
@@ -124,6 +124,12 @@ class ControllerStatus(_message.Message):
     STATE_SEQ_FIELD_NUMBER: _ClassVar[int]
     RECEIVE_US_FIELD_NUMBER: _ClassVar[int]
     CYCLE_US_FIELD_NUMBER: _ClassVar[int]
+    YIELDING_FIELD_NUMBER: _ClassVar[int]
+    CONFLICT_TOL_FIELD_NUMBER: _ClassVar[int]
+    RELATIONS_FIELD_NUMBER: _ClassVar[int]
+    RELATIONS_STAMP_FIELD_NUMBER: _ClassVar[int]
+    CONTROLLER_FIELD_NUMBER: _ClassVar[int]
+    QP_SOLVE_US_FIELD_NUMBER: _ClassVar[int]
     header: Header
     stack: str
     previous_stack: str
@@ -144,7 +150,25 @@ class ControllerStatus(_message.Message):
     state_seq: int
     receive_us: float
     cycle_us: float
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., stack: _Optional[str] = ..., previous_stack: _Optional[str] = ..., transition_progress: _Optional[float] = ..., tasks: _Optional[_Iterable[_Union[TaskStatus, _Mapping]]] = ..., v: _Optional[_Iterable[float]] = ..., joint_limit_h: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., ee_position: _Optional[_Iterable[float]] = ..., solve_us: _Optional[float] = ..., qp_status: _Optional[str] = ..., qp_count: _Optional[int] = ..., qp_failures: _Optional[int] = ..., dropped_messages: _Optional[int] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., state_seq: _Optional[int] = ..., receive_us: _Optional[float] = ..., cycle_us: _Optional[float] = ...) -> None: ...
+    yielding: _containers.RepeatedScalarFieldContainer[str]
+    conflict_tol: float
+    relations: _containers.RepeatedCompositeFieldContainer[TaskRelation]
+    relations_stamp: float
+    controller: str
+    qp_solve_us: float
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., stack: _Optional[str] = ..., previous_stack: _Optional[str] = ..., transition_progress: _Optional[float] = ..., tasks: _Optional[_Iterable[_Union[TaskStatus, _Mapping]]] = ..., v: _Optional[_Iterable[float]] = ..., joint_limit_h: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., ee_position: _Optional[_Iterable[float]] = ..., solve_us: _Optional[float] = ..., qp_status: _Optional[str] = ..., qp_count: _Optional[int] = ..., qp_failures: _Optional[int] = ..., dropped_messages: _Optional[int] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., state_seq: _Optional[int] = ..., receive_us: _Optional[float] = ..., cycle_us: _Optional[float] = ..., yielding: _Optional[_Iterable[str]] = ..., conflict_tol: _Optional[float] = ..., relations: _Optional[_Iterable[_Union[TaskRelation, _Mapping]]] = ..., relations_stamp: _Optional[float] = ..., controller: _Optional[str] = ..., qp_solve_us: _Optional[float] = ...) -> None: ...
+
+class TaskRelation(_message.Message):
+    __slots__ = ("first", "second", "relation", "angle_deg")
+    FIRST_FIELD_NUMBER: _ClassVar[int]
+    SECOND_FIELD_NUMBER: _ClassVar[int]
+    RELATION_FIELD_NUMBER: _ClassVar[int]
+    ANGLE_DEG_FIELD_NUMBER: _ClassVar[int]
+    first: str
+    second: str
+    relation: str
+    angle_deg: float
+    def __init__(self, first: _Optional[str] = ..., second: _Optional[str] = ..., relation: _Optional[str] = ..., angle_deg: _Optional[float] = ...) -> None: ...
 
 class ControllerEvent(_message.Message):
     __slots__ = ("header", "kind", "stack", "previous_stack", "detail")
