@@ -284,6 +284,11 @@ class EsbController:
             self._qps[stack] = qp
         return qp
 
+    def new_stack_qp(self, size: int) -> StackQP:
+        """A fresh QP of the kind this controller solves (its factory, bounds and safety rows) for a stack of
+        `size` tasks, not one of the controller's own: for solving a stack once (esb_core.stack_analysis)."""
+        return self._new_qp(size)
+
     def _new_qp(self, size: int) -> StackQP:
         lo, hi = self._input_bounds() if self.rows.velocity_limits_apply else (None, None)
         return self._qp_factory(self.model.nq, size, self.n_safety_rows(), lo, hi)

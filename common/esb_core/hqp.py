@@ -29,7 +29,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from esb_core.controller import EsbController
+from esb_core.controller import ControllerConfig, EsbController, QPFactory
 from esb_core.models.base import RobotModel
 from esb_core.qp import Prioritization, PrioritizedQP, QPSolution, QPWeights, StackQP
 from esb_core.tasks.base import Task
@@ -106,6 +106,31 @@ class HierarchicalQP(StackQP):
         return QPSolution(np.zeros(self.n_u), np.zeros(self.M), np.zeros(0), False, status, np.inf)
 
 
+def hierarchy_factory(solver: str = "osqp", damping: float = DAMPING, box: np.ndarray | None = None) -> QPFactory:
+    """A QP factory (EsbController's qp_factory) giving every stack the strict hierarchy of HierarchicalQP.
+
+    Velocity mode (box None): each level has the controller's input bounds (the joint velocity limits),
+    as the ESB QP does. Torque mode: box is |u_j| <= box_j in every level, whatever bounds the controller
+    passes. damping: rho_k of the lower levels, 1 / l_delta to weigh slack and input as ESB's QP (13)."""
+
+    def hierarchy(n_u: int, size: int, n_safety: int, lo: np.ndarray | None, hi: np.ndarray | None) -> StackQP:
+        if box is not None:
+            lo, hi = -box, box
+        return HierarchicalQP(n_u, size, n_safety, lo, hi, solver, damping)
+
+    return hierarchy
+
+
+def hqp_velocity_controller(
+    model: RobotModel, tasks: Iterable[Task] = (), config: ControllerConfig | None = None
+) -> EsbController:
+    """The kinematic rows (u = qdot, as the live system runs) solved by HQP: the baseline of `esb up
+    --controller hqp`. The lower levels' damping is 1 / l_delta of config.weights, as in torque mode."""
+    config = config or ControllerConfig()
+    factory = hierarchy_factory(config.solver, 1.0 / config.weights.l_delta)
+    return EsbController(model, tasks, config, qp_factory=factory)
+
+
 def hqp_torque_controller(
     model: RobotModel, tasks: Iterable[Task] = (), config: TorqueConfig | None = None
 ) -> EsbController:
@@ -116,9 +141,5 @@ def hqp_torque_controller(
     """
     # The boxes in every level are its torque bound: nothing is applied after the QPs, whatever config.bound says.
     config = replace(config or TorqueConfig(), bound=TorqueBound.NONE)
-    lim = np.full(model.nq, config.u_max)
-
-    def hierarchy(n_u: int, size: int, n_safety: int, _lo: np.ndarray | None, _hi: np.ndarray | None) -> StackQP:
-        return HierarchicalQP(n_u, size, n_safety, -lim, lim, config.solver, 1.0 / config.weights.l_delta)
-
+    hierarchy = hierarchy_factory(config.solver, 1.0 / config.weights.l_delta, np.full(model.nq, config.u_max))
     return EsbController(model, tasks, config, rows=TorqueRows(model, config), qp_factory=hierarchy)
