@@ -28,6 +28,7 @@ from pathlib import Path
 
 from esb_core.qp import Prioritization, QPWeights
 from esb_core.solvers import SOLVERS
+from esb_core.stack_analysis import DELTA_TOL
 from esb_robots.scene import EE_SITE
 from esb_runtime import realtime
 from esb_runtime.service import STATUS_PERIOD_S
@@ -35,6 +36,7 @@ from esb_runtime.session import SessionConfig, positive_float
 from esb_runtime.topics import DEFAULT_ROBOT
 
 SERVICE = "controller"
+CONTROLLERS = ("esb", "hqp")  # --controller
 
 TAG_SOURCES = ("vision", "simulator")
 DEFAULT_WEIGHTS = QPWeights(l=300.0, l_delta=300.0, l_v=10.0, kappa=1e4)
@@ -54,6 +56,8 @@ class ControllerServiceConfig:
     tasks_file: Path | None = None  # a scenario YAML; its tasks and safety sections are loaded at start
     safety_file: Path | None = None  # a scenario YAML; only its safety section (the hard limits) is loaded at start
     solver: str = "osqp"
+    controller: str = "esb"  # "esb": QP (13) per stack; "hqp": the strict-hierarchy baseline (esb_core.hqp)
+    conflict_tol: float = DELTA_TOL  # a stack task with slack delta above this is reported as yielding
     prioritization: Prioritization = Prioritization.RELAXED
     weights: QPWeights = field(default_factory=lambda: QPWeights(**vars(DEFAULT_WEIGHTS)))
     transition_time: float = 1.5  # Prop. 7 blend duration T [s]
@@ -113,6 +117,19 @@ class ControllerServiceConfig:
             choices=sorted(SOLVERS),
             default=env.get("ESB_CONTROLLER_SOLVER", cls.solver),
             help="QP solver (env ESB_CONTROLLER_SOLVER, default %(default)s)",
+        )
+        p.add_argument(
+            "--controller",
+            choices=CONTROLLERS,
+            default=env.get("ESB_CONTROLLER", cls.controller),
+            help="esb: one QP (13) per stack (the paper's); hqp: the strict-hierarchy baseline, M + 1 QPs per "
+            "stack (env ESB_CONTROLLER, default %(default)s)",
+        )
+        p.add_argument(
+            "--conflict-tol",
+            type=positive_float,
+            default=cls.conflict_tol,
+            help="slack delta above which a task is reported as yielding in the status (default %(default)g)",
         )
         p.add_argument(
             "--prioritization",
@@ -184,6 +201,8 @@ class ControllerServiceConfig:
             tasks_file=a.tasks,
             safety_file=a.safety,
             solver=a.solver,
+            controller=a.controller,
+            conflict_tol=a.conflict_tol,
             prioritization=Prioritization(a.prioritization),
             weights=weights,
             transition_time=a.transition_time,

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from esb_controller.config import ControllerServiceConfig
+from esb_controller.conflicts import ConflictReport
 from esb_controller.requests import Event
 from esb_core.controller import ControlStep, EsbController
 from esb_core.tasks import TAG, Measured, tasks_measuring
@@ -75,6 +76,7 @@ class ControlCycle:
         self._bad_measurement: tuple[float, str] | None = None  # (stamp, why) of a non-finite detection
         self._seq = 0
         self._recent: deque[tuple[float, np.ndarray]] = deque(maxlen=200)  # (stamp, q): 0.6 s at 3 ms
+        self.conflicts = ConflictReport(config.conflict_tol)  # the status's yielding tasks and Table I relations
 
     # --- inputs -----------------------------------------------------------------------------
     def on_detection(self, msg: pb.TagDetection, vision_tasks: list[Measured] | None = None) -> None:
@@ -237,7 +239,10 @@ class ControlCycle:
         c = self.controller
         status.transition_progress = step.progress
         status.qp_status = step.status
-        status.qp_count = step.qp_count
+        status.qp_count = len(step.qp_sizes)  # QPs, not stacks: HQP solves M + 1 per stack
+        status.qp_solve_us = step.solve_s * 1e6
+        status.controller = self.config.controller
+        self.conflicts.fill(status, step, c.transition.target, t)
         status.v.extend(np.asarray(step.v, float).tolist())
         stacked = c.stack.tasks
         values = c.evaluate_rest(step, t)

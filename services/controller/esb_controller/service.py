@@ -30,6 +30,7 @@ from esb_controller.requests import Event, RequestHandler
 from esb_controller.schedule import StateSchedule
 from esb_controller.task_specs import add_from_spec, load_scenario_specs
 from esb_core.controller import ControllerConfig, EsbController
+from esb_core.hqp import hqp_velocity_controller
 from esb_core.models.pinocchio_model import PinocchioModel
 from esb_core.tasks import TAG, TaskSpecError, load_task_modules
 from esb_runtime import topics
@@ -44,13 +45,16 @@ SPARE_QP_MIN_IDLE_S = 1e-3  # [s] set up a spare QP only this long before the ne
 
 
 def build_controller(config: ControllerServiceConfig) -> EsbController:
-    """The ESB controller with the configured model, weights, cap on tasks (max_tasks) and start-up tasks and
-    limits (the tasks file), after importing the task types of $ESB_TASK_MODULES; raises on bad input."""
+    """The ESB controller (or, with config.controller "hqp", the HQP baseline) with the configured model,
+    weights, cap on tasks (max_tasks) and start-up tasks and limits (the tasks file), after importing the task
+    types of $ESB_TASK_MODULES; raises on bad input."""
     load_task_modules()
     model = PinocchioModel.from_file(config.model_path or default_model_path())
-    controller = EsbController(
-        model, config=ControllerConfig(config.prioritization, config.weights, config.transition_time, config.solver)
-    )
+    core = ControllerConfig(config.prioritization, config.weights, config.transition_time, config.solver)
+    if config.controller == "hqp":  # the baseline: same rows, stacks and transitions, a hierarchy per stack
+        controller = hqp_velocity_controller(model, config=core)
+    else:
+        controller = EsbController(model, config=core)
     controller.max_tasks = config.max_tasks
     files = [(config.safety_file, ("safety",)), (config.tasks_file, ("safety", "tasks"))]
     for path, sections in files:
