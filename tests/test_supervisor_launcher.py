@@ -38,6 +38,9 @@ def test_service_table():
     # the scenario's safety section is the controller's start-up configuration, fixed for the run
     assert commands["controller"][commands["controller"].index("--safety") + 1] == str(OPTS.scenario)
     assert commands["router"][-2:] == ["--listen", "tcp/127.0.0.1:17000"]
+    assert commands["controller"][commands["controller"].index("--controller") + 1] == "esb"  # the default
+    hqp = launcher.service_commands(launcher.UpOptions(**{**OPTS.__dict__, "controller": "hqp"}))
+    assert hqp["controller"][hqp["controller"].index("--controller") + 1] == "hqp"
 
     logged = launcher.service_commands(
         launcher.UpOptions(**{**OPTS.__dict__, "log": Path("x.mcap"), "lockstep": False})

@@ -53,6 +53,7 @@ class UpOptions:
     on_failure: str = "restart"  # a service dying while the system runs: restart it, or "stop" them all
     secure: Path | None = None  # --secure: this run's credentials folder (esb_supervisor.secure); None: open
     camera: bool = True  # False (--no-camera): no rendering, no vision; the tag's true pose from the simulator
+    controller: str = "esb"  # the controller's QPs: "esb" (QP 13 per stack) or "hqp" (the strict hierarchy)
 
 
 def service_commands(opts: UpOptions) -> dict[str, list[str]]:
@@ -96,6 +97,8 @@ def service_commands(opts: UpOptions) -> dict[str, list[str]]:
         "--safety",
         str(opts.scenario),
         *([] if opts.camera else ["--tag-source", "simulator"]),
+        "--controller",
+        opts.controller,
         "--rt-priority",
         str(rt),
     ]
@@ -445,6 +448,13 @@ def register(parser: argparse.ArgumentParser) -> None:
         "simulator publishes on simulator/tag at the camera rate (faster, and not a test of vision)",
     )
     parser.add_argument(
+        "--controller",
+        choices=("esb", "hqp"),
+        default=os.environ.get("ESB_CONTROLLER", "esb"),
+        help="esb: the paper's controller, one QP (13) per stack; hqp: the strict-hierarchy baseline of "
+        "`esb reproduce hqp`, same stacks and transitions (env ESB_CONTROLLER, default %(default)s)",
+    )
+    parser.add_argument(
         "--rt-priority",
         type=realtime.priority_arg,
         metavar="N",
@@ -484,6 +494,7 @@ def options(args: argparse.Namespace, sc: scenario.Scenario) -> UpOptions:
         args.foxglove,
         sc.path,
         min(rt, realtime.MAX_PRIORITY - 1),
+        controller=args.controller,
     )
 
 
