@@ -16,7 +16,7 @@ import zenoh
 from esb_core.tasks.spec import TaskSpecError, check_spec_text
 from esb_runtime import topics
 from esb_runtime.session import SessionConfig, open_session, parse_endpoints
-from esb_supervisor import client, launcher, router, scenario, status, topic_tools
+from esb_supervisor import client, launcher, router, scenario, stack_analyze, status, topic_tools
 from esb_supervisor.cli import CliError
 from esb_supervisor.player import ScenarioPlayer
 
@@ -212,6 +212,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         'set the stack, e.g. "p1 < z3 < v" (highest priority first) or "empty"',
     )
     p.add_argument("stack")
+    stack_analyze.register(stack, common)
 
     task = group("task", "list, add or remove the controller's tasks")
     command(task, "list", lambda a: _controller(a, "task.list"), "list the defined tasks")

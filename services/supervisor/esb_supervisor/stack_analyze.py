@@ -1,0 +1,265 @@
+"""`esb stack analyze [STACK]`: Table I, Prop. 6 and the tasks a stack gives up, at one configuration.
+
+Where the configuration comes from:
+
+* live (default): the latest joint state, tag detection and controller status on Zenoh, and the controller's
+  own tasks (task.list); the stack defaults to the active one. The tag detection is applied at the current q
+  (the live history of states is not at hand), which is what the controller does up to one camera period.
+* ``--q Q1,...,Q7``: given joint values [rad], the tasks of ``--scenario`` (default: the paper's); STACK is
+  required (no controller to ask).
+* ``--log FILE --at T``: the joint state recorded at simulation time T (the latest at or before it), the
+  latest tag detection before it applied at the joint state of its own stamp, as the controller does, the
+  tasks of the scenario the log carries as an attachment (or ``--scenario``), the stack the controller had.
+
+The controller is rebuilt here with the service's defaults (weights, transition time) and the same kind
+(esb or hqp: from the status, or ``--controller``); the stack's QP is solved once (esb_core.stack_analysis).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.reader import make_reader
+
+from esb_controller.config import CONTROLLERS, DEFAULT_WEIGHTS
+from esb_controller.task_specs import add_from_spec, load_scenario_specs
+from esb_core.controller import ControllerConfig, EsbController
+from esb_core.hqp import hqp_velocity_controller
+from esb_core.models.pinocchio_model import PinocchioModel
+from esb_core.stack import Stack, StackError, parse_stack
+from esb_core.stack_analysis import DELTA_TOL, StackAnalysis, analyze_stack
+from esb_core.tasks import TAG, TaskSpecError, load_task_modules, tasks_measuring
+from esb_robots.iiwa7 import model_path
+from esb_runtime import topics
+from esb_runtime.msgs import esb_pb2 as pb
+from esb_supervisor import client
+from esb_supervisor.cli import CliError
+from esb_supervisor.logs.read import open_log
+from esb_supervisor.scenario import DEFAULT_SCENARIO
+
+LIVE_WINDOW_S = 0.5  # how long to listen for the latest state, detection and status
+VISION_MAX_AGE = 0.25  # [s]: the controller service's default for a look-at without its own max_age
+
+
+@dataclass
+class Snapshot:
+    """Everything one analysis needs: joint values at a sim time, the tasks, the stack, the last detection."""
+
+    q: np.ndarray
+    t: float
+    specs: list[dict[str, Any]]
+    stack: Stack | None  # None: the caller must name one
+    controller: str  # "esb" or "hqp"
+    detection: Any = None  # a TagDetection (esb_pb2's, or decoded from a log with the log's schema)
+    q_detection: np.ndarray | None = None  # q at the detection's stamp (None: at q)
+    source: str = ""
+
+
+def build_controller(snapshot: Snapshot, kind: str) -> EsbController:
+    """A controller with the service's defaults and the snapshot's tasks, the detection applied."""
+    load_task_modules()
+    model = PinocchioModel.from_file(model_path())
+    config = ControllerConfig(weights=DEFAULT_WEIGHTS)
+    controller = hqp_velocity_controller(model, config=config) if kind == "hqp" else EsbController(model, config=config)
+    try:
+        for spec in snapshot.specs:
+            add_from_spec(controller, spec, {TAG: VISION_MAX_AGE})
+    except TaskSpecError as exc:
+        raise CliError(f"{snapshot.source}: {exc}") from None
+    msg = snapshot.detection
+    if msg is not None and msg.visible and len(msg.position) == 3:
+        model.update(snapshot.q if snapshot.q_detection is None else snapshot.q_detection)
+        for task in tasks_measuring(controller.tasks.values(), TAG):
+            task.set_measurement(np.array(msg.position, float), msg.header.stamp, model)
+    return controller
+
+
+def _parse_q(text: str) -> np.ndarray:
+    try:
+        q = np.array([float(v) for v in text.replace(" ", ",").split(",") if v], float)
+    except ValueError:
+        raise CliError(
+            f"--q {text!r}: expected joint values in rad separated by commas, e.g. 0,0.5,0,-1.2,0,0.8,0"
+        ) from None
+    if not np.isfinite(q).all():
+        raise CliError(f"--q {text!r}: joint values must be finite numbers")
+    return q
+
+
+def _scenario_specs(path: str | Path) -> list[dict[str, Any]]:
+    try:
+        return load_scenario_specs(Path(path), ("safety", "tasks"))
+    except TaskSpecError as exc:
+        raise CliError(str(exc)) from None
+
+
+def from_q(args: argparse.Namespace) -> Snapshot:
+    """--q: the given joint values at t = --at (default 0), the scenario's tasks."""
+    q = _parse_q(args.q)
+    scenario = args.scenario or str(DEFAULT_SCENARIO)
+    return Snapshot(q, args.at or 0.0, _scenario_specs(scenario), None, args.controller or "esb", source=scenario)
+
+
+def from_log(path: Path, at: float, scenario: str | None) -> Snapshot:
+    """--log FILE --at T: the recorded state, detection and status at or before sim time T."""
+    # decoded with the schema the log carries (esb_supervisor.logs.read): the classes are not esb_pb2's
+    state: Any = None
+    status: Any = None
+    detection: Any = None
+    q_detection = None
+    history: list[tuple[float, np.ndarray]] = []
+    with open_log(path) as log:
+        wanted = [c.topic for c in log.channels if log.schema_name(c) in _SCHEMAS]
+        for m in log.messages(wanted):
+            msg = m.decoded
+            if msg is None or msg.header.stamp > at + 1e-9:
+                continue
+            if m.schema == "esb.JointState" and len(msg.position):
+                if state is None or msg.header.stamp >= state.header.stamp:
+                    state = msg
+                history.append((msg.header.stamp, np.array(msg.position, float)))
+            elif m.schema == "esb.ControllerStatus":
+                if status is None or msg.header.stamp >= status.header.stamp:
+                    status = msg
+            elif m.schema == "esb.TagDetection" and (detection is None or msg.header.stamp >= detection.header.stamp):
+                detection = msg
+    if state is None:
+        raise CliError(f"{path}: no joint state at or before t = {at:g} s")
+    if detection is not None:
+        before = [q for t, q in history if t <= detection.header.stamp + 1e-9]
+        q_detection = before[-1] if before else None
+    specs = _scenario_specs(scenario) if scenario else _attached_scenario(path)
+    stack = parse_stack(status.stack) if status is not None and status.stack else None
+    kind = status.controller if status is not None and status.controller else "esb"
+    return Snapshot(
+        np.array(state.position, float),
+        state.header.stamp,
+        specs,
+        stack,
+        kind,
+        detection,
+        q_detection,
+        f"{path} at t = {state.header.stamp:.3f} s",
+    )
+
+
+_SCHEMAS = {"esb.JointState", "esb.ControllerStatus", "esb.TagDetection"}
+
+
+def _attached_scenario(path: Path) -> list[dict[str, Any]]:
+    """The task specs of the scenario file `esb up` attached to the log."""
+    with path.open("rb") as f:
+        for attachment in make_reader(f).iter_attachments():
+            if attachment.name.endswith((".yaml", ".yml")):
+                with tempfile.NamedTemporaryFile("wb", suffix=".yaml") as tmp:
+                    tmp.write(attachment.data)
+                    tmp.flush()
+                    return _scenario_specs(tmp.name)
+    raise CliError(f"{path}: no scenario attached to the log; name its tasks with --scenario FILE")
+
+
+def from_live(args: argparse.Namespace) -> Snapshot:
+    """The running system: the latest state, detection and status, and the controller's task list."""
+    from esb_supervisor.system_cli import session_for
+
+    robot = args.robot
+    keys = [topics.JOINT_STATE.key(robot), topics.TAG_DETECTION.key(robot), topics.CONTROLLER_STATUS.key(robot)]
+    with session_for(args) as session:
+        samples = client.latest_samples(session, keys, LIVE_WINDOW_S)
+        listing = client.command(session, topics.controller_request_key(robot), "task.list")
+
+    def decoded(topic: topics.Topic[Any], key: str) -> Any:
+        if key not in samples:
+            return None
+        try:
+            return topics.decode(topic, samples[key].payload.to_bytes())
+        except topics.DecodeError:
+            return None
+
+    state = decoded(topics.JOINT_STATE, keys[0])
+    detection = decoded(topics.TAG_DETECTION, keys[1])
+    status = decoded(topics.CONTROLLER_STATUS, keys[2])
+    if not isinstance(state, pb.JointState) or not len(state.position):
+        raise CliError(f"no joint state on {keys[0]} within {LIVE_WINDOW_S:g} s: is the simulator running?")
+    specs = list(listing["tasks"])
+    kind = status.controller if isinstance(status, pb.ControllerStatus) and status.controller else "esb"
+    return Snapshot(
+        np.array(state.position, float),
+        state.header.stamp,
+        specs,
+        parse_stack(listing["stack"]),
+        kind,
+        detection if isinstance(detection, pb.TagDetection) else None,
+        None,
+        f"live robot {robot} at t = {state.header.stamp:.3f} s",
+    )
+
+
+def analyze(args: argparse.Namespace) -> tuple[Snapshot, StackAnalysis]:
+    """The snapshot the flags name and the analysis of the stack there."""
+    if args.log is not None and args.q is not None:
+        raise CliError("give either --log FILE --at T or --q, not both")
+    if args.log is not None:
+        if args.at is None:
+            raise CliError("--log needs --at T: the simulation time [s] of the configuration to analyse")
+        snapshot = from_log(args.log, args.at, args.scenario)
+    elif args.q is not None:
+        snapshot = from_q(args)
+    else:
+        snapshot = from_live(args)
+    kind = args.controller or snapshot.controller
+    controller = build_controller(snapshot, kind)
+    if len(snapshot.q) != controller.model.nq:
+        raise CliError(f"{len(snapshot.q)} joint values given; the robot has {controller.model.nq} joints")
+    try:
+        stack = parse_stack(args.stack) if args.stack else snapshot.stack
+        if stack is None:
+            raise CliError("name the stack to analyse, e.g. 'p1 < p2 < v' (with --q there is no active one)")
+        result = analyze_stack(controller, snapshot.q, snapshot.t, stack, delta_tol=args.delta_tol)
+    except StackError as exc:
+        raise CliError(str(exc)) from None
+    snapshot.controller = kind
+    return snapshot, result
+
+
+def run(args: argparse.Namespace) -> int:
+    snapshot, result = analyze(args)
+    if args.json:
+        print(json.dumps({"source": snapshot.source, "controller": snapshot.controller, **result.to_dict()}, indent=2))
+        return 0
+    qps = f"{result.qp_count} QP(s): {result.qp_status}"
+    print(f"stack {result.stack} ({snapshot.controller}, {qps}), {snapshot.source}")
+    for line in result.sentences():
+        print(f"  {line}")
+    if result.relations:
+        print("  Table I at this q:")
+        for r in result.relations:
+            angle = "" if np.isnan(r.angle_deg) else f" ({r.angle_deg:.1f}°)"
+            print(f"    {r.first} - {r.second}: {r.relation}{angle}")
+    return 0
+
+
+def register(stack_group: Any, common: argparse.ArgumentParser) -> None:
+    """`esb stack analyze`, under the `esb stack` group of system_cli."""
+    text = "which tasks of a stack conflict and which yield: Table I, Prop. 6, the slacks of its QP solved once"
+    p = stack_group.add_parser("analyze", parents=[common], help=text, description=text)
+    p.add_argument("stack", nargs="?", help='stack, e.g. "p1 < p2 < v" (default: the active one)')
+    p.add_argument("--q", metavar="Q1,...", help="joint values [rad] instead of the live robot's (tasks: --scenario)")
+    p.add_argument("--log", type=Path, metavar="FILE", help="take the configuration from a recording, at --at T")
+    p.add_argument("--at", type=float, metavar="T", help="simulation time [s] (with --log; with --q the task time)")
+    p.add_argument("--scenario", metavar="FILE", help="the tasks (default: the log's attachment, or paper.yaml)")
+    p.add_argument("--controller", choices=CONTROLLERS, help="esb or hqp (default: the one that ran, or esb)")
+    p.add_argument(
+        "--delta-tol",
+        type=float,
+        default=DELTA_TOL,
+        help="slack above which a task counts as yielding (default %(default)g)",
+    )
+    p.add_argument("--json", action="store_true", help="the analysis as JSON")
+    p.set_defaults(func=run)
