@@ -1,4 +1,4 @@
-"""`esb record` (the recorder service, esb_recorder) and `esb log info|plot|export|cat|recover`."""
+"""`esb record` (the recorder service, esb_recorder) and `esb log info|plot|compare|export|cat|recover`."""
 
 from __future__ import annotations
 
@@ -27,6 +27,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     plot.add_argument("-o", "--output", type=Path, required=True, metavar="DIR")
     plot.set_defaults(func=_plot)
 
+    compare = sub.add_parser("compare", help="two runs side by side: task values, commands, QPs and step time")
+    compare.add_argument("a", type=Path, metavar="A.mcap")
+    compare.add_argument("b", type=Path, metavar="B.mcap")
+    compare.add_argument("-o", "--output", type=Path, required=True, metavar="DIR")
+    compare.set_defaults(func=_compare)
+
     export = sub.add_parser("export", help="one CSV per topic with decoded fields flattened")
     export.add_argument("file", type=Path)
     export.add_argument("--csv", type=Path, required=True, metavar="DIR")
@@ -48,11 +54,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _info(args: argparse.Namespace) -> int:
+    from esb_supervisor.logs.conflicts import conflicts, format_conflicts
     from esb_supervisor.logs.info import format_info, summarize
     from esb_supervisor.logs.read import open_log
 
     with open_log(args.file) as log:
         print(format_info(summarize(log)))
+        print("\n".join(format_conflicts(conflicts(log))))
     return 0
 
 
@@ -62,6 +70,16 @@ def _plot(args: argparse.Namespace) -> int:
 
     with open_log(args.file) as log:
         written = plot_log(log, args.output)
+    for path in written:
+        print(path)
+    return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from esb_supervisor.logs.compare import compare
+
+    written, table = compare(args.a, args.b, args.output)
+    print(table)
     for path in written:
         print(path)
     return 0
