@@ -6,6 +6,7 @@ import zenoh
 
 from esb_runtime import topics
 from esb_supervisor.client import alive_services, latest_samples
+from esb_supervisor.status_conflicts import conflict_lines
 
 SAMPLE_WINDOW_S = 1.2  # ServiceStatus comes about twice a second
 
@@ -58,8 +59,9 @@ def report(session: zenoh.Session, robot: str) -> tuple[list[str], set[str]]:
     if ctrl := _decode(topics.CONTROLLER_STATUS, samples.get(controller_key)):
         hold = f"  holding ({ctrl.hold_reason})" if ctrl.holding else ""
         lines.append(
-            f"controller: stack {ctrl.stack or 'empty'!r}  solve {ctrl.solve_us:.0f} us  "
+            f"controller: {ctrl.controller or 'esb'}  stack {ctrl.stack or 'empty'!r}  solve {ctrl.solve_us:.0f} us  "
             f"qp {ctrl.qp_status or '-'} x{ctrl.qp_count}  qp_failures {ctrl.qp_failures}  "
             f"dropped {ctrl.dropped_messages}{hold}"
         )
+        lines += [f"  {line}" for line in conflict_lines(ctrl)]
     return lines, alive
