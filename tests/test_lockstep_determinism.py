@@ -27,7 +27,7 @@ UNTIL = 5.0  # [s] simulation time compared (about 1,700 cycles)
 WALL_FIELDS = {  # per message type: the fields that hold wall-clock time (esb.proto)
     "JointState": ("command_latency_us",),
     "JointCommand": (),
-    "ControllerStatus": ("solve_us", "receive_us", "cycle_us"),
+    "ControllerStatus": ("solve_us", "receive_us", "cycle_us", "qp_solve_us"),
     "TagDetection": ("latency_ms",),
 }
 STATES = (topics.JOINT_STATE, topics.JOINT_COMMAND, topics.CONTROLLER_STATUS)  # one per cycle
