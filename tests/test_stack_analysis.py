@@ -4,6 +4,8 @@ of `esb log info` (esb_supervisor.logs.conflicts), on the iiwa model with the pa
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from mcap_protobuf.writer import Writer
@@ -179,3 +181,25 @@ def test_log_conflicts_start_end_and_merge_short_breaks(tmp_path):
     lines = format_conflicts(found)
     assert "p2 yields to p1 (dependent) in p1 < p2" in lines[1] and "the end: p1 yields" in lines[2]
     assert format_conflicts([]) == ["conflicts (tasks yielding, sim time): none"]
+
+
+def test_stack_analyze_cli_at_given_joint_values_and_its_errors(capsys, tmp_path):
+    from esb_supervisor.cli import main
+
+    q = ",".join(str(x) for x in Q0)
+    assert main(["stack", "analyze", "--q", q, "p1 < z3", "--scenario", "paper_short"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("stack p1 < z3 (esb, 1 QP(s)") and "z3 conflicts with p1 (independent at this q" in out
+    assert main(["stack", "analyze", "--q", q, "p1 < z3", "--controller", "hqp", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["controller"] == "hqp" and data["qp"]["count"] == 3 and data["yielding"] == ["z3"]
+    for argv, message in [
+        (["--q", "0.1,0.2", "p1"], "2 joint values given; the robot has 7 joints"),
+        (["--q", "0,a", "p1"], "expected joint values in rad"),
+        (["--q", q], "name the stack to analyse"),
+        (["--q", q, "p1 < nope"], "unknown task 'nope'"),
+        (["--log", str(tmp_path / "none.mcap")], "--log needs --at T"),
+        (["--log", str(tmp_path / "none.mcap"), "--at", "1"], "no such file"),
+    ]:
+        assert main(["stack", "analyze", *argv]) == 2, argv
+        assert message in capsys.readouterr().err, argv

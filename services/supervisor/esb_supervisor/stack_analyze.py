@@ -59,6 +59,7 @@ class Snapshot:
     detection: Any = None  # a TagDetection (esb_pb2's, or decoded from a log with the log's schema)
     q_detection: np.ndarray | None = None  # q at the detection's stamp (None: at q)
     source: str = ""
+    qd: np.ndarray | None = None  # measured joint velocities [rad/s] (torque-mode rows need them)
 
 
 def build_controller(snapshot: Snapshot, kind: str) -> EsbController:
@@ -146,6 +147,7 @@ def from_log(path: Path, at: float, scenario: str | None) -> Snapshot:
         detection,
         q_detection,
         f"{path} at t = {state.header.stamp:.3f} s",
+        np.array(state.velocity, float) if len(state.velocity) == len(state.position) else None,
     )
 
 
@@ -198,6 +200,7 @@ def from_live(args: argparse.Namespace) -> Snapshot:
         detection if isinstance(detection, pb.TagDetection) else None,
         None,
         f"live robot {robot} at t = {state.header.stamp:.3f} s",
+        np.array(state.velocity, float) if len(state.velocity) == len(state.position) else None,
     )
 
 
@@ -221,7 +224,7 @@ def analyze(args: argparse.Namespace) -> tuple[Snapshot, StackAnalysis]:
         stack = parse_stack(args.stack) if args.stack else snapshot.stack
         if stack is None:
             raise CliError("name the stack to analyse, e.g. 'p1 < p2 < v' (with --q there is no active one)")
-        result = analyze_stack(controller, snapshot.q, snapshot.t, stack, delta_tol=args.delta_tol)
+        result = analyze_stack(controller, snapshot.q, snapshot.t, stack, snapshot.qd, delta_tol=args.delta_tol)
     except StackError as exc:
         raise CliError(str(exc)) from None
     snapshot.controller = kind
