@@ -39,12 +39,13 @@ def _run(tmp: Path, controller: str) -> dict:
         service_env(endpoint),
         tmp / f"{controller}.out",
     )
-    live = None
+    live = status = None
     try:
         if controller == "esb":  # the live analysis, once the conflicting stack is on
             applied = "stack 'p1 < p2 < v': applied"
             assert wait_for(lambda: applied in up.output() or up.popen.poll() is not None, 300), up.output()[-3000:]
             live = esb("stack", "analyze", "--json", "--connect", endpoint, env=service_env(endpoint))
+            status = esb("status", "--connect", endpoint, env=service_env(endpoint))
         assert wait_for(lambda: up.popen.poll() is not None, 400), up.output()[-3000:]
         assert up.popen.returncode == 0, up.output()[-3000:]
     finally:
@@ -54,7 +55,7 @@ def _run(tmp: Path, controller: str) -> dict:
         for m in recorded.messages():
             if m.schema == STATUS and m.decoded is not None and m.decoded.stack:
                 statuses.append(m.decoded)
-    return {"log": log, "statuses": statuses, "live": live}
+    return {"log": log, "statuses": statuses, "live": live, "status": status}
 
 
 @pytest.fixture(scope="module")
@@ -125,7 +126,7 @@ def test_stack_analyze_from_the_log_predicts_what_the_controller_then_does(runs)
     assert any(line.startswith("p1 conflicts with p2 (") for line in result["sentences"])  # at 30 s: p2 < p1 < v
 
 
-def test_stack_analyze_live_reads_the_running_system(runs):
+def test_stack_analyze_and_status_live_read_the_running_system(runs):
     live = runs["esb"]["live"]
     assert live is not None and live.returncode == 0, live.stderr
     result = json.loads(live.stdout)
@@ -133,6 +134,11 @@ def test_stack_analyze_live_reads_the_running_system(runs):
     assert result["stack"] in ("p1 < p2 < v", "p2 < p1 < v") and result["t"] >= 17.0
     lower = result["stack"].split("<")[1].strip()
     assert lower in result["yielding"], result["sentences"]
+    status = runs["esb"]["status"]
+    assert status.returncode == 0, status.stderr
+    assert "controller: esb  stack 'p" in status.stdout and f"conflicts: yielding {lower} (δ " in status.stdout
+    top = result["stack"].split("<")[0].strip()
+    assert "Table I at t=" in status.stdout and f"{top}-{lower} " in status.stdout
 
 
 def test_log_compare_draws_and_tabulates_the_two_runs(runs, tmp_path):
