@@ -8,7 +8,7 @@ Where the configuration comes from:
 * ``--q Q1,...,Q7``: given joint values [rad], the tasks of ``--scenario`` (default: the paper's); STACK is
   required (no controller to ask).
 * ``--log FILE --at T``: the joint state recorded at simulation time T (the latest at or before it), the
-  latest tag detection before it applied at the joint state of its own stamp, as the controller does, the
+  tag detection the controller had then (from_log) applied at the joint state of its own stamp, as it does, the
   tasks of the scenario the log carries as an attachment (or ``--scenario``), the stack the controller had.
 
 The controller is rebuilt here with the service's defaults (weights, transition time) and the same kind
@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from mcap.reader import make_reader
 
-from esb_controller.config import CONTROLLERS, DEFAULT_WEIGHTS
+from esb_controller.config import CONTROLLERS, DEFAULT_WEIGHTS, ControllerServiceConfig
 from esb_controller.task_specs import add_from_spec, load_scenario_specs
 from esb_core.controller import ControllerConfig, EsbController
 from esb_core.hqp import hqp_velocity_controller
@@ -38,6 +38,7 @@ from esb_core.tasks import TAG, TaskSpecError, load_task_modules, tasks_measurin
 from esb_robots.iiwa7 import model_path
 from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.topics import CYCLE_S
 from esb_supervisor import client
 from esb_supervisor.cli import CliError
 from esb_supervisor.logs.read import open_log
@@ -108,12 +109,14 @@ def from_q(args: argparse.Namespace) -> Snapshot:
 
 
 def from_log(path: Path, at: float, scenario: str | None) -> Snapshot:
-    """--log FILE --at T: the recorded state, detection and status at or before sim time T."""
+    """--log FILE --at T: the recorded state and status at or before sim time T, and the tag detection the
+    controller had then: in lockstep the latest one of a frame at least lockstep_tag_delay cycles older
+    (esb_controller.lockstep_tags), in realtime the latest one recorded before the state."""
     # decoded with the schema the log carries (esb_supervisor.logs.read): the classes are not esb_pb2's
     state: Any = None
+    state_ns = 0
     status: Any = None
-    detection: Any = None
-    q_detection = None
+    detections: list[tuple[int, Any]] = []  # (log time [ns], detection)
     history: list[tuple[float, np.ndarray]] = []
     with open_log(path) as log:
         wanted = [c.topic for c in log.channels if log.schema_name(c) in _SCHEMAS]
@@ -123,15 +126,22 @@ def from_log(path: Path, at: float, scenario: str | None) -> Snapshot:
                 continue
             if m.schema == "esb.JointState" and len(msg.position):
                 if state is None or msg.header.stamp >= state.header.stamp:
-                    state = msg
+                    state, state_ns = msg, m.log_time
                 history.append((msg.header.stamp, np.array(msg.position, float)))
             elif m.schema == "esb.ControllerStatus":
                 if status is None or msg.header.stamp >= status.header.stamp:
                     status = msg
-            elif m.schema == "esb.TagDetection" and (detection is None or msg.header.stamp >= detection.header.stamp):
-                detection = msg
+            elif m.schema == "esb.TagDetection":
+                detections.append((m.log_time, msg))
     if state is None:
         raise CliError(f"{path}: no joint state at or before t = {at:g} s")
+    if state.lockstep:
+        newest = state.header.stamp - ControllerServiceConfig.lockstep_tag_delay * CYCLE_S + 1e-6
+        applied = [d for _, d in detections if d.header.stamp <= newest]
+    else:
+        applied = [d for ns, d in detections if ns <= state_ns]
+    detection = max(applied, key=lambda d: d.header.stamp, default=None)
+    q_detection = None
     if detection is not None:
         before = [q for t, q in history if t <= detection.header.stamp + 1e-9]
         q_detection = before[-1] if before else None
