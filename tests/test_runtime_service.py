@@ -18,7 +18,7 @@ import zenoh
 from supervisor_support import free_port, router_session
 
 from esb_runtime import topics
-from esb_runtime.service import Service, ServiceStatusPublisher, Status
+from esb_runtime.service import SCHED_FIFO_COUNTER, Service, ServiceStatusPublisher, Status
 from esb_runtime.session import SessionConfig, parse_endpoints, positive_float
 
 ROBOT = "r9"
@@ -83,12 +83,13 @@ def test_status_reports_carry_key_fields_attachment_and_increasing_seq(router):
         assert msg.service == "probe" and abs(msg.header.wall_ns - time.time_ns()) < 30e9
     first, last = messages[0], messages[-1]
     assert (first.state, first.message, first.header.stamp) == ("running", "all good", 1.5)
-    assert dict(first.counters) == {"frames": 3.0, "lateness_ms": 0.25}
+    # Every report also says how the publishing thread is scheduled (normal here: 0).
+    assert dict(first.counters) == {"frames": 3.0, "lateness_ms": 0.25, SCHED_FIFO_COUNTER: 0.0}
     assert (last.state, last.message, last.header.stamp, dict(last.counters)) == (
         "holding",
         "a state's own seq",
         2.0,
-        {},
+        {SCHED_FIFO_COUNTER: 0.0},
     )
 
 

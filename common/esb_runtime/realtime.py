@@ -8,9 +8,12 @@ the subscriber callbacks and the socket I/O, so raising only the loop thread doe
 threads created later inherit the policy. Processes started afterwards must call ``best_effort()``
 themselves (the camera process does), or they inherit it too.
 
-Needs CAP_SYS_NICE (root, or `--cap-add SYS_NICE` and an rtprio ulimit in a container). Without it
-nothing changes and the reason is returned, so the caller can say so and run on. The kernel's RT
-throttling (sched_rt_runtime_us, 95 % by default) keeps a runaway loop from locking the machine.
+Needs CAP_SYS_NICE (root, or the capability given to the service's user: docker/entrypoint.py does
+that in a container) or an rtprio ulimit, and, on a kernel with RT group scheduling (cgroup v1), a
+cpu cgroup with a real-time budget (cpu.rt_runtime_us > 0; Docker's own cgroup has none, hence
+docker-compose.rt.yml). Without them nothing changes and the reason is returned (``refusal_reason``
+names which one is missing), so the caller can say so and run on. The kernel's RT throttling
+(sched_rt_runtime_us, 95 % by default, or the cgroup's budget) keeps a runaway loop from locking the machine.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import ctypes.util
 import gc
 import os
 from dataclasses import dataclass
+from pathlib import Path
 
 MCL_CURRENT = 1
 CPU_DMA_LATENCY = "/dev/cpu_dma_latency"
@@ -110,21 +114,78 @@ def make_realtime(priority: int, lock_memory: bool = True) -> RealtimeResult:
             os.sched_setscheduler(tid, os.SCHED_FIFO, param)
             raised += 1
         except PermissionError:
-            return RealtimeResult(
-                0,
-                0,
-                False,
-                False,
-                (
-                    "SCHED_FIFO not permitted: run as root, or grant CAP_SYS_NICE "
-                    "and an rtprio ulimit (docker: --cap-add SYS_NICE)",
-                ),
-            )
+            return RealtimeResult(0, 0, False, False, (f"SCHED_FIFO not permitted: {refusal_reason()}",))
         except ProcessLookupError:  # a thread that ended meanwhile
             continue
     problems = [p for p in (_lock_memory() if lock_memory else "", _hold_cpu_dma_latency()) if p]
     locked = lock_memory and not any(p.startswith("mlockall") for p in problems)
     return RealtimeResult(priority, raised, locked, _latency_fd is not None, tuple(problems))
+
+
+CAP_SYS_NICE = 23  # bit of CAP_SYS_NICE in /proc/<pid>/status Cap* masks (linux/capability.h)
+
+
+def _has_cap_sys_nice() -> bool:
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("CapEff:"):
+                return bool(int(line.split()[1], 16) >> CAP_SYS_NICE & 1)
+    except OSError:
+        pass
+    return os.geteuid() == 0
+
+
+def _cgroup_rt_runtime_us() -> int | None:
+    """cpu.rt_runtime_us of this process's cpu cgroup (cgroup v1 with RT group scheduling), else None.
+    Inside a container the cgroup is mounted as the root of /sys/fs/cgroup/cpu; on a host, at its path."""
+    try:
+        lines = Path("/proc/self/cgroup").read_text().splitlines()
+    except OSError:
+        return None
+    for line in lines:
+        _, controllers, path = line.split(":", 2)
+        if "cpu" in controllers.split(","):
+            for candidate in (f"/sys/fs/cgroup/cpu{path}", "/sys/fs/cgroup/cpu"):
+                try:
+                    return int(Path(candidate, "cpu.rt_runtime_us").read_text())
+                except (OSError, ValueError):
+                    continue
+    return None
+
+
+def refusal_reason() -> str:
+    """Why this process may not use SCHED_FIFO, as a hint the user can act on."""
+    if not _has_cap_sys_nice():
+        try:
+            import resource
+
+            rtprio = resource.getrlimit(resource.RLIMIT_RTPRIO)[0]
+        except (ImportError, OSError, AttributeError):
+            rtprio = 0
+        if rtprio == 0:
+            return (
+                "no CAP_SYS_NICE and an rtprio ulimit of 0: run as root, grant CAP_SYS_NICE or raise the "
+                "rtprio ulimit (docker: docker/entrypoint.py gives it to the 3 ms services)"
+            )
+    if _cgroup_rt_runtime_us() == 0:
+        return (
+            "this process's cpu cgroup has no real-time budget (cpu.rt_runtime_us = 0: RT group scheduling, "
+            "cgroup v1); in Docker use the override: docker compose -f docker-compose.yml "
+            "-f docker-compose.rt.yml up"
+        )
+    return "refused by the kernel (check the rtprio ulimit and the cgroup's cpu.rt_runtime_us)"
+
+
+def current_priority() -> int:
+    """SCHED_FIFO/SCHED_RR priority of the calling thread; 0 under normal scheduling."""
+    if not hasattr(os, "sched_getscheduler"):
+        return 0
+    try:
+        if os.sched_getscheduler(0) in (os.SCHED_FIFO, os.SCHED_RR):
+            return os.sched_getparam(0).sched_priority
+    except OSError:
+        pass
+    return 0
 
 
 def enter_loop(service: str, priority: int) -> RealtimeResult:

@@ -31,6 +31,9 @@ from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.session import SessionConfig, declare_publisher, open_session, stop_on_signals
 
 STATUS_PERIOD_S = 0.5  # [s] of wall time between two ServiceStatus reports (2 Hz, topics.SERVICE_STATUS)
+# Counter every ServiceStatus carries: the SCHED_FIFO priority the reporting thread runs at, 0 for normal
+# scheduling (what the service got, not what it asked for: `esb status` shows it per service).
+SCHED_FIFO_COUNTER = "sched_fifo_priority"
 
 
 @dataclass(frozen=True)
@@ -46,7 +49,8 @@ class Status:
 
 class ServiceStatusPublisher:
     """Publishes a service's esb.ServiceStatus on esb/<robot>/status/<service>, with the (seq, stamp, wall_ns)
-    attachment every put carries. Polling loops call maybe_publish() each pass; it reports once a period."""
+    attachment every put carries, and the scheduling of the publishing thread (SCHED_FIFO_COUNTER). Polling
+    loops call maybe_publish() each pass; it reports once a period."""
 
     def __init__(
         self, session: zenoh.Session, service: str, robot: str = topics.DEFAULT_ROBOT, period_s: float = STATUS_PERIOD_S
@@ -70,6 +74,7 @@ class ServiceStatusPublisher:
             message=status.message,
         )
         msg.counters.update({name: float(value) for name, value in status.counters.items()})
+        msg.counters[SCHED_FIFO_COUNTER] = float(realtime.current_priority())
         self._publisher.put(msg.SerializeToString(), attachment=topics.attachment(seq, status.stamp, wall_ns))
         return msg
 

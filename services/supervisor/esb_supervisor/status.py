@@ -5,6 +5,7 @@ from __future__ import annotations
 import zenoh
 
 from esb_runtime import topics
+from esb_runtime.service import SCHED_FIFO_COUNTER
 from esb_supervisor.client import alive_services, latest_samples
 
 SAMPLE_WINDOW_S = 1.2  # ServiceStatus comes about twice a second
@@ -20,7 +21,15 @@ def _decode(topic: topics.Topic, sample: zenoh.Sample | None):
 
 
 def _counters(counters) -> str:
-    return " ".join(f"{k}={v:g}" for k, v in sorted(counters.items()))
+    return " ".join(f"{k}={v:g}" for k, v in sorted(counters.items()) if k != SCHED_FIFO_COUNTER)
+
+
+def scheduling(counters) -> str:
+    """What the service's ServiceStatus says it runs with: "SCHED_FIFO N", "normal", or "?" (not reported)."""
+    if SCHED_FIFO_COUNTER not in counters:
+        return "?"
+    priority = int(counters[SCHED_FIFO_COUNTER])
+    return f"SCHED_FIFO {priority}" if priority > 0 else "normal"
 
 
 def report(session: zenoh.Session, robot: str) -> tuple[list[str], set[str]]:
@@ -35,17 +44,23 @@ def report(session: zenoh.Session, robot: str) -> tuple[list[str], set[str]]:
             statuses[msg.service or key.rsplit("/", 1)[-1]] = msg
     names = f": {', '.join(sorted(alive))}" if alive else ""
     lines = [f"robot {robot}: {len(alive)} service(s) alive{names}"]
-    rows = [("SERVICE", "ALIVE", "STATE", "MESSAGE")]
+    rows = [("SERVICE", "ALIVE", "STATE", "SCHEDULING", "MESSAGE")]
     counters = [""]
     for name in sorted(alive | set(statuses)):
         st = statuses.get(name)
         rows.append(
-            (name, "yes" if name in alive else "NO", st.state if st else "(no status)", st.message if st else "")
+            (
+                name,
+                "yes" if name in alive else "NO",
+                st.state if st else "(no status)",
+                scheduling(st.counters) if st else "",
+                st.message if st else "",
+            )
         )
         counters.append(_counters(st.counters) if st else "")
-    widths = [max(len(r[i]) for r in rows) for i in range(3)]
+    widths = [max(len(r[i]) for r in rows) for i in range(4)]
     for row, counts in zip(rows, counters, strict=True):
-        lines.append("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=False)) + "  " + row[3])
+        lines.append("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=False)) + "  " + row[4])
         if counts:
             lines.append(f"    {counts}")
     if state := _decode(topics.JOINT_STATE, samples.get(state_key)):
