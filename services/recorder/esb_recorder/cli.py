@@ -8,6 +8,7 @@ import os
 import sys
 from pathlib import Path
 
+from esb_recorder import images
 from esb_runtime import topics
 
 
@@ -53,6 +54,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         const=8765,
         help="also serve the channels live to Foxglove on this WebSocket port (default 8765)",
     )
+    images.add_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -93,6 +95,10 @@ def _record(args: argparse.Namespace) -> int:
     for attached in args.attach:
         if not attached.is_file():
             raise RecorderError(f"--attach {attached}: no such file")
+    try:
+        image_storage = images.from_arguments(args)
+    except ValueError as exc:
+        raise RecorderError(str(exc)) from exc
     config = RecorderConfig(
         path=path,
         robot=args.robot,
@@ -101,6 +107,7 @@ def _record(args: argparse.Namespace) -> int:
         attachments=list(args.attach),
         command_line=list(sys.argv),
         foxglove_port=args.foxglove,
+        images=image_storage,
     )
     service = Service.open(SERVICE, args.robot, config.session)
     if service is None:

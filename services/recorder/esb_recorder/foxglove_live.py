@@ -1,6 +1,7 @@
 """Live view of the recorded channels over the Foxglove WebSocket protocol (`esb record --foxglove`).
 
-The same payloads and schemas as in the MCAP file are forwarded unchanged, one channel per key.
+The same payloads and schemas as in the MCAP file are forwarded, one channel per key (camera images
+compressed as in the file: esb_recorder.images).
 The server binds ESB_FOXGLOVE_HOST (default 127.0.0.1; use 0.0.0.0 inside a container).
 """
 
@@ -9,6 +10,7 @@ from __future__ import annotations
 import os
 
 import foxglove
+from google.protobuf.message import Message
 from mcap_protobuf.schema import build_file_descriptor_set
 
 from esb_recorder.mcap_sink import RAW_ENCODING
@@ -28,7 +30,7 @@ class LiveView:
     def port(self) -> int:
         return self._server.port
 
-    def _channel(self, key: str) -> foxglove.Channel:
+    def _channel(self, key: str, message: type[Message] | None) -> foxglove.Channel:
         channel = self._channels.get(key)
         if channel is None:
             topic = topics.topic_for_key(key)
@@ -36,17 +38,18 @@ class LiveView:
                 empty = foxglove.Schema(name="", encoding="", data=b"")
                 channel = foxglove.Channel(key, schema=empty, message_encoding=RAW_ENCODING)
             else:
+                message = message or topic.message
                 schema = foxglove.Schema(
-                    name=topic.schema_name,
+                    name=message.DESCRIPTOR.full_name,
                     encoding="protobuf",
-                    data=build_file_descriptor_set(topic.message).SerializeToString(),
+                    data=build_file_descriptor_set(message).SerializeToString(),
                 )
                 channel = foxglove.Channel(key, schema=schema, message_encoding="protobuf")
             self._channels[key] = channel
         return channel
 
-    def log(self, key: str, payload: bytes, receive_ns: int) -> None:
-        self._channel(key).log(payload, log_time=receive_ns)
+    def log(self, key: str, payload: bytes, receive_ns: int, message: type[Message] | None = None) -> None:
+        self._channel(key, message).log(payload, log_time=receive_ns)
 
     def close(self) -> None:
         for channel in self._channels.values():

@@ -1,6 +1,7 @@
-"""MCAP file writer of the recorder: one channel per concrete Zenoh key, payloads stored unchanged.
+"""MCAP file writer of the recorder: one channel per concrete Zenoh key, payloads stored as given.
 
-Each known key gets the protobuf FileDescriptorSet of its message type as schema; a key that
+Each known key gets the protobuf FileDescriptorSet of its message type as schema (or of the type the
+recorder stores it as: the camera's compressed images, esb_recorder.images); a key that
 esb_runtime.topics does not know is stored as raw bytes without schema. ``flush()`` closes the
 open chunk and fsyncs, so a crash loses only what arrived since the last flush.
 """
@@ -14,6 +15,7 @@ from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
+from google.protobuf.message import Message
 from mcap.writer import CompressionType, IndexType, Writer
 from mcap_protobuf.schema import build_file_descriptor_set
 
@@ -48,7 +50,7 @@ class McapSink:
         self._schemas: dict[str, int] = {}  # message full name -> schema id
         self._channels: dict[str, int] = {}  # key -> channel id
 
-    def _channel(self, key: str) -> int:
+    def _channel(self, key: str, message: type[Message] | None) -> int:
         channel_id = self._channels.get(key)
         if channel_id is not None:
             return channel_id
@@ -57,20 +59,25 @@ class McapSink:
             self.unknown_keys.add(key)
             channel_id = self._writer.register_channel(key, RAW_ENCODING, schema_id=0)
         else:
-            schema_id = self._schemas.get(topic.schema_name)
+            message = message or topic.message
+            name = message.DESCRIPTOR.full_name
+            schema_id = self._schemas.get(name)
             if schema_id is None:
-                fds = build_file_descriptor_set(topic.message).SerializeToString()
-                schema_id = self._writer.register_schema(topic.schema_name, "protobuf", fds)
-                self._schemas[topic.schema_name] = schema_id
+                fds = build_file_descriptor_set(message).SerializeToString()
+                schema_id = self._writer.register_schema(name, "protobuf", fds)
+                self._schemas[name] = schema_id
             channel_id = self._writer.register_channel(key, "protobuf", schema_id, metadata={"topic": topic.name})
         self._channels[key] = channel_id
         self.counts[key] = ChannelCounts()
         return channel_id
 
-    def write(self, key: str, payload: bytes, attachment: bytes | None, receive_ns: int) -> None:
+    def write(
+        self, key: str, payload: bytes, attachment: bytes | None, receive_ns: int, message: type[Message] | None = None
+    ) -> None:
+        """Store one sample; `message`: the type of `payload` when it is not the topic's (None: the topic's)."""
         parsed = topics.parse_attachment(attachment)
         seq, publish_ns = (parsed[0], parsed[2]) if parsed else (0, receive_ns)
-        channel_id = self._channel(key)
+        channel_id = self._channel(key, message)
         self._writer.add_message(
             channel_id, log_time=receive_ns, data=payload, publish_time=publish_ns, sequence=seq & 0xFFFFFFFF
         )  # MCAP sequence is uint32

@@ -1,8 +1,9 @@
-"""`esb record`: writes every sample under esb/** into an MCAP file, payloads unchanged.
+"""`esb record`: writes every sample under esb/** into an MCAP file, payloads unchanged but for the camera's
+images, stored compressed by default (esb_recorder.images).
 
-Threads: the Zenoh callback only enqueues; the writer thread drains the queue into the file and
-flushes it (chunk closed + fsync) every 0.2 s; the main thread publishes ServiceStatus twice a
-second and waits until the service is asked to stop, then finishes the file (summary and index).
+Threads: the Zenoh callback only enqueues; the writer thread drains the queue into the file (compressing
+camera images on the way) and flushes it (chunk closed + fsync) every 0.2 s; the main thread publishes
+ServiceStatus twice a second and waits until the service is asked to stop, then finishes the file (summary and index).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from pathlib import Path
 
 import zenoh
 
+from esb_recorder.images import ImageStorage
 from esb_recorder.ingest_queue import IngestQueue, Received
 from esb_recorder.mcap_sink import McapSink, software_version
 from esb_runtime import topics
@@ -36,6 +38,7 @@ class RecorderConfig:
     command_line: list[str] = field(default_factory=list)
     flush_period_s: float = 0.2  # [s]: what a SIGKILL can lose (the chunk being written); a flush is one fsync
     foxglove_port: int | None = None  # also serve the channels live (foxglove_live.LiveView)
+    images: ImageStorage = field(default_factory=ImageStorage)  # how camera images are stored
     key_expr: str = "esb/**"
 
 
@@ -73,9 +76,7 @@ class Recorder:
             while True:
                 item = self.queue.take()
                 if item is not None:
-                    self.sink.write(item.key, item.payload, item.attachment, item.receive_ns)
-                    if self.live is not None:
-                        self.live.log(item.key, item.payload, item.receive_ns)
+                    self._write(item)
                 elif self._stop_writer.is_set():
                     break
                 else:
@@ -86,6 +87,18 @@ class Recorder:
         except BaseException as exc:  # surfaced by run(); the main thread stops the recording
             self._writer_error = exc
 
+    def _write(self, item: Received) -> None:
+        payload, message = item.payload, None
+        images = self.config.images
+        if images.handles(item.key):
+            stored = images.store(item.payload)
+            if stored is None:  # left out by the image rate
+                return
+            payload, message = stored, images.message
+        self.sink.write(item.key, payload, item.attachment, item.receive_ns, message)
+        if self.live is not None:
+            self.live.log(item.key, payload, item.receive_ns, message)
+
     # --- status -------------------------------------------------------------------------------
     def counters(self) -> dict[str, float]:
         counts = self.sink.counts.values()
@@ -95,6 +108,7 @@ class Recorder:
             "dropped_messages": float(self.queue.dropped),
             "unknown_keys": float(len(self.sink.unknown_keys)),
             "queued": float(len(self.queue)),
+            "images_skipped": float(self.config.images.skipped),
         }
 
     def _status(self, state: str) -> Status:
@@ -110,6 +124,7 @@ class Recorder:
                 "start_time_ns": str(self.start_ns),
                 "robot": self.config.robot,
                 "key_expr": self.config.key_expr,
+                "images": self.config.images.describe(),
             },
         )
         for name, data in self.config.config_json.items():
