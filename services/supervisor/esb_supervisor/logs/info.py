@@ -1,9 +1,17 @@
-"""`esb log info`: duration, channels, gaps, cycle statistics and the stack timeline of a log."""
+"""`esb log info`: duration, channels with their size, gaps, cycle statistics and the stack timeline of a log."""
 
 from __future__ import annotations
 
+import io
+from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import zstandard
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import EndOfFile, McapError
+from mcap.records import Chunk, MessageIndex
+from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
 from esb_supervisor.logs.cycles import CycleStats, StateSample, cycle_stats
 from esb_supervisor.logs.read import LogFile
@@ -13,6 +21,7 @@ JOINT_STATE = "esb.JointState"
 JOINT_COMMAND = "esb.JointCommand"
 CONTROLLER_STATUS = "esb.ControllerStatus"
 CONTROLLER_EVENT = "esb.ControllerEvent"
+CHUNK_RECORD_HEADER = 9  # opcode (1 byte) and record length (8 bytes) before a chunk's fields
 
 
 @dataclass
@@ -25,6 +34,8 @@ class ChannelInfo:
     last_ns: int = 0
     largest_gap_s: float = 0.0
     largest_gap_at_s: float = 0.0  # start of that gap, since the start of the log
+    payload_bytes: int = 0  # sum of the message payloads, as published (or as the recorder stored them)
+    file_bytes: float | None = None  # its share of the file's compressed chunks; None: not indexed
 
     @property
     def rate_hz(self) -> float:
@@ -42,6 +53,49 @@ class LogInfo:
     attachments: list[str]
     cycles: CycleStats | None
     timeline: StackTimeline = field(default_factory=StackTimeline)
+    file_bytes: int = 0  # size of the file on disk
+
+
+def chunk_shares(log: LogFile) -> dict[int, float]:
+    """Bytes of the file's compressed chunks attributed to each channel id. Each chunk is decompressed, its
+    records are cut at the message indexes' offsets, each channel's part is compressed on its own (zstd),
+    and the chunk's stored size is shared out in proportion: a topic of JPEG frames, which do not compress,
+    is not credited with the gain of the joint states beside it. Empty for a file without message indexes."""
+    shares: dict[int, float] = defaultdict(float)
+    with log.path.open("rb") as f:
+        for index in log.summary.chunk_indexes:
+            if not index.message_index_length or not index.uncompressed_size:
+                return {}
+            f.seek(index.chunk_start_offset + CHUNK_RECORD_HEADER)
+            try:
+                chunk = Chunk.read(ReadDataStream(f))
+                stream, _ = get_chunk_data_stream(chunk)
+                data = stream.read(index.uncompressed_size)
+                f.seek(index.chunk_start_offset + index.chunk_length)
+                starts = _message_starts(f.read(index.message_index_length))
+            except McapError:
+                return {}
+            ends = [offset for offset, _ in starts[1:]] + [len(data)]
+            parts: dict[int, list[bytes]] = defaultdict(list)
+            for (offset, channel_id), end in zip(starts, ends, strict=True):
+                parts[channel_id].append(data[offset:end])
+            weights = {channel_id: len(zstandard.compress(b"".join(p))) for channel_id, p in parts.items()}
+            total = sum(weights.values()) or 1
+            for channel_id, weight in weights.items():
+                shares[channel_id] += index.compressed_size * weight / total
+    return dict(shares)
+
+
+def _message_starts(region: bytes) -> list[tuple[int, int]]:
+    """(offset in the uncompressed chunk, channel id) of every message of a chunk's message indexes, sorted."""
+    starts: list[tuple[int, int]] = []
+    try:
+        for record in StreamReader(io.BytesIO(region), skip_magic=True).records:
+            if isinstance(record, MessageIndex):
+                starts.extend((offset, record.channel_id) for _, offset in record.records)
+    except EndOfFile:  # the region ends after the last index, without a footer
+        pass
+    return sorted(starts)
 
 
 def summarize(log: LogFile) -> LogInfo:
@@ -62,6 +116,7 @@ def summarize(log: LogFile) -> LogInfo:
             info.first_ns = m.log_time
         info.count += 1
         info.last_ns = m.log_time
+        info.payload_bytes += len(m.data)
         msg = m.decoded
         if msg is None:
             info.malformed += bool(m.schema)
@@ -87,6 +142,10 @@ def summarize(log: LogFile) -> LogInfo:
         elif m.schema == CONTROLLER_EVENT:
             events.append(Event(t, msg.kind, msg.stack, msg.previous_stack, msg.detail))
     duration = (stats.message_end_time - stats.message_start_time) / 1e9 if stats else 0.0
+    shares = chunk_shares(log)
+    for channel in log.channels:
+        if shares:
+            channels[channel.topic].file_bytes = shares.get(channel.id, 0.0)
     return LogInfo(
         log.path,
         start_ns,
@@ -96,7 +155,12 @@ def summarize(log: LogFile) -> LogInfo:
         [a.name for a in log.summary.attachment_indexes],
         cycle_stats(states, answers),
         stack_timeline(statuses, events),
+        log.path.stat().st_size,
     )
+
+
+def _mb(n: float | None) -> str:
+    return "-" if n is None else f"{n / 1e6:.2f} MB"
 
 
 def _ms(value: float | None) -> str:
@@ -142,17 +206,23 @@ def _format_timeline(timeline: StackTimeline) -> list[str]:
 
 def format_info(info: LogInfo) -> str:
     total = sum(c.count for c in info.channels)
+    payload = sum(c.payload_bytes for c in info.channels)
     lines = [
         f"file: {info.path}",
         f"duration: {info.duration_s:.3f} s, {total} messages, "
         f"{len(info.channels)} channels, {len(info.attachments)} attachments",
+        f"size: {_mb(info.file_bytes)} on disk, {_mb(payload)} of message payload "
+        "(IN FILE: each topic's share of the compressed chunks)",
     ]
     width = max([len(c.topic) for c in info.channels] + [5])
-    lines.append(f"{'TOPIC':<{width}}  {'SCHEMA':<24} {'COUNT':>7} {'RATE':>9}  LARGEST GAP")
+    lines.append(
+        f"{'TOPIC':<{width}}  {'SCHEMA':<27} {'COUNT':>7} {'RATE':>9} {'PAYLOAD':>11} {'IN FILE':>11}  LARGEST GAP"
+    )
     for c in info.channels:
         bad = f"  ({c.malformed} malformed)" if c.malformed else ""
         lines.append(
-            f"{c.topic:<{width}}  {c.schema or '(raw)':<24} {c.count:>7} {c.rate_hz:>6.1f} Hz  "
+            f"{c.topic:<{width}}  {c.schema or '(raw)':<27} {c.count:>7} {c.rate_hz:>6.1f} Hz "
+            f"{_mb(c.payload_bytes):>11} {_mb(c.file_bytes):>11}  "
             f"{c.largest_gap_s * 1e3:9.1f} ms at {c.largest_gap_at_s:.3f} s{bad}"
         )
     lines += _format_cycles(info.cycles) if info.cycles else ["cycles: no joint states in this log"]
