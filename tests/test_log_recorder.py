@@ -73,7 +73,8 @@ def recording(router: str, tmp_path_factory: pytest.TempPathFactory) -> tuple[Pa
     scenario = tmp / "scenario.yaml"
     scenario.write_text("name: paper\ntimeline: []\n")
     path = tmp / "run.mcap"
-    proc = start_recorder(path, router, "--config-json", str(config), "--attach", str(scenario))
+    # --images raw: payloads stored as published, as every log before compressed images (test_recorder_images)
+    proc = start_recorder(path, router, "--config-json", str(config), "--attach", str(scenario), "--images", "raw")
     try:
         sent = publish_run(router, RUN_S)
         time.sleep(0.5)  # the last samples reach the recorder

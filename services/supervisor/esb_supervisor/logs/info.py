@@ -216,12 +216,12 @@ def format_info(info: LogInfo) -> str:
     ]
     width = max([len(c.topic) for c in info.channels] + [5])
     lines.append(
-        f"{'TOPIC':<{width}}  {'SCHEMA':<27} {'COUNT':>7} {'RATE':>9} {'PAYLOAD':>11} {'IN FILE':>11}  LARGEST GAP"
+        f"{'TOPIC':<{width}}  {'SCHEMA':<24} {'COUNT':>7} {'RATE':>9} {'PAYLOAD':>11} {'IN FILE':>11}  LARGEST GAP"
     )
     for c in info.channels:
         bad = f"  ({c.malformed} malformed)" if c.malformed else ""
         lines.append(
-            f"{c.topic:<{width}}  {c.schema or '(raw)':<27} {c.count:>7} {c.rate_hz:>6.1f} Hz "
+            f"{c.topic:<{width}}  {c.schema or '(raw)':<24} {c.count:>7} {c.rate_hz:>6.1f} Hz "
             f"{_mb(c.payload_bytes):>11} {_mb(c.file_bytes):>11}  "
             f"{c.largest_gap_s * 1e3:9.1f} ms at {c.largest_gap_at_s:.3f} s{bad}"
         )
