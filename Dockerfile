@@ -39,7 +39,7 @@ COPY --from=build /opt/esb /opt/esb
 COPY --from=build /tmp/dist /tmp/dist
 RUN pip install --quiet --no-deps --no-index /tmp/dist/*.whl && rm -rf /tmp/dist /root/.cache
 
-COPY docker/healthcheck.py /opt/esb-docker/healthcheck.py
+COPY docker/healthcheck.py docker/entrypoint.py /opt/esb-docker/
 
 USER esb
 WORKDIR /home/esb

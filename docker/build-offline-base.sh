@@ -73,7 +73,7 @@ build_project() {
     # an unchanged digest skips even the build-context upload.
     local inputs
     inputs=$( (cd "$root" && git ls-files -co --exclude-standard Dockerfile .dockerignore pyproject.toml \
-                  common services docker/requirements.py docker/healthcheck.py \
+                  common services docker/requirements.py docker/healthcheck.py docker/entrypoint.py \
                   | sort | xargs sha256sum;
                cat "$wheels/.pyproject.sha256"; docker image inspect -f '{{.Id}}' "$base_image") | sha256sum | cut -c1-16)
     if [ "$force" != 1 ] && [ "$(docker image inspect -f '{{index .Config.Labels "esb.inputs"}}' \

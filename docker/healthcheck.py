@@ -1,31 +1,74 @@
-"""Container health check: exit 0 when the service's liveliness token is visible through the router.
+"""Container health check, and the wait for other services: liveliness tokens seen through the router.
 
-Usage: python /opt/esb-docker/healthcheck.py SERVICE (robot from ESB_ROBOT, endpoints and credentials
-from the container's ESB_ZENOH_* environment, like the service itself). For the router, whose config is
-a router's (a second session would try to listen on its port), a TCP connect to its port suffices.
+    python /opt/esb-docker/healthcheck.py SERVICE                  exit 0 when SERVICE's token is visible
+    python /opt/esb-docker/healthcheck.py --wait S1,S2 -- CMD...   run CMD once all of S1, S2 are alive
+
+Robot from ESB_ROBOT, endpoints and credentials from the container's ESB_ZENOH_* environment, like the
+service itself. For the router, whose config is a router's (a second session would try to listen on its
+port), a TCP connect to its port suffices. Run as root (the containers start as root: docker/entrypoint.py),
+it first becomes ESB_UID:ESB_GID, the owner of the credentials. The wait is what orders the start (the
+simulator after the controller, the scenario after everyone) instead of compose's health conditions, so
+that `docker compose up` goes on to show every service's output, a failing one's reason included.
 """
 
 import os
 import socket
 import sys
+import time
 
 from esb_runtime import topics
 from esb_runtime.session import open_session
 
 TIMEOUT_S = 2.0
 ROUTER_PORT = 7447
+WAIT_REPORT_S = 15.0  # [s] between two "waiting for" lines
+
+
+def _become_service_user() -> None:
+    if os.geteuid() == 0:
+        os.setgroups([])
+        os.setgid(int(os.environ.get("ESB_GID", "1000")))
+        os.setuid(int(os.environ.get("ESB_UID", "1000")))
+
+
+def _alive(session, robot: str, services: list[str]) -> set[str]:
+    found = set()
+    for service in services:
+        replies = session.liveliness().get(topics.liveliness_key(service, robot), timeout=TIMEOUT_S)
+        if any(reply.ok is not None for reply in replies):
+            found.add(service)
+    return found
+
+
+def wait(services: list[str], command: list[str]) -> None:
+    robot = os.environ.get("ESB_ROBOT", topics.DEFAULT_ROBOT)
+    reported = time.monotonic()
+    with open_session() as session:
+        while missing := [s for s in services if s not in _alive(session, robot, services)]:
+            if time.monotonic() - reported >= WAIT_REPORT_S:
+                print(f"waiting for {', '.join(missing)} (not alive yet)", file=sys.stderr, flush=True)
+                reported = time.monotonic()
+            time.sleep(0.5)
+    os.execvp(command[0], command)
 
 
 def main() -> int:
+    _become_service_user()
+    if sys.argv[1:2] == ["--wait"]:
+        rest = sys.argv[3:]
+        wait(sys.argv[2].split(","), rest[1:] if rest[:1] == ["--"] else rest)
     service = sys.argv[1]
     if service == "router":
         with socket.create_connection(("127.0.0.1", ROUTER_PORT), timeout=TIMEOUT_S):
             return 0
-    key = topics.liveliness_key(service, os.environ.get("ESB_ROBOT", topics.DEFAULT_ROBOT))
-    with open_session() as session:
-        alive = [reply for reply in session.liveliness().get(key, timeout=TIMEOUT_S) if reply.ok is not None]
-    print(f"{service}: {'alive' if alive else 'no liveliness token on ' + key}")
+    alive = _alive_one(service)
+    print(f"{service}: {'alive' if alive else 'no liveliness token on ' + topics.liveliness_key(service)}")
     return 0 if alive else 1
+
+
+def _alive_one(service: str) -> bool:
+    with open_session() as session:
+        return bool(_alive(session, os.environ.get("ESB_ROBOT", topics.DEFAULT_ROBOT), [service]))
 
 
 if __name__ == "__main__":
