@@ -18,6 +18,8 @@ IMAGE = "esb-stack:test"
 BASE_IMAGE = "esb-base:bookworm"  # the default of docker/build-offline-base.sh
 PROBE = Path(__file__).with_name("docker_probe.py")
 SERVICES = ("router", "simulator", "vision", "controller", "recorder")  # the long-running ones
+# cgroup v1 with RT group scheduling: containers need docker-compose.rt.yml for SCHED_FIFO (README, Docker).
+RT_GROUP_SCHED = Path("/sys/fs/cgroup/cpu/docker/cpu.rt_runtime_us").exists()
 
 
 def run(cmd: list[str], timeout: float = 120, check: bool = True, env: dict | None = None) -> str:
@@ -58,12 +60,14 @@ class Stack:
     workdir: Path
     env_overrides: dict[str, str] = field(default_factory=dict)
     name: str = field(default_factory=lambda: f"esbtest{uuid.uuid4().hex[:8]}")
+    realtime: bool = RT_GROUP_SCHED  # add the real-time override where the host needs it
+    logs_mode: int = 0o777  # 0o755: a `mkdir -p logs` of whoever runs the tests (root in CI)
 
     def __post_init__(self) -> None:
         self.secrets = self.workdir / "secrets"
         self.logs = self.workdir / "logs"
         self.logs.mkdir()
-        os.chmod(self.logs, 0o777)  # the containers' user (uid 1000) writes here, whoever runs the tests
+        os.chmod(self.logs, self.logs_mode)
         run(["python3", str(ROOT / "docker" / "gen_credentials.py"), "--dir", str(self.secrets)])
         self.env = {
             **os.environ,
@@ -73,7 +77,10 @@ class Stack:
             "ESB_FOXGLOVE_PUBLISH": "127.0.0.1:",
             **self.env_overrides,
         }
-        self.base = [*compose_command(), "-f", str(ROOT / "docker-compose.yml"), "-p", self.name]
+        files = ["-f", str(ROOT / "docker-compose.yml")]
+        if self.realtime:
+            files += ["-f", str(ROOT / "docker-compose.rt.yml")]
+        self.base = [*compose_command(), *files, "-p", self.name]
 
     def compose(self, *args: str, timeout: float = 180, check: bool = True) -> str:
         return run([*self.base, *args], timeout=timeout, check=check, env=self.env)

@@ -1,12 +1,19 @@
 """The whole system under `docker compose`: built offline, secured by the router's ACL, fault-tested.
 
 One compose project (unique name, temporary secrets and logs) runs through the tests of this module in
-order: the short scenario completes, sessions without rights are refused, a vision network cut and a
-controller kill are survived, and `down` leaves nothing running and a complete log.
+order: it starts with a logs folder the services' user cannot write (as `mkdir -p logs` by root makes it),
+with the real-time override where the host needs it (docker_support.RT_GROUP_SCHED); the short scenario
+completes, the simulator and the controller report SCHED_FIFO, sessions without rights are refused, a
+vision network cut and a controller kill are survived, and `down` leaves nothing running and a complete
+log. A second, small project without the recorder's credentials shows that `docker compose up` prints why
+a service cannot start.
 """
 
 from __future__ import annotations
 
+import os
+import subprocess
+import threading
 import time
 
 import numpy as np
@@ -27,7 +34,10 @@ def stack(tmp_path_factory):
     build_image()
     # Lockstep: the simulator waits for each command, so a busy CI machine does not trip the watchdog by
     # being late; a dead controller still makes it hold (each cycle then runs as a miss after 1 s).
-    s = Stack(tmp_path_factory.mktemp("docker"), {"ESB_SCENARIO": "paper_short", "ESB_SIM_LOCKSTEP": "1"})
+    # logs_mode 0o755: the folder of whoever runs the tests (root in CI), not writable by uid 1000.
+    s = Stack(
+        tmp_path_factory.mktemp("docker"), {"ESB_SCENARIO": "paper_short", "ESB_SIM_LOCKSTEP": "1"}, logs_mode=0o755
+    )
     try:
         s.compose("up", "-d", timeout=300)
         yield s
@@ -41,6 +51,22 @@ def test_up_every_service_healthy_and_the_scenario_completes(stack):
     played = stack.compose("logs", "supervisor")
     assert "stack 'p2 < p1 < v': applied" in played, played
     stack.wait_healthy()  # the others keep running after the scenario
+
+
+def test_a_logs_folder_the_services_user_cannot_write_is_handed_to_it(stack):
+    owner = os.stat(stack.logs)
+    assert (owner.st_uid, owner.st_gid) == (1000, 1000), (owner.st_uid, owner.st_gid)
+    if os.geteuid() != 1000:  # the folder was not the containers' user's: the entrypoint said what it did
+        assert "its owner is now 1000:1000" in stack.compose("logs", "recorder")
+
+
+def test_the_3ms_services_report_sched_fifo_and_the_others_normal_scheduling(stack):
+    status = stack.compose("run", "--rm", "supervisor", "esb", "status", timeout=120)
+    rows = {line.split()[0]: line for line in status.splitlines() if line.split()[:1] and "  " in line}
+    assert "SCHED_FIFO 51" in rows["simulator"] and "SCHED_FIFO 50" in rows["controller"], status
+    for service in ("vision", "recorder", "router"):
+        assert "normal" in rows[service], status
+    assert "esb_controller: SCHED_FIFO 50 on" in stack.compose("logs", "controller")
 
 
 def test_sessions_without_rights_are_refused(stack):
@@ -121,3 +147,25 @@ def test_down_leaves_no_container_and_a_complete_log(stack):
             assert topic.key() in recorded, f"{topic.key()} missing from the log"
     for service in ("router", "simulator", "vision", "controller", "recorder"):  # no camera process in lockstep
         assert topics.service_status_key(service) in recorded
+
+
+def test_a_service_that_cannot_start_says_why_in_the_output_of_compose_up(tmp_path):
+    build_image()
+    s = Stack(tmp_path, realtime=False)
+    (s.secrets / "recorder" / "zenoh.json5").unlink()  # as if the credentials step had not been run
+    up = subprocess.Popen(
+        [*s.base, "up", "router", "recorder"], env=s.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    seen: list[str] = []
+    reader = threading.Thread(target=lambda: seen.extend(up.stdout or ()), daemon=True)
+    reader.start()
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not any("no Zenoh credentials" in line for line in seen):
+            time.sleep(1)
+    finally:
+        up.terminate()
+        s.down()
+        up.wait(timeout=60)
+    reason = [line for line in seen if "no Zenoh credentials" in line]
+    assert reason and "recorder" in reason[0] and "gen_credentials.py" in reason[0], "".join(seen[-40:])
