@@ -3,13 +3,16 @@
 #
 #   docker compose -f docker-compose.yml -f docker-compose.rt.yml up
 #
-# The router's, the simulator's and the controller's containers get a cpu cgroup directly below the root one
-# (cgroup_parent "/", outside Docker's /docker, whose budget is 0) with a real-time budget of their own:
+# The router's, the simulator's and the controller's containers get a cpu cgroup directly below the root
+# one (cgroup_parent "/", outside Docker's /docker, whose budget is 0) with a real-time budget of their own:
 # cpu_rt_runtime microseconds of SCHED_FIFO time per cpu_rt_period on each CPU. What exceeds it waits for
-# the next period (the kernel's RT throttling), so a runaway loop cannot take the machine. The two budgets
-# together must fit in the root's (/proc/sys/kernel/sched_rt_runtime_us, 950000 of 1000000 by default),
-# minus what other cgroups already hold: a container whose budget does not fit is refused at start
-# ("invalid argument" writing cpu.rt_runtime_us). No daemon change is needed. On cgroup v2 hosts (RT group
+# the next period (the kernel's RT throttling), so a runaway loop cannot take the machine. The budgets
+# together must fit in the root's (/proc/sys/kernel/sched_rt_runtime_us, 950000 of 1000000 by default,
+# i.e. 95 ms per 100 ms: the defaults below take all of it, for one project), minus what other cgroups
+# already hold: a container whose budget does not fit is refused at start ("invalid argument" writing
+# cpu.rt_runtime_us); lower ESB_RT_RUNTIME_* to run two projects at once. A budget that is exceeded stalls
+# its service until the next period: the shares follow what each uses (README, "Run with Docker"; a
+# shorter period with the same shares throttled far more often). No daemon change is needed. On cgroup v2 hosts (RT group
 # scheduling is then off) the plain docker-compose.yml suffices: do not add this file (the keys need cgroup v1).
 
 services:
@@ -24,4 +27,4 @@ services:
   controller:
     cgroup_parent: /
     cpu_rt_period: 100ms
-    cpu_rt_runtime: ${ESB_RT_RUNTIME_CONTROLLER:-45ms}  # the solver, and its spin before each state
+    cpu_rt_runtime: ${ESB_RT_RUNTIME_CONTROLLER:-50ms}  # the solver, and its spin before each state
