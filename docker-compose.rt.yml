@@ -12,8 +12,8 @@
 # already hold: a container whose budget does not fit is refused at start ("invalid argument" writing
 # cpu.rt_runtime_us); lower ESB_RT_RUNTIME_* to run two projects at once. A budget that is exceeded stalls
 # its service until the next period: the shares follow what each uses (README, "Run with Docker"; a
-# shorter period with the same shares throttled far more often). No daemon change is needed. On cgroup v2 hosts (RT group
-# scheduling is then off) the plain docker-compose.yml suffices: do not add this file (the keys need cgroup v1).
+# shorter period with the same shares throttled far more often). No daemon change is needed. On cgroup v2
+# hosts (RT group scheduling is then off) the plain docker-compose.yml suffices: do not add this file.
 
 services:
   router:

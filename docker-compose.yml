@@ -16,8 +16,9 @@
 #
 # Variables: ESB_SCENARIO (shipped name or path in the image; default paper = eq. 56, paper_short for
 # tests), ESB_SIM_LOCKSTEP, ESB_SIM_WATCHDOG_CYCLES, ESB_ROBOT, ESB_UID/ESB_GID (the services' user, owner
-# of the files in ./logs), ESB_RT_PRIORITY_CONTROLLER (default 50; the simulator gets one more, 0: normal
-# scheduling; the router gets ESB_RT_PRIORITY_ROUTER, default 52), ESB_IMAGES (how the recorder stores camera images: jpeg, png or raw; esb record --images),
+# of the files in ./logs), ESB_RT_PRIORITY_CONTROLLER / _SIMULATOR / _ROUTER (SCHED_FIFO priorities,
+# default 50 / 51 / 52; 0: normal scheduling), ESB_IMAGES (how the recorder stores camera images: jpeg,
+# png or raw; esb record --images),
 # ESB_LOGS, ESB_SECRETS, ESB_FOXGLOVE_PUBLISH (host address:port of the live view, default 127.0.0.1:8765),
 # ESB_IMAGE; for `build`: ESB_BASE_IMAGE, ESB_PIP_OFFLINE.
 
@@ -60,7 +61,8 @@ services:
         PIP_OFFLINE: ${ESB_PIP_OFFLINE:-0}
     # Its forwarding is in every cycle's round trip (state to the controller, command back): SCHED_FIFO
     # above the loops, where permitted. Listen endpoint, dictionary and ACL from its zenoh.json5.
-    entrypoint: ["python", "/opt/esb-docker/entrypoint.py", "--realtime", "--fifo", "${ESB_RT_PRIORITY_ROUTER:-52}", "--"]
+    entrypoint:
+      ["python", "/opt/esb-docker/entrypoint.py", "--realtime", "--fifo", "${ESB_RT_PRIORITY_ROUTER:-52}", "--"]
     cap_add: [KILL, SETUID, SETGID, SETPCAP, SYS_NICE, IPC_LOCK]
     command: ["esb", "router"]
     environment:                     # no ESB_ZENOH_CONNECT: it listens (its zenoh.json5), waits for nobody

@@ -3,7 +3,7 @@
 One compose project (unique name, temporary secrets and logs) runs through the tests of this module in
 order: it starts with a logs folder the services' user cannot write (as `mkdir -p logs` by root makes it),
 with the real-time override where the host needs it (docker_support.RT_GROUP_SCHED); the short scenario
-completes, the simulator and the controller report SCHED_FIFO, sessions without rights are refused, a
+completes, the router, the simulator and the controller report SCHED_FIFO, sessions without rights are refused, a
 vision network cut and a controller kill are survived, and `down` leaves nothing running and a complete
 log. A second, small project without the recorder's credentials shows that `docker compose up` prints why
 a service cannot start.
@@ -60,11 +60,12 @@ def test_a_logs_folder_the_services_user_cannot_write_is_handed_to_it(stack):
         assert "its owner is now 1000:1000" in stack.compose("logs", "recorder")
 
 
-def test_the_3ms_services_report_sched_fifo_and_the_others_normal_scheduling(stack):
+def test_the_loop_and_the_router_report_sched_fifo_and_the_others_normal_scheduling(stack):
     status = stack.compose("run", "--rm", "supervisor", "esb", "status", timeout=120)
     rows = {line.split()[0]: line for line in status.splitlines() if line.split()[:1] and "  " in line}
-    assert "SCHED_FIFO 51" in rows["simulator"] and "SCHED_FIFO 50" in rows["controller"], status
-    for service in ("vision", "recorder", "router"):
+    for service, priority in (("router", 52), ("simulator", 51), ("controller", 50)):
+        assert f"SCHED_FIFO {priority}" in rows[service], status
+    for service in ("vision", "recorder"):
         assert "normal" in rows[service], status
     assert "esb_controller: SCHED_FIFO 50 on" in stack.compose("logs", "controller")
 
