@@ -1,7 +1,7 @@
 """The 3 ms loop under `docker compose` against a local `esb up`, in one invocation (issue 14).
 
     python bench/compose_loop.py [--seconds 110] [--rt auto|on|off] [--image esb-stack:latest]
-                                 [--out results/compose_loop.json]
+                                 [--out results/compose_loop.json] [--keep DIR]
 
 1. compose: a project of its own (unique name, fresh credentials and logs folder in a temporary folder,
    as the docker tests do) plays the paper's experiment in real time (no lockstep); with --rt on (auto:
@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -124,6 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rt", choices=("auto", "on", "off"), default="auto", help="add docker-compose.rt.yml")
     parser.add_argument("--image", default=os.environ.get("ESB_IMAGE", "esb-stack:latest"))
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "compose_loop.json")
+    parser.add_argument("--keep", type=Path, metavar="DIR", help="copy both logs here (compose.mcap, local.mcap)")
     args = parser.parse_args(argv)
     rt = args.rt == "on" or (args.rt == "auto" and RT_CGROUP.exists())
     with tempfile.TemporaryDirectory(prefix="compose_loop-") as tmp:
@@ -134,6 +136,11 @@ def main(argv: list[str] | None = None) -> int:
         compose = run_compose(args.seconds, rt, args.image, work / "compose")
         local = run_local(args.seconds, work / "local")
         load_after = os.getloadavg()
+        if args.keep:
+            args.keep.mkdir(parents=True, exist_ok=True)
+            (compose_log,) = (work / "compose" / "logs").glob("*.mcap")
+            shutil.copy(compose_log, args.keep / "compose.mcap")
+            shutil.copy(work / "local" / "local.mcap", args.keep / "local.mcap")
     ratios = {
         k: (round(compose[k] / local[k], 2) if local[k] else None)
         for k in ("missed_deadlines_percent", "holds", "round_trip_p50_us", "round_trip_p99_us")
