@@ -149,6 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     result = {
         "seconds": args.seconds,
         "rt_override": rt,
+        "rt_runtime_env": {k: v for k, v in sorted(os.environ.items()) if k.startswith("ESB_RT_RUNTIME_")},
         "compose": compose,
         "local": local,
         "compose_over_local": ratios,
