@@ -91,8 +91,9 @@ def _suspended(status: dict) -> bool:
 
 def test_vision_network_cut_suspends_and_resumes_the_vision_task(stack):
     vision = stack.container("vision")
-    watcher = stack.probe("watch", "24", credentials="recorder", detach=True)
-    time.sleep(4)
+    # 8 s before the cut: on a loaded machine the probe's container took more than 4 s to subscribe.
+    watcher = stack.probe("watch", "28", credentials="recorder", detach=True)
+    time.sleep(8)
     cut = time.time_ns()
     run(["docker", "network", "disconnect", stack.network, vision])
     time.sleep(8)
