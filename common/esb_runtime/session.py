@@ -134,6 +134,24 @@ class StampedLatest:
         self._subscriber.undeclare()
 
 
+class PolledLatest:
+    """StampedLatest's interface on a ring channel: no Python callback, so a sample never waits for the GIL of a
+    loop that polls without pause (the lockstep simulator); the stamp is when the poll took it, which is its
+    arrival as long as the loop polls without pause."""
+
+    def __init__(self, session: zenoh.Session, key: str):
+        self._subscriber = session.declare_subscriber(key, zenoh.handlers.RingChannel(1))
+
+    def try_recv(self) -> tuple[int, zenoh.Sample] | None:
+        """(the time it was taken [ns], sample) of the newest sample not taken yet, or None; never blocks."""
+        sample = self._subscriber.try_recv()
+        return None if sample is None else (time.time_ns(), sample)
+
+    def undeclare(self) -> None:
+        """Undeclare the subscriber."""
+        self._subscriber.undeclare()
+
+
 PARENT_ENV = "ESB_PARENT_PID"  # set by `esb up` for the services it starts
 PARENT_POLL_S = 0.2  # [s] how often watch_parent looks
 

@@ -117,7 +117,7 @@ class ControllerService:
             if not worked and self._schedule.due_in_s(time.time_ns()) > SPARE_QP_MIN_IDLE_S:
                 worked = self.controller.build_spare_qp()  # one at a time, in the idle part of the period
             if not worked:
-                delay = self._schedule.sleep_for(time.time_ns())
+                delay = 0.0 if self.config.lockstep else self._schedule.sleep_for(time.time_ns())
                 if delay > 0:
                     time.sleep(delay)
                 else:  # spinning: yield, or a Zenoh thread of equal SCHED_FIFO priority on this CPU waits

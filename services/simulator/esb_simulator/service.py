@@ -48,7 +48,14 @@ from esb_robots import iiwa7 as iiwa
 from esb_runtime import realtime, topics
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.service import Service, Status
-from esb_runtime.session import SessionConfig, StampedLatest, declare_publisher, parse_endpoints, positive_float
+from esb_runtime.session import (
+    PolledLatest,
+    SessionConfig,
+    StampedLatest,
+    declare_publisher,
+    parse_endpoints,
+    positive_float,
+)
 from esb_runtime.topics import CYCLE_S
 from esb_simulator import camera_process
 from esb_simulator.camera_process import CameraProcess
@@ -174,7 +181,9 @@ class SimulatorService:
             )
         }
         # Registered: undeclared before the session closes, or its callback thread can keep the process alive.
-        self._commands = service.register(StampedLatest(self.session, topics.JOINT_COMMAND.key(robot)))
+        # Lockstep polls without pause for the command: no callback (it would wait for the loop's GIL).
+        latest = PolledLatest if config.lockstep else StampedLatest
+        self._commands = service.register(latest(self.session, topics.JOINT_COMMAND.key(robot)))
         self._published: dict[int, int] = {}  # state seq -> publication wall_ns, for the command round trip
         self._arrived: tuple[pb.JointCommand, int] | None = None  # newest command and its arrival wall_ns
         self._requests = self.session.declare_queryable(
