@@ -15,7 +15,7 @@
 # reason a service could not start.
 #
 # Variables: ESB_SCENARIO (shipped name or path in the image; default paper = eq. 56, paper_short for
-# tests), ESB_SIM_LOCKSTEP, ESB_SIM_WATCHDOG_CYCLES, ESB_ROBOT, ESB_UID/ESB_GID (the services' user, owner
+# tests), ESB_SIM_LOCKSTEP, ESB_SIM_WATCHDOG_CYCLES, ESB_CONTROLLER (esb or hqp), ESB_ROBOT, ESB_UID/ESB_GID (the services' user, owner
 # of the files in ./logs), ESB_RT_PRIORITY_CONTROLLER / _SIMULATOR / _ROUTER (SCHED_FIFO priorities,
 # default 50 / 51 / 52; 0: normal scheduling), ESB_IMAGES (how the recorder stores camera images: jpeg,
 # png or raw; esb record --images),
@@ -31,6 +31,9 @@ x-esb-env: &esb-env
   ESB_GID: ${ESB_GID:-1000}
   ESB_LOGS: ${ESB_LOGS:-./logs}      # host paths, for the messages only
   ESB_SECRETS: ${ESB_SECRETS:-./docker/secrets}
+  # 1: the simulator steps only when the controller answered, vision takes every frame, the controller applies
+  # each frame's detection 10 cycles after it: a deterministic run (README, "Deterministic")
+  ESB_SIM_LOCKSTEP: ${ESB_SIM_LOCKSTEP:-0}
 
 x-esb-service: &esb-service
   image: ${ESB_IMAGE:-esb-stack:latest}
@@ -86,7 +89,6 @@ services:
     command: ["python", "/opt/esb-docker/healthcheck.py", "--wait", "controller", "--", "python", "-m", "esb_simulator"]
     environment:
       <<: *esb-env
-      ESB_SIM_LOCKSTEP: ${ESB_SIM_LOCKSTEP:-0}                # 1: steps only when the controller answered
       ESB_SIM_WATCHDOG_CYCLES: ${ESB_SIM_WATCHDOG_CYCLES:-5}  # hold after this many cycles without a command
       ESB_RT_PRIORITY: ${ESB_RT_PRIORITY_SIMULATOR:-51}       # as `esb up`: one above the controller
     depends_on: [router, controller]
@@ -115,6 +117,7 @@ services:
       ESB_RT_PRIORITY: ${ESB_RT_PRIORITY_CONTROLLER:-50}
       # the scenario's safety section (joint limits) is loaded at start and fixed: no request can remove it
       ESB_CONTROLLER_SAFETY: ${ESB_SCENARIO:-paper}
+      ESB_CONTROLLER: ${ESB_CONTROLLER:-esb}  # esb, or hqp: the strict-hierarchy baseline
     volumes: ["${ESB_SECRETS:-./docker/secrets}/controller:/etc/esb/zenoh:ro"]
     restart: unless-stopped          # the simulator holds meanwhile (watchdog) and resumes on its commands
     healthcheck:

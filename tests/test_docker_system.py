@@ -147,7 +147,7 @@ def test_down_leaves_no_container_and_a_complete_log(stack):
     for topic in topics.TOPICS:
         if topic not in (topics.SERVICE_STATUS, topics.TRUE_TAG):  # the true tag only without a camera
             assert topic.key() in recorded, f"{topic.key()} missing from the log"
-    for service in ("router", "simulator", "vision", "controller", "recorder"):  # no camera process in lockstep
+    for service in ("router", "simulator", "camera", "vision", "controller", "recorder"):
         assert topics.service_status_key(service) in recorded
 
 

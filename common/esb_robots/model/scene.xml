@@ -11,7 +11,9 @@
   <visual>
     <global offwidth="1280" offheight="960"/>
     <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5" specular="0 0 0"/>
-    <quality shadowsize="0"/>
+    <!-- offsamples 0: no multisampling, which doubles the CPU renderer's time per frame and does not change where
+         vision finds the tag (README, Benchmarks: "Lockstep") -->
+    <quality shadowsize="0" offsamples="0"/>
   </visual>
 
   <asset>
