@@ -60,6 +60,16 @@ def test_service_table():
     assert env["ESB_ZENOH_CONNECT"] == "tcp/127.0.0.1:17000" and "ESB_ZENOH_LISTEN" not in env
 
 
+def test_lockstep_vision_and_no_camera_command_lines():
+    commands = launcher.service_commands(OPTS)
+    assert "--lockstep" in commands["vision"]  # every frame, in order: the controller waits for each detection
+    assert "--true-tag" not in commands["simulator"] and "--tag-source" not in commands["controller"]
+    blind = launcher.service_commands(launcher.UpOptions(**{**OPTS.__dict__, "camera": False}))
+    assert list(blind) == ["router", "simulator", "controller"]  # no vision without a camera
+    assert "--true-tag" in blind["simulator"]
+    assert blind["controller"][blind["controller"].index("--tag-source") + 1] == "simulator"
+
+
 def test_a_dead_service_is_reported_with_its_last_output():
     service = launcher.ServiceProcess(
         "boom", [sys.executable, "-c", "print('loading'); print('bad model'); raise SystemExit(3)"]
