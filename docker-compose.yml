@@ -31,9 +31,6 @@ x-esb-env: &esb-env
   ESB_GID: ${ESB_GID:-1000}
   ESB_LOGS: ${ESB_LOGS:-./logs}      # host paths, for the messages only
   ESB_SECRETS: ${ESB_SECRETS:-./docker/secrets}
-  # 1: the simulator steps only when the controller answered, vision takes every frame, the controller applies
-  # each frame's detection 10 cycles after it: a deterministic run (README, "Deterministic")
-  ESB_SIM_LOCKSTEP: ${ESB_SIM_LOCKSTEP:-0}
 
 x-esb-service: &esb-service
   image: ${ESB_IMAGE:-esb-stack:latest}
@@ -89,6 +86,7 @@ services:
     command: ["python", "/opt/esb-docker/healthcheck.py", "--wait", "controller", "--", "python", "-m", "esb_simulator"]
     environment:
       <<: *esb-env
+      ESB_SIM_LOCKSTEP: ${ESB_SIM_LOCKSTEP:-0}                # 1: steps only when the controller answered
       ESB_SIM_WATCHDOG_CYCLES: ${ESB_SIM_WATCHDOG_CYCLES:-5}  # hold after this many cycles without a command
       ESB_RT_PRIORITY: ${ESB_RT_PRIORITY_SIMULATOR:-51}       # as `esb up`: one above the controller
     depends_on: [router, controller]
