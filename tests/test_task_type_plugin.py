@@ -69,7 +69,7 @@ class PostureTask(Task, type_name="posture"):
         return {"joint": self.joint, "target": self.target, "k": self.k}
 
 
-UNTIL = 25.0  # [s of sim time]
+UNTIL = 60.0  # [s of sim time]: lockstep runs faster than real time, and the `esb` calls take seconds
 MAX_U = 0.2  # [rad/s] the joint velocity limit: the posture tasks alone would ask for up to 0.45
 W1 = {"name": "w1", "type": "posture", "joint": 0, "target": 0.5, "k": 1.0}  # from DEFAULT_Q0's 0
 W2 = {"name": "w2", "type": "posture", "joint": 3, "target": -0.4, "k": 2.0, "gain": 2.0}  # from DEFAULT_Q0's -1.3
