@@ -5,8 +5,9 @@ The scenario is paper_short's with its timeline compressed to 5 s, the look-at t
 and vision (each frame's detection applied 10 cycles after the frame, esb_controller.lockstep_tags), and with
 --no-camera (the simulator's true tag pose, the same way).
 
-Messages are matched by header.seq: every topic drops on congestion (a publisher never blocks on a slow
-reader), so the recorder may miss one now and then, which says nothing about the run; a few are allowed.
+Messages are matched by header.seq. In lockstep no topic drops on congestion (esb_runtime.session.declare_publisher's
+`lossless`), so each run's recording holds every message: none may be missing, even on a loaded machine (where
+the recorder, dropped to, once kept 283 of 2,773 states).
 """
 
 from __future__ import annotations
@@ -32,7 +33,6 @@ WALL_FIELDS = {  # per message type: the fields that hold wall-clock time (esb.p
 }
 STATES = (topics.JOINT_STATE, topics.JOINT_COMMAND, topics.CONTROLLER_STATUS)  # one per cycle
 TAGS = {True: topics.TAG_DETECTION, False: topics.TRUE_TAG}  # one per frame, with and without the camera
-MAX_UNRECORDED = 5  # per topic and run: messages the recorder may have missed (dropped on congestion)
 
 
 def _scenario(tmp_path: Path) -> Path:
@@ -111,8 +111,9 @@ def test_two_lockstep_runs_record_the_same_bits(tmp_path, camera):
         a, b = first[topic.name], second[topic.name]
         common = sorted(set(a) & set(b))
         expected = frames if topic in TAGS.values() else cycles
-        assert len(common) >= expected - 2 * MAX_UNRECORDED, (topic.name, len(a), len(b), expected)
-        assert max(common) - min(common) + 1 <= expected + 1, (topic.name, min(common), max(common))  # each once
+        # all of them: one less only where the first is seq 1 (or a frame fell just past the end)
+        assert len(common) >= expected - 1, (topic.name, len(a), len(b), expected)
+        assert max(common) - min(common) + 1 == len(common), (topic.name, min(common), max(common))  # no gap
         differing = [seq for seq in common if a[seq] != b[seq]]
         assert not differing, (
             f"{topic.name}: {len(differing)} of {len(common)} messages differ, the first with seq {differing[0]}"

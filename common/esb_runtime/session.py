@@ -86,7 +86,8 @@ def open_session(config: SessionConfig | None = None) -> zenoh.Session:
     return zenoh.open((config or SessionConfig.from_env()).to_zenoh())
 
 
-# Qos -> (express, priority). Every topic drops on congestion: a publisher never blocks on a slow reader.
+# Qos -> (express, priority). In real time every topic drops on congestion: a publisher never blocks on a slow
+# reader. A lockstep run is lossless instead (declare_publisher's `lossless`).
 _QOS: dict[Qos, tuple[bool, zenoh.Priority]] = {
     Qos.REALTIME: (True, zenoh.Priority.REAL_TIME),
     Qos.DATA: (False, zenoh.Priority.DATA),
@@ -94,12 +95,18 @@ _QOS: dict[Qos, tuple[bool, zenoh.Priority]] = {
 }
 
 
-def declare_publisher(session: zenoh.Session, topic: Topic, key: str) -> zenoh.Publisher:
-    """A publisher on `key` with the express flag, priority and congestion control of the topic's Qos."""
+def declare_publisher(session: zenoh.Session, topic: Topic, key: str, *, lossless: bool = False) -> zenoh.Publisher:
+    """A publisher on `key` with the express flag and priority of the topic's Qos.
+
+    It drops a sample on congestion, unless `lossless` (the services in lockstep): then the put waits until every
+    queue on the way has room, the router's towards each subscriber included, since the congestion control
+    travels with the sample. A lockstep run is not paced by the wall clock, so a slow reader (the recorder on a
+    loaded machine) slows the run down instead of losing samples: its recording is complete. Zenoh's router and
+    sessions queue only 2 batches per priority and drop after 1 ms (`transport/link/tx/queue`), which a loaded
+    machine exceeds all the time: a lockstep recording kept 283 of 2,773 states that way."""
     express, priority = _QOS[topic.qos]
-    return session.declare_publisher(
-        key, express=express, priority=priority, congestion_control=zenoh.CongestionControl.DROP
-    )
+    congestion = zenoh.CongestionControl.BLOCK if lossless else zenoh.CongestionControl.DROP
+    return session.declare_publisher(key, express=express, priority=priority, congestion_control=congestion)
 
 
 def latest_value_subscriber(session: zenoh.Session, key: str) -> zenoh.Subscriber:

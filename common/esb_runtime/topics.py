@@ -26,8 +26,8 @@ CYCLE_S = 0.003  # [s] the loop period: the simulator publishes one JointState p
 class Qos(Enum):
     """How a topic is published (see esb_runtime.session.declare_publisher)."""
 
-    REALTIME = "realtime"  # 3 ms loop: express, REAL_TIME priority, drop on congestion
-    DATA = "data"  # images: default batching, DATA priority, drop on congestion
+    REALTIME = "realtime"  # 3 ms loop: express, REAL_TIME priority, drop on congestion (but in lockstep)
+    DATA = "data"  # images: default batching, DATA priority, drop on congestion (but in lockstep)
     STATUS = "status"  # low-rate status and events
 
 

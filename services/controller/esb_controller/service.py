@@ -93,9 +93,10 @@ class ControllerService:
         self._queryable = session.declare_queryable(
             topics.controller_request_key(robot), zenoh.handlers.FifoChannel(64)
         )
-        self._command_pub = declare_publisher(session, topics.JOINT_COMMAND, topics.JOINT_COMMAND.key(robot))
-        self._status_pub = declare_publisher(session, topics.CONTROLLER_STATUS, topics.CONTROLLER_STATUS.key(robot))
-        self._event_pub = declare_publisher(session, topics.CONTROLLER_EVENT, topics.CONTROLLER_EVENT.key(robot))
+        self._command_pub, self._status_pub, self._event_pub = (
+            declare_publisher(session, t, t.key(robot), lossless=config.lockstep)
+            for t in (topics.JOINT_COMMAND, topics.CONTROLLER_STATUS, topics.CONTROLLER_EVENT)
+        )
         self.counters = dict.fromkeys(("dropped_messages", "requests", "rejected_requests", "skipped_states"), 0)
         self._solve_us: collections.deque[float] = collections.deque(maxlen=_SOLVE_WINDOW)
         self._last_state_seq: int | None = None

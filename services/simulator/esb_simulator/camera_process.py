@@ -87,11 +87,14 @@ class CameraProcess:
         startup_timeout_s: float = 60.0,
         policy: BackoffPolicy | None = None,
         nice: int = NICE,
+        lossless: bool = False,
     ) -> None:
-        """`nice`: the camera process's nice value (lockstep runs give it 0: there the run waits for its frames)."""
+        """`nice`: the camera process's nice value (lockstep runs give it 0: there the run waits for its frames);
+        `lossless`: its publishers wait on congestion instead of dropping (lockstep, session.declare_publisher)."""
         self._ctx = mp.get_context("spawn")
         self._args = (robot, session, width, height)
         self._nice = nice
+        self._lossless = lossless
         self._written = 0  # snapshots submitted
         self.waited_s = 0.0  # wall time submit() spent waiting for the camera to take the previous snapshot
         self._startup_timeout_s = startup_timeout_s
@@ -122,7 +125,15 @@ class CameraProcess:
             target=run,
             name="esb-camera",
             daemon=True,
-            args=(self._buffer.shared, counters, self._wake_reader, *self._args, int(base[0]), self._nice),
+            args=(
+                self._buffer.shared,
+                counters,
+                self._wake_reader,
+                *self._args,
+                int(base[0]),
+                self._nice,
+                self._lossless,
+            ),
         )
         process.start()
         return _Child(process, counters, time.monotonic(), base)
@@ -288,6 +299,7 @@ def run(
     height: int,
     seq_offset: int = 0,
     nice: int = NICE,
+    lossless: bool = False,
 ) -> None:
     """Entry point of the camera process."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group; the simulator ends us
@@ -299,7 +311,7 @@ def run(
     with service:
         try:
             node = CameraNode(
-                SnapshotBuffer.attach(shared_snapshot), shared_counters, service, width, height, seq_offset
+                SnapshotBuffer.attach(shared_snapshot), shared_counters, service, width, height, seq_offset, lossless
             )
         except Exception as exc:  # e.g. no GL
             print(f"esb_simulator camera: cannot start: {exc}", file=sys.stderr)
@@ -314,7 +326,14 @@ class CameraNode:
     """Inside the camera process: newest snapshot in, frames and status out."""
 
     def __init__(
-        self, buffer: SnapshotBuffer, shared_counters, service: Service, width: int, height: int, seq_offset: int = 0
+        self,
+        buffer: SnapshotBuffer,
+        shared_counters,
+        service: Service,
+        width: int,
+        height: int,
+        seq_offset: int = 0,
+        lossless: bool = False,
     ) -> None:
         self._buffer, self._shared = buffer, shared_counters
         # Snapshots written when the last one was taken; a restarted camera process starts from the newest
@@ -324,7 +343,7 @@ class CameraNode:
         self._latest: Snapshot | None = None
         self._status = service.status
         self._pubs = {
-            t.name: declare_publisher(service.session, t, t.key(service.robot))
+            t.name: declare_publisher(service.session, t, t.key(service.robot), lossless=lossless)
             for t in (topics.CAMERA_IMAGE, topics.CAMERA_CALIBRATION, topics.TRANSFORMS)
         }
         model = mujoco.MjModel.from_xml_path(str(iiwa.scene_path()))

@@ -171,7 +171,7 @@ class SimulatorService:
         self.session = service.session
         self._status = service.status
         self._pubs = {
-            t.name: declare_publisher(self.session, t, t.key(robot))
+            t.name: declare_publisher(self.session, t, t.key(robot), lossless=config.lockstep)
             for t in (
                 topics.JOINT_STATE,
                 topics.CAMERA_IMAGE,
@@ -203,7 +203,9 @@ class SimulatorService:
         cfg = self.config
         nice = 0 if cfg.lockstep else camera_process.NICE  # lockstep waits for every frame: no lower share
         model = self.robot.physics.model
-        return CameraProcess(cfg.robot, cfg.session, cfg.camera_width, cfg.camera_height, model.nq, nice=nice)
+        return CameraProcess(
+            cfg.robot, cfg.session, cfg.camera_width, cfg.camera_height, model.nq, nice=nice, lossless=cfg.lockstep
+        )
 
     def run(self, stop: threading.Event) -> None:
         """Cycle until `stop` is set or the simulation time reaches --until."""

@@ -46,7 +46,9 @@ class VisionService:
             self._image_sub = latest_value_subscriber(session, image_key)
         self._idle_s = _LOCKSTEP_IDLE_S if config.lockstep else _IDLE_S
         self._calib_sub = latest_value_subscriber(session, topics.CAMERA_CALIBRATION.key(robot))
-        self._tag_pub = declare_publisher(session, topics.TAG_DETECTION, topics.TAG_DETECTION.key(robot))
+        self._tag_pub = declare_publisher(
+            session, topics.TAG_DETECTION, topics.TAG_DETECTION.key(robot), lossless=config.lockstep
+        )
         self.intrinsics: Intrinsics | None = None
         self.counters = dict.fromkeys(("frames", "detections", "not_visible", "dropped_messages", "skipped_frames"), 0)
         self._latency_ms: collections.deque[float] = collections.deque(maxlen=_LATENCY_WINDOW)
