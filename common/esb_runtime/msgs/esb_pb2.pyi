@@ -17,7 +17,7 @@ class Header(_message.Message):
     def __init__(self, seq: _Optional[int] = ..., stamp: _Optional[float] = ..., wall_ns: _Optional[int] = ...) -> None: ...
 
 class JointState(_message.Message):
-    __slots__ = ("header", "names", "position", "velocity", "effort", "position_desired", "holding", "hold_reason", "last_command_seq", "lockstep", "command_state_seq", "command_latency_us", "camera_frame")
+    __slots__ = ("header", "names", "position", "velocity", "effort", "position_desired", "holding", "hold_reason", "last_command_seq", "lockstep", "command_state_seq", "command_latency_us", "camera_frame", "mode", "wrong_mode_commands")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     NAMES_FIELD_NUMBER: _ClassVar[int]
     POSITION_FIELD_NUMBER: _ClassVar[int]
@@ -31,6 +31,8 @@ class JointState(_message.Message):
     COMMAND_STATE_SEQ_FIELD_NUMBER: _ClassVar[int]
     COMMAND_LATENCY_US_FIELD_NUMBER: _ClassVar[int]
     CAMERA_FRAME_FIELD_NUMBER: _ClassVar[int]
+    MODE_FIELD_NUMBER: _ClassVar[int]
+    WRONG_MODE_COMMANDS_FIELD_NUMBER: _ClassVar[int]
     header: Header
     names: _containers.RepeatedScalarFieldContainer[str]
     position: _containers.RepeatedScalarFieldContainer[float]
@@ -44,23 +46,29 @@ class JointState(_message.Message):
     command_state_seq: int
     command_latency_us: float
     camera_frame: bool
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., effort: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., last_command_seq: _Optional[int] = ..., lockstep: _Optional[bool] = ..., command_state_seq: _Optional[int] = ..., command_latency_us: _Optional[float] = ..., camera_frame: _Optional[bool] = ...) -> None: ...
+    mode: str
+    wrong_mode_commands: int
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., effort: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., last_command_seq: _Optional[int] = ..., lockstep: _Optional[bool] = ..., command_state_seq: _Optional[int] = ..., command_latency_us: _Optional[float] = ..., camera_frame: _Optional[bool] = ..., mode: _Optional[str] = ..., wrong_mode_commands: _Optional[int] = ...) -> None: ...
 
 class JointCommand(_message.Message):
-    __slots__ = ("header", "state_seq", "velocity", "position", "hold", "reason")
+    __slots__ = ("header", "state_seq", "velocity", "position", "hold", "reason", "mode", "torque")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     STATE_SEQ_FIELD_NUMBER: _ClassVar[int]
     VELOCITY_FIELD_NUMBER: _ClassVar[int]
     POSITION_FIELD_NUMBER: _ClassVar[int]
     HOLD_FIELD_NUMBER: _ClassVar[int]
     REASON_FIELD_NUMBER: _ClassVar[int]
+    MODE_FIELD_NUMBER: _ClassVar[int]
+    TORQUE_FIELD_NUMBER: _ClassVar[int]
     header: Header
     state_seq: int
     velocity: _containers.RepeatedScalarFieldContainer[float]
     position: _containers.RepeatedScalarFieldContainer[float]
     hold: bool
     reason: str
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., state_seq: _Optional[int] = ..., velocity: _Optional[_Iterable[float]] = ..., position: _Optional[_Iterable[float]] = ..., hold: _Optional[bool] = ..., reason: _Optional[str] = ...) -> None: ...
+    mode: str
+    torque: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., state_seq: _Optional[int] = ..., velocity: _Optional[_Iterable[float]] = ..., position: _Optional[_Iterable[float]] = ..., hold: _Optional[bool] = ..., reason: _Optional[str] = ..., mode: _Optional[str] = ..., torque: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class TagDetection(_message.Message):
     __slots__ = ("header", "visible", "tag_id", "position", "bearing", "orientation", "image_seq", "latency_ms", "reprojection_error_px", "source")
@@ -103,7 +111,7 @@ class TaskStatus(_message.Message):
     def __init__(self, name: _Optional[str] = ..., type: _Optional[str] = ..., h: _Optional[float] = ..., delta: _Optional[float] = ..., priority: _Optional[int] = ..., suspended: _Optional[bool] = ...) -> None: ...
 
 class ControllerStatus(_message.Message):
-    __slots__ = ("header", "stack", "previous_stack", "transition_progress", "tasks", "v", "joint_limit_h", "velocity", "position_desired", "ee_position", "solve_us", "qp_status", "qp_count", "qp_failures", "dropped_messages", "holding", "hold_reason", "state_seq", "receive_us", "cycle_us", "yielding", "conflict_tol", "relations", "relations_stamp", "controller", "qp_solve_us")
+    __slots__ = ("header", "stack", "previous_stack", "transition_progress", "tasks", "v", "joint_limit_h", "velocity", "position_desired", "ee_position", "solve_us", "qp_status", "qp_count", "qp_failures", "dropped_messages", "holding", "hold_reason", "state_seq", "receive_us", "cycle_us", "yielding", "conflict_tol", "relations", "relations_stamp", "controller", "qp_solve_us", "mode", "torque", "torque_limit", "torque_margin", "torque_bound_active")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     STACK_FIELD_NUMBER: _ClassVar[int]
     PREVIOUS_STACK_FIELD_NUMBER: _ClassVar[int]
@@ -130,6 +138,11 @@ class ControllerStatus(_message.Message):
     RELATIONS_STAMP_FIELD_NUMBER: _ClassVar[int]
     CONTROLLER_FIELD_NUMBER: _ClassVar[int]
     QP_SOLVE_US_FIELD_NUMBER: _ClassVar[int]
+    MODE_FIELD_NUMBER: _ClassVar[int]
+    TORQUE_FIELD_NUMBER: _ClassVar[int]
+    TORQUE_LIMIT_FIELD_NUMBER: _ClassVar[int]
+    TORQUE_MARGIN_FIELD_NUMBER: _ClassVar[int]
+    TORQUE_BOUND_ACTIVE_FIELD_NUMBER: _ClassVar[int]
     header: Header
     stack: str
     previous_stack: str
@@ -156,7 +169,12 @@ class ControllerStatus(_message.Message):
     relations_stamp: float
     controller: str
     qp_solve_us: float
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., stack: _Optional[str] = ..., previous_stack: _Optional[str] = ..., transition_progress: _Optional[float] = ..., tasks: _Optional[_Iterable[_Union[TaskStatus, _Mapping]]] = ..., v: _Optional[_Iterable[float]] = ..., joint_limit_h: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., ee_position: _Optional[_Iterable[float]] = ..., solve_us: _Optional[float] = ..., qp_status: _Optional[str] = ..., qp_count: _Optional[int] = ..., qp_failures: _Optional[int] = ..., dropped_messages: _Optional[int] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., state_seq: _Optional[int] = ..., receive_us: _Optional[float] = ..., cycle_us: _Optional[float] = ..., yielding: _Optional[_Iterable[str]] = ..., conflict_tol: _Optional[float] = ..., relations: _Optional[_Iterable[_Union[TaskRelation, _Mapping]]] = ..., relations_stamp: _Optional[float] = ..., controller: _Optional[str] = ..., qp_solve_us: _Optional[float] = ...) -> None: ...
+    mode: str
+    torque: _containers.RepeatedScalarFieldContainer[float]
+    torque_limit: _containers.RepeatedScalarFieldContainer[float]
+    torque_margin: _containers.RepeatedScalarFieldContainer[float]
+    torque_bound_active: _containers.RepeatedScalarFieldContainer[bool]
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., stack: _Optional[str] = ..., previous_stack: _Optional[str] = ..., transition_progress: _Optional[float] = ..., tasks: _Optional[_Iterable[_Union[TaskStatus, _Mapping]]] = ..., v: _Optional[_Iterable[float]] = ..., joint_limit_h: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., ee_position: _Optional[_Iterable[float]] = ..., solve_us: _Optional[float] = ..., qp_status: _Optional[str] = ..., qp_count: _Optional[int] = ..., qp_failures: _Optional[int] = ..., dropped_messages: _Optional[int] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., state_seq: _Optional[int] = ..., receive_us: _Optional[float] = ..., cycle_us: _Optional[float] = ..., yielding: _Optional[_Iterable[str]] = ..., conflict_tol: _Optional[float] = ..., relations: _Optional[_Iterable[_Union[TaskRelation, _Mapping]]] = ..., relations_stamp: _Optional[float] = ..., controller: _Optional[str] = ..., qp_solve_us: _Optional[float] = ..., mode: _Optional[str] = ..., torque: _Optional[_Iterable[float]] = ..., torque_limit: _Optional[_Iterable[float]] = ..., torque_margin: _Optional[_Iterable[float]] = ..., torque_bound_active: _Optional[_Iterable[bool]] = ...) -> None: ...
 
 class TaskRelation(_message.Message):
     __slots__ = ("first", "second", "relation", "angle_deg")
