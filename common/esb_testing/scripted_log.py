@@ -1,0 +1,149 @@
+"""A scripted run written straight to an MCAP file: values chosen per cycle, no Zenoh, no clock.
+
+synthetic_log publishes a run over Zenoh in real time, so what reaches the file depends on timing; the
+tests of the `esb log` readers that assert exact figures need a file whose every value is known. Here
+the test describes each 3 ms cycle (a :class:`Cycle`) and :func:`write_log` turns it into the messages
+the simulator and the controller would publish (JointState, JointCommand, ControllerStatus and a
+ControllerEvent at each stack change), written with the recorder's own writer (esb_recorder's McapSink),
+so channels, schemas and metadata are those of a recording. Velocity and torque mode alike.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from esb_recorder.mcap_sink import McapSink
+from esb_runtime import topics
+from esb_runtime.modes import Mode
+from esb_runtime.msgs import esb_pb2 as pb
+
+START_NS = 1_700_000_000_000_000_000  # wall clock of the first cycle [ns]: any fixed value
+ANSWER_NS = 500_000  # a command is published this long after the state it answers [ns]: within the 3 ms deadline
+EMPTY = "empty"
+HOLD_REASON = "command timeout"  # the controller's name of the stack without tasks
+
+
+@dataclass
+class Cycle:
+    """One cycle of the scripted robot and controller, at simulation time ``t`` [s].
+
+    ``command`` is what JointCommand carries: u [rad/s] in velocity mode, tau - g(q) [Nm] in torque mode.
+    ``task_h``: h of every stability task the controller holds; a task's priority in the status is its
+    index in ``stack`` (-1 when not stacked). ``safety_h``: h of the safety tasks (always priority -1).
+    ``torque`` (tau with gravity [Nm]) and ``torque_limit`` (u_max per joint [Nm]) only in torque mode.
+    ``holding``: the robot's watchdog hold is engaged in this cycle. ``events``: (kind, detail) of further
+    ControllerEvents of this cycle, e.g. ("task_added", spec JSON); stack events are written by themselves.
+    """
+
+    t: float
+    stack: str
+    command: Sequence[float]
+    previous_stack: str = ""
+    progress: float = 1.0  # transition progress, 0..1, 1 when settled
+    task_h: dict[str, float] = field(default_factory=dict)
+    safety_h: dict[str, float] = field(default_factory=dict)
+    mode: Mode = Mode.VELOCITY
+    torque: Sequence[float] = ()
+    torque_limit: Sequence[float] = ()
+    holding: bool = False
+    events: Sequence[tuple[str, str]] = ()
+
+    @property
+    def stacked(self) -> list[str]:
+        """The stack's task names, highest priority first ([] for the empty stack)."""
+        return [] if self.stack == EMPTY else [n.strip() for n in self.stack.split("<")]
+
+
+def joint_names(n: int) -> list[str]:
+    return [f"joint_{i}" for i in range(1, n + 1)]
+
+
+def state_message(seq: int, c: Cycle, joints: list[str]) -> pb.JointState:
+    msg = pb.JointState(names=joints, position=[0.0] * len(joints), velocity=[0.0] * len(joints))
+    msg.header.seq, msg.header.stamp = seq, c.t
+    msg.holding, msg.hold_reason = c.holding, HOLD_REASON if c.holding else ""
+    msg.command_state_seq = max(seq - 1, 0)  # the previous state's answer, applied in this cycle
+    msg.command_latency_us = ANSWER_NS / 1e3 if seq > 1 else 0.0
+    return msg
+
+
+def command_message(seq: int, c: Cycle) -> pb.JointCommand:
+    msg = pb.JointCommand(state_seq=seq, mode=c.mode.value)
+    if c.mode is Mode.TORQUE:
+        msg.torque.extend(c.command)
+    else:
+        msg.velocity.extend(c.command)
+    msg.header.seq, msg.header.stamp = seq, c.t
+    return msg
+
+
+def status_message(seq: int, c: Cycle) -> pb.ControllerStatus:
+    """The controller's status as esb_controller.cycle fills it: stability tasks first, then the safety tasks."""
+    msg = pb.ControllerStatus(
+        stack=c.stack,
+        previous_stack=c.previous_stack,
+        transition_progress=c.progress,
+        mode=c.mode.value,
+        state_seq=seq,
+    )
+    msg.header.seq, msg.header.stamp = seq, c.t
+    stacked = c.stacked
+    for name, h in c.task_h.items():
+        msg.tasks.add(name=name, type="position", h=h, priority=stacked.index(name) if name in stacked else -1)
+    for name, h in c.safety_h.items():
+        msg.tasks.add(name=name, type="joint_limits", h=h, priority=-1)
+    if c.mode is Mode.TORQUE:
+        msg.torque.extend(c.torque)
+        msg.torque_limit.extend(c.torque_limit)
+        msg.torque_margin.extend(lim - abs(tau) for tau, lim in zip(c.torque, c.torque_limit, strict=True))
+        msg.torque_bound_active.extend(False for _ in c.torque)
+    else:
+        msg.velocity.extend(c.command)
+    return msg
+
+
+def write_log(
+    path: Path,
+    cycles: Iterable[Cycle],
+    robot: str = topics.DEFAULT_ROBOT,
+    model: str | None = None,
+    n_joints: int | None = None,
+) -> int:
+    """Write the cycles to a new MCAP file at ``path``, with the recorder's metadata (its ``robot``, and
+    ``model`` when given) and end-of-recording summary; returns the number of cycles written. The joints
+    are named joint_1..joint_n, n the length of the first command unless ``n_joints`` is given."""
+    sink = McapSink(path)
+    metadata: dict[str, object] = {"robot": robot, "software_version": "scripted"}
+    if model is not None:
+        metadata["model"] = model
+    sink.add_metadata("recorder", metadata)
+    keys = {t: t.key(robot) for t in (topics.JOINT_STATE, topics.JOINT_COMMAND, topics.CONTROLLER_STATUS)}
+    event_key = topics.CONTROLLER_EVENT.key(robot)
+    joints: list[str] | None = None if n_joints is None else joint_names(n_joints)
+    last_stack = EMPTY
+    seq = 0
+    for c in cycles:
+        seq += 1
+        joints = joints or joint_names(len(c.command))
+        wall_ns = START_NS + round(c.t * 1e9)
+        for topic, msg, ns in (
+            (topics.JOINT_STATE, state_message(seq, c, joints), wall_ns),
+            (topics.JOINT_COMMAND, command_message(seq, c), wall_ns + ANSWER_NS),
+            (topics.CONTROLLER_STATUS, status_message(seq, c), wall_ns + ANSWER_NS),
+        ):
+            sink.write(keys[topic], msg.SerializeToString(), topics.attachment(seq, c.t, ns), ns)
+        events = [(kind, c.stack, c.stack, detail) for kind, detail in c.events]
+        if c.stack != last_stack:  # the applied change, as the controller reports it
+            events.append(("stack", c.stack, last_stack, ""))
+            last_stack = c.stack
+        for kind, stack, previous, detail in events:
+            event = pb.ControllerEvent(kind=kind, stack=stack, previous_stack=previous, detail=detail)
+            event.header.seq, event.header.stamp = seq, c.t
+            ns = wall_ns + ANSWER_NS
+            sink.write(event_key, event.SerializeToString(), topics.attachment(seq, c.t, ns), ns)
+    messages = sum(counts.messages for counts in sink.counts.values())
+    sink.add_metadata("recording_summary", {"messages": str(messages), "dropped_messages": "0", "unknown_keys": []})
+    sink.finish()
+    return seq
