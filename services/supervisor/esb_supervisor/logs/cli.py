@@ -20,6 +20,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sub = log.add_subparsers(dest="log_command", metavar="SUBCOMMAND")
     info = sub.add_parser("info", help="duration, channels, gaps, cycle statistics, stack timeline")
     info.add_argument("file", type=Path)
+    info.add_argument(
+        "--json", action="store_true", help="the summary and the stack segments (sim time) as one JSON object"
+    )
     info.set_defaults(func=_info)
 
     plot = sub.add_parser("plot", help="PNG figures of CBFs, commands, joint positions and slacks")
@@ -59,8 +62,14 @@ def _info(args: argparse.Namespace) -> int:
     from esb_supervisor.logs.read import open_log
 
     with open_log(args.file) as log:
-        print(format_info(summarize(log)))
-        print("\n".join(format_conflicts(conflicts(log))))
+        if args.json:
+            from esb_supervisor.logs.info_json import dumps, info_object
+            from esb_supervisor.logs.segments import read_segments
+
+            print(dumps(info_object(summarize(log), *read_segments(log))))
+        else:
+            print(format_info(summarize(log)))
+            print("\n".join(format_conflicts(conflicts(log))))
     return 0
 
 
