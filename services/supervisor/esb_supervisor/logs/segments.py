@@ -208,13 +208,14 @@ def stack_segments(inputs: SegmentInputs) -> list[StackSegment]:
             runs.append([s])
     if not runs:
         return []
-    # Commands go to the segment whose interval holds their stamp; the last segment includes its end.
+    # A command goes to the last segment starting at or before its stamp; none before the first status or
+    # after the last one.
     starts = [run[0].stamp for run in runs]
     ends = [*starts[1:], runs[-1][-1].stamp]
     per_segment: list[list[CommandRow]] = [[] for _ in runs]
     for c in sorted(inputs.commands, key=lambda c: c.stamp):
         i = bisect.bisect_right(starts, c.stamp) - 1
-        if i >= 0 and (c.stamp < ends[i] or (i == len(runs) - 1 and c.stamp <= ends[i])):
+        if i >= 0 and c.stamp <= ends[-1]:
             per_segment[i].append(c)
     safety = inputs.safety_tasks()
     return [_segment(run, end, cmds, safety) for run, end, cmds in zip(runs, ends, per_segment, strict=True)]
