@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 
 from esb_recorder.mcap_sink import McapSink
@@ -115,7 +116,8 @@ def write_log(
     ``model`` when given) and end-of-recording summary; returns the number of cycles written. The joints
     are named joint_1..joint_n, n the length of the first command unless ``n_joints`` is given."""
     sink = McapSink(path)
-    metadata: dict[str, object] = {"robot": robot, "software_version": "scripted"}
+    start = datetime.fromtimestamp(START_NS / 1e9, UTC).isoformat()
+    metadata: dict[str, object] = {"robot": robot, "software_version": "scripted", "start_time": start}
     if model is not None:
         metadata["model"] = model
     sink.add_metadata("recorder", metadata)
