@@ -1,11 +1,13 @@
 """`esb log plot`: PNG figures of a run in the style of the paper's Figs. 11-13.
 
 Time is the simulation time of each message (header.stamp). Light grey bands mark stack
-transitions (ControllerStatus.transition_progress < 1), as in the paper.
+transitions (ControllerStatus.transition_progress < 1), as in the paper. A torque-mode log
+(ControllerStatus.mode "torque") gets one more figure: each joint's torque against its bounds.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,6 +30,9 @@ FIGURES: dict[str, tuple[float, float]] = {  # file name -> size in inches (pixe
     "fig13_slack_variables.png": (10, 6),
 }
 N_JOINTS = 7
+# Torque mode only (ControllerStatus.mode "torque"): one panel per joint, two columns, as many rows as needed.
+TORQUE_FIGURE = "fig14_joint_torques.png"
+TORQUE_PANEL_HEIGHT_IN = 1.8  # per row of panels [in]
 
 
 @dataclass
@@ -44,6 +49,9 @@ class Series:
     v: list[list[float]] = field(default_factory=list)
     state_t: list[float] = field(default_factory=list)
     q: list[list[float]] = field(default_factory=list)
+    torque_mode: bool = False  # some status has mode "torque"
+    torque: list[list[float]] = field(default_factory=list)  # tau [Nm], gravity included
+    torque_limit: list[list[float]] = field(default_factory=list)  # u_max per joint [Nm]
 
     def column(self, values: dict[int, float]) -> np.ndarray:
         out = np.full(len(self.t), np.nan)
@@ -72,6 +80,9 @@ def read_series(log: LogFile) -> Series:
             s.q_desired.append(list(msg.position_desired))
             s.progress.append(msg.transition_progress)
             s.v.append(list(msg.v))
+            s.torque_mode = s.torque_mode or msg.mode == "torque"
+            s.torque.append(list(msg.torque))
+            s.torque_limit.append(list(msg.torque_limit))
             for task in msg.tasks:
                 s.task_h.setdefault(task.name, {})[i] = task.h
                 s.task_delta.setdefault(task.name, {})[i] = task.delta
@@ -160,6 +171,34 @@ def _slacks(s: Series, fig: plt.Figure) -> None:
     bottom.set_xlabel("time [s]")
 
 
+def torque_figure_size(n_joints: int) -> tuple[float, float]:
+    """Size [in] of the torque figure for this many joints: two panels per row."""
+    return 10, TORQUE_PANEL_HEIGHT_IN * math.ceil(n_joints / 2) + 0.6
+
+
+def torque_joints(s: Series) -> int:
+    """Joints the torque figure has a panel for: the widest torque row (0: no torques in the log)."""
+    return s.ragged(s.torque).shape[1] if s.torque_mode else 0
+
+
+def _joint_torques(s: Series, fig: plt.Figure) -> None:
+    n = torque_joints(s)
+    tau, limit = s.ragged(s.torque), s.ragged(s.torque_limit)
+    axes = fig.subplots(math.ceil(n / 2), 2, sharex=True, squeeze=False).ravel()
+    for j, ax in enumerate(axes[:n]):
+        line = ax.plot(s.t, tau[:, j], label="$\\tau$")[0]
+        if j < limit.shape[1]:  # the bounds of the integral CBFs, u_max per joint
+            ax.plot(s.t, limit[:, j], "--", color=line.get_color(), alpha=0.7, label="$\\pm u_{max}$")
+            ax.plot(s.t, -limit[:, j], "--", color=line.get_color(), alpha=0.7, label="_lower bound")
+        _decorate(ax, s, f"$\\tau_{{{j + 1}}}$ [Nm]", f"joint {j + 1}", legend=j == 0)
+    for ax in axes[n:]:
+        ax.axis("off")
+    for ax in axes[max(n - 2, 0) : n]:  # the last panel of each column, whatever is below it
+        ax.set_xlabel("time [s]")
+        ax.tick_params(labelbottom=True)
+    fig.suptitle("Joint torques (gravity included) and their bounds $\\pm u_{max}$")
+
+
 _DRAW = {
     "fig11a_joint_limit_cbfs.png": _joint_limits,
     "fig11b_task_cbfs.png": _task_cbfs,
@@ -174,9 +213,12 @@ def plot_log(log: LogFile, directory: Path) -> list[Path]:
     if not series.t:
         raise CliError(f"{log.path}: no esb.ControllerStatus messages, nothing to plot")
     make_output_directory(directory)
+    figures = [(name, FIGURES[name], draw) for name, draw in _DRAW.items()]
+    if n_torques := torque_joints(series):
+        figures.append((TORQUE_FIGURE, torque_figure_size(n_torques), _joint_torques))
     written = []
-    for name, draw in _DRAW.items():
-        fig = plt.figure(figsize=FIGURES[name], dpi=DPI, layout="constrained")
+    for name, size, draw in figures:
+        fig = plt.figure(figsize=size, dpi=DPI, layout="constrained")
         try:
             draw(series, fig)
             path = directory / name
