@@ -214,3 +214,16 @@ def test_bad_input_gets_the_text_modes_error(tmp_path: Path, make, expected: str
     assert as_json.returncode == text.returncode == 2
     assert as_json.stderr == text.stderr and expected in as_json.stderr
     assert as_json.stdout == ""
+
+
+def test_a_stability_task_never_stacked_is_not_a_safety_task(tmp_path: Path) -> None:
+    """ "posture" is loaded at start-up and never stacked nor requested: only TaskStatus.safety tells it apart."""
+    cycles = [
+        Cycle(k * DT, "p1", [0.1, 0.2, 0.3], task_h={"p1": -0.1, "posture": -9.0}, safety_h={"joint_limits": 0.4})
+        for k in range(50)
+    ]
+    path = tmp_path / "posture.mcap"
+    write_log(path, cycles, robot="ur5")
+    out = info_json(path)
+    assert out["safety_tasks"] == ["joint_limits"]
+    assert out["segments"][0]["min_safety_h"] == pytest.approx(0.4)  # not posture's -9

@@ -94,7 +94,7 @@ def status_message(seq: int, c: Cycle) -> pb.ControllerStatus:
     for name, h in c.task_h.items():
         msg.tasks.add(name=name, type="position", h=h, priority=stacked.index(name) if name in stacked else -1)
     for name, h in c.safety_h.items():
-        msg.tasks.add(name=name, type="joint_limits", h=h, priority=-1)
+        msg.tasks.add(name=name, type="joint_limits", h=h, priority=-1, safety=True)
     if c.mode is Mode.TORQUE:
         msg.torque.extend(c.torque)
         msg.torque_limit.extend(c.torque_limit)

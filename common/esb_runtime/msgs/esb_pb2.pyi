@@ -95,20 +95,22 @@ class TagDetection(_message.Message):
     def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., visible: _Optional[bool] = ..., tag_id: _Optional[int] = ..., position: _Optional[_Iterable[float]] = ..., bearing: _Optional[_Iterable[float]] = ..., orientation: _Optional[_Iterable[float]] = ..., image_seq: _Optional[int] = ..., latency_ms: _Optional[float] = ..., reprojection_error_px: _Optional[float] = ..., source: _Optional[str] = ...) -> None: ...
 
 class TaskStatus(_message.Message):
-    __slots__ = ("name", "type", "h", "delta", "priority", "suspended")
+    __slots__ = ("name", "type", "h", "delta", "priority", "suspended", "safety")
     NAME_FIELD_NUMBER: _ClassVar[int]
     TYPE_FIELD_NUMBER: _ClassVar[int]
     H_FIELD_NUMBER: _ClassVar[int]
     DELTA_FIELD_NUMBER: _ClassVar[int]
     PRIORITY_FIELD_NUMBER: _ClassVar[int]
     SUSPENDED_FIELD_NUMBER: _ClassVar[int]
+    SAFETY_FIELD_NUMBER: _ClassVar[int]
     name: str
     type: str
     h: float
     delta: float
     priority: int
     suspended: bool
-    def __init__(self, name: _Optional[str] = ..., type: _Optional[str] = ..., h: _Optional[float] = ..., delta: _Optional[float] = ..., priority: _Optional[int] = ..., suspended: _Optional[bool] = ...) -> None: ...
+    safety: bool
+    def __init__(self, name: _Optional[str] = ..., type: _Optional[str] = ..., h: _Optional[float] = ..., delta: _Optional[float] = ..., priority: _Optional[int] = ..., suspended: _Optional[bool] = ..., safety: _Optional[bool] = ...) -> None: ...
 
 class ControllerStatus(_message.Message):
     __slots__ = ("header", "stack", "previous_stack", "transition_progress", "tasks", "v", "joint_limit_h", "velocity", "position_desired", "ee_position", "solve_us", "qp_status", "qp_count", "qp_failures", "dropped_messages", "holding", "hold_reason", "state_seq", "receive_us", "cycle_us", "yielding", "conflict_tol", "relations", "relations_stamp", "controller", "qp_solve_us", "mode", "torque", "torque_limit", "torque_margin", "torque_bound_active")

@@ -258,7 +258,7 @@ class ControlCycle:
             )
         for name, value in step.safety.items():
             task = c.safety[name]
-            status.tasks.add(name=name, type=task.type_name, h=float(np.min(value.h)), priority=-1)
+            status.tasks.add(name=name, type=task.type_name, h=float(np.min(value.h)), priority=-1, safety=True)
             if task.joint_limit_margins and not status.joint_limit_h:
                 status.joint_limit_h.extend(value.h.tolist())
         status.ee_position.extend(c.model.position(self.config.ee_frame).tolist())

@@ -7,11 +7,11 @@ first status of the next segment (the last one to its last status), and the join
 header.stamp falls in that interval are its commands (simulation time is taken not to go back: one
 simulator run).
 
-Safety tasks are the status.tasks entries with priority -1 that are not stability tasks: the controller
-lists every stability task it holds with priority -1 when it is not stacked, and the status does not
-mark which entries are safety tasks, so a stability task is recognised by having been stacked (a
-priority >= 0, or its name in a status's stack or previous stack) or added or removed by a request
-(a ControllerEvent task_added / task_removed) somewhere in the log. Safety tasks cannot be stacked.
+Safety tasks are the status.tasks entries marked `safety`. Logs from before that flag mark none: there they
+are the entries with priority -1 that are not stability tasks (the controller lists every stability task it
+holds with priority -1 when it is not stacked), a stability task being recognised by having been stacked (a
+priority >= 0, or its name in a status's stack or previous stack) or added or removed by a request (a
+ControllerEvent task_added / task_removed) somewhere in the log. Safety tasks cannot be stacked.
 """
 
 from __future__ import annotations
@@ -94,6 +94,7 @@ class SegmentInputs:
     statuses: list[StatusRow] = field(default_factory=list)
     commands: list[CommandRow] = field(default_factory=list)
     requested_tasks: set[str] = field(default_factory=set)  # added or removed by a request
+    flagged_safety: set[str] = field(default_factory=set)  # entries marked TaskStatus.safety
     joints: list[str] = field(default_factory=list)  # JointState.names of the first state
 
     def add(self, m: LoggedMessage) -> None:
@@ -114,6 +115,7 @@ class SegmentInputs:
                     tuple(msg.torque_margin),
                 )
             )
+            self.flagged_safety.update(t.name for t in msg.tasks if t.safety)
         elif m.schema == JOINT_COMMAND:
             values = msg.torque if mode_of(msg.mode) == Mode.TORQUE.value else msg.velocity
             self.commands.append(CommandRow(msg.header.stamp, tuple(values)))
@@ -124,6 +126,8 @@ class SegmentInputs:
 
     def safety_tasks(self) -> list[str]:
         """Names of the status.tasks entries that are safety tasks (see the module's docstring), sorted."""
+        if self.flagged_safety:
+            return sorted(self.flagged_safety)
         stability = set(self.requested_tasks)
         for s in self.statuses:
             stability.update(s.stacked_h, stack_tasks(s.stack), stack_tasks(s.previous_stack))
