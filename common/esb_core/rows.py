@@ -17,12 +17,16 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from esb_core.models.base import RobotModel
 from esb_core.stack import Stack
 from esb_core.tasks.base import Task, TaskValue
+
+if TYPE_CHECKING:  # esb_core.torque imports this module
+    from esb_core.torque import BoundReport
 
 
 class RowModel(ABC):
@@ -64,6 +68,14 @@ class RowModel(ABC):
     ) -> tuple[dict[str, float], dict[str, float]]:
         """(hdot, h') of each evaluated stability task, where the dynamics define them (torque mode)."""
         return {}, {}
+
+    def reset(self) -> None:
+        """Forget the state the commands carry from cycle to cycle (torque mode's dynamic extension), after
+        the robot held: the next command starts afresh. The kinematic rows carry none."""
+
+    def bound_report(self) -> BoundReport | None:
+        """The bound on the last command, where the row model has one (torque mode); None otherwise."""
+        return None
 
 
 class KinematicRows(RowModel):

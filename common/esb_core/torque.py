@@ -23,7 +23,9 @@ Torque bounds (Section V-B, VI-E):
   (Ames et al. [47]). u' = phi + v, phi = -k_u (tau - tau_qp) drives tau towards the QP solution and v
   is the minimal correction. We enforce the sampled-data form h_u(k+1) >= (1 - gamma_u dt) h_u(k), whose
   first-order expansion is -2 tau' u' + gamma_u h_u >= 0 and which, unlike that expansion, keeps
-  |tau| <= u_max exactly at any dt; its feasible set is a ball, so the minimal v is a projection.
+  |tau| <= u_max exactly at any dt; its feasible set is a ball, so the minimal v is a projection. With a
+  bound per joint (u_max a vector: a real robot's torque limits) there is one such CBF per joint,
+  h_u,i = u_max,i^2 - tau_i^2, and the feasible set is a box.
 * SATURATE: a-posteriori clipping of each joint torque to +-u_max (the comparison of Fig. 2).
 * NONE: tau = the QP solution.
 """
@@ -59,11 +61,23 @@ class TorqueConfig(ControllerConfig):
 
     gain2: float = 4.0  # gamma' of  hdot' + gamma' h' >= -delta
     bound: TorqueBound = TorqueBound.INTEGRAL
-    u_max: float = 60.0  # [Nm]: |tau| (2-norm) for INTEGRAL, each joint for SATURATE
+    # [Nm]: a number bounds |tau| (2-norm) for INTEGRAL and each joint for SATURATE; a vector (one entry per
+    # joint) bounds each joint, for both
+    u_max: float | np.ndarray = 60.0
     bound_gain: float = 50.0  # gamma_u of the integral CBF [1/s]
     tracking_gain: float = 100.0  # k_u of phi = -k_u (tau - tau_qp) [1/s]
     gravity_compensation: bool = True  # tau_n includes g(q)
     damping: float = 0.0  # tau_n includes -damping qd [Nm s/rad]
+
+
+@dataclass(frozen=True)
+class BoundReport:
+    """The torque bound this cycle: u_max per joint [Nm], the margin u_max - |tau| [Nm], and per joint whether
+    the bound changed the QP's torque (the integral CBF's correction v, or the clipping)."""
+
+    limit: np.ndarray
+    margin: np.ndarray
+    active: np.ndarray  # bool per joint
 
 
 @dataclass
@@ -89,6 +103,8 @@ class TorqueRows(RowModel):
         self.dynamics: DynamicModel = model
         self.config = config
         self.tau: np.ndarray | None = None  # state of the dynamic extension (INTEGRAL)
+        self.report: BoundReport | None = None  # the last command's bound (output)
+        self._tau_prev: np.ndarray | None = None  # the last command's torque, for the report
         self._t_prev = 0.0
         self._dyn: _Dynamics | None = None
         self._drift: dict[str, np.ndarray] = {}
@@ -178,7 +194,17 @@ class TorqueRows(RowModel):
     # --- the command: torque bounds -------------------------------------------------------------
     def output(self, u: np.ndarray, ok: bool, t: float) -> tuple[np.ndarray, np.ndarray]:
         tau_qp = u if ok else self.dynamics.gravity(self._cycle().q)  # a failed QP holds the arm against gravity
-        return tau_qp, self._bound(tau_qp, t)
+        tau = self._bound(tau_qp, t)
+        self._report(tau_qp, tau, t)
+        return tau_qp, tau
+
+    def reset(self) -> None:
+        """Forget the dynamic extension's torque: the next command starts from that cycle's QP solution (after
+        a hold, when the robot's torque was not this controller's)."""
+        self.tau = None
+
+    def bound_report(self) -> BoundReport | None:
+        return self.report
 
     def _bound(self, tau_qp: np.ndarray, t: float) -> np.ndarray:
         cfg = self.config
@@ -187,12 +213,31 @@ class TorqueRows(RowModel):
         if cfg.bound is TorqueBound.SATURATE:
             return np.clip(tau_qp, -cfg.u_max, cfg.u_max)
         if self.tau is None:  # the extension starts at the first QP solution, inside the bound
-            self.tau = project_to_ball(tau_qp, cfg.u_max)
+            self.tau = project_to_bound(tau_qp, cfg.u_max)
         else:
             dt = max(t - self._t_prev, 0.0)
             self.tau = integral_cbf_step(self.tau, tau_qp, dt, cfg.u_max, cfg.bound_gain, cfg.tracking_gain)
-        self._t_prev = t
         return self.tau.copy()
+
+    def _report(self, tau_qp: np.ndarray, tau: np.ndarray, t: float) -> None:
+        cfg, n = self.config, self.model.nq
+        limit = np.broadcast_to(np.asarray(cfg.u_max, float), (n,)).copy()
+        if cfg.bound is TorqueBound.INTEGRAL:  # v != 0: tau left the path phi towards tau_qp (integral_cbf_step)
+            dt = max(t - self._t_prev, 0.0)
+            previous = self._tau_prev if self._tau_prev is not None else tau
+            nominal = previous + min(cfg.tracking_gain * dt, 1.0) * (tau_qp - previous)
+            active = np.abs(tau - nominal) > 1e-9 * np.maximum(limit, 1.0)
+        elif cfg.bound is TorqueBound.SATURATE:
+            active = tau != tau_qp
+        else:
+            active = np.zeros(n, bool)
+        if np.ndim(cfg.u_max) == 0 and cfg.bound is TorqueBound.INTEGRAL:  # one bound on the 2-norm
+            margin = np.full(n, float(cfg.u_max) - float(np.linalg.norm(tau)))
+        else:
+            margin = limit - np.abs(tau)
+        self.report = BoundReport(limit, margin, active)
+        self._tau_prev = tau.copy()
+        self._t_prev = t
 
 
 def torque_controller(
@@ -220,15 +265,29 @@ def project_to_ball(x: np.ndarray, radius: float) -> np.ndarray:
     return x if norm <= radius else x * (radius / norm)
 
 
+def project_to_bound(x: np.ndarray, u_max: float | np.ndarray) -> np.ndarray:
+    """The nearest point of the ball |x| <= u_max (a number) or of the box |x_i| <= u_max_i (a vector)."""
+    if np.ndim(u_max) == 0:
+        return project_to_ball(x, float(u_max))
+    return np.clip(x, -u_max, u_max)
+
+
 def integral_cbf_step(
-    tau: np.ndarray, tau_qp: np.ndarray, dt: float, u_max: float, gamma_u: float, k_u: float
+    tau: np.ndarray, tau_qp: np.ndarray, dt: float, u_max: float | np.ndarray, gamma_u: float, k_u: float
 ) -> np.ndarray:
     """One step of tau_dot = phi + v: phi tracks tau_qp, v is the smallest change keeping
-    h_u(tau_next) >= (1 - gamma_u dt) h_u(tau), i.e. |tau_next| <= sqrt(u_max^2 - (1 - gamma_u dt) h_u(tau))."""
+    h_u(tau_next) >= (1 - gamma_u dt) h_u(tau), i.e. |tau_next| <= sqrt(u_max^2 - (1 - gamma_u dt) h_u(tau)).
+
+    u_max a number: h_u = u_max^2 - |tau|^2, a ball. u_max a vector [Nm]: one CBF per joint,
+    h_u,i = u_max,i^2 - tau_i^2, each |tau_i| within its own radius (a box: the projection is a clip)."""
     nominal = tau + min(k_u * dt, 1.0) * (tau_qp - tau)
-    h_u = u_max**2 - float(tau @ tau)
-    radius = np.sqrt(max(u_max**2 - max(1.0 - gamma_u * dt, 0.0) * h_u, 0.0))
-    return project_to_ball(nominal, radius)
+    decay = max(1.0 - gamma_u * dt, 0.0)
+    if np.ndim(u_max) == 0:
+        h_u = u_max**2 - float(tau @ tau)
+        return project_to_ball(nominal, float(np.sqrt(max(u_max**2 - decay * h_u, 0.0))))
+    u_max = np.asarray(u_max, float)
+    radius = np.sqrt(np.maximum(u_max**2 - decay * (u_max**2 - tau**2), 0.0))
+    return np.clip(nominal, -radius, radius)
 
 
 def rk4_step(
