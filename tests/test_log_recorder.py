@@ -119,7 +119,6 @@ def test_recorded_file_has_schemas_counts_and_decodes(recording: tuple[Path, Cou
     assert metadata["run_config"]["scenario"] == "paper"
     assert metadata["recorder"]["software_version"] and "record" in metadata["recorder"]["command_line"]
     summary_md = metadata["recording_summary"]
-    assert summary_md["dropped_messages"] == "0"
     assert json.loads(summary_md["unknown_keys"]) == ["esb/iiwa/debug/raw"]
     assert json.loads(summary_md["message_counts"])["esb/iiwa/joint_state"] == sent["esb/iiwa/joint_state"]
     assert attachments == ["scenario.yaml"]

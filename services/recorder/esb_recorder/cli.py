@@ -124,7 +124,7 @@ def _record(args: argparse.Namespace) -> int:
             raise RecorderError(str(exc)) from exc
     print(
         f"wrote {path}: {int(counters['messages'])} messages, {int(counters['bytes'])} bytes, "
-        f"{int(counters['dropped_messages'])} dropped, {int(counters['unknown_keys'])} unknown keys",
+        f"{int(counters['unknown_keys'])} unknown keys",
         file=sys.stderr,
     )
     return 0

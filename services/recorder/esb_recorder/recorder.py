@@ -1,9 +1,16 @@
 """`esb record`: writes every sample under esb/** into an MCAP file, payloads unchanged but for the camera's
 images, stored compressed by default (esb_recorder.images).
 
-Threads: the Zenoh callback only enqueues; the writer thread drains the queue into the file (compressing
-camera images on the way) and flushes it (chunk closed + fsync) every 0.2 s; the main thread publishes
-ServiceStatus twice a second and waits until the service is asked to stop, then finishes the file (summary and index).
+Threads: the samples wait in a Zenoh FIFO channel (RECEIVE_CAPACITY), filled by Zenoh's own thread without
+Python; the writer thread drains it into the file (compressing camera images on the way) and flushes it (chunk
+closed + fsync) every 0.2 s; the main thread publishes ServiceStatus twice a second and waits until the service
+is asked to stop, then finishes the file (summary and index).
+
+Why no Python callback: a callback runs on Zenoh's receiving thread and needs the GIL for every sample, which
+the writer thread holds while it writes; on a loaded machine the receiving thread waited for it often enough
+that the router's queue towards the recorder overflowed (real time: samples dropped there) or, in a lockstep
+run, whose samples wait rather than drop (esb_runtime.session.declare_publisher), stalled the whole loop for
+up to a second. A full channel makes Zenoh wait too, so it holds RECEIVE_CAPACITY samples: seconds of the loop.
 """
 
 from __future__ import annotations
@@ -18,14 +25,16 @@ from pathlib import Path
 import zenoh
 
 from esb_recorder.images import ImageStorage
-from esb_recorder.ingest_queue import IngestQueue, Received
 from esb_recorder.mcap_sink import McapSink, software_version
 from esb_runtime import topics
 from esb_runtime.service import Service, Status
 from esb_runtime.session import SessionConfig
 
 SERVICE = "recorder"
-IDLE_SLEEP_S = 0.002  # writer thread poll period when the queue is empty
+IDLE_SLEEP_S = 0.002  # writer thread poll period when the channel is empty
+# Samples the channel holds: about 3 s of the lockstep loop's ~3,300 samples a second, and since the camera's
+# images are 1 in 35 of them (30 Hz against the 3 ms topics), some 30 MB of raw images at most.
+RECEIVE_CAPACITY = 10_000
 
 
 @dataclass
@@ -45,7 +54,6 @@ class RecorderConfig:
 class Recorder:
     def __init__(self, config: RecorderConfig) -> None:
         self.config = config
-        self.queue = IngestQueue()
         self.sink = McapSink(config.path)
         self.start_ns = time.time_ns()
         self._stop_writer = threading.Event()
@@ -56,27 +64,15 @@ class Recorder:
 
             self.live = LiveView(config.foxglove_port)
 
-    # --- Zenoh callback: copy out and enqueue, nothing else -------------------------------
-    def on_sample(self, sample: zenoh.Sample) -> None:
-        receive_ns = time.time_ns()
-        attachment = sample.attachment
-        self.queue.offer(
-            Received(
-                str(sample.key_expr),
-                sample.payload.to_bytes(),
-                attachment.to_bytes() if attachment is not None else None,
-                receive_ns,
-            )
-        )
-
     # --- writer thread ----------------------------------------------------------------------
-    def _write_loop(self) -> None:
+    def _write_loop(self, subscriber: zenoh.Subscriber) -> None:
+        """Drain the channel into the file until asked to stop and nothing is left."""
         last_flush = time.monotonic()
         try:
             while True:
-                item = self.queue.take()
-                if item is not None:
-                    self._write(item)
+                sample = subscriber.try_recv()
+                if sample is not None:
+                    self._write(sample)
                 elif self._stop_writer.is_set():
                     break
                 else:
@@ -87,17 +83,20 @@ class Recorder:
         except BaseException as exc:  # surfaced by run(); the main thread stops the recording
             self._writer_error = exc
 
-    def _write(self, item: Received) -> None:
-        payload, message = item.payload, None
+    def _write(self, sample: zenoh.Sample) -> None:
+        # the log time is when the writer takes the sample: its arrival, within IDLE_SLEEP_S, while it keeps up
+        receive_ns = time.time_ns()
+        key, payload, message = str(sample.key_expr), sample.payload.to_bytes(), None
+        attachment = sample.attachment.to_bytes() if sample.attachment is not None else None
         images = self.config.images
-        if images.handles(item.key):
-            stored = images.store(item.payload)
+        if images.handles(key):
+            stored = images.store(payload)
             if stored is None:  # left out by the image rate
                 return
             payload, message = stored, images.message
-        self.sink.write(item.key, payload, item.attachment, item.receive_ns, message)
+        self.sink.write(key, payload, attachment, receive_ns, message)
         if self.live is not None:
-            self.live.log(item.key, payload, item.receive_ns, message)
+            self.live.log(key, payload, receive_ns, message)
 
     # --- status -------------------------------------------------------------------------------
     def counters(self) -> dict[str, float]:
@@ -105,9 +104,7 @@ class Recorder:
         return {
             "messages": float(sum(c.messages for c in counts)),
             "bytes": float(sum(c.bytes for c in counts)),
-            "dropped_messages": float(self.queue.dropped),
             "unknown_keys": float(len(self.sink.unknown_keys)),
-            "queued": float(len(self.queue)),
             "images_skipped": float(self.config.images.skipped),
         }
 
@@ -143,7 +140,6 @@ class Recorder:
                 "duration_s": f"{(end_ns - self.start_ns) / 1e9:.3f}",
                 "messages": str(int(counters["messages"])),
                 "bytes": str(int(counters["bytes"])),
-                "dropped_messages": str(self.queue.dropped),
                 "unknown_keys": sorted(self.sink.unknown_keys),
                 "message_counts": {key: c.messages for key, c in sorted(self.sink.counts.items())},
             },
@@ -152,15 +148,17 @@ class Recorder:
     def run(self, service: Service) -> dict[str, float]:
         """Record from the session of `service` until it is asked to stop; returns the final counters."""
         self._write_run_metadata()
-        writer = threading.Thread(target=self._write_loop, name="mcap-writer", daemon=True)
+        subscriber = service.session.declare_subscriber(
+            self.config.key_expr, zenoh.handlers.FifoChannel(RECEIVE_CAPACITY)
+        )
+        writer = threading.Thread(target=self._write_loop, args=(subscriber,), name="mcap-writer", daemon=True)
         try:
             writer.start()
-            subscriber = service.session.declare_subscriber(self.config.key_expr, self.on_sample)
             while not service.stop.wait(service.status.period_s) and self._writer_error is None:
                 service.status.publish(self._status("recording"))
-            subscriber.undeclare()  # nothing more enqueued: the writer can drain the queue and end
-            self._stop_writer.set()
+            self._stop_writer.set()  # the writer drains the channel, then ends
             writer.join()
+            subscriber.undeclare()
             if self._writer_error is None:
                 self._write_summary_metadata()
                 self.sink.finish()

@@ -232,9 +232,11 @@ def format_info(info: LogInfo) -> str:
     else:
         lines.append("stack timeline: no controller status or events in this log")
     if summary := info.metadata.get("recording_summary"):
+        # older recorders counted what their own queue dropped; the loss on the way is in "lost states" above
+        dropped = f"{summary['dropped_messages']} dropped, " if "dropped_messages" in summary else ""
         lines.append(
-            f"recorder: {summary.get('messages', '?')} messages, "
-            f"{summary.get('dropped_messages', '?')} dropped, unknown keys {summary.get('unknown_keys', '[]')}"
+            f"recorder: {summary.get('messages', '?')} messages, {dropped}"
+            f"unknown keys {summary.get('unknown_keys', '[]')}"
         )
     else:
         lines.append("recorder: no end-of-recording summary (recording not finished cleanly?)")
