@@ -12,6 +12,7 @@ the recorder, dropped to, once kept 283 of 2,773 states).
 
 from __future__ import annotations
 
+import itertools
 import subprocess
 import sys
 from pathlib import Path
@@ -98,6 +99,11 @@ def _run(scenario: Path, log: Path, camera: bool) -> dict[str, dict[int, bytes]]
     return out
 
 
+def _gaps(seqs: list[int]) -> list[tuple[int, int]]:
+    """The runs of seq numbers missing between the first and the last, as (first missing, last missing)."""
+    return [(x + 1, y - 1) for x, y in itertools.pairwise(seqs) if y > x + 1]
+
+
 @pytest.mark.integration
 @pytest.mark.slow
 @pytest.mark.parametrize("camera", [True, False], ids=["camera_and_vision", "no_camera"])
@@ -112,7 +118,8 @@ def test_two_lockstep_runs_record_the_same_bits(tmp_path, camera):
         common = sorted(set(a) & set(b))
         expected = frames if topic in TAGS.values() else cycles
         # all of them: one less only where the first is seq 1 (or a frame fell just past the end)
-        assert len(common) >= expected - 1, (topic.name, len(a), len(b), expected)
+        missing = {run: _gaps(sorted(seqs)) for run, seqs in (("first", a), ("second", b))}
+        assert len(common) >= expected - 1, (topic.name, len(a), len(b), expected, missing)
         assert max(common) - min(common) + 1 == len(common), (topic.name, min(common), max(common))  # no gap
         differing = [seq for seq in common if a[seq] != b[seq]]
         assert not differing, (

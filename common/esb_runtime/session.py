@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import collections
 import contextlib
+import functools
 import json
 import os
 import signal
@@ -82,8 +83,17 @@ class SessionConfig:
 
 
 def open_session(config: SessionConfig | None = None) -> zenoh.Session:
-    """A Zenoh session opened with `config` (default: SessionConfig.from_env()); raises zenoh.ZError."""
+    """A Zenoh session opened with `config` (default: SessionConfig.from_env()); raises zenoh.ZError.
+
+    Zenoh's own log goes to stderr at level error, or as $RUST_LOG says (e.g. RUST_LOG=zenoh=warn): a session
+    the router closed (a lease that expired, a blocked queue given up) is otherwise silent."""
+    _init_zenoh_log()
     return zenoh.open((config or SessionConfig.from_env()).to_zenoh())
+
+
+@functools.cache
+def _init_zenoh_log() -> None:
+    zenoh.init_log_from_env_or("error")
 
 
 # Qos -> (express, priority). In real time every topic drops on congestion: a publisher never blocks on a slow

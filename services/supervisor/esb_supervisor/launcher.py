@@ -28,6 +28,7 @@ from pathlib import Path
 import zenoh
 
 from esb_runtime import realtime, topics
+from esb_runtime.modes import MODE_ENV, MODES, Mode
 from esb_runtime.service import ServiceStatusPublisher, Status
 from esb_runtime.session import DEFAULT_ROUTER, PARENT_ENV, SessionConfig, open_session, parse_endpoints
 from esb_supervisor import client, scenario, secure, supervision
@@ -38,6 +39,11 @@ DEFAULT_RT_PRIORITY = 50
 STARTUP_TIMEOUT_S = 60.0  # the simulator builds its model and renderer before it is alive
 STOP_STEPS = ((signal.SIGINT, 5.0), (signal.SIGTERM, 3.0), (signal.SIGKILL, 2.0))
 TAIL_LINES = 20
+# In lockstep every session is a client of the router, so that all samples take one route, through the router:
+# peers link to each other directly (gossip), and on a loaded machine those links came and went during a run,
+# losing seconds of samples each time (a lockstep recording missed 1,919 of 2,656 states in two gaps). Through the
+# router nothing was lost, and the run was no slower (15 s of simulation in 10.0 s against 10.7 s as peers).
+LOCKSTEP_SESSION_MODE = "client"
 
 
 @dataclass(frozen=True)
@@ -54,6 +60,7 @@ class UpOptions:
     secure: Path | None = None  # --secure: this run's credentials folder (esb_supervisor.secure); None: open
     camera: bool = True  # False (--no-camera): no rendering, no vision; the tag's true pose from the simulator
     controller: str = "esb"  # the controller's QPs: "esb" (QP 13 per stack) or "hqp" (the strict hierarchy)
+    mode: str = "velocity"  # the joint interface (esb_runtime.modes): "velocity" or "torque"
 
 
 def service_commands(opts: UpOptions) -> dict[str, list[str]]:
@@ -76,12 +83,14 @@ def service_commands(opts: UpOptions) -> dict[str, list[str]]:
     # standing in for the robot, one level above the controller.
     rt = opts.rt_priority
     true_tag = [] if opts.camera else ["--true-tag"]
+    mode = ["--mode", opts.mode]  # both ends of the joint interface: a mismatch would only hold the robot
     commands["simulator"] = [
         *py,
         "esb_simulator",
         *robot,
         *lockstep,
         *true_tag,
+        *mode,
         "--rt-priority",
         str(rt + 1 if rt else 0),
     ]
@@ -99,6 +108,7 @@ def service_commands(opts: UpOptions) -> dict[str, list[str]]:
         *([] if opts.camera else ["--tag-source", "simulator"]),
         "--controller",
         opts.controller,
+        *mode,
         "--rt-priority",
         str(rt),
     ]
@@ -114,6 +124,8 @@ def service_env(opts: UpOptions) -> dict[str, str]:
         **{PARENT_ENV: str(os.getpid())},
     )  # the services stop by themselves if this process is killed
     env.pop("ESB_ZENOH_LISTEN", None)  # each service would otherwise try to bind the same port
+    if opts.lockstep:
+        env["ESB_ZENOH_MODE"] = LOCKSTEP_SESSION_MODE
     return env
 
 
@@ -126,20 +138,23 @@ def supervisor_session_config(opts: UpOptions) -> SessionConfig:
     """The session of `esb up` itself (liveliness, the scenario's requests, status/supervisor): with --secure
     a client with the supervisor's credentials."""
     config = SessionConfig.from_env(connect=[opts.router])
+    if opts.lockstep:
+        config.mode = LOCKSTEP_SESSION_MODE
     if opts.secure is not None:
         config.mode, config.config_file = "client", str(secure.config_path(opts.secure, "supervisor"))
     return config
 
 
 def _open_supervisor_session(opts: UpOptions, services: list[ServiceProcess]) -> zenoh.Session:
-    """A peer waits for its router; a client (--secure) fails while the router is not listening yet: retried
-    until the router is up, died, or STARTUP_TIMEOUT_S passed."""
+    """A peer waits for its router; a client (--secure, --lockstep) fails while the router is not listening yet:
+    retried until the router is up, died, or STARTUP_TIMEOUT_S passed."""
     deadline = time.monotonic() + STARTUP_TIMEOUT_S
+    config = supervisor_session_config(opts)
     while True:
         try:
-            return open_session(supervisor_session_config(opts))
+            return open_session(config)
         except zenoh.ZError:
-            if opts.secure is None or time.monotonic() > deadline:
+            if config.mode != "client" or time.monotonic() > deadline:
                 raise
             _check(services)  # the router died: its death report rather than a refused connection
             time.sleep(0.1)
@@ -455,6 +470,15 @@ def register(parser: argparse.ArgumentParser) -> None:
         "`esb reproduce hqp`, same stacks and transitions (env ESB_CONTROLLER, default %(default)s)",
     )
     parser.add_argument(
+        "--mode",
+        choices=MODES,
+        default=os.environ.get(MODE_ENV) or Mode.VELOCITY.value,
+        help="velocity: the controller commands joint velocities, which the simulator tracks by the FRI-like "
+        "law of eq. 55; torque: the controller solves the torque QP of Section V (torque bounds as integral "
+        f"CBFs) and the simulator applies its torques on top of gravity compensation (env {MODE_ENV}, "
+        "default %(default)s)",
+    )
+    parser.add_argument(
         "--rt-priority",
         type=realtime.priority_arg,
         metavar="N",
@@ -495,6 +519,7 @@ def options(args: argparse.Namespace, sc: scenario.Scenario) -> UpOptions:
         sc.path,
         min(rt, realtime.MAX_PRIORITY - 1),
         controller=args.controller,
+        mode=args.mode,
     )
 
 

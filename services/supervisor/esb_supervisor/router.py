@@ -1,6 +1,7 @@
 """`esb router`: a zenoh-python session in router mode (this stack has no zenohd binary).
 
-Services are peers that connect to it; it does discovery (gossip), data flows peer to peer.
+Services are peers that connect to it; it does discovery (gossip), data flows peer to peer (in lockstep, and
+with --secure, services are clients and data flows through it: esb_supervisor.launcher).
 Like every service it declares a liveliness token and publishes esb.ServiceStatus twice a second.
 """
 
