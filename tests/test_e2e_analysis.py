@@ -2,9 +2,9 @@
 `--controller hqp` (router, simulator, vision, controller, recorder as processes on loopback), then
 `esb stack analyze` (live, during the ESB run, and from the log), `esb log info`'s conflicts and `esb log compare`.
 
-One run per controller, shared by every test of the module. The conflicting stack p1 < p2 < v plays 16 s instead
+One run per controller, shared by every test of the module. The conflicting stack p1 < p2 < v plays 24 s instead
 of paper_short's 8: the live `esb stack analyze` and `esb status` run while it is on, and lockstep plays 8 s of
-simulation in about 4 s here, less than the two calls took on a loaded machine.
+simulation in about 4 s here, less than the two calls took on a loaded machine (16 s were not enough once).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from esb_supervisor.logs.read import LogFile
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 STATUS = "esb.ControllerStatus"
-SEGMENTS = [(1.0, 9.0, "p1 < v"), (9.0, 17.0, "p1 < z3 < v"), (17.0, 33.0, "p1 < p2 < v"), (33.0, 41.0, "p2 < p1 < v")]
+SEGMENTS = [(1.0, 9.0, "p1 < v"), (9.0, 17.0, "p1 < z3 < v"), (17.0, 41.0, "p1 < p2 < v"), (41.0, 49.0, "p2 < p1 < v")]
 
 
 def _scenario(tmp: Path) -> Path:
@@ -114,7 +114,7 @@ def test_each_controller_ran_the_scenario_and_counted_its_qps(runs, controller):
 
 @pytest.mark.parametrize("controller", ["esb", "hqp"])
 def test_the_status_names_the_yielding_task_and_its_table_one_relation(runs, controller):
-    settled = _in(runs[controller]["statuses"], 20.0, 33.0)  # p1 < p2 < v, near its steady state
+    settled = _in(runs[controller]["statuses"], 20.0, 41.0)  # p1 < p2 < v, near its steady state
     assert settled and all("p2" in s.yielding and "p1" not in s.yielding for s in settled)
     relation = {(r.first, r.second): r.relation for r in settled[-1].relations}
     assert relation[("p1", "p2")] == "dependent"
@@ -128,14 +128,14 @@ def test_log_info_lists_when_each_conflict_started_and_ended(runs):
     section = out.stdout.split("conflicts (tasks yielding, sim time):")[1]
     p2 = next(line for line in section.splitlines() if "p2 yields to p1 (dependent) in p1 < p2 < v" in line)
     start, end = (float(x.split()[0]) for x in p2.split(":")[0].split(" - "))
-    assert 17.0 <= start < 17.1 and 32.9 < end <= 33.1, p2
+    assert 17.0 <= start < 17.1 and 40.9 < end <= 41.1, p2
     p1 = next(line for line in section.splitlines() if "p1 yields to p2" in line and "p2 < p1 < v" in line)
     assert "the end" in p1  # still giving way when the run stops
 
 
 def test_stack_analyze_from_the_log_predicts_what_the_controller_then_does(runs):
     statuses = runs["esb"]["statuses"]
-    for at in (13.0, 20.0, 36.0):  # p1 < z3 < v, p1 < p2 < v, p2 < p1 < v
+    for at in (13.0, 20.0, 44.0):  # p1 < z3 < v, p1 < p2 < v, p2 < p1 < v
         out = esb("stack", "analyze", "--log", str(runs["esb"]["log"]), "--at", str(at), "--json")
         assert out.returncode == 0, out.stderr
         result = json.loads(out.stdout)
@@ -149,7 +149,7 @@ def test_stack_analyze_from_the_log_predicts_what_the_controller_then_does(runs)
         for task in result["tasks"]:  # the same QP at the same q: the same slack as the controller's
             assert task["delta"] == pytest.approx(delta[task["name"]], rel=2e-2, abs=1e-4), (at, task)
         assert set(result["yielding"]) == set(recorded.yielding)
-    assert any(line.startswith("p1 conflicts with p2 (") for line in result["sentences"])  # at 36 s: p2 < p1 < v
+    assert any(line.startswith("p1 conflicts with p2 (") for line in result["sentences"])  # at 44 s: p2 < p1 < v
 
 
 def test_stack_analyze_and_status_live_read_the_running_system(runs):
