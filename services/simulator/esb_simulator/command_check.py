@@ -5,7 +5,11 @@ A command is refused, and never applied, when it
 * answers no recent state: ``state_seq`` is 0 (none), newer than the latest published state (e.g. 2^63,
   or a command from an earlier run), older than the command in force, or more than ``max_age`` cycles old;
 * (unless it asks to hold) has the wrong number of entries, NaN or inf in u or q_d, a q_d beyond a joint's
-  position limit or a u beyond a joint's velocity limit (esb_robots.iiwa7, the KUKA data sheet).
+  position limit or a u beyond a joint's velocity limit (esb_robots.iiwa7, the KUKA data sheet);
+* in torque mode (unless it asks to hold): a torque of the wrong length, NaN or inf in it, or a torque beyond
+  a joint's torque limit (the command is added to gravity compensation; the sum is clipped to the limit too).
+
+A command of the other mode is refused by the watchdog before this check (esb_simulator.watchdog).
 
 A command with ``hold`` set only has to be fresh: it asks for less than any motion command.
 
@@ -31,10 +35,12 @@ def _vector(values: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class CommandLimits:
-    """The robot's bounds on a command: |q_d_i| <= position_i [rad] and |u_i| <= velocity_i [rad/s]."""
+    """The robot's bounds on a command: |q_d_i| <= position_i [rad] and |u_i| <= velocity_i [rad/s] (velocity
+    mode), |tau_i| <= torque_i [Nm] (torque mode)."""
 
     position: np.ndarray = field(default_factory=lambda: _vector(iiwa.POSITION_LIMITS))
     velocity: np.ndarray = field(default_factory=lambda: _vector(iiwa.VELOCITY_LIMITS))
+    torque: np.ndarray = field(default_factory=lambda: _vector(iiwa.TORQUE_LIMITS))  # [Nm]
     names: tuple[str, ...] = JOINT_NAMES
     both: np.ndarray = field(init=False, repr=False)  # position then velocity: one comparison for a whole command
 
@@ -54,12 +60,18 @@ def _beyond(what: str, values: np.ndarray, limits: np.ndarray, unit: str, names:
 
 
 def command_problem(
-    command: pb.JointCommand, latest_seq: int, max_age: int, in_force_seq: int = 0, limits: CommandLimits = IIWA7_LIMITS
+    command: pb.JointCommand,
+    latest_seq: int,
+    max_age: int,
+    in_force_seq: int = 0,
+    limits: CommandLimits = IIWA7_LIMITS,
+    torque: bool = False,
 ) -> str | None:
     """Why the robot refuses ``command``, or None when it takes it.
 
     latest_seq: header.seq of the latest published JointState; max_age: how many cycles old the state it
-    answers may be; in_force_seq: the state_seq of the command in force (0: none).
+    answers may be; in_force_seq: the state_seq of the command in force (0: none); torque: the robot runs in
+    torque mode (the command's torque is checked, not its u and q_d).
     """
     answered = command.state_seq
     if answered == 0:
@@ -73,6 +85,8 @@ def command_problem(
     if command.hold:
         return None
     n = len(limits.position)
+    if torque:
+        return _torque_problem(command, limits)
     if len(command.velocity) != n or len(command.position) != n:
         return (
             f"invalid command: {len(command.velocity)} velocities and {len(command.position)} positions, "
@@ -86,3 +100,15 @@ def command_problem(
     return _beyond("q_d", values[:n], limits.position, "rad", limits.names) or _beyond(
         "u", values[n:], limits.velocity, "rad/s", limits.names
     )
+
+
+def _torque_problem(command: pb.JointCommand, limits: CommandLimits) -> str | None:
+    tau = np.array([*command.torque], dtype=float)
+    n = len(limits.torque)
+    if tau.size != n:
+        return f"invalid torque command: {tau.size} torques, expected {n}"
+    if (np.abs(tau) <= limits.torque).all():
+        return None
+    if not np.isfinite(tau).all():
+        return "invalid torque command: NaN or inf in the torque"
+    return _beyond("torque", tau, limits.torque, "Nm", limits.names)

@@ -21,6 +21,14 @@ While any joint's r or qdot is outside its bounds, the whole arm tracks the boun
 joint: a heavy joint braking at full torque was otherwise carried past its speed limit by the reaction
 torques of the others. The applied torque is always clipped to TORQUE_LIMITS.
 
+Torque mode (:func:`guarded_torque`): the client's torque is applied on top of the robot's own gravity
+compensation, tau = tau_c + g(q), as KUKA's FRI torque mode and libfranka do: gravity is the robot's job at its
+own rate (every physics step), so a client's model error in g never lets the arm sag, and a zero command holds
+it where it is. The guard is the same, with r the velocity the torque is carrying the joints to over the
+guard's brake time, r = qdot + brake_time M^-1 (tau - bias): where r or qdot leaves the bounds the arm is
+servoed onto them instead, and where they stay inside the applied torque is the client's bit for bit
+(M (r - qdot) / brake_time + bias = tau, so the switch is continuous).
+
 Why a torque-side guard rather than MuJoCo's joint limits alone: MuJoCo's limit is a soft constraint that
 gives way in proportion to the force against it (joints 2 and 4 driven into their ranges at full torque
 reached 121.3 deg against 120 deg), and a stiffer one only shrinks that, while the guard brakes before the
@@ -159,6 +167,41 @@ def guarded_fri_torque(
     error = q_d - q
     tau = gains.k_u * (u - qdot) + gains.k_q * error + gravity
     r = u + (gains.k_q / gains.k_u) * error
+    return _guarded(tau, r, q, qdot, bias, mul_inertia, torque_limits, guard)
+
+
+def guarded_torque(
+    tau_c: np.ndarray,
+    q: np.ndarray,
+    qdot: np.ndarray,
+    gravity: np.ndarray,
+    bias: np.ndarray,
+    mul_inertia: Callable[[np.ndarray], np.ndarray],
+    solve_inertia: Callable[[np.ndarray], np.ndarray],
+    torque_limits: np.ndarray,
+    guard: JointGuard = IIWA7_GUARD,
+) -> tuple[np.ndarray, bool]:
+    """Torque mode inside the guard's bounds: the client's torque tau_c [Nm] on top of gravity compensation
+    g(q) [Nm], clipped to +-torque_limits [Nm], and whether the guard acted (module docstring).
+
+    bias and mul_inertia as :func:`guarded_fri_torque`; solve_inertia(tau) is M(q)^-1 tau [rad/s^2]."""
+    tau = tau_c + gravity
+    r = qdot + guard.brake_time * solve_inertia(tau - bias)
+    return _guarded(tau, r, q, qdot, bias, mul_inertia, torque_limits, guard)
+
+
+def _guarded(
+    tau: np.ndarray,
+    r: np.ndarray,
+    q: np.ndarray,
+    qdot: np.ndarray,
+    bias: np.ndarray,
+    mul_inertia: Callable[[np.ndarray], np.ndarray],
+    torque_limits: np.ndarray,
+    guard: JointGuard,
+) -> tuple[np.ndarray, bool]:
+    """tau [Nm] where the velocity r it steers to [rad/s] and qdot are within the guard's bounds at q, else the
+    inverse-dynamics servo onto the bounded r; clipped to +-torque_limits either way."""
     if guard.within(q, qdot, r):
         return np.minimum(np.maximum(tau, -torque_limits), torque_limits), False
     lower, upper = guard.bounds(q)

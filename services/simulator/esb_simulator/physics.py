@@ -9,7 +9,7 @@ import numpy as np
 
 from esb_robots import iiwa7 as iiwa
 from esb_runtime.topics import CYCLE_S
-from esb_simulator.fri import IIWA7_GUARD, PAPER_GAINS, FriGains, JointGuard, guarded_fri_torque
+from esb_simulator.fri import IIWA7_GUARD, PAPER_GAINS, FriGains, JointGuard, guarded_fri_torque, guarded_torque
 from esb_simulator.watchdog import Setpoint
 
 
@@ -72,8 +72,18 @@ class Simulation:
         mujoco.mj_mulM(self.model, self.data, out, accel)
         return out
 
+    def _solve_inertia(self, tau: np.ndarray) -> np.ndarray:
+        """M(q)^-1 tau [rad/s^2] for a joint torque [Nm], from the current step's factorised M (mj_step1)."""
+        out = np.zeros(self.model.nv)
+        mujoco.mj_solveM(self.model, self.data, out.reshape(1, -1), tau.reshape(1, -1))
+        return out
+
     def step(self, setpoint: Setpoint) -> None:
-        """One cycle: the torque law is evaluated at every physics step with the same setpoint."""
+        """One cycle: the torque law is evaluated at every physics step with the same setpoint (torque mode:
+        the setpoint's torque on top of gravity compensation, fri.guarded_torque)."""
+        if setpoint.torque is not None:
+            self._step_torque(setpoint.torque)
+            return
         tau = self.effort  # replaced by the last step's torque: substeps >= 1 (__init__)
         model, data = self.model, self.data
         for _ in range(self.substeps):
@@ -89,6 +99,27 @@ class Simulation:
                 iiwa.TORQUE_LIMITS,
                 self.guard,
                 self.gains,
+            )
+            self.guard_steps += guarded
+            self._ctrl[:] = tau
+            mujoco.mj_step2(model, data)
+        self.effort = tau
+
+    def _step_torque(self, tau_c: np.ndarray) -> None:
+        tau = self.effort
+        model, data = self.model, self.data
+        for _ in range(self.substeps):
+            mujoco.mj_step1(model, data)
+            tau, guarded = guarded_torque(
+                tau_c,
+                self._qpos,
+                self._qvel,
+                self.gravity(),
+                self._bias,
+                self._mul_inertia,
+                self._solve_inertia,
+                iiwa.TORQUE_LIMITS,
+                self.guard,
             )
             self.guard_steps += guarded
             self._ctrl[:] = tau

@@ -9,16 +9,24 @@ from __future__ import annotations
 import numpy as np
 
 from esb_robots.scene import JOINT_NAMES
+from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_simulator.physics import Simulation, Snapshot
 from esb_simulator.watchdog import DEFAULT_TIMEOUT_CYCLES, Watchdog
 
 
 class SimulatedRobot:
-    def __init__(self, q0: np.ndarray, watchdog_cycles: int = DEFAULT_TIMEOUT_CYCLES, lockstep: bool = False):
+    def __init__(
+        self,
+        q0: np.ndarray,
+        watchdog_cycles: int = DEFAULT_TIMEOUT_CYCLES,
+        lockstep: bool = False,
+        mode: Mode = Mode.VELOCITY,
+    ):
         self.physics = Simulation(np.asarray(q0, dtype=float))
-        self.watchdog = Watchdog(self.physics.q, watchdog_cycles)
+        self.watchdog = Watchdog(self.physics.q, watchdog_cycles, mode=mode)
         self.lockstep = lockstep
+        self.mode = mode
         self.seq = 1  # seq of the latest state; the controller answers it
 
     def cycle(self, command: pb.JointCommand | None) -> None:
@@ -40,6 +48,8 @@ class SimulatedRobot:
             hold_reason=wd.hold_reason,
             last_command_seq=wd.last_command_seq,
             lockstep=self.lockstep,
+            mode=self.mode.value,
+            wrong_mode_commands=wd.wrong_mode_commands,
         )
         msg.header.seq = self.seq
         msg.header.stamp = self.physics.time

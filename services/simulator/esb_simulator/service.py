@@ -1,8 +1,8 @@
 """The simulator service: MuJoCo iiwa 7 behind an FRI-like joint interface, over Zenoh.
 
     python -m esb_simulator [--lockstep] [--lockstep-timeout S] [--camera-hz HZ] [--camera-size WxH] [--true-tag]
-                            [--watchdog-cycles N] [--q0 Q1,...,Q7] [--until SECONDS] [--robot NAME]
-                            [--connect EP,...] [--listen EP,...] [--rt-priority N]
+                            [--mode velocity|torque] [--watchdog-cycles N] [--q0 Q1,...,Q7] [--until SECONDS]
+                            [--robot NAME] [--connect EP,...] [--listen EP,...] [--rt-priority N]
 
 Flags (environment variable in brackets, the flag wins):
   --robot NAME           keys live under esb/NAME/ [ESB_ROBOT, default iiwa]
@@ -12,6 +12,9 @@ Flags (environment variable in brackets, the flag wins):
   --camera-size WxH      rendered size [ESB_SIM_CAMERA_SIZE, 320x240]
   --true-tag             no camera: publish the tag's true pose in the camera frame at the camera rate on
                          simulator/tag instead (esb_simulator.true_tag) [ESB_SIM_TRUE_TAG=1]
+  --mode MODE            velocity (eq. 55) or torque (the command's torque on top of gravity compensation,
+                         esb_simulator.fri); a command of the other mode is refused and the robot holds
+                         [ESB_MODE, velocity]
   --watchdog-cycles N    hold after N cycles without a fresh command [ESB_SIM_WATCHDOG_CYCLES, 5]
   --q0 Q1,...,Q7         start configuration [rad] [ESB_SIM_Q0, esb_robots.iiwa7.DEFAULT_Q0]
   --until SECONDS        stop by itself at this simulation time
@@ -46,6 +49,7 @@ from google.protobuf.message import Message
 
 from esb_robots import iiwa7 as iiwa
 from esb_runtime import realtime, topics
+from esb_runtime.modes import MODE_ENV, Mode, parse_mode
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.service import Service, Status
 from esb_runtime.session import (
@@ -80,6 +84,7 @@ class SimulatorConfig:
     camera_height: int = 240
     true_tag: bool = False  # no camera: the tag's true pose on simulator/tag at the camera rate
     watchdog_cycles: int = 5
+    mode: Mode = Mode.VELOCITY
     q0: tuple[float, ...] = tuple(iiwa.DEFAULT_Q0)
     until_s: float | None = None
     rt_priority: int = 0  # SCHED_FIFO priority of every thread (esb_runtime.realtime); 0: normal scheduling
@@ -100,6 +105,7 @@ class SimulatorConfig:
         p.add_argument("--camera-hz", type=float, default=float(env.get("ESB_SIM_CAMERA_HZ", "30")))
         p.add_argument("--camera-size", default=env.get("ESB_SIM_CAMERA_SIZE", "320x240"))
         p.add_argument("--true-tag", action="store_true", default=env.get("ESB_SIM_TRUE_TAG", "0") == "1")
+        p.add_argument("--mode", default=env.get(MODE_ENV) or Mode.VELOCITY.value, help="velocity or torque")
         p.add_argument("--watchdog-cycles", type=int, default=int(env.get("ESB_SIM_WATCHDOG_CYCLES", "5")))
         p.add_argument("--q0", default=env.get("ESB_SIM_Q0"))
         p.add_argument("--until", type=float, default=None)
@@ -124,6 +130,10 @@ class SimulatorConfig:
                     f"--q0 {a.q0!r}: needs {iiwa.NV} finite angles within the joint limits "
                     f"±{np.round(iiwa.POSITION_LIMITS, 3).tolist()} rad"
                 )
+        try:
+            mode = parse_mode(a.mode)
+        except ValueError as exc:
+            raise ConfigError(f"--mode: {exc}") from None
         if a.watchdog_cycles < 1:
             raise ConfigError(f"--watchdog-cycles {a.watchdog_cycles}: must be at least 1")
         if a.camera_hz < 0:
@@ -137,6 +147,7 @@ class SimulatorConfig:
             camera_height=height,
             true_tag=a.true_tag,
             watchdog_cycles=a.watchdog_cycles,
+            mode=mode,
             q0=q0,
             until_s=a.until,
             rt_priority=a.rt_priority,
@@ -149,7 +160,8 @@ class SimulatorService:
 
     def __init__(self, config: SimulatorConfig, service: Service) -> None:
         self.config = config
-        self.robot = SimulatedRobot(np.array(config.q0), config.watchdog_cycles, config.lockstep)
+        self.robot = SimulatedRobot(np.array(config.q0), config.watchdog_cycles, config.lockstep, config.mode)
+        self._wrong_mode_said = 0  # wrong-mode commands when the last line about them was printed
         self.counters = dict(
             dropped_messages=0,
             cycles=0,
@@ -222,6 +234,8 @@ class SimulatorService:
             self._serve_requests()
             self.robot.cycle(wake.command)
             self.counters["cycles"] += 1
+            if self.robot.watchdog.wrong_mode_commands > self._wrong_mode_said:
+                self._say_wrong_mode()
             t2 = clock()
             frame = every > 0 and self.robot.seq % every == 0
             self._publish_state(wake.command, frame)
@@ -236,6 +250,15 @@ class SimulatorService:
             if cfg.until_s is not None and self.robot.physics.time >= cfg.until_s - 1e-9:
                 break
         self._status.publish(self._status_report())
+
+    def _say_wrong_mode(self) -> None:
+        """The event of commands in the other mode, on stderr: at the first and at 10, 100, 1000, ... of them
+        (every cycle's would flood the log; the count is in every JointState and in the status)."""
+        wd = self.robot.watchdog
+        n = wd.wrong_mode_commands
+        if self._wrong_mode_said == 0 or n >= 10 * max(self._wrong_mode_said, 1):
+            print(f"esb_simulator: holding, {n} command(s) refused: {wd.last_rejection}", file=sys.stderr, flush=True)
+            self._wrong_mode_said = n
 
     def _take_frame(self) -> None:
         snapshot = self.robot.snapshot()
@@ -333,6 +356,7 @@ class SimulatorService:
             c,
             holds=wd.holds,
             rejected_commands=wd.rejected_commands,
+            wrong_mode_commands=wd.wrong_mode_commands,
             ignored_commands=wd.ignored_commands,
             guard_steps=self.robot.physics.guard_steps,
             sim_time=self.robot.physics.time,

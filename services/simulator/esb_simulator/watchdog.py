@@ -34,6 +34,13 @@ A *good* command is one that passes the check and does not ask to hold.
 
 ``holding`` is true in HOLDING and OPERATOR_HOLD. N defaults to 5 cycles (15 ms). A re-arm in WAITING or
 RUNNING changes nothing.
+
+The robot runs in one mode (esb_runtime.modes): velocity (the setpoint is u, q_d for eq. 55) or torque (the
+setpoint carries the client's torque, applied on top of gravity compensation). A motion command of the other
+mode is a configuration error, not a glitch: it is refused, counted (``wrong_mode_commands``, also in
+``rejected_commands``) and the robot holds at once (HOLDING, with the reason), until a command of its mode
+comes. Every hold is the same in both modes: eq. 55 with u = 0 and q_d the held q, a damped joint impedance
+(k_q 36 Nm/rad, k_u 100 Nm s/rad) on top of gravity compensation.
 """
 
 from __future__ import annotations
@@ -43,6 +50,7 @@ from enum import Enum
 
 import numpy as np
 
+from esb_runtime.modes import Mode, command_mode
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_simulator.command_check import IIWA7_LIMITS, CommandLimits, command_problem
 
@@ -60,10 +68,12 @@ class WatchdogState(Enum):
 
 @dataclass(frozen=True)
 class Setpoint:
-    """What the joint interface tracks: u, joint velocity [rad/s], and q_d, joint position [rad]."""
+    """What the joint interface tracks: u, joint velocity [rad/s], and q_d, joint position [rad] (eq. 55); or
+    in torque mode torque, the client's joint torque [Nm] on top of gravity compensation (u, q_d unused)."""
 
     u: np.ndarray  # joint velocity [rad/s]
     q_d: np.ndarray  # joint position [rad]
+    torque: np.ndarray | None = None  # [Nm], torque mode
 
     @classmethod
     def hold(cls, q: np.ndarray) -> Setpoint:
@@ -76,12 +86,18 @@ class Watchdog:
     timeout_cycles is N, limits are the robot's command bounds."""
 
     def __init__(
-        self, q_start: np.ndarray, timeout_cycles: int = DEFAULT_TIMEOUT_CYCLES, limits: CommandLimits = IIWA7_LIMITS
+        self,
+        q_start: np.ndarray,
+        timeout_cycles: int = DEFAULT_TIMEOUT_CYCLES,
+        limits: CommandLimits = IIWA7_LIMITS,
+        mode: Mode = Mode.VELOCITY,
     ) -> None:
         if timeout_cycles < 1:
             raise ValueError(f"watchdog timeout must be at least 1 cycle, got {timeout_cycles}")
         self.timeout_cycles = timeout_cycles
         self.limits = limits
+        self.mode = mode
+        self.wrong_mode_commands = 0  # motion commands of the other mode: refused, and the robot held
         self.state = WatchdogState.WAITING
         self.hold_reason = ""
         self.setpoint = Setpoint.hold(q_start)
@@ -135,7 +151,22 @@ class Watchdog:
         if self.state is WatchdogState.OPERATOR_HOLD:
             self.ignored_commands += 1
             return
-        problem = command_problem(command, cycle, self.timeout_cycles, self._last_fresh_cycle, self.limits)
+        torque = self.mode is Mode.TORQUE
+        carried = command_mode(command.mode)
+        # checked by the rules of the mode it carries: a fresh, well-formed command of the other mode is the
+        # configuration error; a stale or malformed one is only rejected
+        problem = command_problem(
+            command, cycle, self.timeout_cycles, self._last_fresh_cycle, self.limits, carried is Mode.TORQUE
+        )
+        if carried is None and not command.hold:
+            problem = problem or f"command in unknown mode {command.mode!r}: use velocity or torque"
+        elif problem is None and not command.hold and carried is not None and carried is not self.mode:
+            self.wrong_mode_commands += 1
+            problem = (
+                f"command in {carried.value} mode refused: the robot runs in "
+                f"{self.mode.value} mode (start the controller with the same mode: esb up --mode, ESB_MODE)"
+            )
+            self._hold(q, WatchdogState.HOLDING, problem)
         if problem is not None:
             self.rejected_commands += 1
             self._rejected_since_taken += 1
@@ -150,7 +181,14 @@ class Watchdog:
         self.state = WatchdogState.RUNNING
         self.hold_reason = ""
         # [*field]: numpy reads a protobuf repeated field through its array protocol, several times slower
-        self.setpoint = Setpoint(np.array([*command.velocity], dtype=float), np.array([*command.position], dtype=float))
+        if torque:
+            self.setpoint = Setpoint(
+                np.zeros_like(q), np.array(q, dtype=float), np.array([*command.torque], dtype=float)
+            )
+        else:
+            self.setpoint = Setpoint(
+                np.array([*command.velocity], dtype=float), np.array([*command.position], dtype=float)
+            )
 
     def _hold(self, q: np.ndarray, state: WatchdogState, reason: str) -> None:
         if not self.holding:  # a hold in force keeps its position: the robot is already on it
