@@ -31,6 +31,7 @@ from esb_core.solvers import SOLVERS
 from esb_core.stack_analysis import DELTA_TOL
 from esb_robots.scene import EE_SITE
 from esb_runtime import realtime
+from esb_runtime.modes import MODE_ENV, Mode, parse_mode
 from esb_runtime.service import STATUS_PERIOD_S
 from esb_runtime.session import SessionConfig, positive_float
 from esb_runtime.topics import DEFAULT_ROBOT
@@ -57,6 +58,9 @@ class ControllerServiceConfig:
     safety_file: Path | None = None  # a scenario YAML; only its safety section (the hard limits) is loaded at start
     solver: str = "osqp"
     controller: str = "esb"  # "esb": QP (13) per stack; "hqp": the strict-hierarchy baseline (esb_core.hqp)
+    mode: Mode = Mode.VELOCITY  # velocity: u = qdot (eq. 7); torque: Section V's torque QP (esb_core.torque)
+    torque_damping: float = 50.0  # [Nm s/rad] torque mode: the nominal torque g(q) - damping qdot (TorqueConfig)
+    torque_gain2: float = 4.0  # [1/s] torque mode: gamma' of hdot' + gamma' h' >= -delta (eq. 50)
     conflict_tol: float = DELTA_TOL  # a stack task with slack delta above this is reported as yielding
     prioritization: Prioritization = Prioritization.RELAXED
     weights: QPWeights = field(default_factory=lambda: QPWeights(**vars(DEFAULT_WEIGHTS)))
@@ -89,6 +93,24 @@ class ControllerServiceConfig:
             "--robot",
             default=env.get("ESB_ROBOT", DEFAULT_ROBOT),
             help="robot name in the Zenoh keys (env ESB_ROBOT, default %(default)s)",
+        )
+        p.add_argument(
+            "--mode",
+            default=env.get(MODE_ENV) or cls.mode.value,
+            help="velocity (u = qdot) or torque (Section V: the torque QP, torque bounds as integral CBFs) "
+            f"(env {MODE_ENV}, default %(default)s)",
+        )
+        p.add_argument(
+            "--torque-damping",
+            type=float,
+            default=cls.torque_damping,
+            help="torque mode: damping of the nominal torque g(q) - damping qdot [Nm s/rad] (default %(default)s)",
+        )
+        p.add_argument(
+            "--torque-gain2",
+            type=positive_float,
+            default=cls.torque_gain2,
+            help="torque mode: gamma' of the auxiliary CBF rows, eq. 50 [1/s] (default %(default)s)",
         )
         p.add_argument(
             "--model",
@@ -194,6 +216,12 @@ class ControllerServiceConfig:
             p.error("--max-tasks must be >= 1")
         if a.lockstep_tag_delay < 1:
             p.error("--lockstep-tag-delay must be >= 1 cycle")
+        if a.torque_damping < 0:
+            p.error("--torque-damping must be >= 0")
+        try:
+            mode = parse_mode(a.mode)
+        except ValueError as exc:
+            p.error(f"--mode: {exc}")
         weights = QPWeights(l=a.l_delta, l_delta=a.l_delta, l_v=a.l_v, kappa=a.kappa)
         return cls(
             robot=a.robot,
@@ -202,6 +230,9 @@ class ControllerServiceConfig:
             safety_file=a.safety,
             solver=a.solver,
             controller=a.controller,
+            mode=mode,
+            torque_damping=a.torque_damping,
+            torque_gain2=a.torque_gain2,
             conflict_tol=a.conflict_tol,
             prioritization=Prioritization(a.prioritization),
             weights=weights,

@@ -14,6 +14,10 @@ No Zenoh here, so the safety rules are testable on their own:
 * A tag detection goes to every task that declares the TAG measurement, with the robot model at the
   image's stamp (from the recent joint states), so a look-at holds the tag fixed in the world between
   camera frames instead of stepping u.
+* Torque mode (the controller's row model is esb_core.torque.TorqueRows): the command is the bounded torque
+  of Section V less the model's gravity g(q), which the robot adds itself (esb_runtime.modes); there is no
+  q_d. Where velocity mode re-synchronises q_d, torque mode restarts the torque bound's dynamic extension
+  (RowModel.reset), so a resumed robot starts from that cycle's QP torque, not from one before the hold.
 """
 
 from __future__ import annotations
@@ -29,7 +33,9 @@ from esb_controller.config import ControllerServiceConfig
 from esb_controller.conflicts import ConflictReport
 from esb_controller.requests import Event
 from esb_core.controller import ControlStep, EsbController
+from esb_core.models.base import DynamicModel
 from esb_core.tasks import TAG, Measured, tasks_measuring
+from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
 
 
@@ -65,6 +71,12 @@ class ControlCycle:
         self.controller = controller
         self.config = config
         self.nq = controller.model.nq
+        self.mode = Mode(controller.rows.mode)
+        self._dynamics: DynamicModel | None = None  # torque mode: g(q), taken off the command
+        if self.mode is Mode.TORQUE:
+            if not isinstance(controller.model, DynamicModel):
+                raise TypeError(f"torque mode needs a model with dynamics; {type(controller.model).__name__} has none")
+            self._dynamics = controller.model
         self.q_d: np.ndarray | None = None
         self.u = np.zeros(self.nq)  # last commanded u (integrated into q_d over the next state interval)
         self.t: float | None = None  # sim time of the last state
@@ -126,7 +138,7 @@ class ControlCycle:
         if problem:
             return self._hold(state, problem)
         self._recent.append((t, q))
-        return self._control(state, q, t)
+        return self._control(state, q, qdot, t)
 
     def _q_at(self, stamp: float) -> np.ndarray | None:
         """The measured q at a sim stamp (the latest state at or before it), if still in the history."""
@@ -151,7 +163,7 @@ class ControlCycle:
         self.hold_reason = reason
         self.holds += 1
         self.u = np.zeros(self.nq)
-        cmd = self._command(state, self.u, hold=True, reason=reason)
+        cmd = self._command(state, None if self._dynamics else self.u, hold=True, reason=reason)
 
         def status() -> pb.ControllerStatus:
             msg = self._status_base(state, cmd)
@@ -160,37 +172,44 @@ class ControlCycle:
 
         return CycleOutput(cmd, status, events)
 
-    def _control(self, state: pb.JointState, q: np.ndarray, t: float) -> CycleOutput:
+    def _control(self, state: pb.JointState, q: np.ndarray, qdot: np.ndarray, t: float) -> CycleOutput:
         events: list[Event] = []
         resync = self._resync_reason(state, t)
+        torque_mode = self._dynamics is not None
         if resync:
             if not (resync == "simulator holding" and self._sim_holding):
                 events.append(Event("resync", str(self.controller.stack), "", resync))
                 self.resyncs += 1
             self.q_d, self.u = q.copy(), np.zeros(self.nq)
             self.hold_reason = ""
+            self.controller.rows.reset()
         elif self.q_d is None or self.t is None:  # _resync_reason answers "start-up" for these
             raise RuntimeError("no q_d to integrate before the first state")
-        else:
+        elif not torque_mode:
             self.q_d = self.q_d + self.u * (t - self.t)
         self._sim_holding = state.holding
         self.t = t
         t0 = time.perf_counter()
-        step = self.controller.step(q, t, evaluate_all=False)  # the rest is evaluated for the status
+        # the rest is evaluated for the status; qdot only where the rows need it (torque mode)
+        step = self.controller.step(q, t, qd=qdot if torque_mode else None, evaluate_all=False)
         solve_us = (time.perf_counter() - t0) * 1e6
-        if step.ok:
-            self.u = step.u
-            err = self.config.max_tracking_error
-            self.q_d = np.minimum(np.maximum(self.q_d, q - err), q + err)  # not np.clip: slower dispatch
+        if self._dynamics is not None:
+            cmd = self._command(state, torque=step.command - self._dynamics.gravity(q))
         else:
-            self.u = np.zeros(self.nq)  # q_d stays where it is (frozen) until the QP succeeds again
-        cmd = self._command(state, self.u)
+            if step.ok:
+                self.u = step.u
+                err = self.config.max_tracking_error
+                self.q_d = np.minimum(np.maximum(self.q_d, q - err), q + err)  # not np.clip: slower dispatch
+            else:
+                self.u = np.zeros(self.nq)  # q_d stays where it is (frozen) until the QP succeeds again
+            cmd = self._command(state, self.u)
 
         def status() -> pb.ControllerStatus:
             if not np.array_equal(self.controller.model.q, q):  # built late (after another input): back to q
                 self.controller.model.update(q)
             msg = self._status_base(state, cmd)
             self._fill_tasks(msg, step, t)
+            self._fill_torque(msg, step)
             msg.solve_us = solve_us
             msg.holding = state.holding
             msg.hold_reason = f"simulator: {state.hold_reason}" if state.holding else ""
@@ -210,14 +229,26 @@ class ControlCycle:
         return ""
 
     # --- messages ---------------------------------------------------------------------------
-    def _command(self, state: pb.JointState, u: np.ndarray, hold: bool = False, reason: str = "") -> pb.JointCommand:
+    def _command(
+        self,
+        state: pb.JointState,
+        u: np.ndarray | None = None,
+        hold: bool = False,
+        reason: str = "",
+        torque: np.ndarray | None = None,
+    ) -> pb.JointCommand:
+        """The command answering `state`: u [rad/s] and q_d in velocity mode, torque (tau - g) [Nm] in torque
+        mode; a hold carries neither in torque mode."""
         self._seq += 1
-        cmd = pb.JointCommand(state_seq=state.header.seq, hold=hold, reason=reason)
+        cmd = pb.JointCommand(state_seq=state.header.seq, hold=hold, reason=reason, mode=self.mode.value)
         cmd.header.seq = self._seq
         cmd.header.stamp = state.header.stamp
-        cmd.velocity.extend(u.tolist())
-        if self.q_d is not None:
-            cmd.position.extend(self.q_d.tolist())
+        if torque is not None:
+            cmd.torque.extend(torque.tolist())
+        if u is not None:
+            cmd.velocity.extend(u.tolist())
+            if self.q_d is not None:
+                cmd.position.extend(self.q_d.tolist())
         return cmd
 
     def _status_base(self, state: pb.JointState, cmd: pb.JointCommand) -> pb.ControllerStatus:
@@ -231,9 +262,21 @@ class ControlCycle:
         )
         status.header.seq = cmd.header.seq
         status.header.stamp = state.header.stamp
+        status.mode = self.mode.value
         status.velocity.extend(cmd.velocity)
         status.position_desired.extend(cmd.position)
         return status
+
+    def _fill_torque(self, status: pb.ControllerStatus, step: ControlStep) -> None:
+        """Torque mode: tau (gravity included) [Nm], and each joint's bound, margin and whether it acted."""
+        report = self.controller.rows.bound_report()
+        if self._dynamics is None:
+            return
+        status.torque.extend(np.asarray(step.command, float).tolist())
+        if report is not None:
+            status.torque_limit.extend(report.limit.tolist())
+            status.torque_margin.extend(report.margin.tolist())
+            status.torque_bound_active.extend(report.active.tolist())
 
     def _fill_tasks(self, status: pb.ControllerStatus, step: ControlStep, t: float) -> None:
         c = self.controller

@@ -30,10 +30,13 @@ from esb_controller.requests import Event, RequestHandler
 from esb_controller.schedule import StateSchedule
 from esb_controller.task_specs import add_from_spec, load_scenario_specs
 from esb_core.controller import ControllerConfig, EsbController
-from esb_core.hqp import hqp_velocity_controller
+from esb_core.hqp import hqp_torque_controller, hqp_velocity_controller
 from esb_core.models.pinocchio_model import PinocchioModel
 from esb_core.tasks import TAG, TaskSpecError, load_task_modules
+from esb_core.torque import TorqueBound, TorqueConfig, torque_controller
+from esb_robots.iiwa7 import TORQUE_LIMITS
 from esb_runtime import topics
+from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.service import Service, Status
 from esb_runtime.session import declare_publisher, latest_value_subscriber
@@ -51,7 +54,18 @@ def build_controller(config: ControllerServiceConfig) -> EsbController:
     load_task_modules()
     model = PinocchioModel.from_file(config.model_path or default_model_path())
     core = ControllerConfig(config.prioritization, config.weights, config.transition_time, config.solver)
-    if config.controller == "hqp":  # the baseline: same rows, stacks and transitions, a hierarchy per stack
+    controller: EsbController
+    if config.mode is Mode.TORQUE:  # Section V: the same stacks and transitions, rows from h' (eqs. 48-50)
+        torque = TorqueConfig(
+            **vars(core),
+            gain2=config.torque_gain2,
+            bound=TorqueBound.INTEGRAL,
+            u_max=np.array(TORQUE_LIMITS, dtype=float),
+            damping=config.torque_damping,
+        )
+        build = hqp_torque_controller if config.controller == "hqp" else torque_controller
+        controller = build(model, config=torque)
+    elif config.controller == "hqp":  # the baseline: same rows, stacks and transitions, a hierarchy per stack
         controller = hqp_velocity_controller(model, config=core)
     else:
         controller = EsbController(model, config=core)
