@@ -15,7 +15,8 @@
 # reason a service could not start.
 #
 # Variables: ESB_SCENARIO (shipped name or path in the image; default paper = eq. 56, paper_short for
-# tests), ESB_SIM_LOCKSTEP, ESB_SIM_WATCHDOG_CYCLES, ESB_CONTROLLER (esb or hqp), ESB_ROBOT, ESB_UID/ESB_GID (the services' user, owner
+# tests), ESB_SIM_LOCKSTEP, ESB_SIM_WATCHDOG_CYCLES, ESB_CONTROLLER (esb or hqp), ESB_MODE (velocity or torque, for the
+# simulator and the controller together), ESB_ROBOT, ESB_UID/ESB_GID (the services' user, owner
 # of the files in ./logs), ESB_RT_PRIORITY_CONTROLLER / _SIMULATOR / _ROUTER (SCHED_FIFO priorities,
 # default 50 / 51 / 52; 0: normal scheduling), ESB_IMAGES (how the recorder stores camera images: jpeg,
 # png or raw; esb record --images),
@@ -88,6 +89,7 @@ services:
       <<: *esb-env
       ESB_SIM_LOCKSTEP: ${ESB_SIM_LOCKSTEP:-0}                # 1: steps only when the controller answered
       ESB_SIM_WATCHDOG_CYCLES: ${ESB_SIM_WATCHDOG_CYCLES:-5}  # hold after this many cycles without a command
+      ESB_MODE: ${ESB_MODE:-velocity}                         # the joint interface: velocity or torque
       ESB_RT_PRIORITY: ${ESB_RT_PRIORITY_SIMULATOR:-51}       # as `esb up`: one above the controller
     depends_on: [router, controller]
     volumes: ["${ESB_SECRETS:-./docker/secrets}/simulator:/etc/esb/zenoh:ro"]
@@ -116,6 +118,7 @@ services:
       # the scenario's safety section (joint limits) is loaded at start and fixed: no request can remove it
       ESB_CONTROLLER_SAFETY: ${ESB_SCENARIO:-paper}
       ESB_CONTROLLER: ${ESB_CONTROLLER:-esb}  # esb, or hqp: the strict-hierarchy baseline
+      ESB_MODE: ${ESB_MODE:-velocity}         # as the simulator's: a command of the other mode only holds the robot
     volumes: ["${ESB_SECRETS:-./docker/secrets}/controller:/etc/esb/zenoh:ro"]
     restart: unless-stopped          # the simulator holds meanwhile (watchdog) and resumes on its commands
     healthcheck:

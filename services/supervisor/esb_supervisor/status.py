@@ -5,6 +5,7 @@ from __future__ import annotations
 import zenoh
 
 from esb_runtime import topics
+from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.service import SCHED_FIFO_COUNTER
 from esb_supervisor.client import alive_services, latest_samples
 from esb_supervisor.status_conflicts import conflict_lines
@@ -68,8 +69,9 @@ def report(session: zenoh.Session, robot: str) -> tuple[list[str], set[str]]:
         hold = f"holding ({state.hold_reason})" if state.holding else "running"
         lines.append(
             f"simulator: t={state.header.stamp:.3f} s  seq {state.header.seq}  {hold}  "
-            f"lockstep {'on' if state.lockstep else 'off'}  "
+            f"lockstep {'on' if state.lockstep else 'off'}  mode {state.mode or 'velocity'}  "
             f"last command seq {state.last_command_seq}"
+            + (f"  wrong-mode commands {state.wrong_mode_commands}" if state.wrong_mode_commands else "")
         )
     if ctrl := _decode(topics.CONTROLLER_STATUS, samples.get(controller_key)):
         hold = f"  holding ({ctrl.hold_reason})" if ctrl.holding else ""
@@ -79,4 +81,19 @@ def report(session: zenoh.Session, robot: str) -> tuple[list[str], set[str]]:
             f"dropped {ctrl.dropped_messages}{hold}"
         )
         lines += [f"  {line}" for line in conflict_lines(ctrl)]
+        if line := torque_line(ctrl):
+            lines.append(f"  {line}")
     return lines, alive
+
+
+def torque_line(ctrl: pb.ControllerStatus) -> str:
+    """Torque mode: tau per joint [Nm], the smallest margin to its bound and which bounds act; "" otherwise."""
+    if ctrl.mode != "torque" or not ctrl.torque:
+        return ""
+    tau = " ".join(f"{t:.1f}" for t in ctrl.torque)
+    line = f"torque [Nm]: {tau}"
+    if ctrl.torque_margin:
+        j = min(range(len(ctrl.torque_margin)), key=lambda i: ctrl.torque_margin[i])
+        line += f"  smallest margin {ctrl.torque_margin[j]:.1f} Nm (joint {j + 1})"
+    active = [str(i + 1) for i, a in enumerate(ctrl.torque_bound_active) if a]
+    return line + f"  bounds acting: {', '.join(active) if active else 'none'}"
