@@ -70,6 +70,34 @@ def test_lockstep_vision_and_no_camera_command_lines():
     assert blind["controller"][blind["controller"].index("--tag-source") + 1] == "simulator"
 
 
+def test_the_mode_goes_to_both_ends_of_the_joint_interface_and_lockstep_sessions_are_clients():
+    for mode in ("velocity", "torque"):
+        commands = launcher.service_commands(launcher.UpOptions(**{**OPTS.__dict__, "mode": mode}))
+        for name in ("simulator", "controller"):
+            assert commands[name][commands[name].index("--mode") + 1] == mode, name
+    assert launcher.service_env(OPTS)["ESB_ZENOH_MODE"] == "client"  # lockstep: every sample via the router
+    assert launcher.supervisor_session_config(OPTS).mode == "client"
+    realtime_env = launcher.service_env(launcher.UpOptions(**{**OPTS.__dict__, "lockstep": False}))
+    assert realtime_env.get("ESB_ZENOH_MODE", "peer") == os.environ.get("ESB_ZENOH_MODE", "peer")
+
+
+@pytest.mark.parametrize(
+    "args, env, expected",
+    [
+        (["--mode", "bogus"], {}, "invalid choice: 'bogus'"),
+        ([], {"ESB_MODE": "bogus"}, "ESB_MODE='bogus': unknown mode 'bogus': use one of velocity, torque"),
+    ],
+)
+def test_an_unknown_mode_is_refused_before_anything_starts(args, env, expected):
+    result = subprocess.run(
+        [sys.executable, "-m", "esb_supervisor", "up", "--dry-run", *args],
+        capture_output=True,
+        text=True,
+        env={**os.environ, **env},
+    )
+    assert result.returncode != 0 and expected in result.stderr, result.stderr
+
+
 def test_a_dead_service_is_reported_with_its_last_output():
     service = launcher.ServiceProcess(
         "boom", [sys.executable, "-c", "print('loading'); print('bad model'); raise SystemExit(3)"]

@@ -28,7 +28,7 @@ from pathlib import Path
 import zenoh
 
 from esb_runtime import realtime, topics
-from esb_runtime.modes import MODE_ENV, MODES, Mode
+from esb_runtime.modes import MODE_ENV, MODES, Mode, parse_mode
 from esb_runtime.service import ServiceStatusPublisher, Status
 from esb_runtime.session import DEFAULT_ROUTER, PARENT_ENV, SessionConfig, open_session, parse_endpoints
 from esb_supervisor import client, scenario, secure, supervision
@@ -519,8 +519,16 @@ def options(args: argparse.Namespace, sc: scenario.Scenario) -> UpOptions:
         sc.path,
         min(rt, realtime.MAX_PRIORITY - 1),
         controller=args.controller,
-        mode=args.mode,
+        mode=_mode(args.mode),
     )
+
+
+def _mode(value: str) -> str:
+    """--mode, or $ESB_MODE (which argparse does not check against the choices), checked."""
+    try:
+        return parse_mode(value).value
+    except ValueError as exc:
+        raise CliError(f"{MODE_ENV}={value!r}: {exc}" if value == os.environ.get(MODE_ENV) else str(exc)) from None
 
 
 def run_up(args: argparse.Namespace) -> int:
