@@ -67,7 +67,8 @@ def test_local_credentials_are_private_and_removed(monkeypatch, tmp_path):
 
 def test_the_launcher_gives_each_service_its_own_credentials(tmp_path):
     assert launcher.secure_env(OPTS, "vision") == {}  # the default: no credentials, peers
-    assert launcher.supervisor_session_config(OPTS).mode == "peer"
+    realtime = launcher.UpOptions(**{**OPTS.__dict__, "lockstep": False})  # lockstep sessions are clients
+    assert launcher.supervisor_session_config(realtime).mode == "peer"
     opts = launcher.UpOptions(**{**OPTS.__dict__, "secure": tmp_path})
     for name in launcher.service_commands(opts):
         env = launcher.secure_env(opts, name)
