@@ -15,6 +15,7 @@ from esb_robots import scenario_path
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_simulator.robot import SimulatedRobot
+from esb_simulator.true_tag import TrueTag
 
 
 @pytest.fixture()
@@ -84,3 +85,19 @@ def test_a_hold_restarts_the_dynamic_extension_from_the_next_qp_torque(setup):
     out = cycle.on_state(held)
     assert [e.kind for e in out.events] == ["resync"]
     np.testing.assert_allclose(out.status.torque, rows.tau)  # restarted from this cycle's QP torque
+
+
+def test_a_look_at_task_whose_tag_goes_stale_blends_out_without_a_crash(setup):
+    """A stale v is still evaluated while the previous stack blends out: its row needs the drift term too
+    (it raised KeyError 'v' in the live torque controller, and the service's restart held the robot 4.5 s)."""
+    cycle, handler, robot = setup
+    handler.handle(pb.Request(command="stack.set", argument="p1 < v"), 0.0)
+    tag = TrueTag(robot.physics.model, 320, 240)
+    for k in range(300):  # one detection, then none: v goes stale after vision_max_age (0.25 s)
+        if k == 0:
+            cycle.on_detection(tag.detection(robot.snapshot()))
+        out = cycle.on_state(robot.joint_state())
+        robot.cycle(out.command)
+    status = out.status
+    assert status.qp_failures == 0 and not status.holding
+    assert next(t for t in status.tasks if t.name == "v").suspended

@@ -176,12 +176,15 @@ class EsbController:
         status after the command is out (evaluate_rest)."""
         rows = self.rows
         if rows.needs_cycle_state:
+            # every task that may give a row: the available ones, and those that can still be evaluated on old
+            # data, which a transition blends out (a look-at whose tag went stale, still in the previous stack)
             rows.begin_cycle(
                 self.model,
                 q,
                 qd,
                 t,
-                {name: task for name, task in self.tasks.items() if task.available(t)} | self.safety,
+                {name: task for name, task in self.tasks.items() if task.available(t) or task.can_evaluate()}
+                | self.safety,
             )
         self.model.update(q)
         effective = self._effective(self.stack, t)

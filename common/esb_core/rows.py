@@ -43,7 +43,8 @@ class RowModel(ABC):
         self, model: RobotModel, q: np.ndarray, qd: np.ndarray | None, t: float, tasks: Mapping[str, Task]
     ) -> None:
         """Per-cycle state, before the model is updated to q: tasks are the ones that may give rows this
-        cycle (the available stability tasks and every safety task). The kinematic rows need none."""
+        cycle (the stability tasks that are available or can still be evaluated, and every safety task). The
+        kinematic rows need none."""
 
     @abstractmethod
     def task_rows(
