@@ -6,7 +6,11 @@ Cases, each over >= 2000 cycles in one process, so the ratios compare like with 
   * iiwa-sized kinematic problem (7 joints, 3 stability tasks, 14 joint-limit rows), OSQP and DAQP;
   * the planar 3-link arm (VI-C tasks), OSQP and DAQP;
   * torque mode during a stack swap (every cycle inside the transition): ESB (2 QPs) against the HQP
-    baseline (2 x 3 QPs), OSQP and DAQP.
+    baseline (2 x 3 QPs), OSQP and DAQP;
+  * the live controller on the iiwa, velocity and torque mode side by side, OSQP and DAQP: built as the
+    controller service builds it (build_controller, paper_short's tasks and limits) and driven through its
+    ControlCycle in the paper's stack p1 < z3 < v, closed in-process with the simulator's robot of the same
+    mode and the simulator's true tag (esb up --no-camera) at the camera rate feeding the look-at task.
 Prints a table and writes results/controller.json. Targets: iiwa p50 <= 150 us, p99 <= 500 us;
 ESB >= 2x cheaper than HQP per cycle during a transition.
 """
@@ -14,6 +18,7 @@ ESB >= 2x cheaper than HQP per cycle during a transition.
 from __future__ import annotations
 
 import argparse
+import math
 import platform
 import time
 from pathlib import Path
@@ -21,6 +26,11 @@ from pathlib import Path
 import numpy as np
 from bench_support import write_results
 
+import esb_simulator  # noqa: F401  (picks the headless GL backend; mujoco is imported after it)
+from esb_controller.config import ControllerServiceConfig
+from esb_controller.cycle import ControlCycle
+from esb_controller.requests import RequestHandler
+from esb_controller.service import build_controller
 from esb_core.controller import ControllerConfig, EsbController
 from esb_core.hqp import hqp_torque_controller
 from esb_core.models import PinocchioModel, PlanarArm
@@ -29,9 +39,19 @@ from esb_core.tasks.joint_limits import JointLimitTask
 from esb_core.tasks.position import CoordinateTask, PositionTask
 from esb_core.tasks.trajectory import trajectory_from_spec
 from esb_core.torque import TorqueConfig, rk4_step, torque_controller
+from esb_robots import iiwa7
+from esb_runtime.modes import Mode
+from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.topics import CYCLE_S
+from esb_simulator.robot import SimulatedRobot
+from esb_simulator.service import SimulatorConfig
+from esb_simulator.true_tag import TrueTag
+from esb_supervisor.scenario import StackChange, TimelineCursor
+from esb_supervisor.scenario import load as load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 IIWA = ROOT / "common/esb_robots/model/iiwa7.xml"
+LIVE_STACK = "p1 < z3 < v"  # the paper's second segment: a position, a coordinate and the look-at task
 
 
 def _stats(us: list[float]) -> dict[str, float]:
@@ -112,6 +132,81 @@ def torque_transition(controller_type, solver: str, cycles: int, dt: float = 1e-
     }
 
 
+def live(mode: Mode, solver: str, cycles: int) -> dict:
+    """The live iiwa controller in `mode`, hot: step (EsbController.step, the status's solve_us) and cycle
+    (ControlCycle.on_state up to the command) [us] over `cycles` 3 ms cycles of LIVE_STACK. paper_short's
+    timeline is played up to LIVE_STACK (from the start pose straight into it the look-at loses the tag and
+    velocity mode then asks for more than the joints' speed limits), and LIVE_STACK then kept past its segment's
+    end; timing starts once its blend in (transition_time) and 50 more cycles are over, so every timed cycle
+    solves one settled QP."""
+    scenario = load_scenario("paper_short")
+    timeline = [c for c in scenario.timeline if c.time <= _segment_start(scenario.timeline, LIVE_STACK)]
+    config = ControllerServiceConfig(tasks_file=scenario.path, solver=solver, mode=mode)
+    controller = build_controller(config)
+    cycle = ControlCycle(controller, config)
+    requests = RequestHandler(controller, config.vision_max_age)
+    while controller.build_spare_qp():  # as the service does before its first state
+        pass
+    robot = SimulatedRobot(np.array(iiwa7.DEFAULT_Q0), mode=mode)
+    camera = SimulatorConfig()
+    tags = TrueTag(robot.physics.model, camera.camera_width, camera.camera_height)
+    player = TimelineCursor(tuple(timeline))
+    settle = math.ceil(config.transition_time / CYCLE_S) + 50  # cycles from LIVE_STACK's start to the first timed
+    step_us: list[float] = []
+    cycle_us: list[float] = []
+    qps: list[int] = []
+    margins: list[float] = []
+    frames = visible = holding = warmup = k = 0
+    while len(step_us) < cycles:
+        for change in player.due(robot.physics.time):
+            reply, _ = requests.handle(pb.Request(command="stack.set", argument=change.stack), robot.physics.time)
+            if not reply.ok:
+                raise SystemExit(f"stack.set {change.stack}: {reply.error}")
+            if change.stack == LIVE_STACK:
+                warmup = k + settle
+        timed = player.done and k >= warmup
+        if k % camera.camera_every == 0:  # the tag's true pose at this cycle's state, at the camera rate
+            tag = tags.detection(robot.snapshot())
+            frames += timed
+            visible += timed and tag.visible
+            cycle.on_detection(tag, requests.vision_tasks())
+        state = robot.joint_state()
+        start = time.perf_counter()
+        out = cycle.on_state(state)
+        elapsed = (time.perf_counter() - start) * 1e6
+        status = out.status  # the service builds it every cycle too, after sending the command
+        if timed:
+            step_us.append(status.solve_us)
+            cycle_us.append(elapsed)
+            qps.append(status.qp_count)
+            margins.extend(status.torque_margin)
+            holding += state.holding
+        robot.cycle(out.command)
+        k += 1
+    result = {
+        **_stats(step_us),
+        "cycle_p50_us": float(np.median(cycle_us)),
+        "cycle_p99_us": float(np.percentile(cycle_us, 99)),
+        "stack": LIVE_STACK,
+        "mode": mode.value,
+        "cycles": cycles,
+        "warmup_cycles": warmup,
+        "qp_per_cycle": float(np.mean(qps)),
+        "qp_failures": controller.qp_failures,
+        "holding_states": holding,
+        "tag_frames_visible": visible,
+        "tag_frames": frames,
+    }
+    if margins:  # torque mode: how close the torques came to the robot's limits [Nm]
+        result["min_torque_margin_nm"] = float(min(margins))
+    return result
+
+
+def _segment_start(timeline: tuple[StackChange, ...], stack: str) -> float:
+    """Sim time [s] at which `timeline` first sets `stack`."""
+    return next(c.time for c in timeline if c.stack == stack)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cycles", type=int, default=3000, help="timed cycles per case (>= 2000)")
@@ -124,6 +219,8 @@ def main() -> None:
         results[f"planar_kinematic_{solver}"] = kinematic(_planar, solver, args.cycles)
         results[f"torque_transition_esb_{solver}"] = torque_transition(torque_controller, solver, args.cycles)
         results[f"torque_transition_hqp_{solver}"] = torque_transition(hqp_torque_controller, solver, args.cycles)
+        for mode in (Mode.VELOCITY, Mode.TORQUE):  # one after the other: the ratio compares like with like
+            results[f"iiwa_live_{mode.value}_{solver}"] = live(mode, solver, args.cycles)
     ratios = {}
     for solver in ("osqp", "daqp"):
         esb, hqp = results[f"torque_transition_esb_{solver}"], results[f"torque_transition_hqp_{solver}"]
@@ -132,15 +229,21 @@ def main() -> None:
     for robot in ("iiwa", "planar"):
         osqp_p50, daqp_p50 = (results[f"{robot}_kinematic_{s}"]["p50_us"] for s in ("osqp", "daqp"))
         ratios[f"{robot}_osqp_over_daqp_p50"] = osqp_p50 / daqp_p50
+    for solver in ("osqp", "daqp"):
+        velocity, torque = results[f"iiwa_live_velocity_{solver}"], results[f"iiwa_live_torque_{solver}"]
+        for p in ("p50", "p99"):
+            ratios[f"iiwa_live_torque_over_velocity_{p}_{solver}"] = torque[f"{p}_us"] / velocity[f"{p}_us"]
     results["ratios"] = ratios
     for name, r in results.items():
         if isinstance(r, dict) and "p50_us" in r:
             extra = ""
             if "solve_p50_us" in r:
                 extra = f"  solve p50 {r['solve_p50_us']:7.1f}  QPs/cycle {r['qp_per_cycle']:.0f}"
+            elif "cycle_p50_us" in r:
+                extra = f"  cycle p50 {r['cycle_p50_us']:7.1f}  p99 {r['cycle_p99_us']:7.1f}"
             print(f"{name:32s} p50 {r['p50_us']:7.1f} us  p99 {r['p99_us']:7.1f} us{extra}")
     for name, value in ratios.items():
-        print(f"{name:32s} {value:5.2f}")
+        print(f"{name:40s} {value:5.2f}")
     write_results(args.out, results)
     print(f"wrote {args.out}")
 
