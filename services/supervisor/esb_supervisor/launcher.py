@@ -42,7 +42,8 @@ TAIL_LINES = 20
 # In lockstep every session is a client of the router, so that all samples take one route, through the router:
 # peers link to each other directly (gossip), and on a loaded machine those links came and went during a run,
 # losing seconds of samples each time (a lockstep recording missed 1,919 of 2,656 states in two gaps). Through the
-# router nothing was lost, and the run was no slower (15 s of simulation in 10.0 s against 10.7 s as peers).
+# router nothing was lost, and the run was no slower (15 s of simulation in 10.0 s with --secure's client
+# sessions against 10.7 s as peers, without the camera).
 LOCKSTEP_SESSION_MODE = "client"
 
 
