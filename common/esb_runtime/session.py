@@ -108,14 +108,21 @@ _QOS: dict[Qos, tuple[bool, zenoh.Priority]] = {
 def declare_publisher(session: zenoh.Session, topic: Topic, key: str, *, lossless: bool = False) -> zenoh.Publisher:
     """A publisher on `key` with the express flag and priority of the topic's Qos.
 
-    It drops a sample on congestion, unless `lossless` (the services in lockstep): then the put waits until every
-    queue on the way has room, the router's towards each subscriber included, since the congestion control
+    It drops a sample on congestion, unless `lossless` (the services in lockstep) and the topic is one of the
+    3 ms loop's (Qos.REALTIME: states, commands, controller statuses, tag detections): then the put waits until
+    every queue on the way has room, the router's towards each subscriber included, since the congestion control
     travels with the sample. A lockstep run is not paced by the wall clock, so a slow reader (the recorder on a
     loaded machine) slows the run down instead of losing samples: its recording is complete. Zenoh's router and
     sessions queue only 2 batches per priority and drop after 1 ms (`transport/link/tx/queue`), which a loaded
-    machine exceeds all the time: a lockstep recording kept 283 of 2,773 states that way."""
+    machine exceeds all the time: a lockstep recording kept 283 of 2,773 states that way.
+
+    Camera images, calibration and transforms still drop: a reader cut off the network holds a waiting sample for
+    Zenoh's 5 s (`congestion_control/block/wait_before_close`) before the router gives it up, and vision cut off
+    in a Docker test stalled the whole run that long. Their readers take them from channels that never make Zenoh
+    wait (vision's ring, the recorder's FIFO), so they do not drop for a slow reader."""
     express, priority = _QOS[topic.qos]
-    congestion = zenoh.CongestionControl.BLOCK if lossless else zenoh.CongestionControl.DROP
+    block = lossless and topic.qos is Qos.REALTIME
+    congestion = zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
     return session.declare_publisher(key, express=express, priority=priority, congestion_control=congestion)
 
 
