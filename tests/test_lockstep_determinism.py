@@ -99,6 +99,14 @@ def _run(scenario: Path, log: Path, camera: bool) -> dict[str, dict[int, bytes]]
     return out
 
 
+def _fields_that_differ(topic: topics.Topic, a: bytes, b: bytes) -> dict[str, tuple]:
+    """The fields of two serialised messages of `topic` that differ, with both values."""
+    first, second = topic.message.FromString(a), topic.message.FromString(b)
+    names = {f.name for f, _ in first.ListFields()} | {f.name for f, _ in second.ListFields()}
+    values = {n: (getattr(first, n), getattr(second, n)) for n in sorted(names)}
+    return {n: pair for n, pair in values.items() if pair[0] != pair[1]}
+
+
 def _gaps(seqs: list[int]) -> list[tuple[int, int]]:
     """The runs of seq numbers missing between the first and the last, as (first missing, last missing)."""
     return [(x + 1, y - 1) for x, y in itertools.pairwise(seqs) if y > x + 1]
@@ -123,6 +131,7 @@ def test_two_lockstep_runs_record_the_same_bits(tmp_path, camera):
         assert max(common) - min(common) + 1 == len(common), (topic.name, min(common), max(common))  # no gap
         differing = [seq for seq in common if a[seq] != b[seq]]
         assert not differing, (
-            f"{topic.name}: {len(differing)} of {len(common)} messages differ, the first with seq {differing[0]}"
+            f"{topic.name}: {len(differing)} of {len(common)} messages differ, the first with seq {differing[0]}: "
+            f"{_fields_that_differ(topic, a[differing[0]], b[differing[0]])}"
         )
         print(f"{topic.name}: {len(common)} messages identical ({len(a)} and {len(b)} recorded)")
