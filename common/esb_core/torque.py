@@ -104,7 +104,6 @@ class TorqueRows(RowModel):
         self.config = config
         self.tau: np.ndarray | None = None  # state of the dynamic extension (INTEGRAL)
         self.report: BoundReport | None = None  # the last command's bound (output)
-        self._tau_prev: np.ndarray | None = None  # the last command's torque, for the report
         self._t_prev = 0.0
         self._dyn: _Dynamics | None = None
         self._drift: dict[str, np.ndarray] = {}
@@ -194,8 +193,8 @@ class TorqueRows(RowModel):
     # --- the command: torque bounds -------------------------------------------------------------
     def output(self, u: np.ndarray, ok: bool, t: float) -> tuple[np.ndarray, np.ndarray]:
         tau_qp = u if ok else self.dynamics.gravity(self._cycle().q)  # a failed QP holds the arm against gravity
-        tau = self._bound(tau_qp, t)
-        self._report(tau_qp, tau, t)
+        tau, active = self._bound(tau_qp, t)
+        self.report = self._report(tau, active)
         return tau_qp, tau
 
     def reset(self) -> None:
@@ -206,38 +205,33 @@ class TorqueRows(RowModel):
     def bound_report(self) -> BoundReport | None:
         return self.report
 
-    def _bound(self, tau_qp: np.ndarray, t: float) -> np.ndarray:
+    def _bound(self, tau_qp: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The bounded torque and, per joint, whether the bound changed it."""
         cfg = self.config
         if cfg.bound is TorqueBound.NONE:
-            return tau_qp
+            return tau_qp, np.zeros(len(tau_qp), bool)
         if cfg.bound is TorqueBound.SATURATE:
-            return np.clip(tau_qp, -cfg.u_max, cfg.u_max)
+            tau = np.clip(tau_qp, -cfg.u_max, cfg.u_max)
+            return tau, tau != tau_qp
         if self.tau is None:  # the extension starts at the first QP solution, inside the bound
+            nominal = tau_qp
             self.tau = project_to_bound(tau_qp, cfg.u_max)
         else:
             dt = max(t - self._t_prev, 0.0)
-            self.tau = integral_cbf_step(self.tau, tau_qp, dt, cfg.u_max, cfg.bound_gain, cfg.tracking_gain)
-        return self.tau.copy()
+            nominal = tracking_step(self.tau, tau_qp, dt, cfg.tracking_gain)
+            self.tau = integral_cbf_projection(self.tau, nominal, dt, cfg.u_max, cfg.bound_gain)
+        self._t_prev = t
+        scale = np.maximum(np.broadcast_to(np.asarray(cfg.u_max, float), self.tau.shape), 1.0)
+        return self.tau.copy(), np.abs(self.tau - nominal) > 1e-9 * scale  # v != 0: tau left the path phi
 
-    def _report(self, tau_qp: np.ndarray, tau: np.ndarray, t: float) -> None:
+    def _report(self, tau: np.ndarray, active: np.ndarray) -> BoundReport:
         cfg, n = self.config, self.model.nq
         limit = np.broadcast_to(np.asarray(cfg.u_max, float), (n,)).copy()
-        if cfg.bound is TorqueBound.INTEGRAL:  # v != 0: tau left the path phi towards tau_qp (integral_cbf_step)
-            dt = max(t - self._t_prev, 0.0)
-            previous = self._tau_prev if self._tau_prev is not None else tau
-            nominal = previous + min(cfg.tracking_gain * dt, 1.0) * (tau_qp - previous)
-            active = np.abs(tau - nominal) > 1e-9 * np.maximum(limit, 1.0)
-        elif cfg.bound is TorqueBound.SATURATE:
-            active = tau != tau_qp
-        else:
-            active = np.zeros(n, bool)
         if np.ndim(cfg.u_max) == 0 and cfg.bound is TorqueBound.INTEGRAL:  # one bound on the 2-norm
             margin = np.full(n, float(cfg.u_max) - float(np.linalg.norm(tau)))
         else:
             margin = limit - np.abs(tau)
-        self.report = BoundReport(limit, margin, active)
-        self._tau_prev = tau.copy()
-        self._t_prev = t
+        return BoundReport(limit, margin, active)
 
 
 def torque_controller(
@@ -280,7 +274,18 @@ def integral_cbf_step(
 
     u_max a number: h_u = u_max^2 - |tau|^2, a ball. u_max a vector [Nm]: one CBF per joint,
     h_u,i = u_max,i^2 - tau_i^2, each |tau_i| within its own radius (a box: the projection is a clip)."""
-    nominal = tau + min(k_u * dt, 1.0) * (tau_qp - tau)
+    return integral_cbf_projection(tau, tracking_step(tau, tau_qp, dt, k_u), dt, u_max, gamma_u)
+
+
+def tracking_step(tau: np.ndarray, tau_qp: np.ndarray, dt: float, k_u: float) -> np.ndarray:
+    """tau + dt phi, phi = -k_u (tau - tau_qp): the extension's step towards the QP torque, before v."""
+    return tau + min(k_u * dt, 1.0) * (tau_qp - tau)
+
+
+def integral_cbf_projection(
+    tau: np.ndarray, nominal: np.ndarray, dt: float, u_max: float | np.ndarray, gamma_u: float
+) -> np.ndarray:
+    """The point nearest to `nominal` that keeps h_u(next) >= (1 - gamma_u dt) h_u(tau) (integral_cbf_step)."""
     decay = max(1.0 - gamma_u * dt, 0.0)
     if np.ndim(u_max) == 0:
         h_u = u_max**2 - float(tau @ tau)

@@ -269,9 +269,9 @@ class ControlCycle:
 
     def _fill_torque(self, status: pb.ControllerStatus, step: ControlStep) -> None:
         """Torque mode: tau (gravity included) [Nm], and each joint's bound, margin and whether it acted."""
-        report = self.controller.rows.bound_report()
         if self._dynamics is None:
             return
+        report = self.controller.rows.bound_report()
         status.torque.extend(np.asarray(step.command, float).tolist())
         if report is not None:
             status.torque_limit.extend(report.limit.tolist())
