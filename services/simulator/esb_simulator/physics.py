@@ -81,46 +81,35 @@ class Simulation:
     def step(self, setpoint: Setpoint) -> None:
         """One cycle: the torque law is evaluated at every physics step with the same setpoint (torque mode:
         the setpoint's torque on top of gravity compensation, fri.guarded_torque)."""
-        if setpoint.torque is not None:
-            self._step_torque(setpoint.torque)
-            return
         tau = self.effort  # replaced by the last step's torque: substeps >= 1 (__init__)
-        model, data = self.model, self.data
+        model, data, tau_c = self.model, self.data, setpoint.torque
         for _ in range(self.substeps):
             mujoco.mj_step1(model, data)  # kinematics of the current state
-            tau, guarded = guarded_fri_torque(
-                setpoint.u,
-                setpoint.q_d,
-                self._qpos,
-                self._qvel,
-                self.gravity(),
-                self._bias,
-                self._mul_inertia,
-                iiwa.TORQUE_LIMITS,
-                self.guard,
-                self.gains,
-            )
-            self.guard_steps += guarded
-            self._ctrl[:] = tau
-            mujoco.mj_step2(model, data)
-        self.effort = tau
-
-    def _step_torque(self, tau_c: np.ndarray) -> None:
-        tau = self.effort
-        model, data = self.model, self.data
-        for _ in range(self.substeps):
-            mujoco.mj_step1(model, data)
-            tau, guarded = guarded_torque(
-                tau_c,
-                self._qpos,
-                self._qvel,
-                self.gravity(),
-                self._bias,
-                self._mul_inertia,
-                self._solve_inertia,
-                iiwa.TORQUE_LIMITS,
-                self.guard,
-            )
+            if tau_c is None:
+                tau, guarded = guarded_fri_torque(
+                    setpoint.u,
+                    setpoint.q_d,
+                    self._qpos,
+                    self._qvel,
+                    self.gravity(),
+                    self._bias,
+                    self._mul_inertia,
+                    iiwa.TORQUE_LIMITS,
+                    self.guard,
+                    self.gains,
+                )
+            else:
+                tau, guarded = guarded_torque(
+                    tau_c,
+                    self._qpos,
+                    self._qvel,
+                    self.gravity(),
+                    self._bias,
+                    self._mul_inertia,
+                    self._solve_inertia,
+                    iiwa.TORQUE_LIMITS,
+                    self.guard,
+                )
             self.guard_steps += guarded
             self._ctrl[:] = tau
             mujoco.mj_step2(model, data)
