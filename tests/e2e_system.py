@@ -33,6 +33,30 @@ def service_env(endpoint: str) -> dict[str, str]:
     return env
 
 
+def lockstep_up(scenario: str | Path, until: float, log: Path, endpoint: str, *extra: str) -> list[str]:
+    """The command line of `esb up --lockstep` playing `scenario` to `until` [s of simulation] into `log` on
+    `endpoint`, stopping every service when one dies (a test wants the failure, not a restart); `extra` flags
+    (--mode, --no-camera, ...) are added."""
+    return [
+        sys.executable,
+        "-m",
+        "esb_supervisor",
+        "up",
+        "--lockstep",
+        "--scenario",
+        str(scenario),
+        "--until",
+        str(until),
+        "--log",
+        str(log),
+        "--on-failure",
+        "stop",
+        *extra,
+        "--connect",
+        endpoint,
+    ]
+
+
 class Process:
     """A child process in its own group; stop() sends SIGINT, then SIGKILL, to that group only."""
 

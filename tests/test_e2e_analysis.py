@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from e2e_system import Process, free_port, service_env, wait_for
+from e2e_system import Process, free_port, lockstep_up, service_env, wait_for
 
 from esb_robots import scenario_path
 from esb_supervisor.logs.read import LogFile
@@ -47,9 +47,8 @@ def esb(*args: str, env: dict[str, str] | None = None, timeout: float = 120) -> 
 def _run(tmp: Path, controller: str) -> dict:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     log = tmp / f"{controller}.mcap"
-    args = ["up", "--lockstep", "--scenario", str(_scenario(tmp)), "--controller", controller, "--log", str(log)]
     up = Process(
-        [sys.executable, "-m", "esb_supervisor", *args, "--on-failure", "stop", "--connect", endpoint],
+        lockstep_up(_scenario(tmp), SEGMENTS[-1][1], log, endpoint, "--controller", controller),
         service_env(endpoint),
         tmp / f"{controller}.out",
     )

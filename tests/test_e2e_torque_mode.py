@@ -12,7 +12,7 @@ import sys
 
 import numpy as np
 import pytest
-from e2e_system import Capture, Process, free_port, python_module, service_env, wait_for
+from e2e_system import Capture, Process, free_port, lockstep_up, python_module, service_env, wait_for
 
 from esb_robots import iiwa7 as iiwa
 from esb_robots import scenario_path
@@ -34,25 +34,7 @@ def lockstep_run(tmp_path_factory):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     log = tmp / "torque.mcap"
     up = Process(
-        [
-            sys.executable,
-            "-m",
-            "esb_supervisor",
-            "up",
-            "--lockstep",
-            "--mode",
-            "torque",
-            "--scenario",
-            "paper_short",
-            "--until",
-            str(UNTIL),
-            "--log",
-            str(log),
-            "--on-failure",
-            "stop",
-            "--connect",
-            endpoint,
-        ],
+        lockstep_up("paper_short", UNTIL, log, endpoint, "--mode", "torque"),
         service_env(endpoint),
         tmp / "esb_up.out",
     )

@@ -14,12 +14,11 @@ from __future__ import annotations
 
 import itertools
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import yaml
-from e2e_system import free_port
+from e2e_system import free_port, lockstep_up
 
 from esb_robots import scenario_path
 from esb_runtime import topics
@@ -54,24 +53,7 @@ def _scenario(tmp_path: Path) -> Path:
 def _run(scenario: Path, log: Path, camera: bool) -> dict[str, dict[int, bytes]]:
     compared = (*STATES, TAGS[camera])
     result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "esb_supervisor",
-            "up",
-            "--lockstep",
-            "--scenario",
-            str(scenario),
-            "--until",
-            str(UNTIL),
-            "--log",
-            str(log),
-            "--on-failure",
-            "stop",
-            *([] if camera else ["--no-camera"]),
-            "--connect",
-            f"tcp/127.0.0.1:{free_port()}",
-        ],
+        lockstep_up(scenario, UNTIL, log, f"tcp/127.0.0.1:{free_port()}", *([] if camera else ["--no-camera"])),
         capture_output=True,
         text=True,
         timeout=300,
