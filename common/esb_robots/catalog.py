@@ -1,0 +1,209 @@
+"""The arms esb-stack ships, by name, and a user's own URDF or MJCF by path: `load_arm("panda")`,
+`load_arm("my_arm.urdf", ee_frame="tool0")`.
+
+Services take the arm from ESB_MODEL (a name or a path), ESB_EE_FRAME and ESB_CAMERA_FRAME, which `esb up
+--model`, `--ee-frame` and `--camera-frame` set for every service it starts.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from esb_robots import iiwa7
+from esb_robots.arm import Arm, CameraMount
+from esb_robots.description import (
+    DescriptionError,
+    chain_to,
+    example_robot_data_dir,
+    frame_names,
+    load_pinocchio,
+    require_frame,
+)
+
+MODEL_ENV = "ESB_MODEL"
+EE_FRAME_ENV = "ESB_EE_FRAME"
+CAMERA_FRAME_ENV = "ESB_CAMERA_FRAME"
+DEFAULT_MODEL = "iiwa7"
+DEFAULT_ARMATURE = 0.1  # [kg m^2] reflected motor inertia given to a joint whose description has none
+MJCF_VELOCITY_LIMIT = 1.0  # [rad/s] an MJCF cannot state joint speed limits: a user's MJCF arm gets this
+
+
+@dataclass(frozen=True)
+class Shipped:
+    """How to build one shipped arm: where its description is and what the description does not say."""
+
+    describe: Callable[[], Path]
+    source: str
+    ee_frame: str
+    camera: CameraMount
+    link_frame: str
+    q0: tuple[float, ...]
+    robot_key: str
+    default_scenario: str
+    armature: tuple[float, ...] | None = None  # None: the description's own (or DEFAULT_ARMATURE where it has 0)
+
+
+def _erd(relative: str) -> Callable[[], Path]:
+    return lambda: example_robot_data_dir() / "robots" / relative
+
+
+SHIPPED: dict[str, Shipped] = {
+    "iiwa7": Shipped(
+        describe=iiwa7.model_path,
+        source="esb-stack's own MJCF (common/esb_robots/model/iiwa7.xml)",
+        ee_frame="ee",
+        camera=CameraMount("link7", (0.07, 0.0, 0.05)),
+        link_frame="link3",
+        q0=tuple(iiwa7.DEFAULT_Q0),
+        robot_key="iiwa",  # the key namespace it had before there were other arms
+        default_scenario="paper",
+    ),
+    "panda": Shipped(
+        describe=_erd("panda_description/urdf/panda.urdf"),
+        source="example-robot-data robots/panda_description/urdf/panda.urdf (Franka Emika Panda)",
+        ee_frame="panda_hand_tcp",
+        camera=CameraMount("panda_hand", (0.06, 0.0, 0.04)),
+        link_frame="panda_link4",
+        q0=(0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.785),
+        robot_key="panda",
+        default_scenario="paper_panda",
+    ),
+    "ur5": Shipped(
+        describe=_erd("ur_description/urdf/ur5_robot.urdf"),
+        source="example-robot-data robots/ur_description/urdf/ur5_robot.urdf (Universal Robots UR5)",
+        ee_frame="tool0",
+        camera=CameraMount("tool0", (0.06, 0.0, 0.02)),
+        link_frame="forearm_link",
+        q0=(0.0, -1.6, 1.6, -1.6, -1.6, 0.0),
+        robot_key="ur5",
+        default_scenario="paper_ur5",
+    ),
+    "xarm7": Shipped(
+        describe=_erd("xarm_description/urdf/xarm7.urdf"),
+        source="example-robot-data robots/xarm_description/urdf/xarm7.urdf (UFACTORY xArm 7)",
+        ee_frame="link_eef",
+        camera=CameraMount("link_eef", (0.06, 0.0, 0.0)),
+        link_frame="link3",
+        q0=(0.0, -0.3, 0.0, 0.8, 0.0, 1.1, 0.0),
+        robot_key="xarm7",
+        default_scenario="paper_xarm7",
+    ),
+}
+
+
+def model_names() -> list[str]:
+    """The shipped arms' names, the default first."""
+    return list(SHIPPED)
+
+
+def load_arm(model: str | Path = DEFAULT_MODEL, ee_frame: str | None = None, camera_frame: str | None = None) -> Arm:
+    """The arm a name or a description path names. For a path, `ee_frame` is required and the camera sits at
+    `camera_frame` (default: the end-effector frame); for a shipped arm both override its own.
+    DescriptionError with the known names, the frames there are, or what is wrong with the file."""
+    name = str(model)
+    shipped = SHIPPED.get(name)
+    if shipped is None:
+        path = Path(name).expanduser()
+        if path.suffix.lower() not in (".urdf", ".xml") or not path.exists():
+            raise DescriptionError(
+                f"unknown model {name!r}: the shipped arms are {', '.join(SHIPPED)}; or give the path of a "
+                ".urdf or .xml (MJCF) file" + (f" ({path} does not exist)" if path.suffix and not path.exists() else "")
+            )
+        if not ee_frame:
+            raise DescriptionError(
+                f"{path.name}: say which frame is the end effector with --ee-frame (env {EE_FRAME_ENV}); its "
+                f"frames: {', '.join(frame_names(load_pinocchio(path)))}"
+            )
+        return _user_arm(path.resolve(), ee_frame, camera_frame or ee_frame)
+    description = shipped.describe()
+    arm = _build(
+        name,
+        description,
+        shipped.source,
+        ee_frame or shipped.ee_frame,
+        CameraMount(camera_frame) if camera_frame else shipped.camera,
+        shipped.link_frame,
+        np.array(shipped.q0, float),
+        shipped.robot_key,
+        shipped.default_scenario,
+    )
+    if name == "iiwa7":  # the datasheet's speed limits: an MJCF cannot hold them
+        arm = replace(arm, velocity_limits=np.array(iiwa7.VELOCITY_LIMITS, float))
+    return arm
+
+
+def arm_from_env(env: dict[str, str] | None = None) -> Arm:
+    """The arm ESB_MODEL, ESB_EE_FRAME and ESB_CAMERA_FRAME name (default: the iiwa 7)."""
+    env = dict(os.environ) if env is None else env
+    return load_arm(
+        env.get(MODEL_ENV) or DEFAULT_MODEL, env.get(EE_FRAME_ENV) or None, env.get(CAMERA_FRAME_ENV) or None
+    )
+
+
+def _user_arm(path: Path, ee_frame: str, camera_frame: str) -> Arm:
+    arm = _build(path.stem, path, str(path), ee_frame, CameraMount(camera_frame), None, None, path.stem, None)
+    return arm
+
+
+def _build(
+    name: str,
+    description: Path,
+    source: str,
+    ee_frame: str,
+    camera: CameraMount,
+    link_frame: str | None,
+    q0: np.ndarray | None,
+    robot_key: str,
+    default_scenario: str | None,
+) -> Arm:
+    model = load_pinocchio(description)
+    chain = chain_to(model, ee_frame, description)
+    require_frame(model, camera.frame, description, "camera frame")
+    if link_frame is not None:
+        require_frame(model, link_frame, description, "link frame")
+    n = len(chain.joint_names)
+    lower, upper = chain.lower, chain.upper
+    for i, joint in enumerate(chain.joint_names):
+        if not (np.isfinite(lower[i]) and np.isfinite(upper[i]) and lower[i] < upper[i]):
+            raise DescriptionError(f"{description.name}: joint {joint!r} has no position limits: give it a range")
+        if not (np.isfinite(chain.torque_limits[i]) and chain.torque_limits[i] > 0):
+            raise DescriptionError(
+                f"{description.name}: joint {joint!r} has no torque limit: give it an effort limit (URDF <limit "
+                "effort=...>) or an actuatorfrcrange (MJCF)"
+            )
+    velocity = chain.velocity_limits.copy()
+    unlimited = ~(np.isfinite(velocity) & (velocity > 0))
+    if unlimited.any():
+        if description.suffix.lower() == ".urdf":
+            joint = chain.joint_names[int(np.argmax(unlimited))]
+            raise DescriptionError(f"{description.name}: joint {joint!r} has no velocity limit (<limit velocity=...>)")
+        velocity[unlimited] = MJCF_VELOCITY_LIMIT
+    armature = np.where(chain.armature > 0, chain.armature, DEFAULT_ARMATURE)
+    if q0 is None:
+        # zero where the range allows it with room, else the middle of the range
+        q0 = np.where((lower < -0.1) & (upper > 0.1), 0.0, 0.5 * (lower + upper))
+    elif q0.shape != (n,):
+        raise DescriptionError(f"{name}: start configuration has {q0.size} angles for {n} joints")
+    return Arm(
+        name=name,
+        description=description,
+        source=source,
+        joint_names=chain.joint_names,
+        lower=lower,
+        upper=upper,
+        velocity_limits=velocity,
+        torque_limits=chain.torque_limits.copy(),
+        armature=armature,
+        q0=np.asarray(q0, float),
+        ee_frame=ee_frame,
+        camera=camera,
+        link_frame=link_frame,
+        locked_joints=chain.locked_joints,
+        robot_key=robot_key,
+        default_scenario=default_scenario,
+    )

@@ -1,0 +1,183 @@
+"""The simulator's MuJoCo scene for an arm: its description (URDF or MJCF) with what the description lacks
+added through MjSpec, and the scene around it.
+
+Added to the arm: the locked joints removed (their bodies weld at zero), the controlled joints' armature,
+stiff end stops at their ranges and no passive damping (the pinocchio model has none), a torque motor per
+controlled joint behind the FRI-like interface (ctrlrange = the torque limits), the "ee" and "camera" sites and
+the "wrist" camera, and no contacts (the controller's model has none). Around it: a floor, a light and the
+AprilTag on a board 1 m in front of the base, facing it (-x), its centre 0.5 m up (site "tag": z out of the
+face, x right and y up as seen from the front). A shipped MJCF that already has sites, camera and motors (the
+iiwa 7) keeps its own.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from esb_robots.arm import CAMERA_FRAME, EE_FRAME, Arm
+from esb_robots.camera import CAMERA_FOVY_DEG, CAMERA_NAME
+from esb_robots.description import DescriptionError, urdf_text_with_paths
+from esb_robots.scene import TAG_SITE
+
+MODEL_DIR = Path(__file__).parent / "model"
+TAG_TEXTURE = MODEL_DIR / "tag36h11_0.png"  # one-cell white margin: the face is 0.15 m for the 0.12 m square
+TIMESTEP_S = 0.001  # physics step: three per 3 ms cycle
+# Stiff end stops: MuJoCo's stiffest stable time constant at the 1 ms step (a joint driven into its range at full
+# torque gives way by about 0.2 deg, against 1.6 deg with the default 20 ms); the joint guard stops 1 deg short.
+SOLREF_LIMIT = (0.002, 1.0)
+SOLIMP_LIMIT = (0.95, 0.99, 0.001, 0.5, 2.0)
+# URDF import: keep every link a body (ee and camera frames are links), mesh paths as given (made absolute),
+# collision meshes only (visual meshes are often COLLADA, which MuJoCo does not read).
+_URDF_COMPILER = '<mujoco><compiler discardvisual="true" fusestatic="false" strippath="false"/></mujoco>'
+
+
+def arm_spec(arm: Arm) -> mujoco.MjSpec:
+    """The arm's description as an MjSpec, before anything is added."""
+    try:
+        if arm.is_urdf:
+            text = urdf_text_with_paths(arm.description)
+            start = text.find("<robot")
+            if start < 0:
+                raise DescriptionError(f"{arm.description}: no <robot> element")
+            close = text.index(">", start) + 1
+            return mujoco.MjSpec.from_string(text[:close] + _URDF_COMPILER + text[close:])
+        return mujoco.MjSpec.from_file(str(arm.description))
+    except ValueError as exc:
+        raise DescriptionError(f"{arm.description}: MuJoCo cannot read it: {exc}") from None
+
+
+def scene_spec(arm: Arm) -> mujoco.MjSpec:
+    """The whole scene as an MjSpec (compile() gives the simulator's model)."""
+    spec = arm_spec(arm)
+    spec.option.timestep = TIMESTEP_S
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    _lock(spec, arm)
+    _joints(spec, arm)
+    for geom in spec.geoms:
+        geom.contype, geom.conaffinity = 0, 0
+    _frames(spec, arm)
+    _motors(spec, arm)
+    _surroundings(spec)
+    return spec
+
+
+def scene_model(arm: Arm) -> mujoco.MjModel:
+    """The simulator's compiled MuJoCo model of the arm in its scene; DescriptionError naming a mesh MuJoCo
+    cannot read."""
+    try:
+        return scene_spec(arm).compile()
+    except ValueError as exc:
+        raise DescriptionError(f"{arm.description}: MuJoCo cannot build the scene: {exc}") from None
+
+
+def _lock(spec: mujoco.MjSpec, arm: Arm) -> None:
+    locked = set(arm.locked_joints)
+    for equality in list(spec.equalities):  # a mimic joint's coupling (the Panda's second finger)
+        if equality.name1 in locked or equality.name2 in locked:
+            spec.delete(equality)
+    for name in arm.locked_joints:
+        joint = spec.joint(name)
+        if joint is not None:
+            spec.delete(joint)
+
+
+def _joints(spec: mujoco.MjSpec, arm: Arm) -> None:
+    for i, name in enumerate(arm.joint_names):
+        joint = spec.joint(name)
+        joint.armature = float(arm.armature[i])
+        joint.damping, joint.frictionloss = [0.0, 0.0, 0.0], 0.0
+        joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+        joint.range = [float(arm.lower[i]), float(arm.upper[i])]
+        joint.solref_limit = list(SOLREF_LIMIT)
+        joint.solimp_limit = list(SOLIMP_LIMIT)
+
+
+def _anchor(spec: mujoco.MjSpec, frame: str) -> tuple[mujoco.MjsBody, np.ndarray, np.ndarray]:
+    """The body a description frame is fixed to and the frame's pose in it (position, rotation matrix)."""
+    body = spec.body(frame)
+    if body is not None:
+        return body, np.zeros(3), np.eye(3)
+    site = spec.site(frame)
+    if site is None:
+        raise DescriptionError(f"frame {frame!r} is neither a body (link) nor a site of the MuJoCo model")
+    quat = np.array(site.quat, float)
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, quat / np.linalg.norm(quat))
+    return site.parent, np.array(site.pos, float), rot.reshape(3, 3)
+
+
+def _quat(rot: np.ndarray) -> list[float]:
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(rot).ravel())
+    return q.tolist()
+
+
+def _frames(spec: mujoco.MjSpec, arm: Arm) -> None:
+    if spec.site(EE_FRAME) is None:
+        body, pos, rot = _anchor(spec, arm.ee_frame)
+        body.add_site(name=EE_FRAME, pos=pos.tolist(), quat=_quat(rot), group=4)
+    if spec.site(CAMERA_FRAME) is None:
+        body, pos, rot = _anchor(spec, arm.camera.frame)
+        optical = rot @ arm.camera.rotation()
+        origin = pos + rot @ np.array(arm.camera.pos, float)
+        body.add_site(name=CAMERA_FRAME, pos=origin.tolist(), quat=_quat(optical), group=4)
+        if spec.camera(CAMERA_NAME) is None:
+            # MuJoCo cameras look along -z with y up: the optical frame with y and z flipped
+            lens = optical @ np.diag([1.0, -1.0, -1.0])
+            body.add_camera(name=CAMERA_NAME, pos=origin.tolist(), quat=_quat(lens), fovy=CAMERA_FOVY_DEG)
+
+
+def _motors(spec: mujoco.MjSpec, arm: Arm) -> None:
+    driven = {a.target for a in spec.actuators}
+    if all(name in driven for name in arm.joint_names):
+        return
+    for a in list(spec.actuators):
+        spec.delete(a)
+    for i, name in enumerate(arm.joint_names):
+        limit = float(arm.torque_limits[i])
+        spec.add_actuator(
+            name=name,
+            target=name,
+            trntype=mujoco.mjtTrn.mjTRN_JOINT,
+            ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            ctrlrange=[-limit, limit],
+        )
+
+
+def _surroundings(spec: mujoco.MjSpec) -> None:
+    vis = spec.visual
+    vis.global_.offwidth, vis.global_.offheight = 1280, 960
+    vis.headlight.ambient, vis.headlight.diffuse, vis.headlight.specular = [0.35] * 3, [0.5] * 3, [0.0] * 3
+    # offsamples 0: no multisampling, which doubles the CPU renderer's time per frame and does not change where
+    # vision finds the tag (README, Benchmarks: "Lockstep")
+    vis.quality.shadowsize, vis.quality.offsamples = 0, 0
+    spec.add_texture(
+        name="floor", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+        rgb1=[0.30, 0.32, 0.35], rgb2=[0.22, 0.24, 0.27], width=256, height=256,
+    )  # fmt: skip
+    floor = spec.add_material(name="floor", texrepeat=[8, 8], reflectance=0.0)
+    floor.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "floor"
+    spec.add_texture(name="tag", type=mujoco.mjtTexture.mjTEXTURE_2D, file=str(TAG_TEXTURE))
+    tag = spec.add_material(name="tag", emission=0.6, specular=0.0, shininess=0.0)
+    tag.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "tag"
+    world = spec.worldbody
+    world.add_light(
+        name="sun", pos=[0.5, 0, 3], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+        castshadow=False, diffuse=[0.6, 0.6, 0.6],
+    )  # fmt: skip
+    none = {"contype": 0, "conaffinity": 0}
+    world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.05], material="floor", **none)
+    board = world.add_body(name="tag_board", pos=[1.0, 0, 0])
+    grey = {"rgba": [0.3, 0.3, 0.3, 1], **none}
+    board.add_geom(name="board_post", type=mujoco.mjtGeom.mjGEOM_CYLINDER, fromto=[0.03, 0, 0, 0.03, 0, 0.2],
+                   size=[0.02, 0, 0], **grey)  # fmt: skip
+    board.add_geom(name="board", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0.03, 0, 0.5], size=[0.01, 0.3, 0.3],
+                   rgba=[0.85, 0.85, 0.8, 1], **none)  # fmt: skip
+    # tag face at x = 1.018 m; turned by pi about z so that MuJoCo's box-face texture mapping is not mirrored
+    board.add_geom(name="tag", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0.019, 0, 0.5], size=[0.001, 0.075, 0.075],
+                   quat=[0.0, 0.0, 0.0, 1.0], material="tag", **none)  # fmt: skip
+    board.add_site(name=TAG_SITE, pos=[0.018, 0, 0.5], quat=_quat(np.array([[0.0, 0, -1], [-1, 0, 0], [0, 1, 0]])),
+                   group=4)  # fmt: skip
