@@ -32,8 +32,9 @@ from esb_controller.requests import RequestHandler
 from esb_controller.service import build_controller
 from esb_core.tasks.look_at import LookAtTask
 from esb_core.tasks.trajectory import trajectory_from_spec
-from esb_robots import iiwa7 as iiwa
+from esb_robots.catalog import load_arm
 from esb_robots.iiwa7 import DEFAULT_Q0
+from esb_robots.mujoco_scene import scene_model
 from esb_runtime import realtime
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_supervisor.scenario import SCENARIO_DIR
@@ -47,7 +48,7 @@ BLOCK = 100  # cycles per block; the three modes take turns block by block
 def _cycle() -> ControlCycle:
     config = ControllerServiceConfig(tasks_file=SCENARIO_DIR / "paper_short.yaml")
     controller = build_controller(config)
-    scene = mujoco.MjModel.from_xml_path(str(iiwa.scene_path()))
+    scene = scene_model(load_arm())
     data = mujoco.MjData(scene)
     mujoco.mj_forward(scene, data)
     look_at = controller.tasks["v"]

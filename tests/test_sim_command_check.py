@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from esb_robots import iiwa7 as iiwa
+from esb_robots.catalog import load_arm
 from esb_runtime.msgs import esb_pb2 as pb
-from esb_simulator.command_check import IIWA7_LIMITS, command_problem
+from esb_simulator.command_check import IIWA7_LIMITS, CommandLimits, command_problem
 
 CONTROLLER_LIMITS = np.deg2rad([165, 115, 165, 115, 165, 115, 165])  # the paper scenario's joint_limits task
 
@@ -17,9 +18,25 @@ def command(state_seq=10, u=None, q_d=None, hold=False):
 
 
 def test_the_limits_are_the_robot_description_s():
-    np.testing.assert_array_equal(IIWA7_LIMITS.position, iiwa.POSITION_LIMITS)
+    np.testing.assert_array_equal(IIWA7_LIMITS.upper, iiwa.POSITION_LIMITS)
+    np.testing.assert_array_equal(IIWA7_LIMITS.lower, -iiwa.POSITION_LIMITS)
     np.testing.assert_array_equal(IIWA7_LIMITS.velocity, iiwa.VELOCITY_LIMITS)
-    assert np.all(IIWA7_LIMITS.position > CONTROLLER_LIMITS)
+    assert np.all(IIWA7_LIMITS.upper > CONTROLLER_LIMITS)
+    arm = CommandLimits.for_arm(load_arm("iiwa7"))
+    for field in ("lower", "upper", "velocity", "torque"):
+        np.testing.assert_array_equal(getattr(arm, field), getattr(IIWA7_LIMITS, field))
+
+
+def test_an_asymmetric_range_is_checked_on_both_sides():
+    """The Panda's joint 4 moves in [-3.0718, -0.0698] rad: 0 is beyond its upper limit."""
+    limits = CommandLimits.for_arm(load_arm("panda"))
+    q = load_arm("panda").q0.copy()
+    assert command_problem(command(u=np.zeros(7), q_d=q), 10, 5, limits=limits) is None
+    q[3] = 0.0
+    problem = command_problem(command(u=np.zeros(7), q_d=q), 10, 5, limits=limits)
+    assert problem == "q_d beyond the robot's limit: panda_joint4 0.000 rad (limits -3.072 .. -0.070)"
+    q[3] = -3.1
+    assert "panda_joint4 -3.100 rad" in (command_problem(command(u=np.zeros(7), q_d=q), 10, 5, limits=limits) or "")
 
 
 def test_the_testers_command_is_refused_naming_joint_value_and_limit():

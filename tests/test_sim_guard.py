@@ -2,12 +2,13 @@
 inside its position and speed limits whatever setpoint it is given, and changes nothing for the commands the
 controller sends."""
 
-import mujoco
 import numpy as np
 import pytest
 
 import esb_simulator.physics as physics
 from esb_robots import iiwa7 as iiwa
+from esb_robots.catalog import load_arm
+from esb_robots.mujoco_scene import scene_model
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_simulator.fri import IIWA7_GUARD, fri_torque, guarded_fri_torque
 from esb_simulator.physics import CYCLE_S, Simulation
@@ -147,7 +148,7 @@ def test_random_setpoints_within_the_command_limits_stay_within_the_robot_limits
 
 
 def test_the_mjcf_joint_ranges_are_the_robot_s_limits_and_a_stiff_end_stop():
-    model = mujoco.MjModel.from_xml_path(str(iiwa.scene_path()))
+    model = scene_model(load_arm("iiwa7"))
     assert model.jnt_limited.all()
     np.testing.assert_allclose(model.jnt_range[:, 1], L, atol=1e-7)
     np.testing.assert_allclose(model.jnt_range[:, 0], -L, atol=1e-7)

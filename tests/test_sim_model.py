@@ -1,4 +1,5 @@
-"""pinocchio (iiwa7.xml) and MuJoCo (scene.xml) agree on kinematics and inertia; the iiwa 7 numbers hold."""
+"""pinocchio (iiwa7.xml) and MuJoCo (the scene esb_robots.mujoco_scene builds on it) agree on kinematics and
+inertia; the iiwa 7 numbers hold."""
 
 import esb_simulator  # noqa: F401  (selects MUJOCO_GL before mujoco is imported; see esb_simulator.gl)
 
@@ -10,7 +11,11 @@ import pytest
 from scipy.optimize import least_squares
 
 from esb_robots import iiwa7 as iiwa
-from esb_robots.scene import CAMERA_SITE, EE_SITE, JOINT_NAMES, LINK3_BODY, TAG_SITE
+from esb_robots.camera import CAMERA_NAME
+from esb_robots.catalog import load_arm
+from esb_robots.iiwa7 import JOINT_NAMES, LINK3_BODY
+from esb_robots.mujoco_scene import scene_model
+from esb_robots.scene import CAMERA_SITE, EE_SITE, TAG_SITE
 
 
 @pytest.fixture(scope="module")
@@ -21,7 +26,7 @@ def pin_model():
 
 @pytest.fixture(scope="module")
 def mj():
-    model = mujoco.MjModel.from_xml_path(str(iiwa.scene_path()))
+    model = scene_model(load_arm("iiwa7"))
     return model, mujoco.MjData(model)
 
 
@@ -93,7 +98,7 @@ def test_iiwa7_kinematic_numbers(mj):
 
 
 def _camera_axes(model, data):
-    cam = model.camera(iiwa.CAMERA_NAME).id
+    cam = model.camera(CAMERA_NAME).id
     return data.cam_xpos[cam], data.cam_xmat[cam].reshape(3, 3)
 
 

@@ -1,14 +1,9 @@
 """The detector on the simulator's own MuJoCo render of the wrist camera at its default configuration."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 import esb_simulator  # noqa: F401  (picks the headless GL backend; mujoco is imported after it)
-
-SCENE = Path(__file__).resolve().parents[1] / "common" / "esb_robots" / "model" / "scene.xml"
-pytestmark = pytest.mark.skipif(not SCENE.exists(), reason=f"the simulator's scene is not there yet ({SCENE})")
 
 
 @pytest.mark.parametrize(("width", "height"), [(320, 240), (640, 480)])
@@ -16,11 +11,14 @@ def test_tag_in_the_rendered_scene(width, height):
     import mujoco
     from scipy.spatial.transform import Rotation
 
-    from esb_robots.iiwa7 import CAMERA_NAME, DEFAULT_Q0
-    from esb_robots.scene import CAMERA_SITE, JOINT_NAMES, TAG_SITE
+    from esb_robots.camera import CAMERA_NAME
+    from esb_robots.catalog import load_arm
+    from esb_robots.iiwa7 import DEFAULT_Q0, JOINT_NAMES
+    from esb_robots.mujoco_scene import scene_model
+    from esb_robots.scene import CAMERA_SITE, TAG_SITE
     from esb_vision.detector import TagDetector
 
-    model = mujoco.MjModel.from_xml_path(str(SCENE))
+    model = scene_model(load_arm("iiwa7"))
     data = mujoco.MjData(model)
     for name, q in zip(JOINT_NAMES, DEFAULT_Q0, strict=True):
         data.qpos[model.joint(name).qposadr[0]] = q

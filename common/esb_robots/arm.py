@@ -13,10 +13,6 @@ from pathlib import Path
 
 import numpy as np
 
-# The frames every arm gets, whatever its description calls them (tasks, vision and the tf tree use these).
-EE_FRAME = "ee"  # the end effector: a site in MuJoCo, an operational frame in pinocchio
-CAMERA_FRAME = "camera"  # the wrist camera's optical frame: z forward, x right, y down
-
 
 @dataclass(frozen=True)
 class CameraMount:

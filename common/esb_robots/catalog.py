@@ -26,6 +26,7 @@ from esb_robots.description import (
 )
 
 MODEL_ENV = "ESB_MODEL"
+ROBOT_ENV = "ESB_ROBOT"  # the Zenoh key namespace esb/ROBOT/...; default: the model's (robot_key)
 EE_FRAME_ENV = "ESB_EE_FRAME"
 CAMERA_FRAME_ENV = "ESB_CAMERA_FRAME"
 DEFAULT_MODEL = "iiwa7"
@@ -132,8 +133,9 @@ def load_arm(model: str | Path = DEFAULT_MODEL, ee_frame: str | None = None, cam
         shipped.robot_key,
         shipped.default_scenario,
     )
-    if name == "iiwa7":  # the datasheet's speed limits: an MJCF cannot hold them
-        arm = replace(arm, velocity_limits=np.array(iiwa7.VELOCITY_LIMITS, float))
+    if name == "iiwa7":  # the data sheet's limits, exactly: the MJCF rounds them, and cannot hold speed limits
+        limits = np.array(iiwa7.POSITION_LIMITS, float)
+        arm = replace(arm, lower=-limits, upper=limits.copy(), velocity_limits=np.array(iiwa7.VELOCITY_LIMITS, float))
     return arm
 
 
@@ -143,6 +145,17 @@ def arm_from_env(env: dict[str, str] | None = None) -> Arm:
     return load_arm(
         env.get(MODEL_ENV) or DEFAULT_MODEL, env.get(EE_FRAME_ENV) or None, env.get(CAMERA_FRAME_ENV) or None
     )
+
+
+def robot_key_from_env(env: dict[str, str] | None = None) -> str:
+    """The key namespace every service uses: ESB_ROBOT, else the robot_key of ESB_MODEL's arm (a shipped arm's
+    own, a description file's stem), else the iiwa 7's. Reads no description, so it cannot fail."""
+    env = dict(os.environ) if env is None else env
+    if env.get(ROBOT_ENV):
+        return env[ROBOT_ENV]
+    model = env.get(MODEL_ENV) or DEFAULT_MODEL
+    shipped = SHIPPED.get(model)
+    return shipped.robot_key if shipped is not None else Path(model).stem or SHIPPED[DEFAULT_MODEL].robot_key
 
 
 def _user_arm(path: Path, ee_frame: str, camera_frame: str) -> Arm:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import re
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,16 +34,16 @@ class Chain:
 
 
 def example_robot_data_dir() -> Path:
-    """The folder holding example-robot-data's `robots/` (the cmeel prefix's share/example-robot-data)."""
-    import cmeel  # installed with pinocchio; example-robot-data installs under the same prefix
-
-    share = Path(cmeel.__file__).resolve().parent.parent / "cmeel.prefix" / "share"
-    path = share / "example-robot-data"
-    if not (path / "robots").is_dir():
-        raise DescriptionError(
-            f"example-robot-data is not installed (no {path / 'robots'}): pip install example-robot-data"
-        )
-    return path
+    """The folder holding example-robot-data's `robots/`: share/example-robot-data under the cmeel prefix of
+    the site-packages folder it was installed into (the package has no Python module to ask)."""
+    for entry in sys.path:
+        path = Path(entry or ".") / "cmeel.prefix" / "share" / "example-robot-data"
+        if (path / "robots").is_dir():
+            return path
+    raise DescriptionError(
+        "example-robot-data is not installed (no cmeel.prefix/share/example-robot-data/robots in any site-packages "
+        "folder): pip install example-robot-data"
+    )
 
 
 def package_roots(description: Path) -> list[Path]:

@@ -17,10 +17,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from esb_robots.arm import CAMERA_FRAME, EE_FRAME, Arm
+from esb_robots.arm import Arm
 from esb_robots.camera import CAMERA_FOVY_DEG, CAMERA_NAME
 from esb_robots.description import DescriptionError, urdf_text_with_paths
-from esb_robots.scene import TAG_SITE
+from esb_robots.scene import CAMERA_SITE, EE_SITE, TAG_SITE
 
 MODEL_DIR = Path(__file__).parent / "model"
 TAG_TEXTURE = MODEL_DIR / "tag36h11_0.png"  # one-cell white margin: the face is 0.15 m for the 0.12 m square
@@ -116,14 +116,14 @@ def _quat(rot: np.ndarray) -> list[float]:
 
 
 def _frames(spec: mujoco.MjSpec, arm: Arm) -> None:
-    if spec.site(EE_FRAME) is None:
+    if spec.site(EE_SITE) is None:
         body, pos, rot = _anchor(spec, arm.ee_frame)
-        body.add_site(name=EE_FRAME, pos=pos.tolist(), quat=_quat(rot), group=4)
-    if spec.site(CAMERA_FRAME) is None:
+        body.add_site(name=EE_SITE, pos=pos.tolist(), quat=_quat(rot), group=4)
+    if spec.site(CAMERA_SITE) is None:
         body, pos, rot = _anchor(spec, arm.camera.frame)
         optical = rot @ arm.camera.rotation()
         origin = pos + rot @ np.array(arm.camera.pos, float)
-        body.add_site(name=CAMERA_FRAME, pos=origin.tolist(), quat=_quat(optical), group=4)
+        body.add_site(name=CAMERA_SITE, pos=origin.tolist(), quat=_quat(optical), group=4)
         if spec.camera(CAMERA_NAME) is None:
             # MuJoCo cameras look along -z with y up: the optical frame with y and z flipped
             lens = optical @ np.diag([1.0, -1.0, -1.0])

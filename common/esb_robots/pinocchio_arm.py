@@ -7,8 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from esb_robots.arm import CAMERA_FRAME, EE_FRAME, Arm
+from esb_robots.arm import Arm
 from esb_robots.description import load_pinocchio
+from esb_robots.scene import CAMERA_SITE, EE_SITE
 
 
 def arm_model(arm: Arm) -> pin.Model:
@@ -22,11 +23,11 @@ def arm_model(arm: Arm) -> pin.Model:
     model.armature = np.array(arm.armature, float)
     model.lowerPositionLimit, model.upperPositionLimit = arm.lower.copy(), arm.upper.copy()
     model.velocityLimit, model.effortLimit = arm.velocity_limits.copy(), arm.torque_limits.copy()
-    if not model.existFrame(EE_FRAME):
-        _add_frame(model, EE_FRAME, arm.ee_frame, pin.SE3.Identity())
-    if not model.existFrame(CAMERA_FRAME):
+    if not model.existFrame(EE_SITE):
+        _add_frame(model, EE_SITE, arm.ee_frame, pin.SE3.Identity())
+    if not model.existFrame(CAMERA_SITE):
         mount = pin.SE3(arm.camera.rotation(), np.array(arm.camera.pos, float))
-        _add_frame(model, CAMERA_FRAME, arm.camera.frame, mount)
+        _add_frame(model, CAMERA_SITE, arm.camera.frame, mount)
     return model
 
 

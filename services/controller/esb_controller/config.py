@@ -29,6 +29,17 @@ from pathlib import Path
 from esb_core.qp import Prioritization, QPWeights
 from esb_core.solvers import SOLVERS
 from esb_core.stack_analysis import DELTA_TOL
+from esb_robots.arm import Arm
+from esb_robots.catalog import (
+    CAMERA_FRAME_ENV,
+    DEFAULT_MODEL,
+    EE_FRAME_ENV,
+    MODEL_ENV,
+    load_arm,
+    model_names,
+    robot_key_from_env,
+)
+from esb_robots.description import DescriptionError
 from esb_robots.scene import EE_SITE
 from esb_runtime import realtime
 from esb_runtime.modes import MODE_ENV, Mode, parse_mode
@@ -43,17 +54,10 @@ TAG_SOURCES = ("vision", "simulator")
 DEFAULT_WEIGHTS = QPWeights(l=300.0, l_delta=300.0, l_v=10.0, kappa=1e4)
 
 
-def default_model_path() -> Path:
-    """The simulator's iiwa 7 MJCF (the same file MuJoCo simulates)."""
-    from esb_robots.iiwa7 import model_path
-
-    return model_path()
-
-
 @dataclass
 class ControllerServiceConfig:
     robot: str = DEFAULT_ROBOT
-    model_path: Path | None = None  # None: the simulator's iiwa7.xml
+    arm: Arm = field(default_factory=load_arm)  # the robot: pinocchio's model is built from its description
     tasks_file: Path | None = None  # a scenario YAML; its tasks and safety sections are loaded at start
     safety_file: Path | None = None  # a scenario YAML; only its safety section (the hard limits) is loaded at start
     solver: str = "osqp"
@@ -91,8 +95,8 @@ class ControllerServiceConfig:
         )
         p.add_argument(
             "--robot",
-            default=env.get("ESB_ROBOT", DEFAULT_ROBOT),
-            help="robot name in the Zenoh keys (env ESB_ROBOT, default %(default)s)",
+            default=robot_key_from_env(),
+            help="robot name in the Zenoh keys (env ESB_ROBOT, default: ESB_MODEL's key, %(default)s)",
         )
         p.add_argument(
             "--mode",
@@ -114,9 +118,19 @@ class ControllerServiceConfig:
         )
         p.add_argument(
             "--model",
-            type=Path,
-            default=env.get("ESB_CONTROLLER_MODEL"),
-            help="robot MJCF/URDF for pinocchio (env ESB_CONTROLLER_MODEL, default: the simulator's)",
+            default=env.get(MODEL_ENV) or DEFAULT_MODEL,
+            help=f"the arm: {', '.join(model_names())} or a .urdf / MJCF path; the simulator must run the same "
+            f"(env {MODEL_ENV}, default %(default)s)",
+        )
+        p.add_argument(
+            "--ee-frame",
+            default=env.get(EE_FRAME_ENV) or None,
+            help=f"the description's end-effector frame (env {EE_FRAME_ENV}; required for a path)",
+        )
+        p.add_argument(
+            "--camera-frame",
+            default=env.get(CAMERA_FRAME_ENV) or None,
+            help=f"the frame the wrist camera is fixed to (env {CAMERA_FRAME_ENV}; default: the end effector)",
         )
         p.add_argument(
             "--tasks",
@@ -222,10 +236,14 @@ class ControllerServiceConfig:
             mode = parse_mode(a.mode)
         except ValueError as exc:
             p.error(f"--mode: {exc}")
+        try:
+            arm = load_arm(a.model, a.ee_frame, a.camera_frame)
+        except DescriptionError as exc:
+            p.error(f"--model: {exc}")
         weights = QPWeights(l=a.l_delta, l_delta=a.l_delta, l_v=a.l_v, kappa=a.kappa)
         return cls(
             robot=a.robot,
-            model_path=a.model,
+            arm=arm,
             tasks_file=a.tasks,
             safety_file=a.safety,
             solver=a.solver,

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from esb_controller.config import SERVICE, ControllerServiceConfig, default_model_path
+from esb_controller.config import SERVICE, ControllerServiceConfig
 from esb_controller.cycle import ControlCycle, CycleOutput, MalformedMessageError
 from esb_controller.lockstep_tags import LockstepTags
 from esb_controller.requests import Event, RequestHandler
@@ -34,7 +34,7 @@ from esb_core.hqp import hqp_torque_controller, hqp_velocity_controller
 from esb_core.models.pinocchio_model import PinocchioModel
 from esb_core.tasks import TAG, TaskSpecError, load_task_modules
 from esb_core.torque import TorqueBound, TorqueConfig, torque_controller
-from esb_robots.iiwa7 import TORQUE_LIMITS
+from esb_robots.pinocchio_arm import arm_model
 from esb_runtime import topics
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
@@ -52,7 +52,7 @@ def build_controller(config: ControllerServiceConfig) -> EsbController:
     weights, cap on tasks (max_tasks) and start-up tasks and limits (the tasks file), after importing the task
     types of $ESB_TASK_MODULES; raises on bad input."""
     load_task_modules()
-    model = PinocchioModel.from_file(config.model_path or default_model_path())
+    model = PinocchioModel(arm_model(config.arm))
     core = ControllerConfig(config.prioritization, config.weights, config.transition_time, config.solver)
     controller: EsbController
     if config.mode is Mode.TORQUE:  # Section V: the same stacks and transitions, rows from h' (eqs. 48-50)
@@ -60,7 +60,7 @@ def build_controller(config: ControllerServiceConfig) -> EsbController:
             **vars(core),
             gain2=config.torque_gain2,
             bound=TorqueBound.INTEGRAL,
-            u_max=np.array(TORQUE_LIMITS, dtype=float),
+            u_max=np.array(config.arm.torque_limits, dtype=float),
             damping=config.torque_damping,
         )
         build = hqp_torque_controller if config.controller == "hqp" else torque_controller

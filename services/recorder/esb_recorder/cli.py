@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
 from esb_recorder import images
-from esb_runtime import topics
+from esb_robots.catalog import robot_key_from_env
 
 
 class RecorderError(Exception):
@@ -20,9 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--log", metavar="FILE.mcap", type=Path, help="file to write (must not exist)")
     where.add_argument("--dir", metavar="DIR", type=Path, help="directory for a time-stamped file (default: logs/)")
-    parser.add_argument(
-        "--robot", default=os.environ.get("ESB_ROBOT", topics.DEFAULT_ROBOT), help="robot name for the status keys"
-    )
+    parser.add_argument("--robot", default=robot_key_from_env(), help="robot name for the status keys")
     parser.add_argument(
         "--connect",
         metavar="ENDPOINT",

@@ -14,12 +14,19 @@ from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 
-from esb_robots import iiwa7 as iiwa
-from esb_robots.scene import CAMERA_SITE
+from esb_robots.camera import CAMERA_NAME, CameraIntrinsics
+from esb_robots.scene import CAMERA_SITE, EE_SITE, TAG_SITE
 from esb_simulator.gl import gl_backend_in_use
 from esb_simulator.physics import Snapshot
 
 WORLD_FRAME = "world"
+FRAME_SITES = (EE_SITE, CAMERA_SITE, TAG_SITE)
+
+
+def arm_bodies(model: mujoco.MjModel) -> list[str]:
+    """The bodies of the arm (its base and everything it carries), in the model's order."""
+    root = int(model.body_rootid[model.jnt_bodyid[0]])
+    return [model.body(i).name for i in range(1, model.nbody) if model.body_rootid[i] == root]
 
 
 class CameraRenderer:
@@ -32,7 +39,7 @@ class CameraRenderer:
             )
         self.model = model
         self.data = mujoco.MjData(model)
-        self.intrinsics = iiwa.CameraIntrinsics.from_fovy(width, height)
+        self.intrinsics = CameraIntrinsics.from_fovy(width, height)
         self._renderer = mujoco.Renderer(model, height=height, width=width)
         # CPU rendering: shadows and reflections multiply the render time (notes-middleware §4.1)
         self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
@@ -46,7 +53,7 @@ class CameraRenderer:
 
     def render(self) -> np.ndarray:
         """H x W x 3 uint8 RGB of the loaded snapshot, top row first."""
-        self._renderer.update_scene(self.data, camera=iiwa.CAMERA_NAME)
+        self._renderer.update_scene(self.data, camera=CAMERA_NAME)
         return self._renderer.render()
 
     def close(self) -> None:
@@ -70,7 +77,7 @@ def raw_image(rgb: np.ndarray, stamp: float) -> RawImage:
     return msg
 
 
-def calibration(intrinsics: iiwa.CameraIntrinsics, stamp: float) -> CameraCalibration:
+def calibration(intrinsics: CameraIntrinsics, stamp: float) -> CameraCalibration:
     K = intrinsics.K
     P = np.hstack([K, np.zeros((3, 1))])
     msg = CameraCalibration(
@@ -88,11 +95,11 @@ def calibration(intrinsics: iiwa.CameraIntrinsics, stamp: float) -> CameraCalibr
 
 
 def frame_transforms(model: mujoco.MjModel, data: mujoco.MjData, stamp: float) -> FrameTransforms:
-    """world -> each link body and the ee, camera and tag sites, from data's kinematics."""
+    """world -> each body of the arm and the ee, camera and tag sites, from data's kinematics."""
     msg = FrameTransforms()
     quat = np.zeros(4)
-    poses = [(name, data.xpos[model.body(name).id], data.xquat[model.body(name).id]) for name in iiwa.LINK_BODIES]
-    for name in iiwa.FRAME_SITES:
+    poses = [(name, data.xpos[model.body(name).id], data.xquat[model.body(name).id]) for name in arm_bodies(model)]
+    for name in FRAME_SITES:
         site = model.site(name).id
         mujoco.mju_mat2Quat(quat, data.site_xmat[site])
         poses.append((name, data.site_xpos[site], quat.copy()))

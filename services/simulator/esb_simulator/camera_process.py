@@ -36,7 +36,8 @@ from multiprocessing.process import BaseProcess
 import mujoco
 from google.protobuf.message import Message
 
-from esb_robots import iiwa7 as iiwa
+from esb_robots.arm import Arm
+from esb_robots.mujoco_scene import scene_model
 from esb_runtime import topics
 from esb_runtime.backoff import Backoff, BackoffPolicy, describe_exit
 from esb_runtime.realtime import best_effort
@@ -84,6 +85,7 @@ class CameraProcess:
         width: int,
         height: int,
         nq: int,
+        arm: Arm,
         startup_timeout_s: float = 60.0,
         policy: BackoffPolicy | None = None,
         nice: int = NICE,
@@ -92,7 +94,7 @@ class CameraProcess:
         """`nice`: the camera process's nice value (lockstep runs give it 0: there the run waits for its frames);
         `lossless`: its publishers wait on congestion instead of dropping (lockstep, session.declare_publisher)."""
         self._ctx = mp.get_context("spawn")
-        self._args = (robot, session, width, height)
+        self._args = (robot, session, width, height, arm)
         self._nice = nice
         self._lossless = lossless
         self._written = 0  # snapshots submitted
@@ -297,6 +299,7 @@ def run(
     session: SessionConfig,
     width: int,
     height: int,
+    arm: Arm,
     seq_offset: int = 0,
     nice: int = NICE,
     lossless: bool = False,
@@ -311,7 +314,14 @@ def run(
     with service:
         try:
             node = CameraNode(
-                SnapshotBuffer.attach(shared_snapshot), shared_counters, service, width, height, seq_offset, lossless
+                SnapshotBuffer.attach(shared_snapshot),
+                shared_counters,
+                service,
+                scene_model(arm),
+                width,
+                height,
+                seq_offset,
+                lossless,
             )
         except Exception as exc:  # e.g. no GL
             print(f"esb_simulator camera: cannot start: {exc}", file=sys.stderr)
@@ -330,11 +340,13 @@ class CameraNode:
         buffer: SnapshotBuffer,
         shared_counters,
         service: Service,
+        model: mujoco.MjModel,
         width: int,
         height: int,
         seq_offset: int = 0,
         lossless: bool = False,
     ) -> None:
+        """`model`: the simulator's scene (esb_robots.mujoco_scene), rendered from the wrist camera."""
         self._buffer, self._shared = buffer, shared_counters
         # Snapshots written when the last one was taken; a restarted camera process starts from the newest
         # one (those written before it ran are not "skipped").
@@ -346,7 +358,6 @@ class CameraNode:
             t.name: declare_publisher(service.session, t, t.key(service.robot), lossless=lossless)
             for t in (topics.CAMERA_IMAGE, topics.CAMERA_CALIBRATION, topics.TRANSFORMS)
         }
-        model = mujoco.MjModel.from_xml_path(str(iiwa.scene_path()))
         self.stream = CameraStream(model, width, height, self._put, seq_offset)
         self._share("ready", 1.0)
 

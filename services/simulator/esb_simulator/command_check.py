@@ -5,7 +5,8 @@ A command is refused, and never applied, when it
 * answers no recent state: ``state_seq`` is 0 (none), newer than the latest published state (e.g. 2^63,
   or a command from an earlier run), older than the command in force, or more than ``max_age`` cycles old;
 * (unless it asks to hold) has the wrong number of entries, NaN or inf in u or q_d, a q_d beyond a joint's
-  position limit or a u beyond a joint's velocity limit (esb_robots.iiwa7, the KUKA data sheet);
+  position limit or a u beyond a joint's velocity limit (the arm's: esb_robots.catalog; the iiwa's are the KUKA
+  data sheet's);
 * in torque mode (unless it asks to hold): a torque of the wrong length, NaN or inf in it, or a torque beyond
   a joint's torque limit (the command is added to gravity compensation; the sum is clipped to the limit too).
 
@@ -13,8 +14,8 @@ A command of the other mode is refused by the watchdog before this check (esb_si
 
 A command with ``hold`` set only has to be fresh: it asks for less than any motion command.
 
-The bounds are the robot's, not the controller's: the paper's scenario keeps q within +-165/+-115 deg (the
-robot's are +-170/+-120/+-175), q_d within the controller's ``max_tracking_error`` (0.2 rad) of q and u well
+The bounds are the robot's, not the controller's: the paper's scenario keeps the iiwa's q within +-165/+-115 deg
+(the robot's are +-170/+-120/+-175), q_d within the controller's ``max_tracking_error`` (0.2 rad) of q and u well
 below the speed limits, so its commands are never refused.
 """
 
@@ -25,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from esb_robots import iiwa7 as iiwa
-from esb_robots.scene import JOINT_NAMES
+from esb_robots.arm import Arm
 from esb_runtime.msgs import esb_pb2 as pb
 
 
@@ -35,27 +36,43 @@ def _vector(values: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class CommandLimits:
-    """The robot's bounds on a command: |q_d_i| <= position_i [rad] and |u_i| <= velocity_i [rad/s] (velocity
-    mode), |tau_i| <= torque_i [Nm] (torque mode)."""
+    """The robot's bounds on a command: lower_i <= q_d_i <= upper_i [rad] and |u_i| <= velocity_i [rad/s]
+    (velocity mode), |tau_i| <= torque_i [Nm] (torque mode)."""
 
-    position: np.ndarray = field(default_factory=lambda: _vector(iiwa.POSITION_LIMITS))
-    velocity: np.ndarray = field(default_factory=lambda: _vector(iiwa.VELOCITY_LIMITS))
-    torque: np.ndarray = field(default_factory=lambda: _vector(iiwa.TORQUE_LIMITS))  # [Nm]
-    names: tuple[str, ...] = JOINT_NAMES
-    both: np.ndarray = field(init=False, repr=False)  # position then velocity: one comparison for a whole command
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity: np.ndarray
+    torque: np.ndarray  # [Nm]
+    names: tuple[str, ...]
+    middle: np.ndarray = field(init=False, repr=False)  # of each position range [rad]
+    both: np.ndarray = field(init=False, repr=False)  # half ranges then velocity: one comparison for a command
+
+    @classmethod
+    def for_arm(cls, arm: Arm) -> CommandLimits:
+        """The arm's own limits."""
+        v = _vector
+        return cls(v(arm.lower), v(arm.upper), v(arm.velocity_limits), v(arm.torque_limits), arm.joint_names)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "both", np.concatenate((self.position, self.velocity)))
+        object.__setattr__(self, "middle", 0.5 * (self.lower + self.upper))
+        object.__setattr__(self, "both", np.concatenate((0.5 * (self.upper - self.lower), self.velocity)))
 
 
-IIWA7_LIMITS = CommandLimits()
+IIWA7_LIMITS = CommandLimits(
+    -iiwa.POSITION_LIMITS, iiwa.POSITION_LIMITS, iiwa.VELOCITY_LIMITS, iiwa.TORQUE_LIMITS, iiwa.JOINT_NAMES
+)
 
 
-def _beyond(what: str, values: np.ndarray, limits: np.ndarray, unit: str, names: tuple[str, ...]) -> str | None:
-    over = np.flatnonzero(np.abs(values) > limits)
+def _beyond(
+    what: str, values: np.ndarray, lower: np.ndarray, upper: np.ndarray, unit: str, names: tuple[str, ...]
+) -> str | None:
+    over = np.flatnonzero((values < lower) | (values > upper))
     if over.size == 0:
         return None
-    joints = ", ".join(f"{names[i]} {values[i]:.3f} {unit} (limit ±{limits[i]:.3f})" for i in over)
+    def limit(i: int) -> str:
+        return f"limit ±{upper[i]:.3f}" if lower[i] == -upper[i] else f"limits {lower[i]:.3f} .. {upper[i]:.3f}"
+
+    joints = ", ".join(f"{names[i]} {values[i]:.3f} {unit} ({limit(i)})" for i in over)
     return f"{what} beyond the robot's limit: {joints}"
 
 
@@ -84,7 +101,7 @@ def command_problem(
         return f"out-of-order command: answers state {answered}, older than the command in force ({in_force_seq})"
     if command.hold:
         return None
-    n = len(limits.position)
+    n = len(limits.names)
     if torque:
         return _torque_problem(command, limits)
     if len(command.velocity) != n or len(command.position) != n:
@@ -93,12 +110,14 @@ def command_problem(
             f"expected {n} each"
         )
     values = np.array([*command.position, *command.velocity], dtype=float)
+    values[:n] -= limits.middle
     if (np.abs(values) <= limits.both).all():  # the common case, in four calls: NaN compares False, so it fails
         return None
     if not np.isfinite(values).all():
         return "invalid command: NaN or inf in velocity or position"
-    return _beyond("q_d", values[:n], limits.position, "rad", limits.names) or _beyond(
-        "u", values[n:], limits.velocity, "rad/s", limits.names
+    q_d = values[:n] + limits.middle
+    return _beyond("q_d", q_d, limits.lower, limits.upper, "rad", limits.names) or _beyond(
+        "u", values[n:], -limits.velocity, limits.velocity, "rad/s", limits.names
     )
 
 
@@ -111,4 +130,4 @@ def _torque_problem(command: pb.JointCommand, limits: CommandLimits) -> str | No
         return None
     if not np.isfinite(tau).all():
         return "invalid torque command: NaN or inf in the torque"
-    return _beyond("torque", tau, limits.torque, "Nm", limits.names)
+    return _beyond("torque", tau, -limits.torque, limits.torque, "Nm", limits.names)

@@ -11,7 +11,7 @@ joint velocity the law steers towards. The guard (:class:`JointGuard`, :func:`gu
 per joint, which is how a robot's safety controller keeps its joints inside their position and velocity
 limits whatever the client sends (KUKA's Sunrise safety, libfranka's reflexes):
 
-* speed: |r_i| <= speed_fraction * VELOCITY_LIMITS_i (0.9), so |qdot_i| stays below the limit;
+* speed: |r_i| <= speed_fraction * velocity_limits_i (0.9), so |qdot_i| stays below the arm's limit;
 * position: towards a limit, r_i <= min(sqrt(2 a d), d / T) with d the distance left to a stop point
   ``stop_margin`` (1 deg) inside the limit: the joint brakes at a deceleration a that its torque affords
   and creeps onto the stop point; beyond it (d < 0) r_i pushes it back.
@@ -19,7 +19,7 @@ limits whatever the client sends (KUKA's Sunrise safety, libfranka's reflexes):
 While any joint's r or qdot is outside its bounds, the whole arm tracks the bounded r by inverse dynamics
 (M and the bias forces of the MuJoCo model, torques scaled into their limits) instead of eq. 55 joint by
 joint: a heavy joint braking at full torque was otherwise carried past its speed limit by the reaction
-torques of the others. The applied torque is always clipped to TORQUE_LIMITS.
+torques of the others. The applied torque is always clipped to the arm's torque limits.
 
 Torque mode (:func:`guarded_torque`): the client's torque is applied on top of the robot's own gravity
 compensation, tau = tau_c + g(q), as KUKA's FRI torque mode and libfranka do: gravity is the robot's job at its
@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from esb_robots import iiwa7 as iiwa
+from esb_robots.arm import Arm
 
 
 @dataclass(frozen=True)
@@ -82,26 +83,33 @@ def _vector(values: np.ndarray) -> np.ndarray:
 class JointGuard:
     """The robot's own bounds on the velocity eq. 55 steers towards (see the module docstring).
 
-    position_limits: symmetric joint position limits [rad]; velocity_limits: joint speed limits [rad/s];
-    stop_margin: how far inside a position limit the guard stops a joint [rad]; speed_fraction: the guard's
-    speed bound as a fraction of velocity_limits; deceleration: the braking a joint is planned to [rad/s^2];
-    approach_time: time constant of the final creep onto the stop point [s]; brake_time: time constant of the
-    inverse-dynamics servo onto the bounds while the guard acts [s] (a few physics steps).
+    lower, upper: joint position limits [rad]; velocity_limits: joint speed limits [rad/s]; stop_margin: how far
+    inside a position limit the guard stops a joint [rad]; speed_fraction: the guard's speed bound as a fraction
+    of velocity_limits; deceleration: the braking a joint is planned to [rad/s^2]; approach_time: time constant
+    of the final creep onto the stop point [s]; brake_time: time constant of the inverse-dynamics servo onto the
+    bounds while the guard acts [s] (a few physics steps).
     """
 
-    position_limits: np.ndarray = field(default_factory=lambda: _vector(iiwa.POSITION_LIMITS))
-    velocity_limits: np.ndarray = field(default_factory=lambda: _vector(iiwa.VELOCITY_LIMITS))
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity_limits: np.ndarray
     stop_margin: float = np.deg2rad(1.0)
     speed_fraction: float = 0.9
     deceleration: float = 4.0
     approach_time: float = 0.05
     brake_time: float = 0.005
-    # Derived in __post_init__ (not parameters): the stop points [rad], the speed bound [rad/s] and the |q|
-    # [rad] up to which the envelope allows the full speed both ways.
-    _stop: np.ndarray = field(init=False, repr=False)
+    # Derived in __post_init__ (not parameters): the stop points [rad], the speed bound [rad/s], the middle of
+    # each range [rad] and how far from it [rad] the envelope allows the full speed both ways.
+    _low_stop: np.ndarray = field(init=False, repr=False)
+    _high_stop: np.ndarray = field(init=False, repr=False)
     _speed: np.ndarray = field(init=False, repr=False)
-    _open: np.ndarray = field(init=False, repr=False)
-    _within: np.ndarray = field(init=False, repr=False)  # speed, speed, open: within()'s bounds in one vector
+    _middle: np.ndarray = field(init=False, repr=False)
+    _within: np.ndarray = field(init=False, repr=False)  # speed, speed, open half-width: within()'s bounds
+
+    @classmethod
+    def for_arm(cls, arm: Arm) -> JointGuard:
+        """The guard at an arm's own position and speed limits."""
+        return cls(_vector(arm.lower), _vector(arm.upper), _vector(arm.velocity_limits))
 
     def __post_init__(self) -> None:
         if not (
@@ -109,18 +117,19 @@ class JointGuard:
             and self.deceleration > 0
             and self.approach_time > 0
             and self.brake_time > 0
-            and 0 <= self.stop_margin < float(np.min(self.position_limits))
+            and 0 <= 2 * self.stop_margin < float(np.min(self.upper - self.lower))
         ):
             raise ValueError(f"unusable joint guard {self}")
-        stop = self.position_limits - self.stop_margin
         speed = self.speed_fraction * self.velocity_limits
-        object.__setattr__(self, "_stop", stop)
+        object.__setattr__(self, "_low_stop", self.lower + self.stop_margin)
+        object.__setattr__(self, "_high_stop", self.upper - self.stop_margin)
         object.__setattr__(self, "_speed", speed)
-        # |q| up to here: the envelope allows the full speed both ways (the common case, checked cheaply)
-        object.__setattr__(
-            self, "_open", stop - np.maximum(speed**2 / (2.0 * self.deceleration), speed * self.approach_time)
-        )
-        object.__setattr__(self, "_within", np.concatenate((speed, speed, self._open)))
+        middle = 0.5 * (self.lower + self.upper)
+        object.__setattr__(self, "_middle", middle)
+        # within this of the middle the envelope allows the full speed both ways (the common case, checked cheaply)
+        room = np.maximum(speed**2 / (2.0 * self.deceleration), speed * self.approach_time)
+        open_half = self._high_stop - middle - room
+        object.__setattr__(self, "_within", np.concatenate((speed, speed, open_half)))
 
     def allowed(self, distance: np.ndarray) -> np.ndarray:
         """The largest velocity [rad/s] allowed towards a stop point ``distance`` [rad] ahead (negative:
@@ -130,15 +139,15 @@ class JointGuard:
 
     def within(self, q: np.ndarray, qdot: np.ndarray, r: np.ndarray) -> bool:
         """True when the steered-to velocity r and qdot [rad/s] are within the bounds at q [rad] for sure,
-        without evaluating them: every |q_i| where the envelope is open and |r_i|, |qdot_i| below the speed."""
-        return bool((np.abs(np.concatenate((r, qdot, q))) <= self._within).all())  # 4 calls, every physics step
+        without evaluating them: every q_i where the envelope is open and |r_i|, |qdot_i| below the speed."""
+        return bool((np.abs(np.concatenate((r, qdot, q - self._middle))) <= self._within).all())  # every step
 
     def bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper bound [rad/s] on the steered-to velocity at joint positions q [rad]."""
-        return -self.allowed(q + self._stop), self.allowed(self._stop - q)
+        return -self.allowed(q - self._low_stop), self.allowed(self._high_stop - q)
 
 
-IIWA7_GUARD = JointGuard()
+IIWA7_GUARD = JointGuard(-iiwa.POSITION_LIMITS, iiwa.POSITION_LIMITS, iiwa.VELOCITY_LIMITS)
 
 
 def guarded_fri_torque(

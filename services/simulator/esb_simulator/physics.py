@@ -7,9 +7,11 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from esb_robots import iiwa7 as iiwa
+from esb_robots.arm import Arm
+from esb_robots.catalog import load_arm
+from esb_robots.mujoco_scene import scene_model
 from esb_runtime.topics import CYCLE_S
-from esb_simulator.fri import IIWA7_GUARD, PAPER_GAINS, FriGains, JointGuard, guarded_fri_torque, guarded_torque
+from esb_simulator.fri import PAPER_GAINS, FriGains, JointGuard, guarded_fri_torque, guarded_torque
 from esb_simulator.watchdog import Setpoint
 
 
@@ -23,18 +25,28 @@ class Snapshot:
 
 
 class Simulation:
+    """The arm's MuJoCo scene (esb_robots.mujoco_scene) stepped by the FRI-like law; `arm` defaults to the iiwa 7,
+    `guard` to the joint guard at the arm's own limits."""
+
     def __init__(
-        self, q0: np.ndarray, cycle_s: float = CYCLE_S, gains: FriGains = PAPER_GAINS, guard: JointGuard = IIWA7_GUARD
+        self,
+        q0: np.ndarray,
+        cycle_s: float = CYCLE_S,
+        gains: FriGains = PAPER_GAINS,
+        guard: JointGuard | None = None,
+        arm: Arm | None = None,
     ) -> None:
-        self.model = mujoco.MjModel.from_xml_path(str(iiwa.scene_path()))
+        self.arm = arm or load_arm()
+        self.model = scene_model(self.arm)
         self.data = mujoco.MjData(self.model)
         self.substeps = round(cycle_s / self.model.opt.timestep)
         if self.substeps < 1 or abs(self.substeps * self.model.opt.timestep - cycle_s) > 1e-12:
             raise ValueError(f"cycle {cycle_s} s is not a multiple of the physics step {self.model.opt.timestep} s")
         self.gains = gains
-        self.guard = guard
+        self.guard = guard or JointGuard.for_arm(self.arm)
+        self.torque_limits = np.array(self.arm.torque_limits, float)
         self.guard_steps = 0  # physics steps in which the joint guard acted (esb_simulator.fri)
-        self._base = self.model.body("link0").id
+        self._base = int(self.model.body_rootid[self.model.jnt_bodyid[0]])  # the arm's base, a child of the world
         self._jac = np.zeros((3, self.model.nv))
         # Read once: each attribute access through the bindings builds a new array object, every physics step.
         self._mass = float(self.model.body_subtreemass[self._base])
@@ -94,7 +106,7 @@ class Simulation:
                     self.gravity(),
                     self._bias,
                     self._mul_inertia,
-                    iiwa.TORQUE_LIMITS,
+                    self.torque_limits,
                     self.guard,
                     self.gains,
                 )
@@ -107,7 +119,7 @@ class Simulation:
                     self._bias,
                     self._mul_inertia,
                     self._solve_inertia,
-                    iiwa.TORQUE_LIMITS,
+                    self.torque_limits,
                     self.guard,
                 )
             self.guard_steps += guarded

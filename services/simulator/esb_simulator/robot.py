@@ -8,23 +8,29 @@ from __future__ import annotations
 
 import numpy as np
 
-from esb_robots.scene import JOINT_NAMES
+from esb_robots.arm import Arm
+from esb_robots.catalog import load_arm
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_simulator.command_check import CommandLimits
 from esb_simulator.physics import Simulation, Snapshot
 from esb_simulator.watchdog import DEFAULT_TIMEOUT_CYCLES, Watchdog
 
 
 class SimulatedRobot:
+    """One arm (default: the iiwa 7) behind its watchdog, which checks commands against the arm's limits."""
+
     def __init__(
         self,
         q0: np.ndarray,
         watchdog_cycles: int = DEFAULT_TIMEOUT_CYCLES,
         lockstep: bool = False,
         mode: Mode = Mode.VELOCITY,
+        arm: Arm | None = None,
     ):
-        self.physics = Simulation(np.asarray(q0, dtype=float))
-        self.watchdog = Watchdog(self.physics.q, watchdog_cycles, mode=mode)
+        self.arm = arm or load_arm()
+        self.physics = Simulation(np.asarray(q0, dtype=float), arm=self.arm)
+        self.watchdog = Watchdog(self.physics.q, watchdog_cycles, limits=CommandLimits.for_arm(self.arm), mode=mode)
         self.lockstep = lockstep
         self.mode = mode
         self.seq = 1  # seq of the latest state; the controller answers it
@@ -39,7 +45,7 @@ class SimulatedRobot:
         wd = self.watchdog
         data = self.physics.data  # lists, not arrays: protobuf fills a repeated field from a list in half the time
         msg = pb.JointState(
-            names=JOINT_NAMES,
+            names=self.arm.joint_names,
             position=data.qpos.tolist(),
             velocity=data.qvel.tolist(),
             effort=np.asarray(self.physics.effort).tolist(),

@@ -5,7 +5,7 @@
                             [--robot NAME] [--connect EP,...] [--listen EP,...] [--rt-priority N]
 
 Flags (environment variable in brackets, the flag wins):
-  --robot NAME           keys live under esb/NAME/ [ESB_ROBOT, default iiwa]
+  --robot NAME           keys live under esb/NAME/ [ESB_ROBOT, default: the model's key, iiwa for iiwa7]
   --lockstep             each cycle waits for the command answering the last state [ESB_SIM_LOCKSTEP=1]
   --lockstep-timeout S   wall time a lockstep cycle waits before it runs anyway, as a miss [default 1.0]
   --camera-hz HZ         camera rate in simulation time; 0 turns the camera off [ESB_SIM_CAMERA_HZ, 30]
@@ -47,7 +47,9 @@ import numpy as np
 import zenoh
 from google.protobuf.message import Message
 
-from esb_robots import iiwa7 as iiwa
+from esb_robots.arm import Arm
+from esb_robots.catalog import CAMERA_FRAME_ENV, DEFAULT_MODEL, EE_FRAME_ENV, MODEL_ENV, load_arm, robot_key_from_env
+from esb_robots.description import DescriptionError
 from esb_runtime import realtime, topics
 from esb_runtime.modes import MODE_ENV, Mode, parse_mode
 from esb_runtime.msgs import esb_pb2 as pb
@@ -85,7 +87,8 @@ class SimulatorConfig:
     true_tag: bool = False  # no camera: the tag's true pose on simulator/tag at the camera rate
     watchdog_cycles: int = 5
     mode: Mode = Mode.VELOCITY
-    q0: tuple[float, ...] = tuple(iiwa.DEFAULT_Q0)
+    arm: Arm = field(default_factory=load_arm)  # the robot and its limits (esb_robots.catalog)
+    q0: tuple[float, ...] | None = None  # None: the arm's own start
     until_s: float | None = None
     rt_priority: int = 0  # SCHED_FIFO priority of every thread (esb_runtime.realtime); 0: normal scheduling
     session: SessionConfig = field(default_factory=SessionConfig.from_env)
@@ -99,7 +102,7 @@ class SimulatorConfig:
     def from_args(cls, argv: list[str] | None = None) -> SimulatorConfig:
         env = os.environ
         p = argparse.ArgumentParser(prog="python -m esb_simulator", description=__doc__.split("\n")[0])
-        p.add_argument("--robot", default=env.get("ESB_ROBOT", topics.DEFAULT_ROBOT))
+        p.add_argument("--robot", default=robot_key_from_env())
         p.add_argument("--lockstep", action="store_true", default=env.get("ESB_SIM_LOCKSTEP", "0") == "1")
         p.add_argument("--lockstep-timeout", type=positive_float, default=1.0)
         p.add_argument("--camera-hz", type=float, default=float(env.get("ESB_SIM_CAMERA_HZ", "30")))
@@ -107,6 +110,9 @@ class SimulatorConfig:
         p.add_argument("--true-tag", action="store_true", default=env.get("ESB_SIM_TRUE_TAG", "0") == "1")
         p.add_argument("--mode", default=env.get(MODE_ENV) or Mode.VELOCITY.value, help="velocity or torque")
         p.add_argument("--watchdog-cycles", type=int, default=int(env.get("ESB_SIM_WATCHDOG_CYCLES", "5")))
+        p.add_argument("--model", default=env.get(MODEL_ENV) or DEFAULT_MODEL, help="arm: a shipped name or a path")
+        p.add_argument("--ee-frame", default=env.get(EE_FRAME_ENV) or None)
+        p.add_argument("--camera-frame", default=env.get(CAMERA_FRAME_ENV) or None)
         p.add_argument("--q0", default=env.get("ESB_SIM_Q0"))
         p.add_argument("--until", type=float, default=None)
         realtime.add_priority_flag(p)
@@ -119,16 +125,20 @@ class SimulatorConfig:
             raise ConfigError(f"--camera-size {a.camera_size!r}: expected WIDTHxHEIGHT, e.g. 320x240") from None
         if not (16 <= width <= 1280 and 16 <= height <= 960):
             raise ConfigError(f"--camera-size {a.camera_size}: width 16..1280 and height 16..960")
-        q0 = tuple(iiwa.DEFAULT_Q0)
+        try:
+            arm = load_arm(a.model, a.ee_frame, a.camera_frame)
+        except DescriptionError as exc:
+            raise ConfigError(f"--model: {exc}") from None
+        q0 = None
         if a.q0:
             try:
                 q0 = tuple(float(v) for v in a.q0.split(","))
             except ValueError:
-                raise ConfigError(f"--q0 {a.q0!r}: expected 7 comma-separated angles in rad") from None
-            if len(q0) != iiwa.NV or not np.all(np.abs(q0) < iiwa.POSITION_LIMITS):
+                raise ConfigError(f"--q0 {a.q0!r}: expected {arm.nv} comma-separated angles in rad") from None
+            if not arm.within_limits(np.array(q0)):
+                ranges = ", ".join(f"{lo:.3f}..{hi:.3f}" for lo, hi in zip(arm.lower, arm.upper, strict=True))
                 raise ConfigError(
-                    f"--q0 {a.q0!r}: needs {iiwa.NV} finite angles within the joint limits "
-                    f"±{np.round(iiwa.POSITION_LIMITS, 3).tolist()} rad"
+                    f"--q0 {a.q0!r}: needs {arm.nv} finite angles within {arm.name}'s joint limits [{ranges}] rad"
                 )
         try:
             mode = parse_mode(a.mode)
@@ -148,6 +158,7 @@ class SimulatorConfig:
             true_tag=a.true_tag,
             watchdog_cycles=a.watchdog_cycles,
             mode=mode,
+            arm=arm,
             q0=q0,
             until_s=a.until,
             rt_priority=a.rt_priority,
@@ -160,7 +171,8 @@ class SimulatorService:
 
     def __init__(self, config: SimulatorConfig, service: Service) -> None:
         self.config = config
-        self.robot = SimulatedRobot(np.array(config.q0), config.watchdog_cycles, config.lockstep, config.mode)
+        q0 = np.array(config.q0 if config.q0 is not None else config.arm.q0, float)
+        self.robot = SimulatedRobot(q0, config.watchdog_cycles, config.lockstep, config.mode, arm=config.arm)
         self._wrong_mode_said = 0  # wrong-mode commands when the last line about them was printed
         self.counters = dict(
             dropped_messages=0,
@@ -216,7 +228,14 @@ class SimulatorService:
         nice = 0 if cfg.lockstep else camera_process.NICE  # lockstep waits for every frame: no lower share
         model = self.robot.physics.model
         return CameraProcess(
-            cfg.robot, cfg.session, cfg.camera_width, cfg.camera_height, model.nq, nice=nice, lossless=cfg.lockstep
+            cfg.robot,
+            cfg.session,
+            cfg.camera_width,
+            cfg.camera_height,
+            model.nq,
+            arm=cfg.arm,
+            nice=nice,
+            lossless=cfg.lockstep,
         )
 
     def run(self, stop: threading.Event) -> None:

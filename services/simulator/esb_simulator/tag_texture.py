@@ -1,7 +1,7 @@
 """Regenerates model/tag36h11_0.png, the AprilTag texture of the scene (run once; the PNG is committed).
 
 The image is the tag's 8x8-cell black-bordered marker plus a one-cell white margin, so the textured
-face is 10/8 of TAG_SIZE_M wide (scene.xml sizes the tag box accordingly).
+face is 10/8 of TAG_SIZE_M wide (esb_robots.mujoco_scene sizes the tag box accordingly).
 
     python -m esb_simulator.tag_texture
 """
@@ -11,13 +11,13 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from esb_robots.iiwa7 import MODEL_DIR
-from esb_robots.scene import TAG_FAMILY, TAG_ID
+from esb_robots.mujoco_scene import TAG_TEXTURE
+from esb_robots.scene import TAG_ID
 
 CELL_PX = 32
 MARKER_CELLS = 8  # tag36h11: 6x6 data cells inside a one-cell black border
 MARGIN_CELLS = 1
-TEXTURE_PATH = MODEL_DIR / f"{TAG_FAMILY}_{TAG_ID}.png"
+TEXTURE_PATH = TAG_TEXTURE
 
 
 def tag_image() -> np.ndarray:

@@ -2,7 +2,7 @@
 
 `esb up --no-camera` runs no camera and no vision; the simulator then publishes, at the camera rate, an
 esb.TagDetection with ``source = "simulator"`` on simulator/tag (topics.TRUE_TAG), computed from the
-MJCF's camera and tag sites at the state of that cycle. The look-at task follows it exactly as it follows
+scene's camera and tag sites at the state of that cycle. The look-at task follows it exactly as it follows
 vision's detections (same message, same frames: position of the tag centre in the camera optical frame,
 x right, y down, z forward [m]; the tag frame of the TAG_SITE, z out of the face). The tag counts as visible
 when its centre projects inside the image in front of the camera.
@@ -15,7 +15,7 @@ import time
 import mujoco
 import numpy as np
 
-from esb_robots import iiwa7 as iiwa
+from esb_robots.camera import CameraIntrinsics
 from esb_robots.scene import CAMERA_SITE, TAG_ID, TAG_SITE
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_simulator.physics import Snapshot
@@ -29,7 +29,7 @@ class TrueTag:
     def __init__(self, model: mujoco.MjModel, width: int, height: int) -> None:
         self.model = model
         self.data = mujoco.MjData(model)
-        self.intrinsics = iiwa.CameraIntrinsics.from_fovy(width, height)
+        self.intrinsics = CameraIntrinsics.from_fovy(width, height)
         self._camera = model.site(CAMERA_SITE).id
         self._tag = model.site(TAG_SITE).id
         self._quat = np.zeros(4)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import os
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -14,6 +13,7 @@ import yaml
 import zenoh
 
 from esb_core.tasks.spec import TaskSpecError, check_spec_text
+from esb_robots.catalog import robot_key_from_env
 from esb_runtime import topics
 from esb_runtime.session import SessionConfig, open_session, parse_endpoints
 from esb_supervisor import client, launcher, router, scenario, stack_analyze, status, topic_tools
@@ -25,8 +25,8 @@ def common_options() -> argparse.ArgumentParser:
     parent = argparse.ArgumentParser(add_help=False)
     parent.add_argument(
         "--robot",
-        default=os.environ.get("ESB_ROBOT", topics.DEFAULT_ROBOT),
-        help="robot name in the keys esb/<robot>/... (default: $ESB_ROBOT or %(default)s)",
+        default=robot_key_from_env(),
+        help="robot name in the keys esb/<robot>/... (default: $ESB_ROBOT, else $ESB_MODEL's: %(default)s)",
     )
     parent.add_argument(
         "--connect",

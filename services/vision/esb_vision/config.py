@@ -6,6 +6,7 @@ import argparse
 import os
 from dataclasses import dataclass, field
 
+from esb_robots.catalog import robot_key_from_env
 from esb_robots.scene import TAG_ID, TAG_SIZE_M
 from esb_runtime.service import STATUS_PERIOD_S
 from esb_runtime.session import SessionConfig, positive_float
@@ -35,8 +36,8 @@ class VisionConfig:
         )
         parser.add_argument(
             "--robot",
-            default=os.environ.get("ESB_ROBOT", DEFAULT_ROBOT),
-            help="robot name in the Zenoh keys (env ESB_ROBOT, default %(default)s)",
+            default=robot_key_from_env(),
+            help="robot name in the Zenoh keys (env ESB_ROBOT, default: ESB_MODEL's key, %(default)s)",
         )
         parser.add_argument("--tag-id", type=int, default=TAG_ID, help="tag36h11 id (default %(default)s)")
         parser.add_argument(
