@@ -49,10 +49,16 @@ class Shipped:
     armature: tuple[float, ...] | None = None  # None: the description's own (or DEFAULT_ARMATURE where it has 0)
 
 
+# Camera mounts whose image is upright when the mount frame's x axis points up (optical x = +y, y = -x).
+UPRIGHT_WHEN_X_UP = (0.0, 1.0, 0.0, -1.0, 0.0, 0.0)
+
+
 def _erd(relative: str) -> Callable[[], Path]:
     return lambda: example_robot_data_dir() / "robots" / relative
 
 
+# Each start (q0) has the camera 0.5-0.7 m from the tag and looking at it, upright, with every joint well inside
+# its range; the default scenario's targets are offsets from where the start puts the end effector.
 SHIPPED: dict[str, Shipped] = {
     "iiwa7": Shipped(
         describe=iiwa7.model_path,
@@ -68,9 +74,9 @@ SHIPPED: dict[str, Shipped] = {
         describe=_erd("panda_description/urdf/panda.urdf"),
         source="example-robot-data robots/panda_description/urdf/panda.urdf (Franka Emika Panda)",
         ee_frame="panda_hand_tcp",
-        camera=CameraMount("panda_hand", (0.06, 0.0, 0.04)),
-        link_frame="panda_link4",
-        q0=(0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.785),
+        camera=CameraMount("panda_hand", (0.06, 0.0, 0.04), UPRIGHT_WHEN_X_UP),
+        link_frame="panda_link4",  # the elbow
+        q0=(0.0, -0.84, 0.0, -2.5, 0.0, 2.89, 0.785),
         robot_key="panda",
         default_scenario="paper_panda",
     ),
@@ -79,8 +85,8 @@ SHIPPED: dict[str, Shipped] = {
         source="example-robot-data robots/ur_description/urdf/ur5_robot.urdf (Universal Robots UR5)",
         ee_frame="tool0",
         camera=CameraMount("tool0", (0.06, 0.0, 0.02)),
-        link_frame="forearm_link",
-        q0=(0.0, -1.6, 1.6, -1.6, -1.6, 0.0),
+        link_frame="forearm_link",  # the elbow
+        q0=(-0.25, -1.7, 1.81, -3.25, -1.36, 1.56),
         robot_key="ur5",
         default_scenario="paper_ur5",
     ),
@@ -88,9 +94,9 @@ SHIPPED: dict[str, Shipped] = {
         describe=_erd("xarm_description/urdf/xarm7.urdf"),
         source="example-robot-data robots/xarm_description/urdf/xarm7.urdf (UFACTORY xArm 7)",
         ee_frame="link_eef",
-        camera=CameraMount("link_eef", (0.06, 0.0, 0.0)),
-        link_frame="link3",
-        q0=(0.0, -0.3, 0.0, 0.8, 0.0, 1.1, 0.0),
+        camera=CameraMount("link_eef", (0.06, 0.0, 0.0), UPRIGHT_WHEN_X_UP),
+        link_frame="link3",  # the elbow
+        q0=(0.0, -0.18, 0.0, 0.63, 0.0, -0.74, 0.0),
         robot_key="xarm7",
         default_scenario="paper_xarm7",
     ),

@@ -1,5 +1,6 @@
 # The robot experiment of Notomista et al., Section VI-G: the stack timeline of eq. (56).
 name: paper
+model: iiwa7
 description: >-
   Empty stack on [0, 5) s, then p1 < v, p1 < z3 < v (35 s), p1 < p2 < v (65 s), p2 < p1 < v (86 s).
 

@@ -2,6 +2,7 @@
 # The robot experiment of Notomista et al., Section VI-G: the stack timeline of eq. (56).
 name: paper_short
 description: paper.yaml with the timeline compressed to 33 s.
+model: iiwa7
 
 tasks:
   - {name: p1, type: position, frame: ee, target: [0.3, 0.2, 0.8], k: 1.0}

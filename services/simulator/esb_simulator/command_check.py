@@ -69,10 +69,11 @@ def _beyond(
     over = np.flatnonzero((values < lower) | (values > upper))
     if over.size == 0:
         return None
+
     def limit(i: int) -> str:
         return f"limit ±{upper[i]:.3f}" if lower[i] == -upper[i] else f"limits {lower[i]:.3f} .. {upper[i]:.3f}"
 
-    joints = ", ".join(f"{names[i]} {values[i]:.3f} {unit} ({limit(i)})" for i in over)
+    joints = ", ".join(f"{names[i]} {values[i]:.3f} {unit} ({limit(i)})" for i in over.tolist())
     return f"{what} beyond the robot's limit: {joints}"
 
 

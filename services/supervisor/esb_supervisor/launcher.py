@@ -27,6 +27,18 @@ from pathlib import Path
 
 import zenoh
 
+from esb_robots.arm import Arm
+from esb_robots.catalog import (
+    CAMERA_FRAME_ENV,
+    DEFAULT_MODEL,
+    EE_FRAME_ENV,
+    MODEL_ENV,
+    ROBOT_ENV,
+    SHIPPED,
+    load_arm,
+    model_names,
+)
+from esb_robots.description import DescriptionError
 from esb_runtime import realtime, topics
 from esb_runtime.modes import MODE_ENV, MODES, Mode, parse_mode
 from esb_runtime.service import ServiceStatusPublisher, Status
@@ -62,6 +74,9 @@ class UpOptions:
     camera: bool = True  # False (--no-camera): no rendering, no vision; the tag's true pose from the simulator
     controller: str = "esb"  # the controller's QPs: "esb" (QP 13 per stack) or "hqp" (the strict hierarchy)
     mode: str = "velocity"  # the joint interface (esb_runtime.modes): "velocity" or "torque"
+    model: str = DEFAULT_MODEL  # the arm (esb_robots.catalog): a shipped name or a description path
+    ee_frame: str | None = None  # the description's end-effector frame (required for a path)
+    camera_frame: str | None = None  # the frame the wrist camera is fixed to (default: the end effector)
 
 
 def service_commands(opts: UpOptions) -> dict[str, list[str]]:
@@ -122,9 +137,15 @@ def service_env(opts: UpOptions) -> dict[str, str]:
         ESB_ROBOT=opts.robot,
         ESB_ZENOH_CONNECT=opts.router,
         PYTHONUNBUFFERED="1",
-        **{PARENT_ENV: str(os.getpid())},
+        **{PARENT_ENV: str(os.getpid()), MODEL_ENV: opts.model},
     )  # the services stop by themselves if this process is killed
     env.pop("ESB_ZENOH_LISTEN", None)  # each service would otherwise try to bind the same port
+    # every service builds the same arm: the simulator its MuJoCo scene, the controller its pinocchio model
+    for name, value in ((EE_FRAME_ENV, opts.ee_frame), (CAMERA_FRAME_ENV, opts.camera_frame)):
+        if value:
+            env[name] = value
+        else:
+            env.pop(name, None)
     if opts.lockstep:
         env["ESB_ZENOH_MODE"] = LOCKSTEP_SESSION_MODE
     return env
@@ -446,10 +467,31 @@ def register(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--scenario",
-        default=str(scenario.DEFAULT_SCENARIO),
         metavar="FILE",
-        help="scenario to play (default: the paper's experiment, paper.yaml)",
+        help="scenario to play (default: the arm's own, for the iiwa7 the paper's experiment, paper.yaml)",
     )
+    parser.add_argument(
+        "--model",
+        metavar="NAME|PATH",
+        default=os.environ.get(MODEL_ENV) or None,
+        help=f"the arm: {', '.join(model_names())} (`esb models`), or a .urdf / MJCF .xml file with --ee-frame "
+        f"(env {MODEL_ENV}; default: the scenario's model, else {DEFAULT_MODEL})",
+    )
+    parser.add_argument(
+        "--ee-frame",
+        metavar="FRAME",
+        default=os.environ.get(EE_FRAME_ENV) or None,
+        help=f"the description's end-effector frame (env {EE_FRAME_ENV}; required for a description file)",
+    )
+    parser.add_argument(
+        "--camera-frame",
+        metavar="FRAME",
+        default=os.environ.get(CAMERA_FRAME_ENV) or None,
+        help=f"the frame the wrist camera is fixed to (env {CAMERA_FRAME_ENV}; default: the arm's own, or the "
+        "end effector)",
+    )
+    # --robot: from $ESB_ROBOT, else the model's key namespace (esb/panda/...), decided once the model is known
+    parser.set_defaults(robot=None)
     parser.add_argument(
         "--until", type=float, metavar="S", help="stop at this simulation time (default: the scenario's end)"
     )
@@ -505,13 +547,54 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dry-run", action="store_true", help="print the command lines and exit")
 
 
-def options(args: argparse.Namespace, sc: scenario.Scenario) -> UpOptions:
+def choose_arm(args: argparse.Namespace) -> tuple[Arm, scenario.Scenario, str]:
+    """The arm and the scenario `esb up` runs: --model's arm with its own default scenario, or --scenario with
+    the model it names (default: the iiwa 7 and the paper's experiment), and the model as the services are to
+    be told it (a shipped name or an absolute path); CliError where they do not fit."""
+    model = args.model
+    path = args.scenario
+    if model is not None and model not in SHIPPED:
+        try:  # the description's own errors first (an unknown name lists the shipped arms)
+            load_arm(model, args.ee_frame, args.camera_frame)
+        except DescriptionError as exc:
+            raise CliError(f"--model: {exc}") from None
+    if path is None:
+        if model is not None and model in SHIPPED:
+            path = SHIPPED[model].default_scenario
+        elif model is not None:
+            raise CliError(f"--model {model}: a description file has no scenario of its own: give --scenario FILE")
+        else:
+            path = str(scenario.DEFAULT_SCENARIO)
+    try:
+        sc = scenario.load(path)
+    except scenario.ScenarioError as exc:
+        raise CliError(str(exc)) from exc
+    if model is None:
+        model = sc.model or DEFAULT_MODEL
+    elif sc.model is not None and sc.model != model:
+        raise CliError(
+            f"scenario {sc.path.name} is written for the {sc.model} (its targets are in that arm's workspace), "
+            f"not for --model {model}: give a scenario for {model} (`esb models` names each arm's own)"
+        )
+    try:
+        arm = load_arm(model, args.ee_frame, args.camera_frame)
+    except DescriptionError as exc:
+        raise CliError(f"--model: {exc}") from None
+    problem = scenario.joint_count_problem(sc, arm.nv)
+    if problem:
+        raise CliError(f"{sc.path.name}: {problem}, but the {arm.name} has {arm.nv} joints")
+    return arm, sc, model if model in SHIPPED else str(arm.description)
+
+
+def options(args: argparse.Namespace, sc: scenario.Scenario, arm: Arm, model: str = DEFAULT_MODEL) -> UpOptions:
+    """`model`: the arm as the services are told it (a shipped name, or the description's absolute path)."""
     log = None if args.no_log else (args.log or Path("logs") / f"run-{time.strftime('%Y%m%d-%H%M%S')}.mcap")
     connect = parse_endpoints(args.connect) or []
     router = connect[0] if connect else (SessionConfig.from_env().connect or [DEFAULT_ROUTER])[0]
     rt = args.rt_priority if args.rt_priority is not None else (0 if args.lockstep else DEFAULT_RT_PRIORITY)
+    robot = args.robot or os.environ.get(ROBOT_ENV) or arm.robot_key
     return UpOptions(
-        args.robot,
+        robot,
         router,
         args.lockstep,
         sc.until if args.until is None else args.until,
@@ -521,6 +604,9 @@ def options(args: argparse.Namespace, sc: scenario.Scenario) -> UpOptions:
         min(rt, realtime.MAX_PRIORITY - 1),
         controller=args.controller,
         mode=_mode(args.mode),
+        model=model,
+        ee_frame=args.ee_frame,
+        camera_frame=args.camera_frame,
     )
 
 
@@ -533,14 +619,15 @@ def _mode(value: str) -> str:
 
 
 def run_up(args: argparse.Namespace) -> int:
-    try:
-        sc = scenario.load(args.scenario)
-    except scenario.ScenarioError as exc:
-        raise CliError(str(exc)) from exc
-    opts = dataclasses.replace(options(args, sc), on_failure=args.on_failure, camera=not args.no_camera)
+    arm, sc, model = choose_arm(args)
+    opts = dataclasses.replace(options(args, sc, arm, model), on_failure=args.on_failure, camera=not args.no_camera)
     if args.dry_run:
         env = service_env(opts)
-        print(f"ESB_ROBOT={env['ESB_ROBOT']} ESB_ZENOH_CONNECT={env['ESB_ZENOH_CONNECT']}")
+        frames = " ".join(f"{k}={env[k]}" for k in (EE_FRAME_ENV, CAMERA_FRAME_ENV) if k in env)
+        print(
+            f"ESB_MODEL={env[MODEL_ENV]} {frames + ' ' if frames else ''}ESB_ROBOT={env['ESB_ROBOT']} "
+            f"ESB_ZENOH_CONNECT={env['ESB_ZENOH_CONNECT']}"
+        )
         if args.secure:
             print(
                 "--secure: ESB_ZENOH_MODE=client and ESB_ZENOH_CONFIG=<folder>/<service>/zenoh.json5 for each "

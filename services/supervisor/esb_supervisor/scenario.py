@@ -2,7 +2,9 @@
 
 A scenario is YAML (or TOML) with ``tasks`` and ``safety`` (lists of task specs, each a mapping with
 at least ``name`` and ``type``; the rest are parameters passed through to the controller as JSON),
-a ``timeline`` of ``{time, stack}`` entries in ascending time, and ``until`` (the end time).
+a ``timeline`` of ``{time, stack}`` entries in ascending time, ``until`` (the end time) and, for a scenario
+written for one arm (targets in its workspace, one joint limit per joint), ``model``: the shipped arm's name
+(esb_robots.catalog).
 Task specs and stack text ("p1 < z3 < v", or "empty") are checked at load time with the same
 core-library code the controller uses (esb_core.tasks.registry, esb_core.stack).
 """
@@ -21,10 +23,12 @@ from esb_core.limits import is_limit_spec, limit_from_spec
 from esb_core.stack import EMPTY, StackError, parse_stack
 from esb_core.tasks.base import TaskSpecError
 from esb_core.tasks.registry import task_from_spec
+from esb_robots.catalog import SHIPPED
 
 SCENARIO_DIR = esb_robots.SCENARIO_DIR
 DEFAULT_SCENARIO = SCENARIO_DIR / "paper.yaml"
 EMPTY_STACK = EMPTY
+PER_JOINT_KEYS = ("lower", "upper", "lower_deg", "upper_deg", "max", "max_deg_s")  # one value per joint
 
 
 class ScenarioError(ValueError):
@@ -45,6 +49,7 @@ class Scenario:
     safety: tuple[dict[str, Any], ...]  # always-active tasks (joint limits, ...)
     timeline: tuple[StackChange, ...]
     until: float
+    model: str | None = None  # the shipped arm it is written for; None: any arm
 
     @property
     def all_tasks(self) -> tuple[dict[str, Any], ...]:
@@ -130,7 +135,7 @@ def load(path_or_name: str | Path) -> Scenario:
     data = _read(path)
     if not isinstance(data, dict):
         raise ScenarioError(f"{path}: expected a mapping with tasks, timeline and until")
-    unknown = set(data) - {"name", "description", "tasks", "safety", "timeline", "until"}
+    unknown = set(data) - {"name", "description", "model", "tasks", "safety", "timeline", "until"}
     if unknown:
         raise ScenarioError(f"{path}: unknown section(s) {', '.join(sorted(unknown))}")
     tasks = _task_list(data, "tasks", path)
@@ -146,7 +151,19 @@ def load(path_or_name: str | Path) -> Scenario:
     if until < timeline[-1].time:
         raise ScenarioError(f"{path}: until {until:g} s is before the last timeline entry ({timeline[-1].time:g} s)")
     name = str(data.get("name", path.stem))
-    return Scenario(name, path, tuple(tasks), tuple(safety), tuple(timeline), until)
+    model = data.get("model")
+    if model is not None and model not in SHIPPED:
+        raise ScenarioError(f"{path}: model {model!r} is not a shipped arm ({', '.join(SHIPPED)})")
+    return Scenario(name, path, tuple(tasks), tuple(safety), tuple(timeline), until, model)
+
+
+def joint_count_problem(sc: Scenario, joints: int) -> str | None:
+    """What in the scenario is written for another number of joints (a joint_limits task's lists), or None."""
+    for spec in sc.all_tasks:
+        for key, value in spec.items():
+            if key in PER_JOINT_KEYS and isinstance(value, list) and len(value) != joints:
+                return f"task {spec['name']!r} gives {len(value)} values in {key!r}"
+    return None
 
 
 class TimelineCursor:

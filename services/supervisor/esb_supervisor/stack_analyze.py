@@ -35,7 +35,8 @@ from esb_core.models.pinocchio_model import PinocchioModel
 from esb_core.stack import Stack, StackError, parse_stack
 from esb_core.stack_analysis import DELTA_TOL, StackAnalysis, analyze_stack
 from esb_core.tasks import TAG, TaskSpecError, load_task_modules, tasks_measuring
-from esb_robots.iiwa7 import model_path
+from esb_robots.catalog import arm_from_env
+from esb_robots.pinocchio_arm import arm_model
 from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.topics import CYCLE_S
@@ -66,7 +67,7 @@ class Snapshot:
 def build_controller(snapshot: Snapshot, kind: str) -> EsbController:
     """A controller with the service's defaults and the snapshot's tasks, the detection applied."""
     load_task_modules()
-    model = PinocchioModel.from_file(model_path())
+    model = PinocchioModel(arm_model(arm_from_env()))  # the arm ESB_MODEL names, as the controller's
     config = ControllerConfig(weights=DEFAULT_WEIGHTS)
     controller = hqp_velocity_controller(model, config=config) if kind == "hqp" else EsbController(model, config=config)
     try:
