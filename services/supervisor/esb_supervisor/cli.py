@@ -12,6 +12,7 @@ COMMAND_MODULES = (
     "esb_supervisor.reproduce.cli",
     "esb_supervisor.system_cli",
     "esb_supervisor.logs.cli",
+    "esb_supervisor.models_cli",
 )
 
 
