@@ -111,10 +111,12 @@ def write_log(
     robot: str = topics.DEFAULT_ROBOT,
     model: str | None = None,
     n_joints: int | None = None,
+    joints: Sequence[str] | None = None,
 ) -> int:
     """Write the cycles to a new MCAP file at ``path``, with the recorder's metadata (its ``robot``, and
     ``model`` when given) and end-of-recording summary; returns the number of cycles written. The joints
-    are named joint_1..joint_n, n the length of the first command unless ``n_joints`` is given."""
+    are named ``joints`` if given, else joint_1..joint_n, n the length of the first command unless
+    ``n_joints`` is given."""
     sink = McapSink(path)
     start = datetime.fromtimestamp(START_NS / 1e9, UTC).isoformat()
     metadata: dict[str, object] = {"robot": robot, "software_version": "scripted", "start_time": start}
@@ -123,15 +125,17 @@ def write_log(
     sink.add_metadata("recorder", metadata)
     keys = {t: t.key(robot) for t in (topics.JOINT_STATE, topics.JOINT_COMMAND, topics.CONTROLLER_STATUS)}
     event_key = topics.CONTROLLER_EVENT.key(robot)
-    joints: list[str] | None = None if n_joints is None else joint_names(n_joints)
+    names: list[str] | None = list(joints) if joints is not None else None
+    if names is None and n_joints is not None:
+        names = joint_names(n_joints)
     last_stack = EMPTY
     seq = 0
     for c in cycles:
         seq += 1
-        joints = joints or joint_names(len(c.command))
+        names = names or joint_names(len(c.command))
         wall_ns = START_NS + round(c.t * 1e9)
         for topic, msg, ns in (
-            (topics.JOINT_STATE, state_message(seq, c, joints), wall_ns),
+            (topics.JOINT_STATE, state_message(seq, c, names), wall_ns),
             (topics.JOINT_COMMAND, command_message(seq, c), wall_ns + ANSWER_NS),
             (topics.CONTROLLER_STATUS, status_message(seq, c), wall_ns + ANSWER_NS),
         ):
