@@ -102,6 +102,6 @@ def test_torque_panels_draw_each_joint_against_its_bounds(tmp_path: Path, n_join
             np.testing.assert_allclose(upper.get_ydata(), limit(j))
             np.testing.assert_allclose(lower.get_ydata(), -limit(j))
             assert upper.get_linestyle() == lower.get_linestyle() == "--"
-            assert ax.get_title() == f"joint {j + 1}"
+            assert ax.get_title() == f"joint_{j + 1}"  # the name in the JointState messages
     finally:
         plt.close(fig)

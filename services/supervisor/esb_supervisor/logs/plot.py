@@ -3,6 +3,8 @@
 Time is the simulation time of each message (header.stamp). Light grey bands mark stack
 transitions (ControllerStatus.transition_progress < 1), as in the paper. A torque-mode log
 (ControllerStatus.mode "torque") gets one more figure: each joint's torque against its bounds.
+Any number of joints: the per-joint figures get one panel per joint, two a row, titled with the joint's
+name from the JointState messages.
 """
 
 from __future__ import annotations
@@ -22,14 +24,17 @@ from esb_supervisor.cli import CliError
 from esb_supervisor.logs.read import LogFile, make_output_directory
 
 DPI = 100
-FIGURES: dict[str, tuple[float, float]] = {  # file name -> size in inches (pixels = inches * DPI)
+POSITIONS_FIGURE = "fig12b_joint_positions.png"  # one panel per joint, two columns, as many rows as needed
+POSITION_PANEL_HEIGHT_IN = 2.0  # per row of panels [in]
+# file name -> size in inches (pixels = inches * DPI); the joint positions' height follows the number of
+# joints (positions_figure_size): this is a 7-joint arm's.
+FIGURES: dict[str, tuple[float, float]] = {
     "fig11a_joint_limit_cbfs.png": (10, 6),
     "fig11b_task_cbfs.png": (10, 4.5),
     "fig12a_joint_velocity.png": (10, 4.5),
-    "fig12b_joint_positions.png": (10, 8),
+    POSITIONS_FIGURE: (10, 8),
     "fig13_slack_variables.png": (10, 6),
 }
-N_JOINTS = 7
 # Torque mode only (ControllerStatus.mode "torque"): one panel per joint, two columns, as many rows as needed.
 TORQUE_FIGURE = "fig14_joint_torques.png"
 TORQUE_PANEL_HEIGHT_IN = 1.8  # per row of panels [in]
@@ -49,6 +54,7 @@ class Series:
     v: list[list[float]] = field(default_factory=list)
     state_t: list[float] = field(default_factory=list)
     q: list[list[float]] = field(default_factory=list)
+    joint_names: list[str] = field(default_factory=list)  # JointState.names, the first message that has them
     torque_mode: bool = False  # some status has mode "torque"
     torque: list[list[float]] = field(default_factory=list)  # tau [Nm], gravity included
     torque_limit: list[list[float]] = field(default_factory=list)  # u_max per joint [Nm]
@@ -89,7 +95,20 @@ def read_series(log: LogFile) -> Series:
         elif m.schema == "esb.JointState" and msg is not None:
             s.state_t.append(msg.header.stamp)
             s.q.append(list(msg.position))
+            if not s.joint_names and msg.names:
+                s.joint_names = list(msg.names)
     return s
+
+
+def n_joints(s: Series) -> int:
+    """Joints of the log: the widest of its joint names, measured and desired positions and commands."""
+    widths = [len(s.joint_names)] + [s.ragged(rows).shape[1] for rows in (s.q, s.q_desired, s.u)]
+    return max(widths)
+
+
+def joint_title(s: Series, j: int) -> str:
+    """A joint's panel title: its name in the JointState messages, else "joint j+1"."""
+    return s.joint_names[j] if j < len(s.joint_names) else f"joint {j + 1}"
 
 
 def transition_intervals(t: list[float], progress: list[float]) -> list[tuple[float, float]]:
@@ -118,9 +137,9 @@ def _decorate(ax: Axes, s: Series, ylabel: str, title: str, legend: bool = True)
 def _joint_limits(s: Series, fig: plt.Figure) -> None:
     h = s.ragged(s.joint_limit_h)
     upper, lower = fig.subplots(2, 1, sharex=True)
-    for j in range(min(N_JOINTS, h.shape[1] // 2)):
-        upper.plot(s.t, h[:, 2 * j], label=f"$h_{j + 1}^+$")
-        lower.plot(s.t, h[:, 2 * j + 1], label=f"$h_{j + 1}^-$")
+    for j in range(h.shape[1] // 2):
+        upper.plot(s.t, h[:, 2 * j], label=f"$h_{{{j + 1}}}^+$")
+        lower.plot(s.t, h[:, 2 * j + 1], label=f"$h_{{{j + 1}}}^-$")
     _decorate(upper, s, "$h_j^+$ [rad]", "Joint-limit CBFs, upper limits")
     _decorate(lower, s, "$h_j^-$ [rad]", "Joint-limit CBFs, lower limits")
     lower.set_xlabel("time [s]")
@@ -138,24 +157,36 @@ def _joint_velocity(s: Series, fig: plt.Figure) -> None:
     ax = fig.subplots()
     u = s.ragged(s.u)
     for j in range(u.shape[1]):
-        ax.plot(s.t, u[:, j], label=f"$u_{j + 1}$")
+        ax.plot(s.t, u[:, j], label=f"$u_{{{j + 1}}}$")
     _decorate(ax, s, "$u$ [rad/s]", "Joint velocity commands")
     ax.set_xlabel("time [s]")
 
 
+def positions_figure_size(joints: int) -> tuple[float, float]:
+    """Size [in] of the joint-position figure for this many joints: two panels per row."""
+    return 10, POSITION_PANEL_HEIGHT_IN * max(math.ceil(joints / 2), 1)
+
+
+def _panels(fig: plt.Figure, n: int) -> list[Axes]:
+    """n panels, two a row, sharing the time axis; the spare panel of an odd n is hidden, and the last panel
+    of each column shows the time axis."""
+    axes = list(fig.subplots(max(math.ceil(n / 2), 1), 2, sharex=True, squeeze=False).ravel())
+    for ax in axes[n:]:
+        ax.axis("off")
+    for ax in axes[max(n - 2, 0) : n]:  # the last panel of each column, whatever is below it
+        ax.set_xlabel("time [s]")
+        ax.tick_params(labelbottom=True)
+    return axes[:n]
+
+
 def _joint_positions(s: Series, fig: plt.Figure) -> None:
-    axes = fig.subplots(4, 2, sharex=True).ravel()
     q_d, q = s.ragged(s.q_desired), s.ragged(s.q)
-    for j in range(N_JOINTS):
-        ax = axes[j]
+    for j, ax in enumerate(_panels(fig, n_joints(s))):
         if j < q_d.shape[1]:
             ax.plot(s.t, q_d[:, j], "--", label="desired $q_d$")
         if j < q.shape[1]:
             ax.plot(s.state_t, q[:, j], label="measured $q$", alpha=0.8)
-        _decorate(ax, s, f"$q_{j + 1}$ [rad]", f"joint {j + 1}", legend=j == 0)
-    axes[-1].axis("off")
-    for ax in axes[-3:-1]:
-        ax.set_xlabel("time [s]")
+        _decorate(ax, s, f"$q_{{{j + 1}}}$ [rad]", joint_title(s, j), legend=j == 0)
     fig.suptitle("Desired and measured joint positions")
 
 
@@ -184,18 +215,12 @@ def torque_joints(s: Series) -> int:
 def _joint_torques(s: Series, fig: plt.Figure) -> None:
     n = torque_joints(s)
     tau, limit = s.ragged(s.torque), s.ragged(s.torque_limit)
-    axes = fig.subplots(math.ceil(n / 2), 2, sharex=True, squeeze=False).ravel()
-    for j, ax in enumerate(axes[:n]):
+    for j, ax in enumerate(_panels(fig, n)):
         line = ax.plot(s.t, tau[:, j], label="$\\tau$")[0]
         if j < limit.shape[1]:  # the bounds of the integral CBFs, u_max per joint
             ax.plot(s.t, limit[:, j], "--", color=line.get_color(), alpha=0.7, label="$\\pm u_{max}$")
             ax.plot(s.t, -limit[:, j], "--", color=line.get_color(), alpha=0.7, label="_lower bound")
-        _decorate(ax, s, f"$\\tau_{{{j + 1}}}$ [Nm]", f"joint {j + 1}", legend=j == 0)
-    for ax in axes[n:]:
-        ax.axis("off")
-    for ax in axes[max(n - 2, 0) : n]:  # the last panel of each column, whatever is below it
-        ax.set_xlabel("time [s]")
-        ax.tick_params(labelbottom=True)
+        _decorate(ax, s, f"$\\tau_{{{j + 1}}}$ [Nm]", joint_title(s, j), legend=j == 0)
     fig.suptitle("Joint torques (gravity included) and their bounds $\\pm u_{max}$")
 
 
@@ -203,7 +228,7 @@ _DRAW = {
     "fig11a_joint_limit_cbfs.png": _joint_limits,
     "fig11b_task_cbfs.png": _task_cbfs,
     "fig12a_joint_velocity.png": _joint_velocity,
-    "fig12b_joint_positions.png": _joint_positions,
+    POSITIONS_FIGURE: _joint_positions,
     "fig13_slack_variables.png": _slacks,
 }
 
@@ -213,7 +238,8 @@ def plot_log(log: LogFile, directory: Path) -> list[Path]:
     if not series.t:
         raise CliError(f"{log.path}: no esb.ControllerStatus messages, nothing to plot")
     make_output_directory(directory)
-    figures = [(name, FIGURES[name], draw) for name, draw in _DRAW.items()]
+    sizes = {**FIGURES, POSITIONS_FIGURE: positions_figure_size(n_joints(series))}
+    figures = [(name, sizes[name], draw) for name, draw in _DRAW.items()]
     if n_torques := torque_joints(series):
         figures.append((TORQUE_FIGURE, torque_figure_size(n_torques), _joint_torques))
     written = []
