@@ -16,6 +16,7 @@ up to a second. A full channel makes Zenoh wait too, so it holds RECEIVE_CAPACIT
 from __future__ import annotations
 
 import json
+import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -26,6 +27,7 @@ import zenoh
 
 from esb_recorder.images import ImageStorage
 from esb_recorder.mcap_sink import McapSink, software_version
+from esb_robots.catalog import DEFAULT_MODEL, MODEL_ENV
 from esb_runtime import topics
 from esb_runtime.service import Service, Status
 from esb_runtime.session import SessionConfig
@@ -35,6 +37,12 @@ IDLE_SLEEP_S = 0.002  # writer thread poll period when the channel is empty
 # Samples the channel holds: about 3 s of the lockstep loop's ~3,300 samples a second, and since the camera's
 # images are 1 in 35 of them (30 Hz against the 3 ms topics), some 30 MB of raw images at most.
 RECEIVE_CAPACITY = 10_000
+
+
+def model_from_env() -> str:
+    """The arm the services run, as `esb up --model` gives it to each (ESB_MODEL: a shipped arm's name or a
+    description's path), the stack's default arm without it."""
+    return os.environ.get(MODEL_ENV) or DEFAULT_MODEL
 
 
 @dataclass
@@ -49,6 +57,7 @@ class RecorderConfig:
     foxglove_port: int | None = None  # also serve the channels live (foxglove_live.LiveView)
     images: ImageStorage = field(default_factory=ImageStorage)  # how camera images are stored
     key_expr: str = "esb/**"
+    model: str = field(default_factory=model_from_env)  # the arm that ran, for the run metadata
 
 
 class Recorder:
@@ -120,6 +129,7 @@ class Recorder:
                 "start_time": datetime.fromtimestamp(self.start_ns / 1e9, UTC).isoformat(),
                 "start_time_ns": str(self.start_ns),
                 "robot": self.config.robot,
+                "model": self.config.model,
                 "key_expr": self.config.key_expr,
                 "images": self.config.images.describe(),
             },
