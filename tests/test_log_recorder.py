@@ -20,6 +20,7 @@ from mcap.records import Chunk, Message
 from mcap.stream_reader import breakup_chunk
 from mcap_protobuf.decoder import DecoderFactory
 
+from esb_robots.catalog import MODEL_ENV
 from esb_runtime import topics
 from esb_runtime.session import SessionConfig, open_session
 from esb_supervisor.logs.plot import DPI, FIGURES
@@ -27,6 +28,7 @@ from esb_testing.synthetic_log import SyntheticRun
 
 pytestmark = pytest.mark.integration
 RUN_S = 3.0
+RECORDED_MODEL = "xarm7"  # the recorder takes the model from ESB_MODEL: not the default, to show it does
 
 
 def free_port() -> int:
@@ -41,8 +43,10 @@ def esb(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
     )
 
 
-def start_recorder(path: Path, endpoint: str, *extra: str) -> subprocess.Popen:
+def start_recorder(path: Path, endpoint: str, *extra: str, model: str | None = None) -> subprocess.Popen:
     env = dict(os.environ, ESB_ZENOH_CONNECT=endpoint)
+    if model is not None:
+        env[MODEL_ENV] = model
     return subprocess.Popen(
         [sys.executable, "-m", "esb_recorder", "--log", str(path), *extra],
         env=env,
@@ -74,7 +78,9 @@ def recording(router: str, tmp_path_factory: pytest.TempPathFactory) -> tuple[Pa
     scenario.write_text("name: paper\ntimeline: []\n")
     path = tmp / "run.mcap"
     # --images raw: payloads stored as published, as every log before compressed images (test_recorder_images)
-    proc = start_recorder(path, router, "--config-json", str(config), "--attach", str(scenario), "--images", "raw")
+    proc = start_recorder(
+        path, router, "--config-json", str(config), "--attach", str(scenario), "--images", "raw", model=RECORDED_MODEL
+    )
     try:
         sent = publish_run(router, RUN_S)
         time.sleep(0.5)  # the last samples reach the recorder
@@ -118,6 +124,7 @@ def test_recorded_file_has_schemas_counts_and_decodes(recording: tuple[Path, Cou
     assert per_topic["esb/iiwa/status/recorder"] >= 2  # the recorder's own ServiceStatus
     assert metadata["run_config"]["scenario"] == "paper"
     assert metadata["recorder"]["software_version"] and "record" in metadata["recorder"]["command_line"]
+    assert metadata["recorder"]["model"] == RECORDED_MODEL
     summary_md = metadata["recording_summary"]
     assert json.loads(summary_md["unknown_keys"]) == ["esb/iiwa/debug/raw"]
     assert json.loads(summary_md["message_counts"])["esb/iiwa/joint_state"] == sent["esb/iiwa/joint_state"]
@@ -129,6 +136,7 @@ def test_log_info_reports_channels_cycles_and_timeline(recording: tuple[Path, Co
     result = esb("log", "info", str(path))
     assert result.returncode == 0, result.stderr
     out = result.stdout
+    assert out.splitlines()[1] == f"model: {RECORDED_MODEL}"
     n_states = sent["esb/iiwa/joint_state"]
     assert f"esb/iiwa/joint_state        esb.JointState            {n_states:>6}" in out
     assert f"cycles ({n_states} joint states" in out
@@ -136,6 +144,9 @@ def test_log_info_reports_channels_cycles_and_timeline(recording: tuple[Path, Co
     assert "at the robot    round trip median 0.500 ms  p99 0.500 ms  answers not applied in the next cycle 0" in out
     assert "p1 < v -> p1 < z3 < v" in out
     assert 'unknown keys ["esb/iiwa/debug/raw"]' in out
+    result = esb("log", "info", str(path), "--json")
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout)["model"] == RECORDED_MODEL
 
 
 def test_log_plot_writes_pngs_of_the_expected_size(recording: tuple[Path, Counter[str]], tmp_path: Path) -> None:

@@ -159,6 +159,12 @@ def summarize(log: LogFile) -> LogInfo:
     )
 
 
+def recorded_model(info: LogInfo) -> str | None:
+    """The arm that ran, as the recorder wrote it (ESB_MODEL: a name or a description's path); None for a log
+    of a recorder from before there were other arms."""
+    return info.metadata.get("recorder", {}).get("model") or None
+
+
 def _mb(n: float | None) -> str:
     return "-" if n is None else f"{n / 1e6:.2f} MB"
 
@@ -209,6 +215,7 @@ def format_info(info: LogInfo) -> str:
     payload = sum(c.payload_bytes for c in info.channels)
     lines = [
         f"file: {info.path}",
+        f"model: {recorded_model(info) or 'unknown (not recorded)'}",
         f"duration: {info.duration_s:.3f} s, {total} messages, "
         f"{len(info.channels)} channels, {len(info.attachments)} attachments",
         f"size: {_mb(info.file_bytes)} on disk, {_mb(payload)} of message payload "

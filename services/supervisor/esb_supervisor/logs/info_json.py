@@ -13,7 +13,7 @@ import json
 import math
 from typing import Any
 
-from esb_supervisor.logs.info import CONTROLLER_STATUS, LogInfo
+from esb_supervisor.logs.info import CONTROLLER_STATUS, LogInfo, recorded_model
 from esb_supervisor.logs.segments import SegmentInputs, StackSegment
 
 
@@ -52,7 +52,7 @@ def info_object(info: LogInfo, inputs: SegmentInputs, segments: list[StackSegmen
     obj = {
         "file": str(info.path),
         "robot": _robot(info),
-        "model": info.metadata.get("recorder", {}).get("model"),
+        "model": recorded_model(info),
         "mode": _mode(segments),
         "duration_s": info.duration_s,
         "joints": inputs.joints or None,
