@@ -1,0 +1,136 @@
+"""Every shipped arm runs the whole stack: its default scenario (the paper's experiment in its workspace) played by
+`esb up --model NAME --lockstep --no-camera` (router, simulator, controller and recorder as processes over Zenoh on
+loopback), judged from the recording. The iiwa 7's runs are tests/test_e2e_paper.py and its neighbours.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from e2e_system import Process, free_port, lockstep_up, service_env, wait_for
+
+from esb_controller.config import ControllerServiceConfig
+from esb_core.controller import ControllerConfig, EsbController
+from esb_core.models.pinocchio_model import PinocchioModel
+from esb_core.tasks import task_from_spec
+from esb_robots.catalog import SHIPPED, load_arm
+from esb_robots.pinocchio_arm import arm_model
+from esb_runtime import topics
+from esb_supervisor import scenario
+from esb_supervisor.logs.read import LogFile
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
+
+ARMS = [name for name in SHIPPED if name != "iiwa7"]
+UNTIL = 33.0  # the default scenarios' whole timeline
+TOP_H_TOL = 1e-2  # the issue's bound on the top task's |h| at each segment's end
+STACKS = ["empty", "p1 < v", "p1 < z3 < v", "p1 < p2 < v", "p2 < p1 < v"]
+
+
+@pytest.fixture(scope="module", params=ARMS)
+def arm_run(request, tmp_path_factory):
+    name = request.param
+    tmp = tmp_path_factory.mktemp(name)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    log = tmp / f"{name}.mcap"
+    scenario = SHIPPED[name].default_scenario
+    up = Process(
+        lockstep_up(scenario, UNTIL, log, endpoint, "--model", name, "--no-camera"), service_env(endpoint), tmp / "up"
+    )
+    try:
+        assert wait_for(lambda: up.popen.poll() is not None, 400), up.output()[-3000:]
+        assert up.popen.returncode == 0, up.output()[-3000:]
+    finally:
+        up.stop()
+    info = subprocess.run(
+        [sys.executable, "-m", "esb_supervisor", "log", "info", str(log), "--json"], capture_output=True, text=True
+    )
+    assert info.returncode == 0, info.stderr
+    arm = load_arm(name)
+    topic_list = (topics.CONTROLLER_STATUS, topics.JOINT_STATE, topics.TRUE_TAG)
+    keys = {t.key(arm.robot_key): t.name for t in topic_list}
+    recorded: dict[str, list] = {name: [] for name in keys.values()}
+    with LogFile(log) as mcap:
+        for m in mcap.messages(list(keys)):
+            if m.decoded is not None:
+                recorded[keys[m.topic]].append(m.decoded)
+    return {
+        "arm": arm,
+        "info": json.loads(info.stdout),
+        "statuses": recorded[topics.CONTROLLER_STATUS.name],
+        "states": recorded[topics.JOINT_STATE.name],
+        "tags": recorded[topics.TRUE_TAG.name],
+    }
+
+
+def test_the_run_is_the_arm_s_own_under_its_key_namespace(arm_run):
+    arm, info, states = arm_run["arm"], arm_run["info"], arm_run["states"]
+    assert info["model"] == arm.name and info["robot"] == arm.robot_key
+    assert tuple(info["joints"]) == arm.joint_names and len(states[-1].position) == arm.nv
+    assert [s["stack"] for s in info["segments"]] == STACKS
+    assert len(states) >= UNTIL / 0.003 - 10  # every cycle recorded
+
+
+def test_no_hold_and_no_refused_command(arm_run):
+    info, states = arm_run["info"], arm_run["states"]
+    assert info["cycles"]["holds"] == [] and not any(s.holding for s in states)
+    assert info["cycles"]["lost_states"] == 0
+
+
+def test_the_top_task_of_every_stack_reaches_its_set_by_the_segment_s_end(arm_run):
+    for segment in arm_run["info"]["segments"][1:]:
+        top = segment["top_task"]
+        assert abs(segment["h_end"][top]) <= TOP_H_TOL, (segment["stack"], top, segment["h_end"])
+
+
+def test_no_joint_leaves_the_arm_s_limits_nor_the_scenario_s(arm_run):
+    arm, states = arm_run["arm"], arm_run["states"]
+    q = np.array([s.position for s in states])
+    assert (q > arm.lower).all() and (q < arm.upper).all()
+    qdot = np.array([s.velocity for s in states])
+    assert (np.abs(qdot) < arm.velocity_limits).all()
+    assert all(segment["min_safety_h"] > 0 for segment in arm_run["info"]["segments"])  # its joint_limits task
+
+
+def _hard_switch_jump(arm_run, t0: float, old: str, new: str) -> float:
+    """|u_new - u_old| [rad/s] at the measured q and tag of the switch instant: the jump an instant switch makes,
+    from the controller's own QPs on the arm's pinocchio model."""
+    arm = arm_run["arm"]
+    sc = scenario.load(SHIPPED[arm.name].default_scenario)
+    controller = EsbController(
+        PinocchioModel(arm_model(arm)), config=ControllerConfig(weights=ControllerServiceConfig().weights)
+    )
+    for spec in sc.all_tasks:
+        controller.add_task(task_from_spec(json.loads(json.dumps(spec))))
+    state = next(m for m in arm_run["states"] if m.header.stamp >= t0)
+    tag = [m for m in arm_run["tags"] if m.header.stamp <= t0 and m.visible][-1]
+    q, t = np.array(state.position), state.header.stamp
+    controller.tasks["v"].set_measurement(np.array(tag.position), t)
+    controller.set_stack(old, t, duration=0.0)
+    u_old = controller.step(q, t).u
+    controller.set_stack(new, t, duration=0.0)
+    u_new = controller.step(q, t).u
+    return float(np.abs(u_new - u_old).max())
+
+
+def test_the_command_is_continuous_through_the_transitions(arm_run):
+    """Each blend (Prop. 7) spreads what a hard switch would do in one cycle: its largest per-cycle change of u is
+    under half that jump. (Outside the blends u changes by 1e-3 rad/s a cycle or less: the blends are where it
+    changes most, on every arm and on the iiwa, so "no more than twice the largest change outside" cannot hold in
+    velocity mode; the torque-mode test of tests/test_e2e_torque_mode.py checks that form.)"""
+    statuses, segments = arm_run["statuses"], arm_run["info"]["segments"]
+    t = np.array([s.header.stamp for s in statuses])
+    u = np.array([s.velocity for s in statuses])
+    step = np.abs(np.diff(u, axis=0)).max(axis=1)  # the largest per-cycle change of any joint [rad/s]
+    for previous, segment in itertools.pairwise(segments):
+        start = segment["start"]
+        window = (t[1:] >= start) & (t[1:] <= start + 1.5)
+        largest = step[window].max()
+        jump = _hard_switch_jump(arm_run, start, previous["stack"], segment["stack"])
+        print(f"{previous['stack']} -> {segment['stack']}: largest step {largest:.4f} rad/s, hard switch {jump:.4f}")
+        assert largest < 0.5 * jump, (segment["stack"], largest, jump)
