@@ -22,6 +22,7 @@ from esb_robots.description import (
     example_robot_data_dir,
     frame_names,
     load_pinocchio,
+    require_fixed_base,
     require_frame,
 )
 
@@ -115,9 +116,11 @@ def load_arm(model: str | Path = DEFAULT_MODEL, ee_frame: str | None = None, cam
                 ".urdf or .xml (MJCF) file" + (f" ({path} does not exist)" if path.suffix and not path.exists() else "")
             )
         if not ee_frame:
+            full = load_pinocchio(path)
+            require_fixed_base(full, path)  # a legged robot is refused before the user picks a frame
             raise DescriptionError(
                 f"{path.name}: say which frame is the end effector with --ee-frame (env {EE_FRAME_ENV}); its "
-                f"frames: {', '.join(frame_names(load_pinocchio(path)))}"
+                f"frames: {', '.join(frame_names(full))}"
             )
         return _user_arm(path.resolve(), ee_frame, camera_frame or ee_frame)
     description = shipped.describe()

@@ -34,7 +34,7 @@ class Chain:
 
 def example_robot_data_dir() -> Path:
     """The folder holding example-robot-data's `robots/` (the cmeel prefix's share/example-robot-data)."""
-    import cmeel  # installed with pinocchio; example-robot-data installs under the same prefix
+    import cmeel  # type: ignore[import-untyped]  # installed with pinocchio; example-robot-data installs there too
 
     share = Path(cmeel.__file__).resolve().parent.parent / "cmeel.prefix" / "share"
     path = share / "example-robot-data"
@@ -96,38 +96,43 @@ def load_pinocchio(description: Path) -> pin.Model:
         raise DescriptionError(f"{description}: not a readable URDF or MJCF: {exc}") from None
 
 
+# The frames a task or --ee-frame may name: links / bodies first, then sites, as the MuJoCo scene looks them up
+# (a URDF's fixed joints are no MuJoCo element, and a joint may share its name with a link)
+_FRAME_KINDS = (pin.FrameType.BODY, pin.FrameType.OP_FRAME)
+
+
 def frame_names(model: pin.Model) -> list[str]:
     """The frames a task or --ee-frame may name (bodies, links, sites), in the description's order."""
-    kinds = (pin.FrameType.BODY, pin.FrameType.OP_FRAME, pin.FrameType.FIXED_JOINT)
-    return [f.name for f in model.frames if f.type in kinds and f.name != "universe"]
+    return [f.name for f in model.frames if f.type in _FRAME_KINDS and f.name != "universe"]
+
+
+def frame_id(model: pin.Model, frame: str) -> int | None:
+    """pinocchio's id of the body, link or site `frame` (a body before a site of the same name); None if none."""
+    for kind in _FRAME_KINDS:
+        if model.existFrame(frame, kind):
+            return int(model.getFrameId(frame, kind))
+    return None
 
 
 def require_frame(model: pin.Model, frame: str, description: Path, what: str) -> int:
     """pinocchio's id of `frame`; DescriptionError listing the frames there are when it has none."""
-    if not model.existFrame(frame):
+    fid = frame_id(model, frame)
+    if fid is None:
         raise DescriptionError(
             f"{what} {frame!r} is not a frame of {description.name}; its frames: {', '.join(frame_names(model))}"
         )
-    return model.getFrameId(frame)
+    return fid
 
 
-def chain_to(model: pin.Model, frame: str, description: Path) -> Chain:
-    """The joints from the base to `frame` and their limits; DescriptionError for a floating base, a joint
-    that is not one revolute or prismatic degree of freedom, or a second limb (a legged or humanoid robot)."""
-    fid = require_frame(model, frame, description, "end-effector frame")
-    joint = model.frames[fid].parentJoint
-    chain: list[int] = []
-    while joint > 0:
-        chain.append(joint)
-        joint = model.parents[joint]
-    chain.reverse()
-    if not chain:
-        raise DescriptionError(f"{frame!r} is fixed to the base of {description.name}: no joint moves it")
+def require_fixed_base(model: pin.Model, description: Path) -> None:
+    """DescriptionError for a joint that is not one revolute or prismatic degree of freedom, naming a floating
+    base (a free-flyer or planar joint), and for a legged, humanoid or two-armed robot: two or more limbs of
+    two or more joints each on the base, whichever frame would be the end effector."""
     for j in range(1, model.njoints):
         jm = model.joints[j]
         if jm.nq != 1 or jm.nv != 1:
             kind = jm.shortname()
-            if "FreeFlyer" in kind or "Planar" in kind or jm.nv >= 3:
+            if any(free in kind for free in ("FreeFlyer", "Planar", "Translation")) or jm.nv >= 6:
                 raise DescriptionError(
                     f"{description.name}: joint {model.names[j]!r} ({kind}) gives the robot a floating base: a "
                     "legged or humanoid robot is not an arm; this stack controls fixed-base arms"
@@ -136,6 +141,33 @@ def chain_to(model: pin.Model, frame: str, description: Path) -> Chain:
                 f"{description.name}: joint {model.names[j]!r} is a {kind}: only revolute and prismatic joints "
                 "with limits are supported (a continuous joint needs a <limit> with lower and upper)"
             )
+    limbs = [
+        [k for k in range(1, model.njoints) if _descends(model, k, j)]
+        for j in range(1, model.njoints)
+        if model.parents[j] == 0
+    ]
+    limbs = [limb for limb in limbs if len(limb) >= 2]
+    if len(limbs) >= 2:
+        listed = ", ".join(f"{model.names[limb[0]]} ({len(limb)} joints)" for limb in limbs)
+        raise DescriptionError(
+            f"{description.name}: {len(limbs)} limbs on its base, from joints {listed}: a legged or humanoid robot "
+            "(floating base) or a two-armed one is not an arm; this stack controls one fixed-base arm"
+        )
+
+
+def chain_to(model: pin.Model, frame: str, description: Path) -> Chain:
+    """The joints from the base to `frame` and their limits; DescriptionError for a floating base, a joint
+    that is not one revolute or prismatic degree of freedom, or a second limb (a legged or humanoid robot)."""
+    fid = require_frame(model, frame, description, "end-effector frame")
+    require_fixed_base(model, description)
+    joint = model.frames[fid].parentJoint
+    chain: list[int] = []
+    while joint > 0:
+        chain.append(joint)
+        joint = model.parents[joint]
+    chain.reverse()
+    if not chain:
+        raise DescriptionError(f"{frame!r} is fixed to the base of {description.name}: no joint moves it")
     in_chain = set(chain)
     for j in range(1, model.njoints):
         if j in in_chain:
