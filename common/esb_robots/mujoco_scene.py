@@ -43,7 +43,13 @@ def arm_spec(arm: Arm) -> mujoco.MjSpec:
             if start < 0:
                 raise DescriptionError(f"{arm.description}: no <robot> element")
             close = text.index(">", start) + 1
-            return mujoco.MjSpec.from_string(text[:close] + _URDF_COMPILER + text[close:])
+            spec = mujoco.MjSpec.from_string(text[:close] + _URDF_COMPILER + text[close:])
+            # the parser has left the visual elements out; compiling with discardvisual would drop every geom
+            # without contacts, which the scene makes all of them (the arm's and the floor and tag too)
+            spec.compiler.discardvisual = False
+            # a link without <inertial> is massless (as for pinocchio), whatever collision geometry it has
+            spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+            return spec
         return mujoco.MjSpec.from_file(str(arm.description))
     except ValueError as exc:
         raise DescriptionError(f"{arm.description}: MuJoCo cannot read it: {exc}") from None
