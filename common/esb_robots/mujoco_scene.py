@@ -91,14 +91,33 @@ def _lock(spec: mujoco.MjSpec, arm: Arm) -> None:
 
 
 def _joints(spec: mujoco.MjSpec, arm: Arm) -> None:
+    # the spec holds a hinge's range in the description's angle unit (an MJCF's default is degrees), the Arm in rad
+    degrees = 180.0 / np.pi if spec.compiler.degree else 1.0
     for i, name in enumerate(arm.joint_names):
         joint = spec.joint(name)
+        unit = degrees if joint.type == mujoco.mjtJoint.mjJNT_HINGE else 1.0
         joint.armature = float(arm.armature[i])
         joint.damping, joint.frictionloss = [0.0, 0.0, 0.0], 0.0
         joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
-        joint.range = [float(arm.lower[i]), float(arm.upper[i])]
+        joint.range = [float(arm.lower[i]) * unit, float(arm.upper[i]) * unit]
         joint.solref_limit = list(SOLREF_LIMIT)
         joint.solimp_limit = list(SOLIMP_LIMIT)
+
+
+def _site_pose(spec: mujoco.MjSpec, site: mujoco.MjsSite) -> tuple[np.ndarray, np.ndarray]:
+    """A site's position and rotation matrix in its body; MjSpec keeps an orientation given as euler, xyaxes,
+    zaxis or axisangle aside (site.alt) until it compiles."""
+    if site.alt.type == mujoco.mjtOrientation.mjORIENTATION_QUAT:
+        quat = np.array(site.quat, float)
+    else:
+        quat = np.array(
+            mujoco.MjSpec.resolve_orientation(
+                degree=spec.compiler.degree, sequence=spec.compiler.eulerseq, orientation=site.alt
+            )
+        )
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, quat / np.linalg.norm(quat))
+    return np.array(site.pos, float), rot.reshape(3, 3)
 
 
 def _anchor(spec: mujoco.MjSpec, frame: str) -> tuple[mujoco.MjsBody, np.ndarray, np.ndarray]:
@@ -109,10 +128,7 @@ def _anchor(spec: mujoco.MjSpec, frame: str) -> tuple[mujoco.MjsBody, np.ndarray
     site = spec.site(frame)
     if site is None:
         raise DescriptionError(f"frame {frame!r} is neither a body (link) nor a site of the MuJoCo model")
-    quat = np.array(site.quat, float)
-    rot = np.zeros(9)
-    mujoco.mju_quat2Mat(rot, quat / np.linalg.norm(quat))
-    return site.parent, np.array(site.pos, float), rot.reshape(3, 3)
+    return site.parent, *_site_pose(spec, site)
 
 
 def _quat(rot: np.ndarray) -> list[float]:
