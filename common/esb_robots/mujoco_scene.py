@@ -6,8 +6,9 @@ stiff end stops at their ranges and no passive damping (the pinocchio model has 
 controlled joint behind the FRI-like interface (ctrlrange = the torque limits), the "ee" and "camera" sites and
 the "wrist" camera, and no contacts (the controller's model has none). Around it: a floor, a light and the
 AprilTag on a board 1 m in front of the base, facing it (-x), its centre 0.5 m up (site "tag": z out of the
-face, x right and y up as seen from the front). A shipped MJCF that already has sites, camera and motors (the
-iiwa 7) keeps its own.
+face, x right and y up as seen from the front). The description's own actuators are replaced by the motors;
+its own "ee" site stays when it is the end-effector frame (the iiwa 7's), its "camera" site and "wrist" camera
+are rebuilt at the arm's camera mount (for the iiwa 7 where its MJCF has them).
 """
 
 from __future__ import annotations
@@ -137,25 +138,38 @@ def _quat(rot: np.ndarray) -> list[float]:
     return q.tolist()
 
 
+def _put_site(
+    spec: mujoco.MjSpec, name: str, frame: str, pos: np.ndarray, rot: np.ndarray
+) -> tuple[mujoco.MjsBody, np.ndarray, np.ndarray]:
+    """The site `name` at (pos, rot) from the description's frame `frame`, and its body and pose in it: the
+    description's own site of that name is kept when it is that frame (the iiwa 7's "ee"), else replaced."""
+    own = spec.site(name)
+    if own is not None and frame == name and not pos.any() and np.array_equal(rot, np.eye(3)):
+        return own.parent, *_site_pose(spec, own)
+    body, frame_pos, frame_rot = _anchor(spec, frame)
+    origin, rotation = frame_pos + frame_rot @ pos, frame_rot @ rot
+    if own is not None:
+        spec.delete(own)
+    body.add_site(name=name, pos=origin.tolist(), quat=_quat(rotation), group=4)
+    return body, origin, rotation
+
+
 def _frames(spec: mujoco.MjSpec, arm: Arm) -> None:
-    if spec.site(EE_FRAME) is None:
-        body, pos, rot = _anchor(spec, arm.ee_frame)
-        body.add_site(name=EE_FRAME, pos=pos.tolist(), quat=_quat(rot), group=4)
-    if spec.site(CAMERA_FRAME) is None:
-        body, pos, rot = _anchor(spec, arm.camera.frame)
-        optical = rot @ arm.camera.rotation()
-        origin = pos + rot @ np.array(arm.camera.pos, float)
-        body.add_site(name=CAMERA_FRAME, pos=origin.tolist(), quat=_quat(optical), group=4)
-        if spec.camera(CAMERA_NAME) is None:
-            # MuJoCo cameras look along -z with y up: the optical frame with y and z flipped
-            lens = optical @ np.diag([1.0, -1.0, -1.0])
-            body.add_camera(name=CAMERA_NAME, pos=origin.tolist(), quat=_quat(lens), fovy=CAMERA_FOVY_DEG)
+    _put_site(spec, EE_FRAME, arm.ee_frame, np.zeros(3), np.eye(3))
+    body, origin, optical = _put_site(
+        spec, CAMERA_FRAME, arm.camera.frame, np.array(arm.camera.pos, float), arm.camera.rotation()
+    )
+    wrist = spec.camera(CAMERA_NAME)
+    if wrist is not None:
+        spec.delete(wrist)
+    # MuJoCo cameras look along -z with y up: the optical frame with y and z flipped
+    lens = optical @ np.diag([1.0, -1.0, -1.0])
+    body.add_camera(name=CAMERA_NAME, pos=origin.tolist(), quat=_quat(lens), fovy=CAMERA_FOVY_DEG)
 
 
 def _motors(spec: mujoco.MjSpec, arm: Arm) -> None:
-    driven = {a.target for a in spec.actuators}
-    if all(name in driven for name in arm.joint_names):
-        return
+    # the description's own actuators go (position servos, gears, the locked joints' motors): the stack drives
+    # torques, one motor per controlled joint
     for a in list(spec.actuators):
         spec.delete(a)
     for i, name in enumerate(arm.joint_names):

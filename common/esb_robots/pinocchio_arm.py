@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 
 from esb_robots.arm import CAMERA_FRAME, EE_FRAME, Arm
-from esb_robots.description import load_pinocchio
+from esb_robots.description import DescriptionError, frame_id, load_pinocchio
 
 
 def arm_model(arm: Arm) -> pin.Model:
@@ -22,16 +22,29 @@ def arm_model(arm: Arm) -> pin.Model:
     model.armature = np.array(arm.armature, float)
     model.lowerPositionLimit, model.upperPositionLimit = arm.lower.copy(), arm.upper.copy()
     model.velocityLimit, model.effortLimit = arm.velocity_limits.copy(), arm.torque_limits.copy()
-    if not model.existFrame(EE_FRAME):
-        _add_frame(model, EE_FRAME, arm.ee_frame, pin.SE3.Identity())
-    if not model.existFrame(CAMERA_FRAME):
-        mount = pin.SE3(arm.camera.rotation(), np.array(arm.camera.pos, float))
-        _add_frame(model, CAMERA_FRAME, arm.camera.frame, mount)
+    _put_frame(model, EE_FRAME, arm.ee_frame, pin.SE3.Identity())
+    _put_frame(model, CAMERA_FRAME, arm.camera.frame, pin.SE3(arm.camera.rotation(), np.array(arm.camera.pos, float)))
     return model
 
 
-def _add_frame(model: pin.Model, name: str, parent: str, offset: pin.SE3) -> None:
-    """An operational frame `name` at `offset` from the frame `parent`."""
-    pid = model.getFrameId(parent)
+def _put_frame(model: pin.Model, name: str, parent: str, offset: pin.SE3) -> None:
+    """The operational frame `name` at `offset` from the description's frame `parent`, as the MuJoCo scene puts
+    its site: a frame of that name the description has is kept when it is that frame (the iiwa 7's "ee" site),
+    replaced when it is a site (the iiwa 7's "camera" site, when the camera is elsewhere)."""
+    pid = frame_id(model, parent)
+    if pid is None:
+        raise DescriptionError(f"{parent!r} is not a frame of the pinocchio model")
+    if parent == name and offset.isIdentity():
+        return
     p = model.frames[pid]
-    model.addFrame(pin.Frame(name, p.parentJoint, pid, p.placement * offset, pin.FrameType.OP_FRAME))
+    own = frame_id(model, name)
+    frame = pin.Frame(name, p.parentJoint, p.parentFrame if pid == own else pid, p.placement * offset,
+                      pin.FrameType.OP_FRAME)  # fmt: skip
+    if own is None:
+        model.addFrame(frame)
+    elif model.frames[own].type == pin.FrameType.OP_FRAME:
+        model.frames[own] = frame
+    else:
+        raise DescriptionError(
+            f"the description has a link {name!r}, which is the name of the stack's own {name} frame: rename it"
+        )
