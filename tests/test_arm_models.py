@@ -39,6 +39,16 @@ def test_both_models_have_the_arms_joints(models):
     assert np.all(arm.lower < arm.q0) and np.all(arm.q0 < arm.upper)
 
 
+def test_the_scene_has_the_arms_geometry_the_floor_and_the_tag(models):
+    model = models.mj
+    for name in ("floor", "board", "tag"):
+        assert model.geom(name).bodyid[0] in (0, model.body("tag_board").id)
+    moving = set(model.jnt_bodyid.tolist())  # the bodies the joints move
+    assert len(moving) == models.arm.nv
+    assert moving <= set(model.geom_bodyid.tolist()), "a moving link has no geometry to render"
+    assert not np.any(model.geom_contype) and not np.any(model.geom_conaffinity)
+
+
 def test_pinocchio_and_mujoco_agree_at_50_random_configurations(models):
     worst = worst_differences(models, random_configurations(models.arm))
     quantities = ("position", "rotation", "translational Jacobian", "rotational Jacobian")
