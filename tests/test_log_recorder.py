@@ -44,7 +44,8 @@ def esb(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
 
 
 def start_recorder(path: Path, endpoint: str, *extra: str, model: str | None = None) -> subprocess.Popen:
-    env = dict(os.environ, ESB_ZENOH_CONNECT=endpoint)
+    # the synthetic run publishes under esb/iiwa/: the key namespace stays that whatever model the file names
+    env = dict(os.environ, ESB_ZENOH_CONNECT=endpoint, ESB_ROBOT="iiwa")
     if model is not None:
         env[MODEL_ENV] = model
     return subprocess.Popen(

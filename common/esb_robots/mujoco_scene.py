@@ -6,8 +6,9 @@ stiff end stops at their ranges and no passive damping (the pinocchio model has 
 controlled joint behind the FRI-like interface (ctrlrange = the torque limits), the "ee" and "camera" sites and
 the "wrist" camera, and no contacts (the controller's model has none). Around it: a floor, a light and the
 AprilTag on a board 1 m in front of the base, facing it (-x), its centre 0.5 m up (site "tag": z out of the
-face, x right and y up as seen from the front). A shipped MJCF that already has sites, camera and motors (the
-iiwa 7) keeps its own.
+face, x right and y up as seen from the front). The description's own actuators are replaced by the motors;
+its own "ee" site stays when it is the end-effector frame (the iiwa 7's), its "camera" site and "wrist" camera
+are rebuilt at the arm's camera mount (for the iiwa 7 where its MJCF has them).
 """
 
 from __future__ import annotations
@@ -43,7 +44,13 @@ def arm_spec(arm: Arm) -> mujoco.MjSpec:
             if start < 0:
                 raise DescriptionError(f"{arm.description}: no <robot> element")
             close = text.index(">", start) + 1
-            return mujoco.MjSpec.from_string(text[:close] + _URDF_COMPILER + text[close:])
+            spec = mujoco.MjSpec.from_string(text[:close] + _URDF_COMPILER + text[close:])
+            # the parser has left the visual elements out; compiling with discardvisual would drop every geom
+            # without contacts, which the scene makes all of them (the arm's and the floor and tag too)
+            spec.compiler.discardvisual = False
+            # a link without <inertial> is massless (as for pinocchio), whatever collision geometry it has
+            spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+            return spec
         return mujoco.MjSpec.from_file(str(arm.description))
     except ValueError as exc:
         raise DescriptionError(f"{arm.description}: MuJoCo cannot read it: {exc}") from None
@@ -85,14 +92,33 @@ def _lock(spec: mujoco.MjSpec, arm: Arm) -> None:
 
 
 def _joints(spec: mujoco.MjSpec, arm: Arm) -> None:
+    # the spec holds a hinge's range in the description's angle unit (an MJCF's default is degrees), the Arm in rad
+    degrees = 180.0 / np.pi if spec.compiler.degree else 1.0
     for i, name in enumerate(arm.joint_names):
         joint = spec.joint(name)
+        unit = degrees if joint.type == mujoco.mjtJoint.mjJNT_HINGE else 1.0
         joint.armature = float(arm.armature[i])
         joint.damping, joint.frictionloss = [0.0, 0.0, 0.0], 0.0
         joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
-        joint.range = [float(arm.lower[i]), float(arm.upper[i])]
+        joint.range = [float(arm.lower[i]) * unit, float(arm.upper[i]) * unit]
         joint.solref_limit = list(SOLREF_LIMIT)
         joint.solimp_limit = list(SOLIMP_LIMIT)
+
+
+def _site_pose(spec: mujoco.MjSpec, site: mujoco.MjsSite) -> tuple[np.ndarray, np.ndarray]:
+    """A site's position and rotation matrix in its body; MjSpec keeps an orientation given as euler, xyaxes,
+    zaxis or axisangle aside (site.alt) until it compiles."""
+    if site.alt.type == mujoco.mjtOrientation.mjORIENTATION_QUAT:
+        quat = np.array(site.quat, float)
+    else:
+        quat = np.array(
+            mujoco.MjSpec.resolve_orientation(
+                degree=spec.compiler.degree, sequence=spec.compiler.eulerseq, orientation=site.alt
+            )
+        )
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, quat / np.linalg.norm(quat))
+    return np.array(site.pos, float), rot.reshape(3, 3)
 
 
 def _anchor(spec: mujoco.MjSpec, frame: str) -> tuple[mujoco.MjsBody, np.ndarray, np.ndarray]:
@@ -103,10 +129,7 @@ def _anchor(spec: mujoco.MjSpec, frame: str) -> tuple[mujoco.MjsBody, np.ndarray
     site = spec.site(frame)
     if site is None:
         raise DescriptionError(f"frame {frame!r} is neither a body (link) nor a site of the MuJoCo model")
-    quat = np.array(site.quat, float)
-    rot = np.zeros(9)
-    mujoco.mju_quat2Mat(rot, quat / np.linalg.norm(quat))
-    return site.parent, np.array(site.pos, float), rot.reshape(3, 3)
+    return site.parent, *_site_pose(spec, site)
 
 
 def _quat(rot: np.ndarray) -> list[float]:
@@ -115,25 +138,38 @@ def _quat(rot: np.ndarray) -> list[float]:
     return q.tolist()
 
 
+def _put_site(
+    spec: mujoco.MjSpec, name: str, frame: str, pos: np.ndarray, rot: np.ndarray
+) -> tuple[mujoco.MjsBody, np.ndarray, np.ndarray]:
+    """The site `name` at (pos, rot) from the description's frame `frame`, and its body and pose in it: the
+    description's own site of that name is kept when it is that frame (the iiwa 7's "ee"), else replaced."""
+    own = spec.site(name)
+    if own is not None and frame == name and not pos.any() and np.array_equal(rot, np.eye(3)):
+        return own.parent, *_site_pose(spec, own)
+    body, frame_pos, frame_rot = _anchor(spec, frame)
+    origin, rotation = frame_pos + frame_rot @ pos, frame_rot @ rot
+    if own is not None:
+        spec.delete(own)
+    body.add_site(name=name, pos=origin.tolist(), quat=_quat(rotation), group=4)
+    return body, origin, rotation
+
+
 def _frames(spec: mujoco.MjSpec, arm: Arm) -> None:
-    if spec.site(EE_SITE) is None:
-        body, pos, rot = _anchor(spec, arm.ee_frame)
-        body.add_site(name=EE_SITE, pos=pos.tolist(), quat=_quat(rot), group=4)
-    if spec.site(CAMERA_SITE) is None:
-        body, pos, rot = _anchor(spec, arm.camera.frame)
-        optical = rot @ arm.camera.rotation()
-        origin = pos + rot @ np.array(arm.camera.pos, float)
-        body.add_site(name=CAMERA_SITE, pos=origin.tolist(), quat=_quat(optical), group=4)
-        if spec.camera(CAMERA_NAME) is None:
-            # MuJoCo cameras look along -z with y up: the optical frame with y and z flipped
-            lens = optical @ np.diag([1.0, -1.0, -1.0])
-            body.add_camera(name=CAMERA_NAME, pos=origin.tolist(), quat=_quat(lens), fovy=CAMERA_FOVY_DEG)
+    _put_site(spec, EE_SITE, arm.ee_frame, np.zeros(3), np.eye(3))
+    body, origin, optical = _put_site(
+        spec, CAMERA_SITE, arm.camera.frame, np.array(arm.camera.pos, float), arm.camera.rotation()
+    )
+    wrist = spec.camera(CAMERA_NAME)
+    if wrist is not None:
+        spec.delete(wrist)
+    # MuJoCo cameras look along -z with y up: the optical frame with y and z flipped
+    lens = optical @ np.diag([1.0, -1.0, -1.0])
+    body.add_camera(name=CAMERA_NAME, pos=origin.tolist(), quat=_quat(lens), fovy=CAMERA_FOVY_DEG)
 
 
 def _motors(spec: mujoco.MjSpec, arm: Arm) -> None:
-    driven = {a.target for a in spec.actuators}
-    if all(name in driven for name in arm.joint_names):
-        return
+    # the description's own actuators go (position servos, gears, the locked joints' motors): the stack drives
+    # torques, one motor per controlled joint
     for a in list(spec.actuators):
         spec.delete(a)
     for i, name in enumerate(arm.joint_names):
