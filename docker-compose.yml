@@ -14,8 +14,8 @@
 # need (healthcheck.py --wait), so that `docker compose up` shows every container's output, including the
 # reason a service could not start.
 #
-# Variables: ESB_SCENARIO (shipped name or path in the image; default paper = eq. 56, paper_short for
-# tests), ESB_SIM_LOCKSTEP, ESB_SIM_WATCHDOG_CYCLES, ESB_CONTROLLER (esb or hqp), ESB_MODE (velocity or torque, for the
+# Variables: ESB_MODEL (the arm: iiwa7, panda, ur5, xarm7; `esb models`), ESB_SCENARIO (shipped name or path in
+# the image; default: the model's own, for the iiwa7 paper = eq. 56; paper_short for tests), ESB_SIM_LOCKSTEP, ESB_SIM_WATCHDOG_CYCLES, ESB_CONTROLLER (esb or hqp), ESB_MODE (velocity or torque, for the
 # simulator and the controller together), ESB_ROBOT, ESB_UID/ESB_GID (the services' user, owner
 # of the files in ./logs), ESB_RT_PRIORITY_CONTROLLER / _SIMULATOR / _ROUTER (SCHED_FIFO priorities,
 # default 50 / 51 / 52; 0: normal scheduling), ESB_IMAGES (how the recorder stores camera images: jpeg,
@@ -24,7 +24,8 @@
 # ESB_IMAGE; for `build`: ESB_BASE_IMAGE, ESB_PIP_OFFLINE.
 
 x-esb-env: &esb-env
-  ESB_ROBOT: ${ESB_ROBOT:-iiwa}
+  ESB_MODEL: ${ESB_MODEL:-iiwa7}     # the arm (esb models): iiwa7, panda, ur5 or xarm7
+  ESB_ROBOT: ${ESB_ROBOT:-}          # key namespace esb/<robot>/...; empty: the model's (iiwa, panda, ...)
   ESB_ZENOH_CONNECT: tcp/router:7447
   ESB_ZENOH_MODE: client             # all traffic through the router, which enforces the ACL
   ESB_ZENOH_CONFIG: /etc/esb/zenoh/zenoh.json5
@@ -67,7 +68,8 @@ services:
     cap_add: [KILL, SETUID, SETGID, SETPCAP, SYS_NICE, IPC_LOCK]
     command: ["esb", "router"]
     environment:                     # no ESB_ZENOH_CONNECT: it listens (its zenoh.json5), waits for nobody
-      ESB_ROBOT: ${ESB_ROBOT:-iiwa}
+      ESB_MODEL: ${ESB_MODEL:-iiwa7}
+      ESB_ROBOT: ${ESB_ROBOT:-}
       ESB_ZENOH_CONFIG: /etc/esb/zenoh/zenoh.json5
       ESB_UID: ${ESB_UID:-1000}
       ESB_GID: ${ESB_GID:-1000}
@@ -116,7 +118,7 @@ services:
       <<: *esb-env
       ESB_RT_PRIORITY: ${ESB_RT_PRIORITY_CONTROLLER:-50}
       # the scenario's safety section (joint limits) is loaded at start and fixed: no request can remove it
-      ESB_CONTROLLER_SAFETY: ${ESB_SCENARIO:-paper}
+      ESB_CONTROLLER_SAFETY: ${ESB_SCENARIO:-default}
       ESB_CONTROLLER: ${ESB_CONTROLLER:-esb}  # esb, or hqp: the strict-hierarchy baseline
       ESB_MODE: ${ESB_MODE:-velocity}         # as the simulator's: a command of the other mode only holds the robot
     volumes: ["${ESB_SECRETS:-./docker/secrets}/controller:/etc/esb/zenoh:ro"]
@@ -151,10 +153,10 @@ services:
     # Plays the scenario once everyone is alive and exits; `docker compose run --rm supervisor esb ...` for
     # other commands.
     command: ["python", "/opt/esb-docker/healthcheck.py", "--wait", "simulator,vision,controller,recorder", "--",
-              "sh", "-c", "exec esb scenario run \"$${ESB_SCENARIO:-paper}\""]
+              "sh", "-c", "exec esb scenario run \"$${ESB_SCENARIO:-default}\""]
     environment:
       <<: *esb-env
-      ESB_SCENARIO: ${ESB_SCENARIO:-paper}
+      ESB_SCENARIO: ${ESB_SCENARIO:-default}
     volumes: ["${ESB_SECRETS:-./docker/secrets}/supervisor:/etc/esb/zenoh:ro"]
     restart: "no"
     depends_on: [router, simulator, vision, controller, recorder]

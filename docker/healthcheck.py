@@ -16,6 +16,7 @@ import socket
 import sys
 import time
 
+from esb_robots.catalog import robot_key_from_env
 from esb_runtime import topics
 from esb_runtime.session import open_session
 
@@ -41,7 +42,7 @@ def _alive(session, robot: str, services: list[str]) -> set[str]:
 
 
 def wait(services: list[str], command: list[str]) -> None:
-    robot = os.environ.get("ESB_ROBOT", topics.DEFAULT_ROBOT)
+    robot = robot_key_from_env()
     reported = time.monotonic()
     with open_session() as session:
         while missing := [s for s in services if s not in _alive(session, robot, services)]:
@@ -68,7 +69,7 @@ def main() -> int:
 
 def _alive_one(service: str) -> bool:
     with open_session() as session:
-        return bool(_alive(session, os.environ.get("ESB_ROBOT", topics.DEFAULT_ROBOT), [service]))
+        return bool(_alive(session, robot_key_from_env(), [service]))
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """Every shipped arm runs the whole stack: its default scenario (the paper's experiment in its workspace) played by
 `esb up --model NAME --lockstep --no-camera` (router, simulator, controller and recorder as processes over Zenoh on
-loopback), judged from the recording. The iiwa 7's runs are tests/test_e2e_paper.py and its neighbours.
+loopback), judged from the recording; and so does a user's own URDF (`--model FILE --ee-frame ...`). The iiwa 7's
+runs are tests/test_e2e_paper.py and its neighbours.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import numpy as np
 import pytest
 from e2e_system import Process, free_port, lockstep_up, service_env, wait_for
 
+import esb_robots
 from esb_controller.config import ControllerServiceConfig
 from esb_core.controller import ControllerConfig, EsbController
 from esb_core.models.pinocchio_model import PinocchioModel
@@ -32,15 +34,38 @@ TOP_H_TOL = 1e-2  # the issue's bound on the top task's |h| at each segment's en
 STACKS = ["empty", "p1 < v", "p1 < z3 < v", "p1 < p2 < v", "p2 < p1 < v"]
 
 
-@pytest.fixture(scope="module", params=ARMS)
+OWN = "own-urdf"  # a user's own description: a copy of the UR5's URDF, with a scenario that names no model
+
+
+def _own_arm(tmp) -> tuple[list[str], object, str, dict[str, str]]:
+    """A copy of example-robot-data's UR5 URDF in a folder of its own (package:// meshes still found) and
+    paper_ur5.yaml without its model line: what a lab brings. Starts at the UR5's q0 (ESB_SIM_Q0)."""
+    ur5 = load_arm("ur5")
+    urdf = tmp / "my_arm" / "my_arm.urdf"
+    urdf.parent.mkdir()
+    urdf.write_text(ur5.description.read_text())
+    scenario_file = tmp / "my_arm.yaml"
+    text = esb_robots.scenario_path("paper_ur5").read_text()
+    scenario_file.write_text("\n".join(line for line in text.splitlines() if not line.startswith("model:")))
+    flags = ["--model", str(urdf), "--ee-frame", "tool0", "--camera-frame", "tool0"]
+    env = {"ESB_SIM_Q0": ",".join(repr(float(v)) for v in ur5.q0)}
+    return flags, load_arm(urdf, "tool0", "tool0"), str(scenario_file), env
+
+
+@pytest.fixture(scope="module", params=[*ARMS, OWN])
 def arm_run(request, tmp_path_factory):
     name = request.param
     tmp = tmp_path_factory.mktemp(name)
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     log = tmp / f"{name}.mcap"
-    scenario = SHIPPED[name].default_scenario
+    if name == OWN:
+        flags, arm, scenario_name, extra_env = _own_arm(tmp)
+    else:
+        flags, arm, scenario_name, extra_env = ["--model", name], load_arm(name), SHIPPED[name].default_scenario, {}
     up = Process(
-        lockstep_up(scenario, UNTIL, log, endpoint, "--model", name, "--no-camera"), service_env(endpoint), tmp / "up"
+        lockstep_up(scenario_name, UNTIL, log, endpoint, *flags, "--no-camera"),
+        {**service_env(endpoint), **extra_env},
+        tmp / "up",
     )
     try:
         assert wait_for(lambda: up.popen.poll() is not None, 400), up.output()[-3000:]
@@ -51,7 +76,6 @@ def arm_run(request, tmp_path_factory):
         [sys.executable, "-m", "esb_supervisor", "log", "info", str(log), "--json"], capture_output=True, text=True
     )
     assert info.returncode == 0, info.stderr
-    arm = load_arm(name)
     topic_list = (topics.CONTROLLER_STATUS, topics.JOINT_STATE, topics.TRUE_TAG)
     keys = {t.key(arm.robot_key): t.name for t in topic_list}
     recorded: dict[str, list] = {name: [] for name in keys.values()}
@@ -61,6 +85,8 @@ def arm_run(request, tmp_path_factory):
                 recorded[keys[m.topic]].append(m.decoded)
     return {
         "arm": arm,
+        "scenario": scenario_name,
+        "model": arm.name if name != OWN else str(arm.description),
         "info": json.loads(info.stdout),
         "statuses": recorded[topics.CONTROLLER_STATUS.name],
         "states": recorded[topics.JOINT_STATE.name],
@@ -70,7 +96,7 @@ def arm_run(request, tmp_path_factory):
 
 def test_the_run_is_the_arm_s_own_under_its_key_namespace(arm_run):
     arm, info, states = arm_run["arm"], arm_run["info"], arm_run["states"]
-    assert info["model"] == arm.name and info["robot"] == arm.robot_key
+    assert info["model"] == arm_run["model"] and info["robot"] == arm.robot_key
     assert tuple(info["joints"]) == arm.joint_names and len(states[-1].position) == arm.nv
     assert [s["stack"] for s in info["segments"]] == STACKS
     assert len(states) >= UNTIL / 0.003 - 10  # every cycle recorded
@@ -101,7 +127,7 @@ def _hard_switch_jump(arm_run, t0: float, old: str, new: str) -> float:
     """|u_new - u_old| [rad/s] at the measured q and tag of the switch instant: the jump an instant switch makes,
     from the controller's own QPs on the arm's pinocchio model."""
     arm = arm_run["arm"]
-    sc = scenario.load(SHIPPED[arm.name].default_scenario)
+    sc = scenario.load(arm_run["scenario"])
     controller = EsbController(
         PinocchioModel(arm_model(arm)), config=ControllerConfig(weights=ControllerServiceConfig().weights)
     )

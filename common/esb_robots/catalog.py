@@ -167,6 +167,14 @@ def robot_key_from_env(env: dict[str, str] | None = None) -> str:
     return shipped.robot_key if shipped is not None else Path(model).stem or SHIPPED[DEFAULT_MODEL].robot_key
 
 
+def default_scenario_from_env(env: dict[str, str] | None = None) -> str:
+    """The shipped scenario of ESB_MODEL's arm (a description file's arm has none: the iiwa 7's paper, whose
+    model check then says so)."""
+    env = dict(os.environ) if env is None else env
+    shipped = SHIPPED.get(env.get(MODEL_ENV) or DEFAULT_MODEL)
+    return (shipped or SHIPPED[DEFAULT_MODEL]).default_scenario
+
+
 def _user_arm(path: Path, ee_frame: str, camera_frame: str) -> Arm:
     arm = _build(path.stem, path, str(path), ee_frame, CameraMount(camera_frame), None, None, path.stem, None)
     return arm

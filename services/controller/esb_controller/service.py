@@ -325,7 +325,8 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     with service:
         print(
-            f"esb_controller: robot {config.robot}, solver {config.solver}, kappa {config.weights.kappa:g}, "
+            f"esb_controller: robot {config.robot}, model {config.arm.name} ({config.arm.nv} joints), "
+            f"solver {config.solver}, kappa {config.weights.kappa:g}, "
             f"l_delta {config.weights.l_delta:g}, l_v {config.weights.l_v:g}, T {config.transition_time:g} s, "
             f"{len(controller.task_names())} task(s) loaded",
             flush=True,

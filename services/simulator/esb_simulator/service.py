@@ -401,6 +401,12 @@ def main(argv: list[str] | None = None) -> int:
         except Exception as exc:  # e.g. no GL
             print(f"esb_simulator: cannot start: {exc}", file=sys.stderr)
             return 1
+        arm = config.arm
+        print(
+            f"esb_simulator: robot {config.robot}, model {arm.name} ({arm.nv} joints: {', '.join(arm.joint_names)}), "
+            f"mode {config.mode.value}{', lockstep' if config.lockstep else ''}",
+            flush=True,
+        )
         # After start-up (the camera process already runs: it must not inherit SCHED_FIFO).
         service.enter_realtime()
         try:

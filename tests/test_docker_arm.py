@@ -1,0 +1,44 @@
+"""Another arm under `docker compose`: `ESB_MODEL=ur5 docker compose up` runs the UR5 with its own default
+scenario (paper_ur5), under its own key namespace (esb/ur5/...), and the recording names the model."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+from docker_support import Stack, build_image
+
+from esb_robots.catalog import load_arm
+from esb_runtime import topics
+from esb_supervisor.logs.read import LogFile
+
+pytestmark = [pytest.mark.docker, pytest.mark.slow, pytest.mark.timeout(1200)]
+
+SCENARIO_TIMEOUT_S = 240  # paper_ur5 is 33 s of simulation time
+
+
+def test_esb_model_runs_the_ur5_with_its_own_scenario_keys_and_log(tmp_path):
+    build_image()
+    arm = load_arm("ur5")
+    stack = Stack(tmp_path, {"ESB_MODEL": "ur5", "ESB_SIM_LOCKSTEP": "1"})
+    try:
+        stack.compose("up", "-d", timeout=300)
+        stack.wait_healthy()
+        assert stack.wait_exit("supervisor", SCENARIO_TIMEOUT_S) == 0, stack.compose("logs", "supervisor")
+        played = stack.compose("logs", "supervisor")
+        assert "stack 'p2 < p1 < v': applied" in played, played
+        assert "robot ur5, model ur5 (6 joints)" in stack.compose("logs", "controller")
+        assert "robot ur5, model ur5 (6 joints" in stack.compose("logs", "simulator")
+    finally:
+        stack.down()
+    logs = sorted(stack.logs.glob("*.mcap"))
+    assert len(logs) == 1, logs
+    with LogFile(logs[0]) as log:  # raises unless the MCAP file is complete
+        recorded = {c.topic for c in log.channels}
+    info = subprocess.run(
+        [sys.executable, "-m", "esb_supervisor", "log", "info", str(logs[0]), "--json"], capture_output=True, text=True
+    )
+    assert json.loads(info.stdout)["model"] == "ur5", info.stdout + info.stderr
+    assert topics.JOINT_STATE.key(arm.robot_key) in recorded and topics.JOINT_STATE.key() not in recorded
