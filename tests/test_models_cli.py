@@ -142,4 +142,4 @@ def test_a_quadruped_is_refused_as_a_floating_base_robot(
     with pytest.raises(DescriptionError, match="legged or humanoid robot \\(floating base\\)"):
         load_arm(urdf, ee_frame=foot)
     err = one_line_error(*esb(capsys, "models", str(urdf), "--ee-frame", foot))
-    assert "second limb" in err and "floating base" in err and "not an arm" in err
+    assert "limbs on its base" in err and "floating base" in err and "not an arm" in err

@@ -490,8 +490,7 @@ def register(parser: argparse.ArgumentParser) -> None:
         help=f"the frame the wrist camera is fixed to (env {CAMERA_FRAME_ENV}; default: the arm's own, or the "
         "end effector)",
     )
-    # --robot: from $ESB_ROBOT, else the model's key namespace (esb/panda/...), decided once the model is known
-    parser.set_defaults(robot=None)
+    # --robot (system_cli gives `up` its own, default None): $ESB_ROBOT, else the model's key (esb/panda/...)
     parser.add_argument(
         "--until", type=float, metavar="S", help="stop at this simulation time (default: the scenario's end)"
     )

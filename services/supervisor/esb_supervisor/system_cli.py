@@ -21,11 +21,13 @@ from esb_supervisor.cli import CliError
 from esb_supervisor.player import ScenarioPlayer
 
 
-def common_options() -> argparse.ArgumentParser:
+def common_options(robot_default: str | None = "") -> argparse.ArgumentParser:
+    """--robot and --connect; `robot_default` "" is ESB_ROBOT's or ESB_MODEL's key (robot_key_from_env), None
+    leaves it to the command (`esb up` takes --model's)."""
     parent = argparse.ArgumentParser(add_help=False)
     parent.add_argument(
         "--robot",
-        default=robot_key_from_env(),
+        default=robot_key_from_env() if robot_default == "" else robot_default,
         help="robot name in the keys esb/<robot>/... (default: $ESB_ROBOT, else $ESB_MODEL's: %(default)s)",
     )
     parent.add_argument(
@@ -175,8 +177,10 @@ def _router(args: argparse.Namespace) -> int:
 def register(subparsers: argparse._SubParsersAction) -> None:
     common = common_options()
 
-    def command(parent: Any, name: str, func: Any, help: str, **kw: Any) -> argparse.ArgumentParser:
-        parser = parent.add_parser(name, parents=[common], help=help, description=help, **kw)
+    def command(
+        parent: Any, name: str, func: Any, help: str, options: argparse.ArgumentParser | None = None, **kw: Any
+    ) -> argparse.ArgumentParser:
+        parser = parent.add_parser(name, parents=[options or common], help=help, description=help, **kw)
         parser.set_defaults(func=func)
         return parser
 
@@ -199,7 +203,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             subparsers,
             "up",
             launcher.run_up,
-            "start the whole system and play a scenario (default: the paper's experiment)",
+            "start the whole system and play a scenario (default: the arm's own, for the iiwa 7 the paper's "
+            "experiment)",
+            common_options(robot_default=None),  # its own --robot action: the default follows --model
         )
     )
 
