@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 import os
 import signal
 import socket
@@ -15,7 +16,8 @@ import pytest
 from supervisor_support import free_port
 
 from esb_runtime import topics
-from esb_supervisor import launcher, scenario
+from esb_runtime.session import LOSSLESS_ENV, LOSSLESS_LEASE_MS, LOSSLESS_WAIT_US, SessionConfig
+from esb_supervisor import launcher, router, scenario
 from esb_supervisor.logs.read import LogFile
 
 OPTS = launcher.UpOptions(
@@ -27,6 +29,26 @@ OPTS = launcher.UpOptions(
     foxglove=False,
     scenario=scenario.DEFAULT_SCENARIO,
 )
+
+
+def test_a_lockstep_run_never_gives_a_link_up_for_a_slow_reader(monkeypatch):
+    """On a starved machine a recorder's full receive channel stopped its Zenoh thread reading the link; the 1 s
+    lease then closed the link and whole seconds of states were missing from the recording. Every session of a
+    lockstep run (the router's too) gets a lease and a blocked-queue wait long enough to wait for the reader."""
+    lockstep = launcher.service_env(OPTS)
+    realtime = launcher.service_env(launcher.UpOptions(**{**OPTS.__dict__, "lockstep": False}))
+    assert lockstep[LOSSLESS_ENV] == "1" and LOSSLESS_ENV not in realtime
+    for env, lossless in ((lockstep, True), (realtime, False)):
+        monkeypatch.setattr(os, "environ", env)
+        for config in (SessionConfig.from_env(), router.router_config(None, None)):
+            conf = config.to_zenoh()
+            lease = json.loads(conf.get_json("transport/link/tx/lease"))
+            wait = json.loads(conf.get_json("transport/link/tx/queue/congestion_control/block/wait_before_close"))
+            if lossless:
+                assert (lease, wait) == (LOSSLESS_LEASE_MS, LOSSLESS_WAIT_US)
+            else:  # real time: a frozen peer is noticed within a second; Zenoh's own 5 s wait
+                assert lease == 1000 and wait < LOSSLESS_WAIT_US
+    assert launcher.supervisor_session_config(OPTS).lossless
 
 
 def test_service_table():

@@ -39,6 +39,11 @@ def parse_endpoints(values: str | Iterable[str] | None) -> list[str] | None:
     return [e.strip() for v in values for e in v.split(",") if e.strip()]
 
 
+LOSSLESS_ENV = "ESB_ZENOH_LOSSLESS"
+LOSSLESS_LEASE_MS = 30_000  # [ms] how long a lossless session's link may stay silent (a reader busy writing)
+LOSSLESS_WAIT_US = 60_000_000  # [us] how long a lossless session's blocked queue waits before closing the link
+
+
 @dataclass
 class SessionConfig:
     """How a service's Zenoh session is opened: mode, endpoints, an optional JSON5 file, scouting, lease."""
@@ -49,6 +54,11 @@ class SessionConfig:
     config_file: str | None = None
     multicast_scouting: bool = False
     lease_ms: int = 1000  # [ms] bounds how long a frozen peer looks alive
+    # Lossless (lockstep, ESB_ZENOH_LOSSLESS=1): a session that waits on a slow reader must not be given up for
+    # it. A reader's full receive channel stops its Zenoh thread from reading the link; with the 1 s lease the
+    # other side then closed the link (seconds of samples lost on a starved machine), and a queue blocked for
+    # Zenoh's 5 s (block/wait_before_close) closes it too.
+    lossless: bool = False
 
     @classmethod
     def from_env(
@@ -67,6 +77,7 @@ class SessionConfig:
             listen=listen if listen is not None else parse_endpoints(env.get("ESB_ZENOH_LISTEN")) or [],
             config_file=env.get("ESB_ZENOH_CONFIG") or None,
             multicast_scouting=env.get("ESB_ZENOH_MULTICAST", "0") == "1",
+            lossless=env.get(LOSSLESS_ENV, "0") == "1",
         )
 
     def to_zenoh(self) -> zenoh.Config:
@@ -78,7 +89,11 @@ class SessionConfig:
         if self.listen:
             conf.insert_json5("listen/endpoints", json.dumps(self.listen))
         conf.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
-        conf.insert_json5("transport/link/tx/lease", json.dumps(self.lease_ms))
+        conf.insert_json5("transport/link/tx/lease", json.dumps(LOSSLESS_LEASE_MS if self.lossless else self.lease_ms))
+        if self.lossless:
+            conf.insert_json5(
+                "transport/link/tx/queue/congestion_control/block/wait_before_close", json.dumps(LOSSLESS_WAIT_US)
+            )
         return conf
 
 

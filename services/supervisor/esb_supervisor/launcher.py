@@ -42,7 +42,14 @@ from esb_robots.description import DescriptionError
 from esb_runtime import realtime, topics
 from esb_runtime.modes import MODE_ENV, MODES, Mode, parse_mode
 from esb_runtime.service import ServiceStatusPublisher, Status
-from esb_runtime.session import DEFAULT_ROUTER, PARENT_ENV, SessionConfig, open_session, parse_endpoints
+from esb_runtime.session import (
+    DEFAULT_ROUTER,
+    LOSSLESS_ENV,
+    PARENT_ENV,
+    SessionConfig,
+    open_session,
+    parse_endpoints,
+)
 from esb_supervisor import client, scenario, secure, supervision
 from esb_supervisor.cli import CliError
 from esb_supervisor.player import ScenarioPlayer
@@ -148,6 +155,9 @@ def service_env(opts: UpOptions) -> dict[str, str]:
             env.pop(name, None)
     if opts.lockstep:
         env["ESB_ZENOH_MODE"] = LOCKSTEP_SESSION_MODE
+        env[LOSSLESS_ENV] = "1"  # no link given up for a slow reader (esb_runtime.session.SessionConfig)
+    else:
+        env.pop(LOSSLESS_ENV, None)
     return env
 
 
@@ -161,7 +171,7 @@ def supervisor_session_config(opts: UpOptions) -> SessionConfig:
     a client with the supervisor's credentials."""
     config = SessionConfig.from_env(connect=[opts.router])
     if opts.lockstep:
-        config.mode = LOCKSTEP_SESSION_MODE
+        config.mode, config.lossless = LOCKSTEP_SESSION_MODE, True
     if opts.secure is not None:
         config.mode, config.config_file = "client", str(secure.config_path(opts.secure, "supervisor"))
     return config
