@@ -1,26 +1,32 @@
 """Per-cycle cost of the ESB controller (EsbController.step: kinematics + row assembly + QP solve).
 
-    python bench/controller.py [--cycles 3000]
+    python bench/controller.py [--cycles 3000] [--only arms]
 
 Cases, each over >= 2000 cycles in one process, so the ratios compare like with like:
   * iiwa-sized kinematic problem (7 joints, 3 stability tasks, 14 joint-limit rows), OSQP and DAQP;
   * the planar 3-link arm (VI-C tasks), OSQP and DAQP;
   * torque mode during a stack swap (every cycle inside the transition): ESB (2 QPs) against the HQP
     baseline (2 x 3 QPs), OSQP and DAQP;
-  * the live controller on the iiwa, velocity and torque mode side by side, OSQP and DAQP: built as the
-    controller service builds it (build_controller, paper_short's tasks and limits) and driven through its
-    ControlCycle in the paper's stack p1 < z3 < v, closed in-process with the simulator's robot of the same
-    mode and the simulator's true tag (esb up --no-camera) at the camera rate feeding the look-at task.
-Prints a table and writes results/controller.json. Targets: iiwa p50 <= 150 us, p99 <= 500 us;
+  * the live controller on each shipped arm (esb_robots.catalog: iiwa7, panda, ur5, xarm7) in velocity mode,
+    OSQP and DAQP, and on the iiwa in torque mode too, side by side with its velocity row: built as the
+    controller service builds it (build_controller with that arm and its default scenario's tasks and limits)
+    and driven through its ControlCycle in the paper's stack p1 < z3 < v, closed in-process with the simulator's
+    robot of that arm and mode and the simulator's true tag (esb up --no-camera) at the camera rate feeding the
+    look-at task.
+Prints a table and writes results/controller.json: live_velocity_ARM_SOLVER per arm; the iiwa's velocity row
+is also iiwa_live_velocity_SOLVER, next to iiwa_live_torque_SOLVER. `--only arms` runs the per-arm velocity
+rows alone and updates just those in the results file. Targets: iiwa p50 <= 150 us, p99 <= 500 us;
 ESB >= 2x cheaper than HQP per cycle during a transition.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import platform
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +45,8 @@ from esb_core.tasks.joint_limits import JointLimitTask
 from esb_core.tasks.position import CoordinateTask, PositionTask
 from esb_core.tasks.trajectory import trajectory_from_spec
 from esb_core.torque import TorqueConfig, rk4_step, torque_controller
-from esb_robots import iiwa7
+from esb_robots import scenario_path
+from esb_robots.catalog import SHIPPED, load_arm
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.topics import CYCLE_S
@@ -51,6 +58,7 @@ from esb_supervisor.scenario import load as load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 IIWA = ROOT / "common/esb_robots/model/iiwa7.xml"
+ARMS = tuple(SHIPPED)  # the shipped arms, the iiwa 7 first
 LIVE_STACK = "p1 < z3 < v"  # the paper's second segment: a position, a coordinate and the look-at task
 
 
@@ -132,23 +140,30 @@ def torque_transition(controller_type, solver: str, cycles: int, dt: float = 1e-
     }
 
 
-def live(mode: Mode, solver: str, cycles: int) -> dict:
-    """The live iiwa controller in `mode`, hot: step (EsbController.step, the status's solve_us) and cycle
-    (ControlCycle.on_state up to the command) [us] over `cycles` 3 ms cycles of LIVE_STACK. paper_short's
-    timeline is played up to LIVE_STACK (from the start pose straight into it the look-at loses the tag and
-    velocity mode then asks for more than the joints' speed limits), and LIVE_STACK then kept past its segment's
-    end; timing starts once its blend in (transition_time) and 50 more cycles are over, so every timed cycle
-    solves one settled QP."""
-    scenario = load_scenario("paper_short")
+def live(arm_name: str, mode: Mode, solver: str, cycles: int) -> dict:
+    """The live controller of the shipped arm `arm_name` in `mode`, hot: step (EsbController.step, the status's
+    solve_us) and cycle (ControlCycle.on_state up to the command) [us] over `cycles` 3 ms cycles of LIVE_STACK.
+    The arm's default scenario gives the tasks and limits (as `esb up --model ARM` passes it to the controller)
+    and the timeline, played up to LIVE_STACK (from the start pose straight into it the look-at loses the tag
+    and velocity mode then asks for more than the joints' speed limits), and LIVE_STACK then kept past its
+    segment's end; timing starts once its blend in (transition_time) and 50 more cycles are over, so every timed
+    cycle solves one settled QP. QP failures, DAQP fallbacks and watchdog holds are counted over the timed
+    cycles and over the whole run."""
+    arm = load_arm(arm_name)
+    scenario_name = SHIPPED[arm_name].default_scenario
+    tasks_file = scenario_path(scenario_name)
+    if tasks_file is None:
+        raise SystemExit(f"{arm_name}: no shipped scenario {scenario_name!r}")
+    scenario = load_scenario(tasks_file)
     timeline = [c for c in scenario.timeline if c.time <= _segment_start(scenario.timeline, LIVE_STACK)]
-    config = ControllerServiceConfig(tasks_file=scenario.path, solver=solver, mode=mode)
+    config = ControllerServiceConfig(arm=arm, tasks_file=tasks_file, solver=solver, mode=mode)
     controller = build_controller(config)
     cycle = ControlCycle(controller, config)
     requests = RequestHandler(controller, config.vision_max_age)
     while controller.build_spare_qp():  # as the service does before its first state
         pass
-    robot = SimulatedRobot(np.array(iiwa7.DEFAULT_Q0), mode=mode)
-    camera = SimulatorConfig()
+    robot = SimulatedRobot(np.array(arm.q0, float), mode=mode, arm=arm)  # the simulator's start: the arm's own
+    camera = SimulatorConfig(arm=arm)
     tags = TrueTag(robot.physics.model, camera.camera_width, camera.camera_height)
     player = TimelineCursor(tuple(timeline))
     settle = math.ceil(config.transition_time / CYCLE_S) + 50  # cycles from LIVE_STACK's start to the first timed
@@ -156,7 +171,9 @@ def live(mode: Mode, solver: str, cycles: int) -> dict:
     cycle_us: list[float] = []
     qps: list[int] = []
     margins: list[float] = []
-    frames = visible = holding = warmup = k = 0
+    statuses: Counter[str] = Counter()
+    frames = visible = holding = holding_all = warmup = k = 0
+    failures_at_start = 0
     while len(step_us) < cycles:
         for change in player.due(robot.physics.time):
             reply, _ = requests.handle(pb.Request(command="stack.set", argument=change.stack), robot.physics.time)
@@ -165,6 +182,8 @@ def live(mode: Mode, solver: str, cycles: int) -> dict:
             if change.stack == LIVE_STACK:
                 warmup = k + settle
         timed = player.done and k >= warmup
+        if timed and not step_us:
+            failures_at_start = controller.qp_failures
         if k % camera.camera_every == 0:  # the tag's true pose at this cycle's state, at the camera rate
             tag = tags.detection(robot.snapshot())
             frames += timed
@@ -175,7 +194,9 @@ def live(mode: Mode, solver: str, cycles: int) -> dict:
         out = cycle.on_state(state)
         elapsed = (time.perf_counter() - start) * 1e6
         status = out.status  # the service builds it every cycle too, after sending the command
+        holding_all += state.holding
         if timed:
+            statuses[status.qp_status] += 1
             step_us.append(status.solve_us)
             cycle_us.append(elapsed)
             qps.append(status.qp_count)
@@ -187,13 +208,21 @@ def live(mode: Mode, solver: str, cycles: int) -> dict:
         **_stats(step_us),
         "cycle_p50_us": float(np.median(cycle_us)),
         "cycle_p99_us": float(np.percentile(cycle_us, 99)),
+        "arm": arm_name,
+        "joints": arm.nv,
+        "scenario": scenario.name,
         "stack": LIVE_STACK,
         "mode": mode.value,
+        "solver": solver,
         "cycles": cycles,
         "warmup_cycles": warmup,
         "qp_per_cycle": float(np.mean(qps)),
-        "qp_failures": controller.qp_failures,
-        "holding_states": holding,
+        "qp_failures": controller.qp_failures,  # the whole run, warm-up included
+        "qp_failures_timed": controller.qp_failures - failures_at_start,
+        "fallback_cycles": sum(n for s, n in statuses.items() if "fallback" in s),  # timed: DAQP answered OSQP
+        "qp_status": dict(statuses.most_common()),  # timed cycles per status of the target stack's QP
+        "holding_states": holding,  # timed cycles
+        "holding_states_all": holding_all,
         "tag_frames_visible": visible,
         "tag_frames": frames,
     }
@@ -207,20 +236,66 @@ def _segment_start(timeline: tuple[StackChange, ...], stack: str) -> float:
     return next(c.time for c in timeline if c.stack == stack)
 
 
+def live_arms(solver: str, cycles: int, results: dict, torque: bool = False) -> None:
+    """The per-arm rows of `solver` into `results`, one arm after the other (with `torque`, the iiwa's torque
+    row right after its velocity row: that ratio compares like with like)."""
+    for arm in ARMS:
+        row = live(arm, Mode.VELOCITY, solver, cycles)
+        results[f"live_velocity_{arm}_{solver}"] = row
+        if arm == "iiwa7":
+            results[f"iiwa_live_velocity_{solver}"] = row  # the key the iiwa's live row always had
+            if torque:
+                results[f"iiwa_live_torque_{solver}"] = live(arm, Mode.TORQUE, solver, cycles)
+
+
+def arm_ratios(results: dict) -> dict[str, float]:
+    """OSQP over DAQP per arm, and each arm over the iiwa 7, live step p50 in velocity mode."""
+    ratios = {}
+    for arm in ARMS:
+        osqp, daqp = (results[f"live_velocity_{arm}_{s}"]["p50_us"] for s in ("osqp", "daqp"))
+        ratios[f"live_velocity_{arm}_osqp_over_daqp_p50"] = osqp / daqp
+    for arm in ARMS[1:]:
+        for solver in ("osqp", "daqp"):
+            this, iiwa = (results[f"live_velocity_{a}_{solver}"]["p50_us"] for a in (arm, "iiwa7"))
+            ratios[f"live_velocity_{arm}_over_iiwa7_p50_{solver}"] = this / iiwa
+    return ratios
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cycles", type=int, default=3000, help="timed cycles per case (>= 2000)")
+    parser.add_argument(
+        "--only",
+        choices=("all", "arms"),
+        default="all",
+        help="arms: only the live velocity-mode rows of every shipped arm, OSQP and DAQP; the other entries "
+        "of --out are kept as they are (default: %(default)s)",
+    )
     parser.add_argument("--out", type=Path, default=ROOT / "results/controller.json")
     args = parser.parse_args()
     machine = {"cpu": platform.processor() or platform.machine(), "python": platform.python_version()}
-    results: dict = {"machine": machine, "iiwa_model": str(IIWA.relative_to(ROOT))}
+    results: dict
+    if args.only == "arms":
+        results = json.loads(args.out.read_text()) if args.out.exists() else {"machine": machine}
+        arms: dict = {}
+        for solver in ("osqp", "daqp"):
+            live_arms(solver, args.cycles, arms)
+        arms.pop("iiwa_live_velocity_osqp")  # the full run's, paired with its torque row: left as it was
+        arms.pop("iiwa_live_velocity_daqp")
+        results.update(arms)
+        ratios = arm_ratios(results)
+        results["ratios"] = {**results.get("ratios", {}), **ratios}
+        _print(arms, ratios)
+        write_results(args.out, results)
+        print(f"wrote {args.out}")
+        return
+    results = {"machine": machine, "iiwa_model": str(IIWA.relative_to(ROOT))}
     for solver in ("osqp", "daqp"):
         results[f"iiwa_kinematic_{solver}"] = kinematic(_iiwa, solver, args.cycles)
         results[f"planar_kinematic_{solver}"] = kinematic(_planar, solver, args.cycles)
         results[f"torque_transition_esb_{solver}"] = torque_transition(torque_controller, solver, args.cycles)
         results[f"torque_transition_hqp_{solver}"] = torque_transition(hqp_torque_controller, solver, args.cycles)
-        for mode in (Mode.VELOCITY, Mode.TORQUE):  # one after the other: the ratio compares like with like
-            results[f"iiwa_live_{mode.value}_{solver}"] = live(mode, solver, args.cycles)
+        live_arms(solver, args.cycles, results, torque=True)
     ratios = {}
     for solver in ("osqp", "daqp"):
         esb, hqp = results[f"torque_transition_esb_{solver}"], results[f"torque_transition_hqp_{solver}"]
@@ -233,19 +308,28 @@ def main() -> None:
         velocity, torque = results[f"iiwa_live_velocity_{solver}"], results[f"iiwa_live_torque_{solver}"]
         for p in ("p50", "p99"):
             ratios[f"iiwa_live_torque_over_velocity_{p}_{solver}"] = torque[f"{p}_us"] / velocity[f"{p}_us"]
+    ratios.update(arm_ratios(results))
     results["ratios"] = ratios
+    _print(results, ratios)
+    write_results(args.out, results)
+    print(f"wrote {args.out}")
+
+
+def _print(results: dict, ratios: dict[str, float]) -> None:
+    printed: set[int] = set()
     for name, r in results.items():
-        if isinstance(r, dict) and "p50_us" in r:
+        if isinstance(r, dict) and "p50_us" in r and id(r) not in printed:  # once: iiwa_live_velocity_* is an alias
+            printed.add(id(r))
             extra = ""
             if "solve_p50_us" in r:
                 extra = f"  solve p50 {r['solve_p50_us']:7.1f}  QPs/cycle {r['qp_per_cycle']:.0f}"
             elif "cycle_p50_us" in r:
                 extra = f"  cycle p50 {r['cycle_p50_us']:7.1f}  p99 {r['cycle_p99_us']:7.1f}"
+                extra += f"  {r['joints']} joints  QP failures {r['qp_failures_timed']}/{r['qp_failures']}"
+                extra += f"  fallbacks {r['fallback_cycles']}  holds {r['holding_states']}/{r['holding_states_all']}"
             print(f"{name:32s} p50 {r['p50_us']:7.1f} us  p99 {r['p99_us']:7.1f} us{extra}")
     for name, value in ratios.items():
         print(f"{name:40s} {value:5.2f}")
-    write_results(args.out, results)
-    print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":
