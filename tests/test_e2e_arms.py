@@ -84,6 +84,7 @@ def arm_run(request, tmp_path_factory):
             if m.decoded is not None:
                 recorded[keys[m.topic]].append(m.decoded)
     return {
+        "log": log,
         "arm": arm,
         "scenario": scenario_name,
         "model": arm.name if name != OWN else str(arm.description),
@@ -160,3 +161,16 @@ def test_the_command_is_continuous_through_the_transitions(arm_run):
         jump = _hard_switch_jump(arm_run, start, previous["stack"], segment["stack"])
         print(f"{previous['stack']} -> {segment['stack']}: largest step {largest:.4f} rad/s, hard switch {jump:.4f}")
         assert largest < 0.5 * jump, (segment["stack"], largest, jump)
+
+
+def test_stack_analyze_reads_the_arm_from_the_log(arm_run):
+    """`esb stack analyze --log` builds the arm the log names (its recorder's metadata), not ESB_MODEL's: in the
+    conflicting stack p1 < p2 < v, p2 yields to p1. A user's description is not in the catalog: ESB_MODEL names
+    it then, as for every esb command."""
+    env = {k: v for k, v in service_env("tcp/127.0.0.1:1").items() if k not in ("ESB_MODEL", "ESB_EE_FRAME")}
+    if arm_run["arm"].name not in SHIPPED:
+        env.update(ESB_MODEL=str(arm_run["arm"].description), ESB_EE_FRAME="tool0", ESB_CAMERA_FRAME="tool0")
+    command = ["stack", "analyze", "--log", str(arm_run["log"]), "--at", "24", "--scenario", arm_run["scenario"]]
+    out = subprocess.run([sys.executable, "-m", "esb_supervisor", *command], capture_output=True, text=True, env=env)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("stack p1 < p2 < v") and "p2 yields" in out.stdout, out.stdout

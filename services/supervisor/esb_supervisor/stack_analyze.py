@@ -35,7 +35,8 @@ from esb_core.models.pinocchio_model import PinocchioModel
 from esb_core.stack import Stack, StackError, parse_stack
 from esb_core.stack_analysis import DELTA_TOL, StackAnalysis, analyze_stack
 from esb_core.tasks import TAG, TaskSpecError, load_task_modules, tasks_measuring
-from esb_robots.catalog import arm_from_env
+from esb_robots.catalog import MODEL_ENV, SHIPPED, arm_from_env, load_arm
+from esb_robots.description import DescriptionError
 from esb_robots.pinocchio_arm import arm_model
 from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
@@ -62,12 +63,17 @@ class Snapshot:
     q_detection: np.ndarray | None = None  # q at the detection's stamp (None: at q)
     source: str = ""
     qd: np.ndarray | None = None  # measured joint velocities [rad/s] (torque-mode rows need them)
+    model: str | None = None  # the shipped arm a log names (its recorder's metadata); None: ESB_MODEL's
 
 
 def build_controller(snapshot: Snapshot, kind: str) -> EsbController:
     """A controller with the service's defaults and the snapshot's tasks, the detection applied."""
     load_task_modules()
-    model = PinocchioModel(arm_model(arm_from_env()))  # the arm ESB_MODEL names, as the controller's
+    try:  # the arm the log ran, else the one ESB_MODEL names (as the controller's)
+        arm = load_arm(snapshot.model) if snapshot.model in SHIPPED else arm_from_env()
+    except DescriptionError as exc:
+        raise CliError(f"{MODEL_ENV}: {exc}") from None
+    model = PinocchioModel(arm_model(arm))
     config = ControllerConfig(weights=DEFAULT_WEIGHTS)
     controller = hqp_velocity_controller(model, config=config) if kind == "hqp" else EsbController(model, config=config)
     try:
@@ -120,6 +126,7 @@ def from_log(path: Path, at: float, scenario: str | None) -> Snapshot:
     detections: list[tuple[int, Any]] = []  # (log time [ns], detection)
     history: list[tuple[float, np.ndarray]] = []
     with open_log(path) as log:
+        model = log.metadata().get("recorder", {}).get("model")
         wanted = [c.topic for c in log.channels if log.schema_name(c) in _SCHEMAS]
         for m in log.messages(wanted):
             msg = m.decoded
@@ -159,6 +166,7 @@ def from_log(path: Path, at: float, scenario: str | None) -> Snapshot:
         q_detection,
         f"{path} at t = {state.header.stamp:.3f} s",
         np.array(state.velocity, float) if len(state.velocity) == len(state.position) else None,
+        model,
     )
 
 
