@@ -12,6 +12,9 @@ from esb_controller.service import build_controller
 from esb_core.controller import EsbController
 from esb_core.tasks import TAG, Measured, Task
 from esb_core.tasks.base import scalar
+from esb_robots import iiwa7 as iiwa
+from esb_robots.catalog import load_arm
+from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_supervisor.scenario import SCENARIO_DIR
 
@@ -31,7 +34,7 @@ def ask(handler, command, argument="", t=0.0):
 
 def test_scenario_tasks_are_loaded(handler):
     _, _, result = ask(handler, "task.list")
-    assert {t["name"] for t in result["tasks"]} == {"joint_limits", "p1", "p2", "z3", "v"}
+    assert {t["name"] for t in result["tasks"]} == {"arm_velocity_limits", "joint_limits", "p1", "p2", "z3", "v"}
     assert result["kinds"]["joint_limits"] == "safety"
     assert [t.name for t in handler.vision_tasks()] == ["v"]
 
@@ -154,18 +157,18 @@ def test_every_command_refuses_an_oversized_argument(handler):
 
 
 def test_the_number_of_tasks_is_capped(handler):
-    handler.controller.max_tasks = 7  # 5 from the scenario
+    handler.controller.max_tasks = 8  # 5 from the scenario, the arm's velocity limits
     assert ask(handler, "task.add", position(name="a"))[0].ok
     assert ask(handler, "task.add", position(name="b"))[0].ok
     reply, _, _ = ask(handler, "task.add", position(name="c"))
-    assert not reply.ok and "holds 7 tasks and limits, the most it takes (max_tasks = 7)" in reply.error
+    assert not reply.ok and "holds 8 tasks and limits, the most it takes (max_tasks = 8)" in reply.error
     assert "c" not in handler.controller.task_names()
 
 
 def test_the_cap_is_the_configured_one():
-    controller = build_controller(ControllerServiceConfig(tasks_file=PAPER_SHORT, solver="daqp", max_tasks=5))
+    controller = build_controller(ControllerServiceConfig(tasks_file=PAPER_SHORT, solver="daqp", max_tasks=6))
     reply, _, _ = ask(RequestHandler(controller, 0.25), "task.add", position())
-    assert not reply.ok and "max_tasks = 5" in reply.error
+    assert not reply.ok and "max_tasks = 6" in reply.error
     assert EsbController.max_tasks == ControllerServiceConfig.max_tasks == 64
 
 
@@ -174,7 +177,7 @@ def test_the_start_up_joint_limits_cannot_be_removed(handler):
     assert not reply.ok and event is None
     assert "hard limits, fixed at start-up" in reply.error and "only the start-up configuration" in reply.error
     assert "joint_limits" in handler.controller.safety
-    assert ask(handler, "task.list")[2]["fixed"] == ["joint_limits"]
+    assert ask(handler, "task.list")[2]["fixed"] == ["arm_velocity_limits", "joint_limits"]
 
 
 def test_safety_tasks_added_at_run_time_can_be_removed_again(handler):
@@ -187,15 +190,17 @@ def test_joint_velocity_limits_are_added_listed_and_removed_as_limits(handler):
     spec = {"name": "slow", "type": "joint_velocity_limits", "max": [0.5] * 7}
     reply, event, result = ask(handler, "task.add", json.dumps(spec))
     assert reply.ok and result["added"] == spec and event.kind == "task_added"
-    assert set(handler.controller.limits) == {"slow"} and "slow" not in handler.controller.tasks
+    assert set(handler.controller.limits) == {"arm_velocity_limits", "slow"} and "slow" not in handler.controller.tasks
     listing = ask(handler, "task.list")[2]
     assert listing["kinds"]["slow"] == "limits" and spec in listing["tasks"]
     lo, hi = handler.controller._input_bounds()
     assert hi.tolist() == [0.5] * 7 and lo.tolist() == [-0.5] * 7
     reply, _, _ = ask(handler, "task.add", json.dumps({**spec, "name": "slow2", "max": [0.5] * 6}))
     assert not reply.ok and "6 bounds given, the robot has 7 joints" in reply.error
-    assert ask(handler, "task.remove", "slow")[0].ok and not handler.controller.limits
-    assert handler.controller._input_bounds() == (None, None)
+    assert ask(handler, "task.remove", "slow")[0].ok and set(handler.controller.limits) == {"arm_velocity_limits"}
+    lo, hi = handler.controller._input_bounds()  # back to the arm's own speed limits
+    np.testing.assert_array_equal(hi, iiwa.VELOCITY_LIMITS)
+    np.testing.assert_array_equal(lo, -iiwa.VELOCITY_LIMITS)
 
 
 def test_nothing_a_request_carries_raises_out_of_handle(handler, monkeypatch, capsys):
@@ -286,3 +291,18 @@ def test_a_bad_scheduled_stack_is_rejected_on_arrival(handler, argument, why):
 def test_a_json_stack_set_without_a_time_applies_at_once(handler):
     reply, event, _ = ask(handler, "stack.set", json.dumps({"stack": "p1 < v"}), t=2.0)
     assert reply.ok and event is not None and str(handler.controller.stack) == "p1 < v"
+
+
+@pytest.mark.parametrize("model", ["iiwa7", "panda", "ur5", "xarm7"])
+def test_the_arm_s_speed_limits_bound_u_from_start_up_and_cannot_be_removed(model):
+    """The description's velocity limits become the controller's input limit (velocity mode): the robot refuses
+    a faster command, so the QP never asks for one."""
+    arm = load_arm(model)
+    controller = build_controller(ControllerServiceConfig(arm=arm, solver="daqp"))
+    lo, hi = controller._input_bounds()
+    np.testing.assert_array_equal(hi, arm.velocity_limits)
+    np.testing.assert_array_equal(lo, -arm.velocity_limits)
+    reply, _, _ = ask(RequestHandler(controller, 0.25), "task.remove", "arm_velocity_limits")
+    assert not reply.ok and "fixed at start-up" in reply.error
+    torque = build_controller(ControllerServiceConfig(arm=arm, solver="daqp", mode=Mode.TORQUE))
+    assert not torque.limits  # its input is a torque: TorqueConfig bounds it

@@ -154,10 +154,16 @@ def test_the_new_type_is_added_over_esb_task_add_and_listed(run):
     assert run.stacked.returncode == 0, run.stacked.stderr
     assert run.listing.returncode == 0, run.listing.stderr
     listing = json.loads(run.listing.stdout)
-    assert listing["kinds"] == {"w1": "stability", "w2": "stability", "joint_limits": "safety", "slow": "limits"}
+    assert listing["kinds"] == {
+        "w1": "stability",
+        "w2": "stability",
+        "joint_limits": "safety",
+        "slow": "limits",
+        "arm_velocity_limits": "limits",
+    }
     assert W2 in listing["tasks"] and {**W1, "gain": 1.0} in listing["tasks"]
     # the safety section (joint limits, the velocity limit) is the controller's start-up configuration, fixed
-    assert sorted(listing["fixed"]) == ["joint_limits", "slow"]
+    assert sorted(listing["fixed"]) == ["arm_velocity_limits", "joint_limits", "slow"]
     added = [json.loads(e.detail)["name"] for _, e in run.capture.events if e.kind == "task_added"]
     assert added == ["w1", "w2"]
     assert [e.stack for _, e in run.capture.events if e.kind == "stack"] == ["empty", "w1", "w1 < w2"]

@@ -31,6 +31,7 @@ from esb_controller.schedule import StateSchedule
 from esb_controller.task_specs import add_from_spec, load_scenario_specs
 from esb_core.controller import ControllerConfig, EsbController
 from esb_core.hqp import hqp_torque_controller, hqp_velocity_controller
+from esb_core.limits.joint_velocity import JointVelocityLimit
 from esb_core.models.pinocchio_model import PinocchioModel
 from esb_core.tasks import TAG, TaskSpecError, load_task_modules
 from esb_core.torque import TorqueBound, TorqueConfig, torque_controller
@@ -42,6 +43,7 @@ from esb_runtime.service import Service, Status
 from esb_runtime.session import declare_publisher, latest_value_subscriber
 from esb_runtime.topics import DecodeError
 
+ARM_VELOCITY_LIMITS = "arm_velocity_limits"  # the input limit build_controller adds from the arm's description
 _SOLVE_WINDOW = 1000  # cycles behind the solve-time figures of the ServiceStatus
 LOCKSTEP_POLL_S = 1e-4  # [s] longest idle sleep of the loop in lockstep
 SPARE_QP_MIN_IDLE_S = 1e-3  # [s] set up a spare QP only this long before the next state is due: it must fit
@@ -70,6 +72,11 @@ def build_controller(config: ControllerServiceConfig) -> EsbController:
     else:
         controller = EsbController(model, config=core)
     controller.max_tasks = config.max_tasks
+    if controller.rows.velocity_limits_apply:
+        # The description's speed limits bound u = qdot, fixed like the safety section (and counted in max_tasks):
+        # the robot refuses a faster command (esb_simulator.command_check), so the QP never asks for one.
+        # Torque mode has no such rows: its input is a torque.
+        controller.add_limit(JointVelocityLimit(ARM_VELOCITY_LIMITS, config.arm.velocity_limits))
     files = [(config.safety_file, ("safety",)), (config.tasks_file, ("safety", "tasks"))]
     for path, sections in files:
         if path is None:
