@@ -13,6 +13,7 @@ from arm_support import TOL, build, random_configurations, set_configuration, wo
 from esb_robots.catalog import DEFAULT_ARMATURE, MJCF_VELOCITY_LIMIT, load_arm
 from esb_robots.description import DescriptionError, example_robot_data_dir
 from esb_robots.mujoco_scene import scene_model
+from esb_robots.pinocchio_arm import arm_model
 from esb_robots.scene import CAMERA_SITE, EE_SITE
 
 ROBOTS = example_robot_data_dir() / "robots"
@@ -335,3 +336,12 @@ def test_a_shorter_chain_locks_the_joints_beyond_it(ur5_copy):
     assert (model.njnt, model.nv, model.nu) == (5, 5, 5)
     assert model.body("tool0").id > 0  # the links beyond stay, welded
     assert not _worst_off(arm)
+
+
+def test_a_shorter_chain_of_a_shipped_arm_locks_the_joints_beyond_it():
+    """--ee-frame link6 on the iiwa 7: six controlled joints, joint 7 locked, both models of six joints (the
+    shipped start is for seven: the default start is used)."""
+    arm = load_arm("iiwa7", ee_frame="link6")
+    assert arm.joint_names == tuple(f"joint{i}" for i in range(1, 7)) and arm.locked_joints == ("joint7",)
+    assert arm.within_limits(arm.q0)
+    assert scene_model(arm).nq == 6 and arm_model(arm).nq == 6

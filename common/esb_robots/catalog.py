@@ -143,8 +143,10 @@ def load_arm(model: str | Path = DEFAULT_MODEL, ee_frame: str | None = None, cam
         shipped.default_scenario,
     )
     if name == "iiwa7":  # the data sheet's limits, exactly: the MJCF rounds them, and cannot hold speed limits
-        limits = np.array(iiwa7.POSITION_LIMITS, float)
-        arm = replace(arm, lower=-limits, upper=limits.copy(), velocity_limits=np.array(iiwa7.VELOCITY_LIMITS, float))
+        joints = [iiwa7.JOINT_NAMES.index(j) for j in arm.joint_names]  # all seven, or a shorter chain's
+        limits = np.array(iiwa7.POSITION_LIMITS, float)[joints]
+        speeds = np.array(iiwa7.VELOCITY_LIMITS, float)[joints]
+        arm = replace(arm, lower=-limits, upper=limits.copy(), velocity_limits=speeds)
     return arm
 
 
@@ -214,11 +216,9 @@ def _build(
             raise DescriptionError(f"{description.name}: joint {joint!r} has no velocity limit (<limit velocity=...>)")
         velocity[unlimited] = MJCF_VELOCITY_LIMIT
     armature = np.where(chain.armature > 0, chain.armature, DEFAULT_ARMATURE)
-    if q0 is None:
+    if q0 is None or q0.shape != (n,):  # none, or a shipped start for the chain to another --ee-frame
         # zero where the range allows it with room, else the middle of the range
         q0 = np.where((lower < -0.1) & (upper > 0.1), 0.0, 0.5 * (lower + upper))
-    elif q0.shape != (n,):
-        raise DescriptionError(f"{name}: start configuration has {q0.size} angles for {n} joints")
     return Arm(
         name=name,
         description=description,
