@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
+from esb_robots.catalog import load_arm
 from esb_runtime import topics
 from esb_runtime.session import SessionConfig, open_session
 from esb_runtime.topics import CYCLE_S
@@ -237,7 +238,7 @@ def test_camera_process_gives_up_after_its_restarts_and_says_so(router):
     from esb_simulator.camera_process import CameraProcess
 
     policy = BackoffPolicy(initial_delay_s=0.1, max_restarts=1)
-    cam = CameraProcess("iiwa", SessionConfig(connect=[ROUTER]), *SIZE, nq=7, policy=policy)
+    cam = CameraProcess("iiwa", SessionConfig(connect=[ROUTER]), *SIZE, nq=7, arm=load_arm(), policy=policy)
     try:
         assert cam.alive and cam.restarts == 0 and cam.message == ""
         first = cam._child.process.pid
