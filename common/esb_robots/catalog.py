@@ -178,8 +178,7 @@ def default_scenario_from_env(env: dict[str, str] | None = None) -> str:
 
 
 def _user_arm(path: Path, ee_frame: str, camera_frame: str) -> Arm:
-    arm = _build(path.stem, path, str(path), ee_frame, CameraMount(camera_frame), None, None, path.stem, None)
-    return arm
+    return _build(path.stem, path, str(path), ee_frame, CameraMount(camera_frame), None, None, path.stem, None)
 
 
 def _build(

@@ -560,13 +560,16 @@ def choose_arm(args: argparse.Namespace) -> tuple[Arm, scenario.Scenario, str]:
     """The arm and the scenario `esb up` runs: --model's arm with its own default scenario, or --scenario with
     the model it names (default: the iiwa 7 and the paper's experiment), and the model as the services are to
     be told it (a shipped name or an absolute path); CliError where they do not fit."""
-    model = args.model
-    path = args.scenario
-    if model is not None and model not in SHIPPED:
-        try:  # the description's own errors first (an unknown name lists the shipped arms)
-            load_arm(model, args.ee_frame, args.camera_frame)
+
+    def load(model: str) -> Arm:
+        try:
+            return load_arm(model, args.ee_frame, args.camera_frame)
         except DescriptionError as exc:
             raise CliError(f"--model: {exc}") from None
+
+    model = args.model
+    arm = load(model) if model is not None else None  # the description's errors first (an unknown name lists them)
+    path = args.scenario
     if path is None:
         if model is not None and model in SHIPPED:
             path = SHIPPED[model].default_scenario
@@ -578,17 +581,14 @@ def choose_arm(args: argparse.Namespace) -> tuple[Arm, scenario.Scenario, str]:
         sc = scenario.load(path)
     except scenario.ScenarioError as exc:
         raise CliError(str(exc)) from exc
-    if model is None:
+    if model is None or arm is None:
         model = sc.model or DEFAULT_MODEL
+        arm = load(model)
     elif sc.model is not None and sc.model != model:
         raise CliError(
             f"scenario {sc.path.name} is written for the {sc.model} (its targets are in that arm's workspace), "
             f"not for --model {model}: give a scenario for {model} (`esb models` names each arm's own)"
         )
-    try:
-        arm = load_arm(model, args.ee_frame, args.camera_frame)
-    except DescriptionError as exc:
-        raise CliError(f"--model: {exc}") from None
     problem = scenario.joint_count_problem(sc, arm.nv)
     if problem:
         raise CliError(f"{sc.path.name}: {problem}, but the {arm.name} has {arm.nv} joints")
