@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import socket
@@ -14,8 +15,14 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
+from esb_controller.config import ControllerServiceConfig
+from esb_core.controller import ControllerConfig, EsbController
+from esb_core.models.pinocchio_model import PinocchioModel
+from esb_core.tasks import task_from_spec
 from esb_runtime import topics
 from esb_runtime.session import SessionConfig, open_session
+from esb_supervisor import scenario
+from esb_supervisor.logs.read import LogFile
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER_SHORT = REPO / "services" / "supervisor" / "esb_supervisor" / "scenarios" / "paper_short.yaml"
@@ -154,3 +161,53 @@ def stamps(messages) -> np.ndarray:
 
 def task_h(statuses, name: str) -> np.ndarray:
     return np.array([next((t.h for t in msg.tasks if t.name == name), np.nan) for _, msg in statuses])
+
+
+def hard_switch_jump(
+    model: PinocchioModel, scenario_file: str | Path, states, tags, t0: float, old: str, new: str, solver: str = "osqp"
+) -> float:
+    """|u_new - u_old| [rad/s] at the measured q and tag of the switch instant t0 [s]: the jump an instant switch
+    from stack `old` to `new` makes, from the controller's own QPs (the service's weights) on `model` with the
+    scenario's tasks. `states` and `tags` are recorded JointState and TagDetection messages, in time order."""
+    controller = EsbController(model, config=ControllerConfig(weights=ControllerServiceConfig().weights, solver=solver))
+    for spec in scenario.load(scenario_file).all_tasks:
+        controller.add_task(task_from_spec(json.loads(json.dumps(spec))))
+    state = next(m for m in states if m.header.stamp >= t0)
+    tag = [m for m in tags if m.header.stamp <= t0 and m.visible][-1]
+    q, t = np.array(state.position), state.header.stamp
+    controller.tasks["v"].set_measurement(np.array(tag.position), t)
+    controller.set_stack(old, t, duration=0.0)
+    u_old = controller.step(q, t).u
+    controller.set_stack(new, t, duration=0.0)
+    u_new = controller.step(q, t).u
+    return float(np.abs(u_new - u_old).max())
+
+
+def play(command: list[str], env: dict[str, str], output: Path, timeout: float = 400) -> None:
+    """Run an `esb up` command line to its end; AssertionError with its output's end unless it exits 0."""
+    up = Process(command, env, output)
+    try:
+        assert wait_for(lambda: up.popen.poll() is not None, timeout), up.output()[-3000:]
+        assert up.popen.returncode == 0, up.output()[-3000:]
+    finally:
+        up.stop()
+
+
+def log_info_json(log: Path) -> dict:
+    """`esb log info LOG --json`, parsed."""
+    info = subprocess.run(
+        [sys.executable, "-m", "esb_supervisor", "log", "info", str(log), "--json"], capture_output=True, text=True
+    )
+    assert info.returncode == 0, info.stderr
+    return json.loads(info.stdout)
+
+
+def recorded(log: Path, robot: str, *wanted: topics.Topic) -> dict[str, list]:
+    """The decodable messages of each wanted topic of `robot` in the recording, by topic name, in log order."""
+    keys = {t.key(robot): t.name for t in wanted}
+    messages: dict[str, list] = {t.name: [] for t in wanted}
+    with LogFile(log) as mcap:
+        for m in mcap.messages(list(keys)):
+            if m.decoded is not None:
+                messages[keys[m.topic]].append(m.decoded)
+    return messages

@@ -7,24 +7,18 @@ runs are tests/test_e2e_paper.py and its neighbours.
 from __future__ import annotations
 
 import itertools
-import json
 import subprocess
 import sys
 
 import numpy as np
 import pytest
-from e2e_system import Process, free_port, lockstep_up, service_env, wait_for
+from e2e_system import free_port, hard_switch_jump, lockstep_up, log_info_json, play, recorded, service_env
 
 import esb_robots
-from esb_controller.config import ControllerServiceConfig
-from esb_core.controller import ControllerConfig, EsbController
 from esb_core.models.pinocchio_model import PinocchioModel
-from esb_core.tasks import task_from_spec
 from esb_robots.catalog import SHIPPED, load_arm
 from esb_robots.pinocchio_arm import arm_model
 from esb_runtime import topics
-from esb_supervisor import scenario
-from esb_supervisor.logs.read import LogFile
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
@@ -62,36 +56,21 @@ def arm_run(request, tmp_path_factory):
         flags, arm, scenario_name, extra_env = _own_arm(tmp)
     else:
         flags, arm, scenario_name, extra_env = ["--model", name], load_arm(name), SHIPPED[name].default_scenario, {}
-    up = Process(
+    play(
         lockstep_up(scenario_name, UNTIL, log, endpoint, *flags, "--no-camera"),
         {**service_env(endpoint), **extra_env},
         tmp / "up",
     )
-    try:
-        assert wait_for(lambda: up.popen.poll() is not None, 400), up.output()[-3000:]
-        assert up.popen.returncode == 0, up.output()[-3000:]
-    finally:
-        up.stop()
-    info = subprocess.run(
-        [sys.executable, "-m", "esb_supervisor", "log", "info", str(log), "--json"], capture_output=True, text=True
-    )
-    assert info.returncode == 0, info.stderr
-    topic_list = (topics.CONTROLLER_STATUS, topics.JOINT_STATE, topics.TRUE_TAG)
-    keys = {t.key(arm.robot_key): t.name for t in topic_list}
-    recorded: dict[str, list] = {name: [] for name in keys.values()}
-    with LogFile(log) as mcap:
-        for m in mcap.messages(list(keys)):
-            if m.decoded is not None:
-                recorded[keys[m.topic]].append(m.decoded)
+    messages = recorded(log, arm.robot_key, topics.CONTROLLER_STATUS, topics.JOINT_STATE, topics.TRUE_TAG)
     return {
         "log": log,
         "arm": arm,
         "scenario": scenario_name,
         "model": arm.name if name != OWN else str(arm.description),
-        "info": json.loads(info.stdout),
-        "statuses": recorded[topics.CONTROLLER_STATUS.name],
-        "states": recorded[topics.JOINT_STATE.name],
-        "tags": recorded[topics.TRUE_TAG.name],
+        "info": log_info_json(log),
+        "statuses": messages[topics.CONTROLLER_STATUS.name],
+        "states": messages[topics.JOINT_STATE.name],
+        "tags": messages[topics.TRUE_TAG.name],
     }
 
 
@@ -124,27 +103,6 @@ def test_no_joint_leaves_the_arm_s_limits_nor_the_scenario_s(arm_run):
     assert all(segment["min_safety_h"] > 0 for segment in arm_run["info"]["segments"])  # its joint_limits task
 
 
-def _hard_switch_jump(arm_run, t0: float, old: str, new: str) -> float:
-    """|u_new - u_old| [rad/s] at the measured q and tag of the switch instant: the jump an instant switch makes,
-    from the controller's own QPs on the arm's pinocchio model."""
-    arm = arm_run["arm"]
-    sc = scenario.load(arm_run["scenario"])
-    controller = EsbController(
-        PinocchioModel(arm_model(arm)), config=ControllerConfig(weights=ControllerServiceConfig().weights)
-    )
-    for spec in sc.all_tasks:
-        controller.add_task(task_from_spec(json.loads(json.dumps(spec))))
-    state = next(m for m in arm_run["states"] if m.header.stamp >= t0)
-    tag = [m for m in arm_run["tags"] if m.header.stamp <= t0 and m.visible][-1]
-    q, t = np.array(state.position), state.header.stamp
-    controller.tasks["v"].set_measurement(np.array(tag.position), t)
-    controller.set_stack(old, t, duration=0.0)
-    u_old = controller.step(q, t).u
-    controller.set_stack(new, t, duration=0.0)
-    u_new = controller.step(q, t).u
-    return float(np.abs(u_new - u_old).max())
-
-
 def test_the_command_is_continuous_through_the_transitions(arm_run):
     """Each blend (Prop. 7) spreads what a hard switch would do in one cycle: its largest per-cycle change of u is
     under half that jump. (Outside the blends u changes by 1e-3 rad/s a cycle or less: the blends are where it
@@ -154,11 +112,14 @@ def test_the_command_is_continuous_through_the_transitions(arm_run):
     t = np.array([s.header.stamp for s in statuses])
     u = np.array([s.velocity for s in statuses])
     step = np.abs(np.diff(u, axis=0)).max(axis=1)  # the largest per-cycle change of any joint [rad/s]
+    model = PinocchioModel(arm_model(arm_run["arm"]))
     for previous, segment in itertools.pairwise(segments):
         start = segment["start"]
         window = (t[1:] >= start) & (t[1:] <= start + 1.5)
         largest = step[window].max()
-        jump = _hard_switch_jump(arm_run, start, previous["stack"], segment["stack"])
+        jump = hard_switch_jump(
+            model, arm_run["scenario"], arm_run["states"], arm_run["tags"], start, previous["stack"], segment["stack"]
+        )
         print(f"{previous['stack']} -> {segment['stack']}: largest step {largest:.4f} rad/s, hard switch {jump:.4f}")
         assert largest < 0.5 * jump, (segment["stack"], largest, jump)
 

@@ -7,18 +7,23 @@ supervisor plays the compressed timeline (empty, p1 < v at 1 s, p1 < z3 < v at 9
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
-from e2e_system import PAPER_SHORT, Capture, Process, free_port, series, service_env, stamps, task_h, wait_for
+from e2e_system import (
+    PAPER_SHORT,
+    Capture,
+    Process,
+    free_port,
+    hard_switch_jump,
+    series,
+    service_env,
+    stamps,
+    task_h,
+    wait_for,
+)
 
-from esb_controller.config import ControllerServiceConfig
-from esb_core.controller import ControllerConfig, EsbController
 from esb_core.models.pinocchio_model import PinocchioModel
-from esb_core.tasks import task_from_spec
 from esb_robots.iiwa7 import model_path
-from esb_supervisor import scenario
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
@@ -96,26 +101,6 @@ def test_joint_limits_are_never_exceeded(run):
     assert np.all(np.abs(q) < LIMITS)
 
 
-def _hard_switch_jump(run, t0: float, old: str, new: str) -> float:
-    """|u_new - u_old| at the measured q and tag of the switch instant: the jump an instant switch makes."""
-    sc = scenario.load(PAPER_SHORT)
-    weights = ControllerServiceConfig().weights
-    controller = EsbController(
-        PinocchioModel.from_file(model_path()), config=ControllerConfig(weights=weights, solver="daqp")
-    )
-    for spec in sc.all_tasks:
-        controller.add_task(task_from_spec(json.loads(json.dumps(spec))))
-    state = next(m for _, m in run.states if m.header.stamp >= t0)
-    tag = [m for _, m in run.tags if m.header.stamp <= t0 and m.visible][-1]
-    q, t = np.array(state.position), state.header.stamp
-    controller.tasks["v"].set_measurement(np.array(tag.position), t)
-    controller.set_stack(old, t, duration=0.0)
-    u_old = controller.step(q, t).u
-    controller.set_stack(new, t, duration=0.0)
-    u_new = controller.step(q, t).u
-    return float(np.abs(u_new - u_old).max())
-
-
 @pytest.mark.parametrize("k", range(len(SEGMENTS)))
 def test_u_is_continuous_across_each_transition(run, k):
     start = SEGMENTS[k][0]
@@ -131,7 +116,8 @@ def test_u_is_continuous_across_each_transition(run, k):
     if suspended:  # the tag's first detection blends v in as well, and each 30 Hz detection steps u
         pytest.skip(f"vision task suspended during the {old} -> {new} transition (first detection late)")
     largest_step = np.abs(np.diff(u, axis=0)).max(axis=1)[window].max()
-    jump = _hard_switch_jump(run, start, old, new)
+    states, tags = [m for _, m in run.states], [m for _, m in run.tags]
+    jump = hard_switch_jump(PinocchioModel.from_file(model_path()), PAPER_SHORT, states, tags, start, old, new, "daqp")
     print(f"{old} -> {new}: largest per-cycle change {largest_step:.4f} rad/s, hard switch {jump:.4f} rad/s")
     assert largest_step < 0.5 * jump
 

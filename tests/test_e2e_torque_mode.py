@@ -12,13 +12,23 @@ import sys
 
 import numpy as np
 import pytest
-from e2e_system import Capture, Process, free_port, lockstep_up, python_module, service_env, wait_for
+from e2e_system import (
+    Capture,
+    Process,
+    free_port,
+    lockstep_up,
+    log_info_json,
+    play,
+    python_module,
+    recorded,
+    service_env,
+    wait_for,
+)
 
 from esb_robots import iiwa7 as iiwa
 from esb_robots import scenario_path
 from esb_runtime import topics
 from esb_supervisor import client, scenario
-from esb_supervisor.logs.read import LogFile
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
@@ -33,27 +43,12 @@ def lockstep_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("torque")
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     log = tmp / "torque.mcap"
-    up = Process(
-        lockstep_up("paper_short", UNTIL, log, endpoint, "--mode", "torque"),
-        service_env(endpoint),
-        tmp / "esb_up.out",
+    play(
+        lockstep_up("paper_short", UNTIL, log, endpoint, "--mode", "torque"), service_env(endpoint), tmp / "esb_up.out"
     )
-    try:
-        assert wait_for(lambda: up.popen.poll() is not None, 400), up.output()[-3000:]
-        assert up.popen.returncode == 0, up.output()[-3000:]
-    finally:
-        up.stop()
-    info = subprocess.run(
-        [sys.executable, "-m", "esb_supervisor", "log", "info", str(log), "--json"], capture_output=True, text=True
-    )
-    assert info.returncode == 0, info.stderr
-    statuses, states = [], []
-    with LogFile(log) as recorded:
-        for m in recorded.messages([topics.CONTROLLER_STATUS.key(), topics.JOINT_STATE.key()]):
-            if m.decoded is None:
-                continue
-            (statuses if m.topic == topics.CONTROLLER_STATUS.key() else states).append(m.decoded)
-    return {"info": json.loads(info.stdout), "statuses": statuses, "states": states}
+    messages = recorded(log, topics.DEFAULT_ROBOT, topics.CONTROLLER_STATUS, topics.JOINT_STATE)
+    statuses, states = messages[topics.CONTROLLER_STATUS.name], messages[topics.JOINT_STATE.name]
+    return {"info": log_info_json(log), "statuses": statuses, "states": states}
 
 
 def test_the_run_was_in_torque_mode_without_a_hold(lockstep_run):
