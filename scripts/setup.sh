@@ -40,10 +40,10 @@ if [ -n "$missing" ]; then
         sudo="sudo"
     fi
     say "installing Debian packages:$missing"
-    export DEBIAN_FRONTEND=noninteractive
-    $sudo apt-get update -qq
+    # Through env: sudo drops the caller's environment, and apt must not stop to ask questions.
+    $sudo env DEBIAN_FRONTEND=noninteractive apt-get update -qq
     # shellcheck disable=SC2086 # one word per package
-    $sudo apt-get install -y -qq --no-install-recommends $missing >/dev/null
+    $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $missing >/dev/null
 fi
 
 # 2. The virtual environment, made anew only when it is missing or its Python is not the one asked for.
