@@ -16,8 +16,18 @@ COMMAND_MODULES = (
 )
 
 
+FULL_INSTALL = 'pip install "esb-stack[all]"'  # the extras `esb` needs beyond the core (docs/install.md)
+
+
 class CliError(Exception):
     """A user error: printed as one line, exit code 2, no traceback."""
+
+
+def _missing_dependency(exc: ModuleNotFoundError) -> str | None:
+    """The third-party module an import failed on (zenoh, mujoco, ...), or None when it is one of ours: a
+    core-only install (`pip install esb-stack`, no extras) lacks what the commands import."""
+    top = (exc.name or "").partition(".")[0]
+    return top if top and not top.startswith("esb_") else None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -35,6 +45,20 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    try:
+        return _run(argv)
+    except ModuleNotFoundError as exc:
+        missing = _missing_dependency(exc)
+        if missing is None:
+            raise
+        print(
+            f"esb: the esb command needs esb-stack's extras ({missing} is not installed): {FULL_INSTALL}",
+            file=sys.stderr,
+        )
+        return 2
+
+
+def _run(argv: list[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
