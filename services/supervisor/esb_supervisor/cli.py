@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
         if missing is None:
             raise
         print(
-            f"esb: the esb command needs esb-stack's extras ({missing} is not installed): {FULL_INSTALL}",
+            f"esb: the esb command needs esb-stack's extras (no module named {missing!r}): {FULL_INSTALL}",
             file=sys.stderr,
         )
         return 2
