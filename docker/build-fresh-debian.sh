@@ -15,6 +15,10 @@ rootfs="/var/tmp/esb-fresh-$suite"
 force=${FORCE:-0}
 packages=sudo,ca-certificates
 
+# One builder per suite at a time: a second caller (.ci/run builds ahead in the background) waits, then reuses.
+exec 9>"$rootfs.lock"
+flock 9
+
 if [ "$force" != 1 ] && [ "$(docker image inspect -f '{{index .Config.Labels "esb.packages"}}' "$image" 2>/dev/null)" = "$packages" ]; then
     echo "$image"; exit 0
 fi

@@ -30,7 +30,9 @@ HOST_CERT = "/etc/esb-host-pip/cert.pem"
 
 def _fresh_image(suite: str) -> str:
     if os.geteuid() != 0 or not shutil.which("debootstrap"):
-        pytest.skip(f"building a fresh {suite} root file system needs root and debootstrap (apt-get install debootstrap)")
+        pytest.skip(
+            f"building a fresh {suite} root file system needs root and debootstrap (apt-get install debootstrap)"
+        )
     return run(["bash", str(ROOT / "docker" / "build-fresh-debian.sh"), suite], timeout=1800).strip()
 
 
@@ -86,10 +88,8 @@ def test_readme_setup_on_a_fresh_debian(tmp_path: Path, suite: str, python: str)
     os.chown(PIP_CACHE, 1000, 1000)
     mounts, env = _pip_settings()
     name = f"esb-fresh-{suite}-{uuid.uuid4().hex[:8]}"
-    run(
-        ["docker", "run", "-d", "--rm", "--name", name, *mounts, *env,
-         "-v", f"{PIP_CACHE}:/home/esb/.cache/pip", image, "sleep", "infinity"]  # fmt: skip
-    )
+    cache = ["-v", f"{PIP_CACHE}:/home/esb/.cache/pip"]
+    run(["docker", "run", "-d", "--rm", "--name", name, *mounts, *env, *cache, image, "sleep", "infinity"])
     try:
         run(["docker", "cp", str(tar), f"{name}:/tmp/esb-stack.tar"])
         assert _as_user(name, "command -v python3 || echo none", 60).strip() == "none", (
