@@ -7,8 +7,11 @@ own (ESB_ZENOH_CONNECT), so that it can run beside other systems on the machine.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import re
+import shlex
 import subprocess
 import sys
 import unicodedata
@@ -17,6 +20,8 @@ from pathlib import Path
 
 import pytest
 from supervisor_support import free_port
+
+from esb_supervisor.cli import build_parser
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -35,6 +40,9 @@ _LINK = re.compile(r"!?\[[^\]]*\]\((?P<target><[^>]*>|[^)\s]+)(?:\s+\"[^\"]*\")?
 # A command on the bare python: at the start of a command (after VAR=value prefixes), in a code block's line
 # or an inline code span.
 _BARE_PYTHON = re.compile(r"^\s*(?:[A-Za-z_][A-Za-z0-9_]*=\S*\s+)*(?P<command>python3?\s.*)$")
+# An esb command line in a code block (after VAR=value prefixes); blocks of output or usage say `text`.
+_ESB_COMMAND = re.compile(r"^\s*(?:[A-Za-z_][A-Za-z0-9_]*=\S*\s+)*esb\s+(?P<args>.*)$")
+COMMAND_BLOCKS = frozenset({"", "sh", "bash", "console"})
 _CODE_SPAN = re.compile(r"(`+)(?P<code>.+?)\1")
 
 
@@ -57,7 +65,8 @@ class Block:
         return RUNNABLE in self.info[1:]
 
     def __str__(self) -> str:
-        return f"{self.path.relative_to(ROOT)}:{self.line}"
+        path = self.path.relative_to(ROOT) if self.path.is_relative_to(ROOT) else self.path
+        return f"{path}:{self.line}"
 
 
 def _closes(line: str, fence: str) -> bool:
@@ -184,6 +193,43 @@ def test_bare_python_check_finds_commands(tmp_path):
         "```\ncd x && python -m mypy\n.venv/bin/python bench/vision.py\n```\n"
     )
     assert bare_python_commands(page) == ["python -m mypy", "python3 -m pytest -q", "python bench/loop.py"]
+
+
+def unparsable_esb_commands(path: Path) -> list[str]:
+    """The `esb ...` lines of a page's command blocks that esb's own argument parser refuses, each with
+    the parser's message: an unknown command or flag, a missing argument, a bad choice."""
+    refused, parser = [], build_parser()
+    for block in fenced_blocks(path):
+        if (block.info[0] if block.info else "") not in COMMAND_BLOCKS:
+            continue
+        for line in block.text.splitlines():
+            command = _ESB_COMMAND.match(line)
+            if not command:
+                continue
+            stderr = io.StringIO()
+            try:
+                with contextlib.redirect_stderr(stderr), contextlib.redirect_stdout(io.StringIO()):
+                    parser.parse_args(shlex.split(command["args"], comments=True))
+            except SystemExit as exit_:
+                if exit_.code:
+                    refused.append(f"{block}: {line.strip()}: {stderr.getvalue().strip().splitlines()[-1]}")
+    return refused
+
+
+@pytest.mark.parametrize("path", pages(), ids=lambda p: str(p.relative_to(ROOT)))
+def test_esb_commands_parse(path):
+    """Every esb command a page shows is one esb accepts (the runnable ones also run, below)."""
+    assert unparsable_esb_commands(path) == []
+
+
+def test_esb_command_check_finds_a_bad_flag(tmp_path):
+    page = tmp_path / "page.md"
+    page.write_text(
+        "```\nesb up --lockstep   # fine\nesb up --lockstpe\nESB_MODEL=ur5 esb stack sett x\n```\n"
+        "```text\nesb up: output, not a command\n```\n"
+    )
+    refused = unparsable_esb_commands(page)
+    assert [entry.split(": ")[1] for entry in refused] == ["esb up --lockstpe", "ESB_MODEL=ur5 esb stack sett x"]
 
 
 def test_readme_shows_runnable_commands():
