@@ -155,6 +155,18 @@ def runnable_blocks() -> list[Block]:
     return [block for path in pages() for block in fenced_blocks(path) if block.runnable]
 
 
+def _starts_a_system(block: Block) -> bool:
+    """Whether a block runs `esb up` for real (seconds of start-up and stop: marked slow)."""
+    return any(re.search(r"\besb up\b(?!.*--dry-run)", line) for line in block.text.splitlines())
+
+
+def runnable_params() -> list[object]:
+    return [
+        pytest.param(block, id=str(block), marks=[pytest.mark.slow] if _starts_a_system(block) else [])
+        for block in runnable_blocks()
+    ]
+
+
 def test_readme_is_at_most_300_lines():
     n = len(README.read_text(encoding="utf-8").splitlines())
     assert n <= README_MAX_LINES, f"README.md has {n} lines (at most {README_MAX_LINES}): move details to docs/"
@@ -258,7 +270,7 @@ def test_fences_nest_by_length(tmp_path):
 
 
 @pytest.mark.integration
-@pytest.mark.parametrize("block", runnable_blocks(), ids=str)
+@pytest.mark.parametrize("block", runnable_params())
 def test_runnable_block_exits_0(block):
     env = dict(os.environ)
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
