@@ -69,10 +69,10 @@ def _stats(us: list[float]) -> dict[str, float]:
 def _iiwa(solver: str) -> tuple[EsbController, np.ndarray, str]:
     model = PinocchioModel.from_file(IIWA)
     tasks = [
-        PositionTask("p1", "ee", trajectory_from_spec([0.4, 0.2, 0.7], "p1")),
-        CoordinateTask("z3", "link4", "z", trajectory_from_spec(0.6, "z3", 1)),
-        PositionTask("p2", "link6", trajectory_from_spec([0.3, -0.1, 0.8], "p2")),
-        JointLimitTask("limits", model.lower, model.upper, gain=4.0),
+        PositionTask("p1", frame="ee", target=trajectory_from_spec([0.4, 0.2, 0.7], "p1")),
+        CoordinateTask("z3", frame="link4", axis="z", target=trajectory_from_spec(0.6, "z3", 1)),
+        PositionTask("p2", frame="link6", target=trajectory_from_spec([0.3, -0.1, 0.8], "p2")),
+        JointLimitTask("limits", 4.0, lower=model.lower, upper=model.upper),
     ]
     ctl = EsbController(model, tasks, ControllerConfig(solver=solver))
     return ctl, np.array([0.0, 0.5, 0.0, -1.2, 0.0, 0.8, 0.0]), "p1 < z3 < p2"
@@ -80,7 +80,7 @@ def _iiwa(solver: str) -> tuple[EsbController, np.ndarray, str]:
 
 def _planar(solver: str) -> tuple[EsbController, np.ndarray, str]:
     targets = {"t1": [0.5, 1.0], "t2": [-0.2, -1.2], "t3": [-0.25, 0.0]}
-    tasks = [PositionTask(n, "ee", trajectory_from_spec(v, n)) for n, v in targets.items()]
+    tasks = [PositionTask(n, frame="ee", target=trajectory_from_spec(v, n)) for n, v in targets.items()]
     ctl = EsbController(PlanarArm(), tasks, ControllerConfig(solver=solver, weights=QPWeights(kappa=1e3)))
     return ctl, np.array([0.3, 0.4, 0.5]), "t1 < t2 < t3"
 
@@ -109,8 +109,8 @@ def kinematic(build, solver: str, cycles: int, dt: float = 3e-3) -> dict:
 def torque_transition(controller_type, solver: str, cycles: int, dt: float = 1e-3) -> dict:
     arm = PlanarArm(friction=(0.5, 0.5, 0.5))
     tasks = [
-        PositionTask("h1", "ee", trajectory_from_spec([0.8, 0.8], "h1"), gain=2.0),
-        PositionTask("h2", "ee", trajectory_from_spec([0.8, -0.8], "h2"), gain=2.0),
+        PositionTask("h1", 2.0, frame="ee", target=trajectory_from_spec([0.8, 0.8], "h1")),
+        PositionTask("h2", 2.0, frame="ee", target=trajectory_from_spec([0.8, -0.8], "h2")),
     ]
     cfg = TorqueConfig(solver=solver, gain2=2.0, damping=2.0, weights=QPWeights(1.0, 1.0, 1.0, 1e3))
     ctl = controller_type(arm, tasks, cfg)

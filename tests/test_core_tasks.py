@@ -175,13 +175,16 @@ def test_tasks_that_do_not_fit_the_robot(spec, words):
         ({"type": "position"}, "needs a `name`"),
         ({"name": "a b", "type": "position"}, "may use only"),
         ({"name": "p", "type": "teleport"}, "unknown type 'teleport'"),
-        ({"name": "p", "type": "position", "frame": "ee"}, "missing parameter 'target'"),
+        ({"name": "p", "type": "position", "frame": "ee"}, "^target \\(task 'p'\\): missing; give target"),
         ({"name": "p", "type": "position", "frame": "ee", "target": [0, "x"]}, "list of numbers"),
         ({"name": "p", "type": "position", "frame": "ee", "target": [0, 1], "kk": 2}, "unknown parameter"),
-        ({"name": "p", "type": "position", "frame": "ee", "target": [0, 1], "gain": -1}, "gain must be a positive"),
+        (
+            {"name": "p", "type": "position", "frame": "ee", "target": [0, 1], "gain": -1},
+            "^gain \\(task 'p'\\): must be a positive",
+        ),
         (
             {"name": "v", "type": "look_at", "frame": "camera", "desired": [0, 0, 1], "source": "radar"},
-            "source must be",
+            "^source \\(task 'v'\\): must be one of geometry, vision",
         ),
         ({"name": "l", "type": "joint_limits", "lower": [1], "upper": [0]}, "lower < upper"),
     ],
@@ -318,7 +321,7 @@ POSITION = {"name": "p", "type": "position", "frame": "ee", "target": [0.5, 0.5]
     ids=lambda v: repr(v)[:12],
 )
 def test_gains_must_be_finite_positive_and_at_most_the_documented_maximum(key, value):
-    with pytest.raises(TaskSpecError, match=f"{key} must be a positive number of at most 1e\\+06"):
+    with pytest.raises(TaskSpecError, match=f"^{key} \\(task 'p'\\): must be a positive number of at most 1e\\+06"):
         task_from_spec({**POSITION, key: value})
 
 
@@ -354,11 +357,14 @@ def test_targets_must_be_numbers_booleans_are_not(spec_):
             {**POSITION, "target": {"type": "sine", "center": [0, 0], "amplitude": [0, 0], "frequency_hz": True}},
             "must be a number",
         ),
-        ({**POSITION, "frame": ["ee"]}, "frame must be a non-empty string"),
-        ({"name": "z", "type": "coordinate", "frame": "ee", "axis": ["z"], "target": 0.4}, "axis must be one of"),
+        ({**POSITION, "frame": ["ee"]}, "^frame \\(task 'p'\\): must be a non-empty string"),
+        (
+            {"name": "z", "type": "coordinate", "frame": "ee", "axis": ["z"], "target": 0.4},
+            "^axis \\(task 'z'\\): must be one of x, y, z",
+        ),
         (
             {"name": "v", "type": "look_at", "frame": "ee", "desired": [1, 0], "source": "vision", "max_age": -1},
-            "max_age must be a positive",
+            "^max_age \\(task 'v'\\): must be a positive",
         ),
         ({"name": "l", "type": "joint_limits", "lower": [0], "upper": [1], "k": 2, "gain": 2}, "not both"),
         ({"name": "o", "type": "orientation", "frame": "ee", "axis": [0, 0, 0], "direction": [1, 0, 0]}, "non-zero"),

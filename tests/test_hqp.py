@@ -50,7 +50,7 @@ def test_hqp_torques_on_the_torque_swap_are_as_smooth_as_esb():
 
 def test_the_hqp_controller_bounds_torques_in_its_qps_only():
     """Its boxes are the bound: a configured integral bound is not applied on top (the baseline's definition)."""
-    task = PositionTask("p", "ee", trajectory_from_spec([0.8, 0.8], "p"), gain=2.0)
+    task = PositionTask("p", 2.0, frame="ee", target=trajectory_from_spec([0.8, 0.8], "p"))
     ctl = hqp_torque_controller(PlanarArm(), [task], TorqueConfig(u_max=5.0))
     ctl.set_stack("p", 0.0)
     step = ctl.step(np.array([0.5, 0.3, 0.3]), 0.0, np.zeros(3))

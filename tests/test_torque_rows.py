@@ -19,8 +19,8 @@ def _controller():
     arm = PlanarArm()
     moving = Trajectory(np.array([0.5, 1.0]), np.array([0.05, -0.02]), np.array([0.1, 0.05]), 0.3, 0.2, "sine")
     tasks = [
-        PositionTask("p", "ee", moving, gain=GAIN),
-        JointLimitTask("limits", -np.full(3, 2.5), np.full(3, 2.5), gain=GAIN),
+        PositionTask("p", GAIN, frame="ee", target=moving),
+        JointLimitTask("limits", GAIN, lower=-np.full(3, 2.5), upper=np.full(3, 2.5)),
     ]
     ctl = torque_controller(
         arm, tasks, TorqueConfig(bound=TorqueBound.NONE, gain2=GAIN2, prioritization=Prioritization.NONE)
@@ -92,7 +92,7 @@ def test_integral_cbf_keeps_the_torque_norm_bounded_and_tracks_inside():
 def test_saturation_clips_each_joint_and_projection_scales():
     np.testing.assert_allclose(project_to_ball(np.array([3.0, 4.0]), 1.0), [0.6, 0.8])
     arm = PlanarArm()
-    task = PositionTask("p", "ee", Trajectory(np.array([0.0, -1.4]), np.zeros(2), np.zeros(2)), gain=30.0)
+    task = PositionTask("p", 30.0, frame="ee", target=Trajectory(np.array([0.0, -1.4]), np.zeros(2), np.zeros(2)))
     ctl = torque_controller(arm, [task], TorqueConfig(bound=TorqueBound.SATURATE, gain2=30.0, u_max=5.0))
     ctl.set_stack("p", 0.0)
     step = ctl.step(np.array([0.5, 0.3, 0.3]), 0.0, np.zeros(3))
@@ -103,5 +103,5 @@ def test_saturation_clips_each_joint_and_projection_scales():
 def test_joint_velocity_limits_are_refused_in_torque_mode():
     ctl = torque_controller(PlanarArm(), [], TorqueConfig())
     with pytest.raises(TaskSpecError, match="torque mode"):
-        ctl.add_limit(JointVelocityLimit("qdot", np.ones(3)))
+        ctl.add_limit(JointVelocityLimit("qdot", max=np.ones(3)))
     assert not ctl.limits

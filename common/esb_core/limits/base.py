@@ -3,45 +3,35 @@
 Declared like a task, in the same scenario sections and over the same `esb task add` (a spec whose type is
 a registered limit type is a limit, any other a task: is_limit_spec), but the controller keeps limits apart
 from its tasks (EsbController.limits) and turns them into the QP's bounds, not into rows. A limit type is
-one class: ``class JointVelocityLimit(InputLimit, type_name="joint_velocity_limits")``.
+one class, its parameters typed fields: ``class JointVelocityLimit(InputLimit, type_name="joint_velocity_limits")``
+with ``max: np.ndarray = param(...)``.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any, ClassVar, Self
+from typing import Any, ClassVar
 
 import numpy as np
 
 from esb_core.models.base import RobotModel
+from esb_core.tasks.fields import Declared
 from esb_core.tasks.spec import TaskSpecError, TypeRegistry, check_name
 
 LIMIT_TYPES: TypeRegistry[InputLimit] = TypeRegistry("limit")  # every InputLimit subclass with a type_name
 
 
-class InputLimit(ABC):
-    """Bounds on u, one (lo_j, hi_j) per joint; several limits together bound u by the tightest of each."""
+class InputLimit(Declared, ABC):
+    """Bounds on u, one (lo_j, hi_j) per joint; several limits together bound u by the tightest of each.
+    A subclass registers under its type name (``type_name=...``), declares its parameters as fields
+    (esb_core.tasks.fields) and implements bounds(). name: shares the namespace of the task names."""
 
-    type_name: ClassVar[str]
+    registry: ClassVar[TypeRegistry[Any]] = LIMIT_TYPES
 
-    def __init_subclass__(cls, type_name: str | None = None, **kwargs: Any):
-        super().__init_subclass__(**kwargs)
-        if type_name is not None:
-            cls.type_name = type_name
-            LIMIT_TYPES.register(type_name, cls)
-
-    def __init__(self, name: str):
-        """name: shares the namespace of the task names."""
-        self.name = check_name(name)
-
-    @classmethod
-    @abstractmethod
-    def from_spec(cls, name: str, params: dict[str, Any]) -> Self:
-        """The limit a description gives: params is the spec without name and type; pop every key used."""
-
-    @abstractmethod
-    def params(self) -> dict[str, Any]:
-        """Parameters of the declarative description (everything but name and type)."""
+    def __post_init__(self) -> None:
+        """The name and every parameter checked (Declared)."""
+        check_name(self.name)
+        super().__post_init__()
 
     @abstractmethod
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:

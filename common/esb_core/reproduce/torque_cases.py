@@ -72,12 +72,12 @@ def _config(p: dict, bound: TorqueBound) -> TorqueConfig:
 
 def _tasks(p: dict, targets: list) -> list[Task]:
     tasks: list[Task] = [
-        PositionTask(f"h{i + 1}", "ee", trajectory_from_spec(target, f"h{i + 1}"), gain=p["gain"])
+        PositionTask(f"h{i + 1}", p["gain"], frame="ee", target=trajectory_from_spec(target, f"h{i + 1}"))
         for i, target in enumerate(targets)
     ]
     if p.get("upper"):
         upper = np.asarray(p["upper"], float)
-        tasks.append(JointLimitTask("limits", -upper, upper, p["limit_gain"]))
+        tasks.append(JointLimitTask("limits", p["limit_gain"], lower=-upper, upper=upper))
     return tasks
 
 

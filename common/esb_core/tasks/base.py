@@ -5,9 +5,10 @@ safety tasks (any number of rows) are hard constraints, never relaxed. Kinematic
 dh/dq u + dh/dt + gain h >= -delta (paper eq. 7 with f = 0, g = I).
 
 A task type is one class in one module: it registers itself under its type name when it is defined
-(``class PositionTask(Task, type_name="position")``), parses its own spec (``from_spec``) and writes it back
-(``params``). A task that needs a measurement (Measured) names it, and whoever holds the measurement (the
-controller service) feeds it to every task that named it.
+(``class PositionTask(Task, type_name="position")``) and declares its parameters as typed fields, from which
+its spec is read (``from_spec``) and written back (``params``): esb_core.tasks.fields. A task that needs a
+measurement (Measured) names it, and whoever holds the measurement (the controller service) feeds it to
+every task that named it.
 """
 
 from __future__ import annotations
@@ -16,11 +17,12 @@ from abc import ABC, abstractmethod
 from collections.abc import Iterable
 from dataclasses import dataclass
 from enum import Enum
-from typing import Any, ClassVar, Self
+from typing import Any, ClassVar
 
 import numpy as np
 
 from esb_core.models.base import RobotModel
+from esb_core.tasks.fields import Declared, param
 from esb_core.tasks.spec import (  # noqa: F401  (vector_param and the errors: the tasks' shared vocabulary)
     TaskSpecError,
     TypeRegistry,
@@ -53,47 +55,34 @@ class TaskValue:
 TASK_TYPES: TypeRegistry[Task] = TypeRegistry("task")  # every Task subclass defined with a type_name
 
 
-class Task(ABC):
+class Task(Declared, ABC):
     """A CBF task h(q, t) >= 0 to be made forward invariant (safety) or driven to 0 (stability, eq. 7).
 
-    Subclasses register under a type name: ``class PostureTask(Task, type_name="posture")``; they implement
-    from_spec, params and evaluate."""
+    A subclass registers under a type name, ``class PostureTask(Task, type_name="posture")``, declares its
+    parameters as fields (esb_core.tasks.fields: reading the spec, defaults, checks and params come from
+    them) and implements evaluate. name: as in stacks; gain: the linear class-K gain gamma [1/s]."""
 
-    type_name: ClassVar[str]
+    registry: ClassVar[TypeRegistry[Any]] = TASK_TYPES
     kind: ClassVar[TaskKind] = TaskKind.STABILITY
     joint_limit_margins: ClassVar[bool] = False  # h are the joints' limit margins [h1+, h1-, ...] [rad]
 
-    def __init_subclass__(cls, type_name: str | None = None, **kwargs: Any):
-        super().__init_subclass__(**kwargs)
-        if type_name is not None:
-            cls.type_name = type_name
-            TASK_TYPES.register(type_name, cls)
+    gain: float = param(default=1.0, doc="the class-K gain gamma [1/s]", positive=True, kw_only=False)
 
-    def __init__(self, name: str, gain: float = 1.0):
-        """name: as in stacks; gain: the linear class-K gain gamma [1/s], in (0, MAX_GAIN]."""
-        if not name or not isinstance(name, str):
+    def __post_init__(self) -> None:
+        """The name and every parameter checked (Declared)."""
+        if not self.name or not isinstance(self.name, str):
             raise TaskSpecError("a task needs a non-empty string name")
-        self.name = name
-        self.gain = positive_param(gain, "gain", name)
-
-    @classmethod
-    @abstractmethod
-    def from_spec(cls, name: str, params: dict[str, Any]) -> Self:
-        """The task a description gives: params is the spec without name and type. Pop every key used, so
-        that what is left is reported as unknown; raise TaskSpecError (or KeyError for a missing key)."""
+        super().__post_init__()
 
     @abstractmethod
     def evaluate(self, model: RobotModel, t: float) -> TaskValue:
         """h, dh/dq, dh/dt at the model's current q and time t."""
 
-    @abstractmethod
-    def params(self) -> dict[str, Any]:
-        """Parameters of the declarative description (everything but name, type and gain): from_spec of them
-        gives the same task."""
-
     def spec(self) -> dict[str, Any]:
-        """The full description: name, type, params() and gain."""
-        return {"name": self.name, "type": self.type_name, **self.params(), "gain": self.gain}
+        """The full description: name, type, params() and gain (what `esb task list` shows)."""
+        params = self.params()
+        params.pop("gain", None)
+        return {"name": self.name, "type": self.type_name, **params, "gain": self.gain}
 
     def drift(self, model: RobotModel, qd: np.ndarray, t: float) -> float | np.ndarray | None:
         """d/dt of hdot at zero joint acceleration, at the model's q (torque mode, eq. 48); None: not

@@ -8,12 +8,12 @@ esb_core.limits.JointVelocityLimit.
 from __future__ import annotations
 
 from functools import cached_property
-from typing import Any, Self
 
 import numpy as np
 
 from esb_core.models.base import RobotModel
-from esb_core.tasks.base import Task, TaskKind, TaskSpecError, TaskValue, vector_param
+from esb_core.tasks.base import Task, TaskKind, TaskSpecError, TaskValue
+from esb_core.tasks.fields import param
 
 
 class JointLimitTask(Task, type_name="joint_limits"):
@@ -22,22 +22,15 @@ class JointLimitTask(Task, type_name="joint_limits"):
     kind = TaskKind.SAFETY
     joint_limit_margins = True
 
-    def __init__(self, name: str, lower, upper, gain: float = 1.0):
-        super().__init__(name, gain)
-        self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
-        if self.lower.shape != self.upper.shape or np.any(self.lower >= self.upper):
-            raise TaskSpecError(f"task {name!r}: lower and upper must have equal length with lower < upper")
+    gain: float = param(default=1.0, doc="the paper's k_q [1/s]", positive=True, also={"k": float}, kw_only=False)
+    lower: np.ndarray = param(doc="q^- [rad], one per joint", also={"lower_deg": np.deg2rad})
+    upper: np.ndarray = param(doc="q^+ [rad], one per joint", also={"upper_deg": np.deg2rad})
 
-    @classmethod
-    def from_spec(cls, name: str, params: dict[str, Any]) -> Self:
-        """lower/upper [rad] or lower_deg/upper_deg [deg], one per joint; k (or gain) is the gain k_q."""
-        lower, upper = _bound(params, name, "lower"), _bound(params, name, "upper")
-        gain = params.pop("k", None)
-        if gain is None:
-            gain = params.pop("gain", 1.0)
-        elif "gain" in params:
-            raise TaskSpecError(f"task {name!r}: give k or gain (the same for joint limits), not both")
-        return cls(name, lower, upper, gain)
+    def __post_init__(self) -> None:
+        """lower < upper, joint by joint."""
+        super().__post_init__()
+        if self.lower.shape != self.upper.shape or np.any(self.lower >= self.upper):
+            raise TaskSpecError("lower and upper must have equal length with lower < upper", (), self.name)
 
     def validate(self, model: RobotModel) -> None:
         """One lower and one upper limit per joint."""
@@ -67,15 +60,3 @@ class JointLimitTask(Task, type_name="joint_limits"):
     def drift(self, model: RobotModel, qd: np.ndarray, t: float) -> np.ndarray:
         """Zero: h is linear in q."""
         return self._zero_rate  # h is linear in q
-
-    def params(self) -> dict:
-        """lower, upper [rad]."""
-        return {"lower": self.lower.tolist(), "upper": self.upper.tolist()}
-
-
-def _bound(params: dict[str, Any], name: str, key: str) -> np.ndarray:
-    if key in params:
-        return vector_param(params.pop(key), key, name)
-    if f"{key}_deg" in params:
-        return np.deg2rad(vector_param(params.pop(f"{key}_deg"), f"{key}_deg", name))
-    raise TaskSpecError(f"task {name!r}: needs `{key}` (rad) or `{key}_deg`")

@@ -12,25 +12,13 @@ and ds/dp = (I - s s^T)/|p|.
 
 from __future__ import annotations
 
-from typing import Any, Self
-
 import numpy as np
 
 from esb_core.models.base import RobotModel
-from esb_core.tasks.base import (
-    DEFAULT_MAX_AGE,
-    TAG,
-    Measured,
-    Task,
-    TaskSpecError,
-    TaskValue,
-    positive_param,
-    scalar,
-    string_param,
-    vector_param,
-)
+from esb_core.tasks.base import DEFAULT_MAX_AGE, TAG, Measured, Task, TaskSpecError, TaskValue, scalar
+from esb_core.tasks.fields import param
 from esb_core.tasks.orientation import skew
-from esb_core.tasks.trajectory import Trajectory, trajectory_from_spec
+from esb_core.tasks.trajectory import Trajectory
 
 _E = np.array([[0.0, -1.0], [1.0, 0.0]])
 SOURCES = ("geometry", "vision")
@@ -42,55 +30,34 @@ class LookAtTask(Task, Measured, type_name="look_at"):
     with target None, the TAG measurement (then the task is unavailable without a measurement younger than
     max_age [s])."""
 
-    def __init__(
-        self,
-        name: str,
-        frame: str,
-        desired,
-        k: float = 1.0,
-        gain: float = 1.0,
-        target: Trajectory | None = None,
-        max_age: float | None = None,
-    ):
-        super().__init__(name, gain)
-        self.frame, self.k = frame, positive_param(k, "k", name)
-        d = np.asarray(desired, float)
-        if d.size not in (2, 3) or not np.isfinite(d).all() or np.linalg.norm(d) < 1e-9:
-            raise TaskSpecError(f"task {name!r}: desired must be a non-zero 2-D or 3-D direction")
-        self.desired = d / np.linalg.norm(d)
-        self.target = target  # None: the target comes from measurements
-        self.measurement = TAG if target is None else None
-        self.max_age = None if max_age is None else positive_param(max_age, "max_age", name)
+    frame: str = param(doc="the (camera) frame")
+    desired: np.ndarray = param(doc="s_d, the desired bearing in the frame (2-D or 3-D)", nonzero=True)
+    k: float = param(default=1.0, doc="the task's weight k_v", positive=True)
+    source: str = param(default="geometry", doc="where the target comes from", choices=SOURCES)
+    target: Trajectory | None = param(default=None, doc="the target [m] in the world, source: geometry")
+    max_age: float | None = param(default=None, doc="the oldest usable measurement [s], source: vision", positive=True)
+
+    def __post_init__(self) -> None:
+        """source: vision takes no target, source: geometry needs one and takes no max_age; desired normalised."""
+        super().__post_init__()
+        if self.source == "vision" and self.target is not None:
+            raise TaskSpecError("give either source: vision or a target, not both", ("target",), self.name)
+        if self.source == "geometry" and self.target is None:
+            raise TaskSpecError(
+                "missing; a geometric look-at needs a target (or source: vision)", ("target",), self.name
+            )
+        if self.source == "geometry" and self.max_age is not None:
+            raise TaskSpecError("is for source: vision only", ("max_age",), self.name)
+        if self.desired.size not in (2, 3):
+            raise TaskSpecError(
+                f"must be a 2-D or 3-D direction, got {self.desired.size} entries", ("desired",), self.name
+            )
+        self.desired = self.desired / np.linalg.norm(self.desired)
+        self.measurement = TAG if self.target is None else None
         self._measured: np.ndarray | None = None
         self._world: np.ndarray | None = None  # the measured point in the world, when the model was given
         self._measured_at = -np.inf
         self._visible = False
-
-    @classmethod
-    def from_spec(cls, name: str, params: dict[str, Any]) -> Self:
-        """frame, desired, k, gain, and target (geometry) or source: vision with an optional max_age [s]."""
-        source = params.pop("source", "geometry")
-        target = None
-        if source == "vision":
-            if "target" in params:
-                raise TaskSpecError(f"task {name!r}: give either source: vision or a target, not both")
-        elif source == "geometry":
-            if "target" not in params:
-                raise TaskSpecError(f"task {name!r}: a geometric look-at needs `target` (or source: vision)")
-            if "max_age" in params:
-                raise TaskSpecError(f"task {name!r}: max_age is for source: vision only")
-            target = trajectory_from_spec(params.pop("target"), name)
-        else:
-            raise TaskSpecError(f"task {name!r}: source must be 'vision' or 'geometry', got {source!r}")
-        return cls(
-            name,
-            string_param(params.pop("frame"), "frame", name),
-            vector_param(params.pop("desired"), "desired", name),
-            params.pop("k", 1.0),
-            params.pop("gain", 1.0),
-            target,
-            params.pop("max_age", None),
-        )
 
     @property
     def measured(self) -> bool:
@@ -157,14 +124,3 @@ class LookAtTask(Task, Measured, type_name="look_at"):
         g = (-self.k / r) * (e - (e @ s) * s)  # dh/dp = -k e^T (I - s s^T) / r
         dh_dt = 0.0 if self.target is None else float(g @ (Rt @ self.target.rate(t)))
         return scalar(-0.5 * self.k * float(e @ e), g @ dp_dq, dh_dt)
-
-    def params(self) -> dict:
-        """frame, desired, k, and target or source: vision (with max_age when one was set)."""
-        out = {"frame": self.frame, "desired": self.desired.tolist(), "k": self.k}
-        if self.target is None:  # measured (self.measured)
-            out["source"] = "vision"
-            if self.max_age is not None:
-                out["max_age"] = self.max_age
-        else:
-            out["target"] = self.target.to_spec()
-        return out

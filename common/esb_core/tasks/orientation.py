@@ -7,21 +7,11 @@ d/dt (R a) = omega x (R a), so dh/dq = -k (R a - d)^T (-[R a]_x J_omega).
 
 from __future__ import annotations
 
-from typing import Any, Self
-
 import numpy as np
 
 from esb_core.models.base import RobotModel
-from esb_core.tasks.base import (
-    Task,
-    TaskSpecError,
-    TaskValue,
-    number_param,
-    positive_param,
-    scalar,
-    string_param,
-    vector_param,
-)
+from esb_core.tasks.base import Task, TaskSpecError, TaskValue, scalar
+from esb_core.tasks.fields import param
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -38,49 +28,21 @@ class OrientationTask(Task, type_name="orientation"):
     """Planar: h = -1/2 k wrap(theta - theta_d)^2 (angle [rad]); 3-D: h = -1/2 k |R a - d|^2 (axis a of the frame
     along the world direction d, both normalised). k > 0, gain the class-K gamma [1/s]."""
 
-    def __init__(
-        self,
-        name: str,
-        frame: str,
-        k: float = 1.0,
-        gain: float = 1.0,
-        angle: float | None = None,
-        axis=None,
-        direction=None,
-    ):
-        super().__init__(name, gain)
-        self.frame, self.k = frame, positive_param(k, "k", name)
-        for what, vector in (("axis", axis), ("direction", direction)):
-            if vector is not None and np.linalg.norm(vector) < 1e-9:
-                raise TaskSpecError(f"task {name!r}: {what} must be a non-zero vector")
-        self.angle = None if angle is None else float(angle)
-        self.axis = None if axis is None else np.asarray(axis, float) / np.linalg.norm(axis)
-        self.direction = None if direction is None else np.asarray(direction, float) / np.linalg.norm(direction)
-        if self.angle is None and (self.axis is None or self.direction is None):
-            raise TaskSpecError(f"task {name!r}: give `angle` (planar) or `axis` and `direction` (3-D)")
+    frame: str = param(doc="the frame")
+    k: float = param(default=1.0, doc="the task's weight", positive=True)
+    angle: float | None = param(default=None, doc="theta_d [rad], planar robots", also={"angle_deg": np.deg2rad})
+    axis: np.ndarray | None = param(default=None, doc="a, an axis of the frame, 3-D robots", size=3, nonzero=True)
+    direction: np.ndarray | None = param(default=None, doc="d, a world direction, 3-D robots", size=3, nonzero=True)
 
-    @classmethod
-    def from_spec(cls, name: str, params: dict[str, Any]) -> Self:
-        """frame, and angle [rad] (or angle_deg) for a planar robot or axis and direction for a 3-D one; k, gain."""
-        angle = params.pop("angle", None)
-        if angle is not None:
-            angle = number_param(angle, "angle", name)
-        if "angle_deg" in params:
-            angle = np.deg2rad(number_param(params.pop("angle_deg"), "angle_deg", name))
-        axis, direction = params.pop("axis", None), params.pop("direction", None)
-        if axis is not None:
-            axis = vector_param(axis, "axis", name, 3)
-        if direction is not None:
-            direction = vector_param(direction, "direction", name, 3)
-        return cls(
-            name,
-            string_param(params.pop("frame"), "frame", name),
-            params.pop("k", 1.0),
-            params.pop("gain", 1.0),
-            angle,
-            axis,
-            direction,
-        )
+    def __post_init__(self) -> None:
+        """angle, or axis and direction (both normalised)."""
+        super().__post_init__()
+        if self.angle is None and (self.axis is None or self.direction is None):
+            raise TaskSpecError("give `angle` (planar) or `axis` and `direction` (3-D)", (), self.name)
+        if self.axis is not None:
+            self.axis = self.axis / np.linalg.norm(self.axis)
+        if self.direction is not None:
+            self.direction = self.direction / np.linalg.norm(self.direction)
 
     def validate(self, model: RobotModel) -> None:
         """The frame exists; planar robots need `angle`, 3-D ones `axis` and `direction`."""
@@ -100,11 +62,3 @@ class OrientationTask(Task, type_name="orientation"):
         e = a - self.direction
         da_dq = -skew(a) @ model.angular_jacobian(self.frame)
         return scalar(-0.5 * self.k * float(e @ e), -self.k * e @ da_dq)
-
-    def params(self) -> dict:
-        """frame, angle or axis and direction, k."""
-        if self.angle is not None:
-            return {"frame": self.frame, "angle": self.angle, "k": self.k}
-        if self.axis is None or self.direction is None:  # __init__ refuses such a task
-            raise RuntimeError(f"task {self.name!r} has neither `angle` nor `axis` and `direction`")
-        return {"frame": self.frame, "axis": self.axis.tolist(), "direction": self.direction.tolist(), "k": self.k}

@@ -18,7 +18,7 @@ import importlib
 import numbers
 import os
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Generic, TypeVar
 
 import numpy as np
@@ -30,13 +30,45 @@ MAX_NAME_LENGTH = 64  # characters of a task or limit name
 MAX_SPEC_BYTES = 64 * 1024  # UTF-8 bytes of one spec's text (a request argument, an `esb task add --json`)
 MAX_SPEC_DEPTH = 32  # nesting of [ and { in a spec's text (a spec needs 4; json and YAML parsers recurse)
 MODULES_ENV = "ESB_TASK_MODULES"
+T = TypeVar("T")
 
 _STRING = re.compile(r'"[^"\\]*(?:\\.[^"\\]*)*"')
 _NOT_BRACKET = re.compile(r"[^\[\]{}]+")
 
 
 class TaskSpecError(ValueError):
-    """A task or limit description that cannot be turned into a task or limit; the message says why."""
+    """A task or limit description that cannot be turned into a task or limit, in one line.
+
+    reason: what is wrong and what to give instead; path: where in the description (keys and list indices,
+    ("tasks", 2, "gain")); task: the task's name when known. str() gives
+    ``tasks[2].gain (task 'p1'): must be a positive number of at most 1e+06, got -1``."""
+
+    def __init__(self, reason: str, path: Sequence[str | int] = (), task: str | None = None):
+        reason = " ".join(str(reason).split())  # one line, whatever the reason quotes
+        super().__init__(reason)
+        self.reason, self.path, self.task = reason, tuple(path), task
+
+    def at(self, *outer: str | int) -> TaskSpecError:
+        """The same error inside outer: TaskSpecError("...", ("gain",)).at("tasks", 2) is at tasks[2].gain."""
+        return TaskSpecError(self.reason, (*outer, *self.path), self.task)
+
+    def of(self, task: str) -> TaskSpecError:
+        """The same error naming the task (unless it names one already)."""
+        return TaskSpecError(self.reason, self.path, self.task or task)
+
+    def __str__(self) -> str:
+        where = format_path(self.path)
+        if self.task is not None:
+            where = f"{where} (task {self.task!r})" if where else f"task {self.task!r}"
+        return f"{where}: {self.reason}" if where else self.reason
+
+
+def format_path(path: Sequence[str | int]) -> str:
+    """("tasks", 2, "target", "center") as tasks[2].target.center."""
+    text = ""
+    for item in path:
+        text += f"[{item}]" if isinstance(item, int) else f".{item}" if text else str(item)
+    return text
 
 
 # --- the text of a spec ----------------------------------------------------------------------------
@@ -65,28 +97,30 @@ def check_spec_text(text: str, what: str = "the task description") -> None:
         )
 
 
-# --- parameters ------------------------------------------------------------------------------------
+# --- parameters ----------------------------------------------------------------------------------
+# The checks of one value. Each raises a TaskSpecError without a path; the field (esb_core.tasks.fields) or
+# the caller adds where the value is. The *_param forms take the parameter's and the task's names.
 def is_number(value: Any) -> bool:
     """A real number that is not a boolean (True is an int to Python, never a coordinate or a gain here)."""
     return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
 
 
-def number_param(value: Any, name: str, task: str) -> float:
+def check_number(value: Any) -> float:
     """A finite real number (not a boolean, not a string) as a float."""
     if not is_number(value):
-        raise TaskSpecError(f"task {task!r}: {name} must be a number, got {_short(value)}")
+        raise TaskSpecError(f"must be a number, got {short(value)}")
     try:
         number = float(value)
     except OverflowError:
-        raise TaskSpecError(f"task {task!r}: {name} is too large, got {_short(value)}") from None
+        raise TaskSpecError(f"is too large, got {short(value)}") from None
     if not np.isfinite(number):
-        raise TaskSpecError(f"task {task!r}: {name} must be finite, got {value!r}")
+        raise TaskSpecError(f"must be finite, got {short(value)}")
     return number
 
 
-def positive_param(value: Any, name: str, task: str, maximum: float = MAX_GAIN) -> float:
+def check_positive(value: Any, maximum: float = MAX_GAIN) -> float:
     """A number in (0, maximum]: gains (the task gain k, the class-K gain `gain`, paper eq. 7), max ages."""
-    problem = f"task {task!r}: {name} must be a positive number of at most {maximum:g}, got {_short(value)}"
+    problem = f"must be a positive number of at most {maximum:g}, got {short(value)}"
     if not is_number(value):
         raise TaskSpecError(problem)
     try:
@@ -98,7 +132,16 @@ def positive_param(value: Any, name: str, task: str, maximum: float = MAX_GAIN) 
     return number
 
 
-def vector_param(value: Any, name: str, task: str, size: int | None = None) -> np.ndarray:
+def check_integer(value: Any, minimum: int | None = None) -> int:
+    """An integer (not a boolean, not a float such as 3.0) of at least minimum."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral):
+        raise TaskSpecError(f"must be an integer, got {short(value)}")
+    if minimum is not None and value < minimum:
+        raise TaskSpecError(f"must be at least {minimum}, got {short(value)}")
+    return int(value)
+
+
+def check_vector(value: Any, size: int | None = None) -> np.ndarray:
     """A number or a flat list of finite numbers (no booleans, strings or nested lists) as a float array;
     size: the number of entries it must have."""
     if isinstance(value, np.ndarray):
@@ -106,23 +149,52 @@ def vector_param(value: Any, name: str, task: str, size: int | None = None) -> n
     else:
         items = list(value) if isinstance(value, list | tuple) else [value]
     if not items or not all(is_number(x) for x in items):
-        raise TaskSpecError(f"task {task!r}: {name} must be a list of numbers, got {_short(value)}")
+        raise TaskSpecError(f"must be a list of numbers, got {short(value)}")
     try:
         arr = np.array(items, dtype=float)
     except OverflowError:
-        raise TaskSpecError(f"task {task!r}: {name} has a number too large, got {_short(value)}") from None
+        raise TaskSpecError(f"has a number too large, got {short(value)}") from None
     if size is not None and arr.size != size:
-        raise TaskSpecError(f"task {task!r}: {name} must have {size} entries, got {arr.size}")
+        raise TaskSpecError(f"must have {size} entries, got {arr.size}")
     if not np.all(np.isfinite(arr)):
-        raise TaskSpecError(f"task {task!r}: {name} must be finite, got {_short(value)}")
+        raise TaskSpecError(f"must be finite, got {short(value)}")
     return arr
 
 
-def string_param(value: Any, name: str, task: str) -> str:
-    """A non-empty string (a frame name, an axis)."""
+def check_string(value: Any, choices: Sequence[str] = ()) -> str:
+    """A non-empty string (a frame name, an axis), one of choices if any are given."""
+    if choices and not (isinstance(value, str) and value in choices):
+        raise TaskSpecError(f"must be one of {', '.join(choices)}, got {short(value)}")
     if not isinstance(value, str) or not value:
-        raise TaskSpecError(f"task {task!r}: {name} must be a non-empty string, got {_short(value)}")
+        raise TaskSpecError(f"must be a non-empty string, got {short(value)}")
     return value
+
+
+def number_param(value: Any, name: str, task: str) -> float:
+    """check_number, the error at name of task."""
+    return _named(check_number, value, name, task)
+
+
+def positive_param(value: Any, name: str, task: str, maximum: float = MAX_GAIN) -> float:
+    """check_positive, the error at name of task."""
+    return _named(lambda v: check_positive(v, maximum), value, name, task)
+
+
+def vector_param(value: Any, name: str, task: str, size: int | None = None) -> np.ndarray:
+    """check_vector, the error at name of task."""
+    return _named(lambda v: check_vector(v, size), value, name, task)
+
+
+def string_param(value: Any, name: str, task: str) -> str:
+    """check_string, the error at name of task."""
+    return _named(check_string, value, name, task)
+
+
+def _named(check: Callable[[Any], T], value: Any, name: str, task: str) -> T:
+    try:
+        return check(value)
+    except TaskSpecError as exc:
+        raise exc.at(name).of(task) from None
 
 
 def check_name(name: Any) -> str:
@@ -171,9 +243,6 @@ def load_task_modules(modules: str | None = None) -> list[str]:
     return names
 
 
-T = TypeVar("T")
-
-
 class TypeRegistry(Generic[T]):
     """Types by their type name, and the one way from a spec to an object of one of them.
 
@@ -207,34 +276,46 @@ class TypeRegistry(Generic[T]):
 
     def build(self, spec: Any) -> T:
         """The object a spec describes; TaskSpecError says what is wrong (unknown type, missing, bad or
-        unknown parameter)."""
-        if not isinstance(spec, dict):
+        unknown parameter) and where (the parameter's path, the task's name)."""
+        if not isinstance(spec, Mapping):
             raise TaskSpecError(f"a {self.what} description must be a mapping, got {type(spec).__name__}")
         params = dict(spec)
         name, type_name = params.pop("name", None), params.pop("type", None)
         if not isinstance(name, str) or not name.strip():
-            raise TaskSpecError(f"{self.what} description {_short(spec)} needs a `name`")
+            raise TaskSpecError(f"{self.what} description {short(spec)} needs a `name`")
         check_name(name)
         cls = self.get(type_name)
         if cls is None:
-            raise TaskSpecError(
-                f"task {name!r}: unknown type {_short(type_name)}; known {self.what} types: "
-                f"{', '.join(sorted(self.names()))}"
-            )
+            known = ", ".join(sorted(self.names()))
+            raise TaskSpecError(f"unknown type {short(type_name)}; known {self.what} types: {known}", ("type",), name)
         build: Callable[[str, dict], T] = cls.from_spec  # type: ignore[attr-defined]
         try:
             obj = build(name, params)
-        except TaskSpecError:
-            raise
-        except KeyError as exc:
-            raise TaskSpecError(f"task {name!r} ({type_name}): missing parameter {exc.args[0]!r}") from None
+        except TaskSpecError as exc:
+            raise exc.of(name) from None
+        except KeyError as exc:  # a from_spec of one's own that reads params[key]
+            raise TaskSpecError(f"missing parameter of a {type_name} {self.what}", (str(exc.args[0]),), name) from None
         except (TypeError, ValueError, ArithmeticError) as exc:
-            raise TaskSpecError(f"task {name!r} ({type_name}): {exc}") from None
+            raise TaskSpecError(f"{type_name}: {exc}", (), name) from None
         if params:
-            raise TaskSpecError(f"task {name!r} ({type_name}): unknown parameter(s) {', '.join(sorted(params))}")
+            unknown = sorted(map(str, params))
+            raise TaskSpecError(
+                f"unknown parameter(s) {', '.join(unknown)} of a {type_name} {self.what}"
+                + (f"; it takes {', '.join(taken)}" if (taken := parameter_names(cls)) else ""),
+                (unknown[0],) if len(unknown) == 1 else (),
+                name,
+            )
         return obj
 
 
-def _short(value: Any, limit: int = 200) -> str:
+def parameter_names(cls: type) -> list[str]:
+    """The keys a type's spec may hold besides name and type (its fields' and their alternatives'), if it
+    declares them (esb_core.tasks.fields); [] for a type with a from_spec of its own."""
+    names = getattr(cls, "parameter_names", None)
+    return list(names()) if callable(names) else []
+
+
+def short(value: Any, limit: int = 200) -> str:
+    """repr of a value given in a spec, cut to limit characters (a spec may hold anything)."""
     text = repr(value)
     return text if len(text) <= limit else text[:limit] + "..."

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
-from esb_core.tasks.spec import TaskSpecError, number_param, vector_param
+from esb_core.tasks.spec import TaskSpecError, check_number, check_vector, short
+
+T = TypeVar("T")
 
 
 @dataclass
@@ -69,25 +72,43 @@ _KEYS = {"linear": {"type", "start", "velocity"}, "sine": {"type", "center", "am
 
 
 def trajectory_from_spec(value: Any, task: str, size: int | None = None) -> Trajectory:
-    """A list/number (constant), {type: linear, start, velocity} or {type: sine, center, amplitude, frequency_hz,
-    phase}; size: the number of entries it must have. TaskSpecError for anything else (booleans are not numbers)."""
+    """trajectory_from_value, its error at `target` of task."""
+    try:
+        return trajectory_from_value(value, size)
+    except TaskSpecError as exc:
+        raise exc.at("target").of(task) from None
+
+
+def trajectory_from_value(value: Any, size: int | None = None) -> Trajectory:
+    """A Trajectory (as it is), a list/number (constant), {type: linear, start, velocity} or {type: sine,
+    center, amplitude, frequency_hz, phase}; size: the number of entries it must have. TaskSpecError (with
+    the path inside the value) for anything else (booleans are not numbers)."""
+    if isinstance(value, Trajectory):
+        if size is not None and value.size != size:
+            raise TaskSpecError(f"must have {size} entries, got {value.size}")
+        return value
     if isinstance(value, dict):
         kind = value.get("type")
-        # an unknown kind (also a non-string one) allows every key here: it is refused by its type below
-        unknown = set(value) - (_KEYS.get(kind, set(value)) if isinstance(kind, str) else set(value))
+        if not isinstance(kind, str) or kind not in _KEYS:
+            raise TaskSpecError(f"must be 'linear' or 'sine', got {short(kind)}", ("type",))
+        unknown = sorted(map(str, set(value) - _KEYS[kind]))
         if unknown:
-            keys = ", ".join(sorted(map(str, unknown)))
-            raise TaskSpecError(f"task {task!r}: unknown key(s) of a {kind} target: {keys}")
+            raise TaskSpecError(f"unknown key(s) of a {kind} target: {', '.join(unknown)}", (unknown[0],))
         if kind == "linear":
-            start = vector_param(value.get("start"), "target.start", task, size)
-            vel = vector_param(value.get("velocity"), "target.velocity", task, start.size)
+            start = _at("start", check_vector, value.get("start"), size)
+            vel = _at("velocity", check_vector, value.get("velocity"), start.size)
             return Trajectory(start, vel, np.zeros_like(start), kind="linear")
-        if kind == "sine":
-            center = vector_param(value.get("center"), "target.center", task, size)
-            amp = vector_param(value.get("amplitude"), "target.amplitude", task, center.size)
-            freq = number_param(value.get("frequency_hz", 0.1), "target.frequency_hz", task)
-            phase = number_param(value.get("phase", 0.0), "target.phase", task)
-            return Trajectory(center, np.zeros_like(center), amp, freq, phase, "sine")
-        raise TaskSpecError(f"task {task!r}: target type must be 'linear' or 'sine', got {kind!r}")
-    start = vector_param(value, "target", task, size)
+        center = _at("center", check_vector, value.get("center"), size)
+        amp = _at("amplitude", check_vector, value.get("amplitude"), center.size)
+        freq = _at("frequency_hz", check_number, value.get("frequency_hz", 0.1))
+        phase = _at("phase", check_number, value.get("phase", 0.0))
+        return Trajectory(center, np.zeros_like(center), amp, freq, phase, "sine")
+    start = check_vector(value, size)
     return Trajectory(start, np.zeros_like(start), np.zeros_like(start))
+
+
+def _at(key: str, check: Callable[..., T], value: Any, *args: Any) -> T:
+    try:
+        return check(value, *args)
+    except TaskSpecError as exc:
+        raise exc.at(key) from None

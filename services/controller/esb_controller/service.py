@@ -76,7 +76,7 @@ def build_controller(config: ControllerServiceConfig) -> EsbController:
         # The description's speed limits bound u = qdot, fixed like the safety section (and counted in max_tasks):
         # the robot refuses a faster command (esb_simulator.command_check), so the QP never asks for one.
         # Torque mode has no such rows: its input is a torque.
-        controller.add_limit(JointVelocityLimit(ARM_VELOCITY_LIMITS, config.arm.velocity_limits))
+        controller.add_limit(JointVelocityLimit(ARM_VELOCITY_LIMITS, max=config.arm.velocity_limits))
     files = [(config.safety_file, ("safety",)), (config.tasks_file, ("safety", "tasks"))]
     for path, sections in files:
         if path is None:
