@@ -4,6 +4,7 @@
   install is a plain .pth path install that Python and static tools follow alike).
 * No product package imports esb_testing (synthetic logs and tag images are test fixtures).
 * esb_core does no I/O: it imports neither the transport and log libraries nor esb_runtime nor a service.
+* No common package imports a service: what the services and the tools share lives in common/.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ PACKAGES = {
     "esb_supervisor": "services/supervisor/esb_supervisor",
 }
 PRODUCT = [name for name in PACKAGES if name != "esb_testing"]
+COMMON = [name for name, folder in PACKAGES.items() if folder.startswith("common/")]
 SERVICES = ["esb_simulator", "esb_vision", "esb_controller", "esb_recorder", "esb_supervisor"]
 # What "no I/O" keeps out of esb_core: transport, log and live-view libraries, the runtime, the services.
 NOT_IN_CORE = {
@@ -105,6 +107,11 @@ def test_product_does_not_import_the_test_fixtures(package):
 
 def test_core_does_no_io():
     assert _offending("esb_core", NOT_IN_CORE) == []
+
+
+@pytest.mark.parametrize("package", COMMON)
+def test_common_imports_no_service(package):
+    assert _offending(package, set(SERVICES)) == []
 
 
 def test_the_import_scan_sees_every_form(tmp_path):

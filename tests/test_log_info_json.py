@@ -1,4 +1,4 @@
-"""`esb log info FILE --json` on scripted recordings (esb_testing.scripted_log) whose every value is chosen:
+"""`esb log info FILE --json` on scripted recordings (tests/scripted_log.py) whose every value is chosen:
 the real CLI in a subprocess, its segments, h_end, safety h, command and torque figures against the script."""
 
 from __future__ import annotations
@@ -10,9 +10,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from scripted_log import HOLD_REASON, Cycle, write_log
 
 from esb_runtime.modes import Mode
-from esb_testing.scripted_log import HOLD_REASON, Cycle, write_log
 
 DT = 0.003  # [s] one cycle
 LOG_OFFSET_S = 0.0005  # statuses arrive this long after the cycle's state (the log's first message)

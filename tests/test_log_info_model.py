@@ -1,6 +1,6 @@
 """Which arm a recording ran: the recorder writes ESB_MODEL (default: the iiwa 7) into its run metadata and
 `esb log info` shows it, as text and JSON; a log from before there were other arms shows it unknown / null.
-Logs are scripted (esb_testing.scripted_log); test_log_recorder checks a real recording."""
+Logs are scripted (tests/scripted_log.py); test_log_recorder checks a real recording."""
 
 from __future__ import annotations
 
@@ -8,11 +8,11 @@ import json
 from pathlib import Path
 
 import pytest
+from scripted_log import Cycle, write_log
 
 from esb_recorder.recorder import RecorderConfig, model_from_env
 from esb_robots.catalog import DEFAULT_MODEL, MODEL_ENV
 from esb_supervisor.cli import main
-from esb_testing.scripted_log import Cycle, write_log
 
 
 def info(capsys: pytest.CaptureFixture[str], path: Path, *extra: str) -> str:

@@ -1,5 +1,5 @@
 """`esb log plot` for an arm of any number of joints: one joint-position panel per joint, titled with the
-names the JointState messages carry. Logs are scripted (esb_testing.scripted_log)."""
+names the JointState messages carry. Logs are scripted (tests/scripted_log.py)."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import pytest
+from scripted_log import Cycle, write_log
 
 from esb_supervisor.cli import main
 from esb_supervisor.logs.plot import (
@@ -20,7 +21,6 @@ from esb_supervisor.logs.plot import (
     read_series,
 )
 from esb_supervisor.logs.read import LogFile
-from esb_testing.scripted_log import Cycle, write_log
 
 DT = 0.003  # [s]
 UR5_JOINTS = [

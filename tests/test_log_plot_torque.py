@@ -1,5 +1,5 @@
 """`esb log plot` on a torque-mode log: a figure of each joint's torque against its bounds ±u_max, for any
-number of joints; velocity-mode logs do not get it. Logs are scripted (esb_testing.scripted_log)."""
+number of joints; velocity-mode logs do not get it. Logs are scripted (tests/scripted_log.py)."""
 
 from __future__ import annotations
 
@@ -12,11 +12,11 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
+from scripted_log import Cycle, write_log
 
 from esb_runtime.modes import Mode
 from esb_supervisor.logs.plot import DPI, FIGURES, TORQUE_FIGURE, _joint_torques, read_series, torque_figure_size
 from esb_supervisor.logs.read import LogFile
-from esb_testing.scripted_log import Cycle, write_log
 
 DT = 0.003  # [s]
 

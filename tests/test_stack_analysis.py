@@ -12,15 +12,16 @@ from mcap_protobuf.writer import Writer
 
 from esb_controller.config import DEFAULT_WEIGHTS
 from esb_controller.conflicts import RELATIONS_PERIOD, ConflictReport
-from esb_controller.task_specs import add_from_spec, load_scenario_specs
 from esb_core.analysis import DEPENDENT, INDEPENDENT, ORTHOGONAL
 from esb_core.controller import ControllerConfig, EsbController
 from esb_core.hqp import hqp_velocity_controller
 from esb_core.models.pinocchio_model import PinocchioModel
 from esb_core.stack import StackError, parse_stack
 from esb_core.stack_analysis import UNDEFINED, analyze_stack, pair_relations, yielding
+from esb_core.task_specs import add_from_spec
 from esb_robots import scenario_path
 from esb_robots.iiwa7 import model_path
+from esb_robots.scenario_file import load_scenario_specs
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_supervisor.logs.conflicts import conflicts, format_conflicts
 from esb_supervisor.logs.read import LogFile

@@ -105,7 +105,7 @@ def test_task_and_stack_commands(capsys, endpoint, controller, tmp_path):
 @pytest.mark.parametrize(
     ("argv", "error"),
     [
-        (["task", "add", "--json", "{name: p9, type: position}"], "missing parameter"),
+        (["task", "add", "--json", "{name: p9, type: position}"], "--json: frame (task 'p9'): missing"),
         (["task", "add", "--json", "{oops"], "--json: not valid YAML/JSON"),
         (["task", "add", "/no/such/task.yaml"], "/no/such/task.yaml: cannot read"),
         (["scenario", "check", "/no/such/scenario.yaml"], "no such file"),

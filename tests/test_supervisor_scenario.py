@@ -100,11 +100,11 @@ def test_bad_timeline_names_the_entry(tmp_path, timeline, error):
         (TASKS + "timeline: [{time: 5, stack: p1}]\n", r"'until' .* is missing"),
         (
             "tasks: [{name: p1, type: teleport}]\ntimeline: [{time: 0, stack: p1}]\nuntil: 1\n",
-            r"tasks\[0\]: .*unknown type 'teleport'",
+            r"s.yaml: tasks\[0\]\.type \(task 'p1'\): unknown type 'teleport'",
         ),
         (
             "tasks: [{name: p1, type: position, frame: ee}]\ntimeline: [{time: 0, stack: p1}]\nuntil: 1\n",
-            r"tasks\[0\]: .*missing parameter 'target'",
+            r"s.yaml: tasks\[0\]\.target \(task 'p1'\): missing; give target",
         ),
         (
             "tasks: [{name: empty, type: position, frame: ee, target: [0, 0, 0]}]\n"

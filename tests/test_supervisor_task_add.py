@@ -36,5 +36,5 @@ def test_bad_specs_are_refused_before_they_are_sent(capsys, spec, why):
 def test_joint_velocity_limits_are_still_valid_in_a_scenarios_safety_list():
     spec = {"name": "slow", "type": "joint_velocity_limits", "max_deg_s": [90] * 7}
     assert scenario.validate_task_spec(spec, "here") == spec
-    with pytest.raises(scenario.ScenarioError, match="here: task 'slow': needs `max`"):
+    with pytest.raises(scenario.ScenarioError, match=r"^here: max \(task 'slow'\): missing; give max or max_deg_s"):
         scenario.validate_task_spec({"name": "slow", "type": "joint_velocity_limits"}, "here")

@@ -26,9 +26,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from esb_controller.task_specs import add_from_spec, spec_from_json
 from esb_core.controller import EsbController
 from esb_core.stack import StackError, parse_stack
+from esb_core.task_specs import add_from_spec, spec_from_json
 from esb_core.tasks import TAG, Measured, TaskSpecError, tasks_measuring
 from esb_core.tasks.spec import MAX_SPEC_BYTES
 from esb_runtime.msgs import esb_pb2 as pb

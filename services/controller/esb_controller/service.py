@@ -28,14 +28,15 @@ from esb_controller.cycle import ControlCycle, CycleOutput, MalformedMessageErro
 from esb_controller.lockstep_tags import LockstepTags
 from esb_controller.requests import Event, RequestHandler
 from esb_controller.schedule import StateSchedule
-from esb_controller.task_specs import add_from_spec, load_scenario_specs
 from esb_core.controller import ControllerConfig, EsbController
 from esb_core.hqp import hqp_torque_controller, hqp_velocity_controller
 from esb_core.limits.joint_velocity import JointVelocityLimit
 from esb_core.models.pinocchio_model import PinocchioModel
+from esb_core.task_specs import add_from_spec
 from esb_core.tasks import TAG, TaskSpecError, load_task_modules
 from esb_core.torque import TorqueBound, TorqueConfig, torque_controller
 from esb_robots.pinocchio_arm import arm_model
+from esb_robots.scenario_file import load_scenario_specs
 from esb_runtime import topics
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb

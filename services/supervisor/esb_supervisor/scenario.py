@@ -6,24 +6,22 @@ a ``timeline`` of ``{time, stack}`` entries in ascending time, ``until`` (the en
 written for one arm (targets in its workspace, one joint limit per joint), ``model``: the shipped arm's name
 (esb_robots.catalog).
 Task specs and stack text ("p1 < z3 < v", or "empty") are checked at load time with the same
-core-library code the controller uses (esb_core.tasks.registry, esb_core.stack).
+core-library code the controller uses (esb_core.task_specs, esb_core.stack); the file is read as the
+controller reads it (esb_robots.scenario_file).
 """
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 import esb_robots
-from esb_core.limits import is_limit_spec, limit_from_spec
 from esb_core.stack import EMPTY, StackError, parse_stack
-from esb_core.tasks.base import TaskSpecError
-from esb_core.tasks.registry import task_from_spec
+from esb_core.task_specs import build_spec
+from esb_core.tasks.spec import TaskSpecError
 from esb_robots.catalog import SHIPPED
+from esb_robots.scenario_file import ScenarioFileError, read_scenario
 
 SCENARIO_DIR = esb_robots.SCENARIO_DIR
 DEFAULT_SCENARIO = SCENARIO_DIR / "paper.yaml"
@@ -65,30 +63,21 @@ def resolve(path_or_name: str | Path) -> Path:
     raise ScenarioError(f"{path_or_name}: no such file (shipped scenarios: {shipped})")
 
 
-def validate_task_spec(spec: Any, where: str) -> dict[str, Any]:
-    """The task (or input limit) spec as a dict, or ScenarioError saying where it is and what is wrong."""
+def validate_task_spec(spec: Any, source: str, *path: str | int) -> dict[str, Any]:
+    """The task (or input limit) spec as a dict, or ScenarioError saying what is wrong and where: source (a
+    file, --json) and the entry's path in it, e.g. ("tasks", 2): ``s.yaml: tasks[2].gain (task 'p1'): ...``."""
     try:
-        (limit_from_spec if is_limit_spec(spec) else task_from_spec)(spec)
+        build_spec(spec)
     except TaskSpecError as exc:
-        raise ScenarioError(f"{where}: {exc}") from exc
-    if spec["name"] == EMPTY_STACK:
-        raise ScenarioError(f"{where}: {EMPTY_STACK!r} is reserved for the empty stack; rename the task")
+        raise ScenarioError(f"{source}: {exc.at(*path)}") from exc
     return dict(spec)
 
 
 def _read(path: Path) -> Any:
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read: {exc.strerror}") from exc
-    try:
-        if path.suffix == ".toml":
-            return tomllib.loads(text)
-        return yaml.safe_load(text)
-    except (yaml.YAMLError, tomllib.TOMLDecodeError) as exc:
-        raise ScenarioError(
-            f"{path}: not valid {'TOML' if path.suffix == '.toml' else 'YAML'}: {' '.join(str(exc).split())}"
-        ) from exc
+        return read_scenario(path)
+    except ScenarioFileError as exc:
+        raise ScenarioError(str(exc)) from exc
 
 
 def _number(value: Any, where: str) -> float:
@@ -101,7 +90,7 @@ def _task_list(data: dict, section: str, path: Path) -> list[dict[str, Any]]:
     entries = data.get(section, [])
     if not isinstance(entries, list):
         raise ScenarioError(f"{path}: '{section}' must be a list of task specs")
-    return [validate_task_spec(spec, f"{path}: {section}[{i}]") for i, spec in enumerate(entries)]
+    return [validate_task_spec(spec, str(path), section, i) for i, spec in enumerate(entries)]
 
 
 def _timeline(data: dict, path: Path, stack_tasks: set[str], safety_tasks: set[str]) -> list[StackChange]:

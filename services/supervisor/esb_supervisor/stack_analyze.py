@@ -28,16 +28,17 @@ import numpy as np
 from mcap.reader import make_reader
 
 from esb_controller.config import CONTROLLERS, DEFAULT_WEIGHTS, ControllerServiceConfig
-from esb_controller.task_specs import add_from_spec, load_scenario_specs
 from esb_core.controller import ControllerConfig, EsbController
 from esb_core.hqp import hqp_velocity_controller
 from esb_core.models.pinocchio_model import PinocchioModel
 from esb_core.stack import Stack, StackError, parse_stack
 from esb_core.stack_analysis import DELTA_TOL, StackAnalysis, analyze_stack
+from esb_core.task_specs import add_from_spec
 from esb_core.tasks import TAG, TaskSpecError, load_task_modules, tasks_measuring
 from esb_robots.catalog import MODEL_ENV, SHIPPED, arm_from_env, load_arm
 from esb_robots.description import DescriptionError
 from esb_robots.pinocchio_arm import arm_model
+from esb_robots.scenario_file import load_scenario_specs
 from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.topics import CYCLE_S

@@ -87,9 +87,10 @@ def _task_specs(args: argparse.Namespace) -> list[dict[str, Any]]:
         data = yaml.safe_load(text)  # YAML is a superset of JSON
     except yaml.YAMLError as exc:
         raise CliError(f"{source}: not valid YAML/JSON: {' '.join(str(exc).split())}") from exc
-    specs = data if isinstance(data, list) else [data]
     try:
-        return [scenario.validate_task_spec(s, f"{source}[{i}]") for i, s in enumerate(specs)]
+        if not isinstance(data, list):
+            return [scenario.validate_task_spec(data, source)]
+        return [scenario.validate_task_spec(s, source, i) for i, s in enumerate(data)]
     except scenario.ScenarioError as exc:
         raise CliError(str(exc)) from exc
 
