@@ -13,7 +13,15 @@ import pytest
 from esb_core.limits import JointVelocityLimit
 from esb_core.models import PlanarArm
 from esb_core.task_specs import build_spec, scenario_specs
-from esb_core.tasks import JointLimitTask, PositionTask, Task, TaskSpecError, TaskValue, task_from_spec
+from esb_core.tasks import (
+    JointLimitTask,
+    PositionTask,
+    Task,
+    TaskSpecError,
+    TaskValue,
+    load_task_modules,
+    task_from_spec,
+)
 from esb_core.tasks.base import scalar
 from esb_core.tasks.fields import param, spec_fields
 from esb_core.tasks.trajectory import Trajectory
@@ -218,3 +226,25 @@ def test_no_service_reads_specs_with_code_of_its_own():
     assert not (ROOT / "services/controller/esb_controller/task_specs.py").exists()
     for path in (ROOT / "services").rglob("*.py"):
         assert "esb_controller.task_specs" not in path.read_text(), path
+
+
+def test_the_documented_example_type_works_as_documented(tmp_path, monkeypatch):
+    """docs/tasks.md's posture task as a module of one's own, under another type name (the plugin test
+    defines "posture"), loaded the way ESB_TASK_MODULES loads one."""
+    text = (ROOT / "docs/tasks.md").read_text()
+    code = text.split("```python\n", 1)[1].split("```", 1)[0].replace('type_name="posture"', 'type_name="doc_posture"')
+    (tmp_path / "doc_my_tasks.py").write_text(code)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert load_task_modules("doc_my_tasks") == ["doc_my_tasks"]
+    spec = {"name": "w2", "type": "doc_posture", "joint": 2, "target": -0.4}
+    task = task_from_spec(spec)
+    assert task.spec() == {**spec, "k": 1.0, "gain": 1.0}
+    arm = PlanarArm()
+    arm.update(np.array([0.0, 0.0, 0.6]))
+    task.validate(arm)
+    value = task.evaluate(arm, 0.0)
+    assert value.h[0] == pytest.approx(-0.5) and value.dh_dq[0].tolist() == [0.0, 0.0, pytest.approx(-1.0)]
+    with pytest.raises(TaskSpecError, match=r"^joint \(task 'w2'\): the robot has 3 joints$"):
+        task_from_spec({**spec, "joint": 3}).validate(arm)
+    with pytest.raises(TaskSpecError, match=r"^target \(task 'w2'\): missing; give target \(q_d \[rad\]\)$"):
+        task_from_spec({"name": "w2", "type": "doc_posture", "joint": 3})

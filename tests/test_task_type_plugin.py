@@ -13,15 +13,13 @@ import os
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Self
 
 import numpy as np
 import pytest
 from e2e_system import Capture, Process, free_port, service_env, task_h, wait_for
 
 from esb_core.models.base import RobotModel
-from esb_core.tasks import Task, TaskSpecError, TaskValue
-from esb_core.tasks.base import number_param, positive_param, scalar
+from esb_core.tasks import Task, TaskSpecError, TaskValue, param, scalar
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
@@ -30,23 +28,9 @@ class PostureTask(Task, type_name="posture"):
     """h = -k/2 (q_j - q_d)^2: joint `joint` (0-based) at the target q_d [rad]; k > 0, gain the class-K gamma
     [1/s] (eq. 7: dh/dq u >= -gain h - delta, so |q_j - q_d| decays at the rate gain/2)."""
 
-    def __init__(self, name: str, joint: int, target: float, k: float = 1.0, gain: float = 1.0):
-        super().__init__(name, gain)
-        self.joint, self.target, self.k = joint, target, positive_param(k, "k", name)
-
-    @classmethod
-    def from_spec(cls, name: str, params: dict[str, Any]) -> Self:
-        """joint (an index), target [rad], k, gain."""
-        joint = params.pop("joint")
-        if isinstance(joint, bool) or not isinstance(joint, int) or joint < 0:
-            raise TaskSpecError(f"task {name!r}: joint must be a joint index (0, 1, ...), got {joint!r}")
-        return cls(
-            name,
-            joint,
-            number_param(params.pop("target"), "target", name),
-            params.pop("k", 1.0),
-            params.pop("gain", 1.0),
-        )
+    joint: int = param(doc="the joint, 0-based", minimum=0)
+    target: float = param(doc="q_d [rad]")
+    k: float = param(default=1.0, doc="the task's weight", positive=True)
 
     def validate(self, model: RobotModel) -> None:
         """The joint must exist."""
@@ -63,10 +47,6 @@ class PostureTask(Task, type_name="posture"):
     def drift(self, model: RobotModel, qd: np.ndarray, t: float) -> float:
         """d/dt (dh/dq qd) at zero joint acceleration: -k qd_j^2 (torque mode)."""
         return -self.k * float(qd[self.joint]) ** 2
-
-    def params(self) -> dict[str, Any]:
-        """joint, target, k."""
-        return {"joint": self.joint, "target": self.target, "k": self.k}
 
 
 UNTIL = 60.0  # [s of sim time]: lockstep runs faster than real time, and the `esb` calls take seconds

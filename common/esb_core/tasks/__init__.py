@@ -1,6 +1,18 @@
-"""ESB task types, one module per type; each registers itself under its type name (task_from_spec builds any)."""
+"""ESB task types, one module per type; each registers itself under its type name (task_from_spec builds any)
+and declares its parameters as typed fields (param, esb_core.tasks.fields)."""
 
-from esb_core.tasks.base import TAG, TASK_TYPES, Measured, Task, TaskKind, TaskSpecError, TaskValue, tasks_measuring
+from esb_core.tasks.base import (
+    TAG,
+    TASK_TYPES,
+    Measured,
+    Task,
+    TaskKind,
+    TaskSpecError,
+    TaskValue,
+    scalar,
+    tasks_measuring,
+)
+from esb_core.tasks.fields import param
 from esb_core.tasks.joint_limits import JointLimitTask
 from esb_core.tasks.look_at import LookAtTask
 from esb_core.tasks.orientation import OrientationTask
@@ -23,6 +35,8 @@ __all__ = [
     "TaskValue",
     "Trajectory",
     "load_task_modules",
+    "param",
+    "scalar",
     "task_from_spec",
     "task_type",
     "tasks_measuring",
