@@ -39,6 +39,7 @@ class _Reach(Task, type_name="test_reach"):
     weights: np.ndarray = param(default=[1.0, 1.0], doc="per axis", positive=True, size=2)
     offset: float = param(default=0.0, doc="[rad]", also={"offset_deg": np.deg2rad})
     note: float | None = param(default=None, doc="optional")
+    mirrored: bool = param(default=False, doc="a switch")
 
     def evaluate(self, model, t) -> TaskValue:
         return scalar(0.0, np.zeros(model.nq))
@@ -57,10 +58,12 @@ def test_a_type_reads_its_fields_fills_defaults_and_echoes_them():
         "frame": "ee",
         "weights": [1.0, 1.0],
         "offset": pytest.approx(np.pi / 2),
+        "mirrored": False,
         "gain": 1.0,
     }  # the optional note, not given, is left out
     assert task_from_spec(task.spec()).spec() == task.spec()
-    assert [f.name for f in spec_fields(_Reach)] == ["gain", "joint", "target", "frame", "weights", "offset", "note"]
+    names = ["gain", "joint", "target", "frame", "weights", "offset", "note", "mirrored"]
+    assert [f.name for f in spec_fields(_Reach)] == names
 
 
 @pytest.mark.parametrize(
@@ -84,6 +87,7 @@ def test_a_type_reads_its_fields_fills_defaults_and_echoes_them():
         ({"joint": 0, "target": [0, 0], "offset_deg": "1"}, "offset_deg (task 'r'): must be a number, got '1'"),
         ({"joint": 0, "target": [0, 0], "gain": -1}, "gain (task 'r'): must be a positive number of at most 1e+06"),
         ({"joint": 0, "target": [0, 0], "kk": 1}, "kk (task 'r'): unknown parameter(s) kk of a test_reach task"),
+        ({"joint": 0, "target": [0, 0], "mirrored": 1}, "mirrored (task 'r'): must be true or false, got 1"),
     ],
 )
 def test_errors_name_the_parameter_and_the_task_in_one_line(params, message):
@@ -93,7 +97,8 @@ def test_errors_name_the_parameter_and_the_task_in_one_line(params, message):
 
 
 def test_an_unknown_parameter_error_lists_what_the_type_takes():
-    with pytest.raises(TaskSpecError, match=r"it takes gain, joint, target, frame, weights, offset, offset_deg, note$"):
+    takes = "gain, joint, target, frame, weights, offset, offset_deg, note, mirrored"
+    with pytest.raises(TaskSpecError, match=rf"it takes {takes}$"):
         task_from_spec({"name": "r", "type": "test_reach", "joint": 0, "target": [0, 0], "kk": 1})
 
 

@@ -6,8 +6,8 @@ spec is read (from_spec: defaults, checks, errors with the parameter's path) and
         target: float = param(doc="q_d [rad]")
         k: float = param(default=1.0, doc="the task's weight k > 0", positive=True)
 
-A field's type says how its value is read and written: float (a finite number), int (an integer), str (a
-non-empty string), np.ndarray (a flat list of finite numbers), Trajectory (a target: a list, a number, or
+A field's type says how its value is read and written: float (a finite number), int (an integer), bool, str
+(a non-empty string), np.ndarray (a flat list of finite numbers), Trajectory (a target: a list, a number, or
 {type: linear|sine, ...}); ``X | None`` is optional: None means not given, and params leaves it out.
 param() adds the checks of one value and alternative keys; checks across fields go in __post_init__
 (after ``super().__post_init__()``, which checks and converts each field). Constructing the class in
@@ -35,6 +35,7 @@ from esb_core.tasks.spec import (
     check_positive,
     check_string,
     check_vector,
+    short,
 )
 from esb_core.tasks.trajectory import Trajectory, trajectory_from_value
 
@@ -97,6 +98,10 @@ class SpecField:
         if value is None and self.optional:
             return None
         p = self.param
+        if self.kind is bool:
+            if not isinstance(value, bool | np.bool_):
+                raise TaskSpecError(f"must be true or false, got {short(value)}")
+            return bool(value)
         if self.kind is float:
             return check_positive(value, p.maximum) if p.positive else check_number(value)
         if self.kind is int:
