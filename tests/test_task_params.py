@@ -96,6 +96,14 @@ def test_errors_name_the_parameter_and_the_task_in_one_line(params, message):
     assert str(exc.value).startswith(message) and "\n" not in str(exc.value)
 
 
+def test_a_key_from_the_spec_is_quoted_in_the_path_so_the_error_stays_one_line():
+    with pytest.raises(TaskSpecError) as exc:
+        task_from_spec({"name": "r", "type": "test_reach", "joint": 0, "target": [0, 0], "a\nb": 1})
+    assert str(exc.value).startswith("['a\\nb'] (task 'r'): unknown parameter(s) a b of a test_reach task")
+    assert TaskSpecError("x", ("tasks", 2, "target", "center")).at("s").path == ("s", "tasks", 2, "target", "center")
+    assert str(TaskSpecError("x", ("tasks", 2, "target", "center"))) == "tasks[2].target.center: x"
+
+
 def test_an_unknown_parameter_error_lists_what_the_type_takes():
     takes = "gain, joint, target, frame, weights, offset, offset_deg, note, mirrored"
     with pytest.raises(TaskSpecError, match=rf"it takes {takes}$"):

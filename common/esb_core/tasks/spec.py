@@ -64,10 +64,16 @@ class TaskSpecError(ValueError):
 
 
 def format_path(path: Sequence[str | int]) -> str:
-    """("tasks", 2, "target", "center") as tasks[2].target.center."""
+    """("tasks", 2, "target", "center") as tasks[2].target.center; a key that is no identifier (it came from
+    the spec: "a b", "x\\ny") quoted, as ['a b'], so that the path stays one line."""
     text = ""
     for item in path:
-        text += f"[{item}]" if isinstance(item, int) else f".{item}" if text else str(item)
+        if isinstance(item, int):
+            text += f"[{item}]"
+        elif not str(item).isidentifier():
+            text += f"[{str(item)!r}]"
+        else:
+            text += f".{item}" if text else str(item)
     return text
 
 
