@@ -157,8 +157,10 @@ def test_a_field_of_a_type_no_spec_can_hold_is_refused_with_its_name():
         def evaluate(self, model, t):
             return scalar(0.0, np.zeros(model.nq))
 
-    with pytest.raises(TypeError, match=r"Odd.when: a parameter's type must be a class or `X \| None`"):
+    with pytest.raises(TypeError, match=r"Odd.when: a parameter's type must be one of float, .* or `X \| None`"):
         spec_fields(Odd)
+    with pytest.raises(TaskSpecError, match=r"^task 'o': test_odd: Odd.when: a parameter's type must be"):
+        task_from_spec({"name": "o", "type": "test_odd"})  # what a spec's author sees
 
 
 def test_every_built_in_type_echoes_what_reads_back_the_same():

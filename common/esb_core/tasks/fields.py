@@ -11,8 +11,8 @@ A field's type says how its value is read and written: float (a finite number), 
 {type: linear|sine, ...}); ``X | None`` is optional: None means not given, and params leaves it out.
 param() adds the checks of one value and alternative keys; checks across fields go in __post_init__
 (after ``super().__post_init__()``, which checks and converts each field). Constructing the class in
-Python runs the same checks as reading a spec. Fields declared with dataclasses.field (no param) are
-parameters too, with no extra checks.
+Python runs the same checks as reading a spec. A field declared without param() is a parameter too,
+checked by its type alone.
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ from esb_core.tasks.spec import (
 from esb_core.tasks.trajectory import Trajectory, trajectory_from_value
 
 _KEY = "esb_param"  # the dataclass field's metadata key of its Param
+KINDS = (float, int, bool, str, np.ndarray, Trajectory)  # the types a parameter may have (or X | None)
 
 
 @dataclass(frozen=True)
@@ -117,9 +118,7 @@ class SpecField:
             if p.nonzero and np.linalg.norm(arr) < 1e-9:
                 raise TaskSpecError("must be a non-zero vector")
             return arr
-        if self.kind is Trajectory:
-            return trajectory_from_value(value, p.size)
-        return value  # a field of another type (dataclasses.field): the class checks it
+        return trajectory_from_value(value, p.size)  # KINDS holds no other type
 
     def dump(self, value: Any) -> Any:
         """The value as a spec holds it (lists and numbers)."""
@@ -234,6 +233,7 @@ def _kind(hint: Any, cls: type, name: str) -> tuple[type, bool]:
         rest = [a for a in args if a is not type(None)]
         if len(rest) == 1:
             return _kind(rest[0], cls, name)[0], True
-    if isinstance(hint, type):
+    if hint in KINDS:
         return hint, False
-    raise TypeError(f"{cls.__qualname__}.{name}: a parameter's type must be a class or `X | None`, got {hint!r}")
+    kinds = ", ".join(k.__name__ for k in KINDS)
+    raise TypeError(f"{cls.__name__}.{name}: a parameter's type must be one of {kinds} or `X | None`, got {hint!r}")
