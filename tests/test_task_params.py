@@ -231,6 +231,16 @@ def test_a_bad_scenario_file_is_one_line_naming_the_file(tmp_path):
     path.write_text("tasks: [\n")
     with pytest.raises(TaskSpecError, match=rf"^{path}: not valid YAML: "):
         load_scenario_specs(path)
+    path.write_text("tasks: " + "[" * 1500 + "]" * 1500)
+    with pytest.raises(TaskSpecError, match=rf"^{path}: nested 1500 levels deep \(\[ and \{{\), more than the 32 a"):
+        load_scenario_specs(path)
+    path.write_text("".join(" " * i + "a:\n" for i in range(600)))  # nested by indentation
+    with pytest.raises(TaskSpecError, match=rf"^{path}: nested too deeply to be read as YAML$"):
+        load_scenario_specs(path)
+    toml = tmp_path / "s.toml"
+    toml.write_text("tasks = " + "[" * 1500 + "]" * 1500)
+    with pytest.raises(TaskSpecError, match=rf"^{toml}: nested 1500 levels deep"):
+        load_scenario_specs(toml)
     with pytest.raises(TaskSpecError, match=r"no/such\.yaml: cannot read: No such file"):
         load_scenario_specs(tmp_path / "no" / "such.yaml")
     assert len(load_scenario_specs("paper_short")) == 5  # a shipped scenario by its name

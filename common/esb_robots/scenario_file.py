@@ -10,7 +10,7 @@ from typing import Any
 import yaml
 
 from esb_core.task_specs import SECTIONS, scenario_specs
-from esb_core.tasks.spec import TaskSpecError
+from esb_core.tasks.spec import MAX_SPEC_DEPTH, TaskSpecError, nesting_depth
 from esb_robots import scenario_path
 
 
@@ -27,13 +27,23 @@ def read_scenario(path: str | Path) -> Any:
         raise ScenarioFileError(f"{path}: cannot read: {exc.strerror}") from exc
     except UnicodeDecodeError as exc:
         raise ScenarioFileError(f"{path}: not a text file ({exc.reason} at byte {exc.start})") from exc
+    depth = nesting_depth(text)  # counted before parsing: both parsers recurse once per level
+    if depth > MAX_SPEC_DEPTH:
+        raise ScenarioFileError(
+            f"{path}: nested {depth} levels deep ([ and {{), more than the {MAX_SPEC_DEPTH} a scenario may have"
+        )
     try:
         if path.suffix == ".toml":
             return tomllib.loads(text)
         return yaml.safe_load(text)
     except (yaml.YAMLError, tomllib.TOMLDecodeError) as exc:
-        kind = "TOML" if path.suffix == ".toml" else "YAML"
-        raise ScenarioFileError(f"{path}: not valid {kind}: {' '.join(str(exc).split())}") from exc
+        raise ScenarioFileError(f"{path}: not valid {_kind(path)}: {' '.join(str(exc).split())}") from exc
+    except RecursionError:  # nesting by indentation, which nesting_depth does not count
+        raise ScenarioFileError(f"{path}: nested too deeply to be read as {_kind(path)}") from None
+
+
+def _kind(path: Path) -> str:
+    return "TOML" if path.suffix == ".toml" else "YAML"
 
 
 def load_scenario_specs(path_or_name: str | Path, sections: tuple[str, ...] = SECTIONS) -> list[dict[str, Any]]:
