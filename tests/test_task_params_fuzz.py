@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import json
 import math
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,6 +19,7 @@ from esb_core.limits import InputLimit
 from esb_core.task_specs import build_spec, scenario_specs, spec_from_json
 from esb_core.tasks import Task, TaskSpecError
 from esb_core.tasks.spec import MAX_GAIN, short
+from esb_robots.scenario_file import load_scenario_specs
 
 SETTINGS = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -187,3 +190,19 @@ def test_a_valid_spec_reads_back_from_its_echo(target, k, kind, other):
     again = build_spec(json.loads(json.dumps(echo)))  # as `esb task list` sends it and a scenario file holds it
     assert again.spec() == echo
     np.testing.assert_array_equal(again.target.value(0.7), task.target.value(0.7))
+
+
+yaml_like = st.text(alphabet=st.sampled_from(list("[]{}:,-'\"\n #&*!|>%@`tasksafetyname: type12.e")), max_size=120)
+
+
+@SETTINGS
+@given(st.sampled_from([".yaml", ".toml"]), st.text(max_size=120) | yaml_like)
+def test_any_scenario_file_gives_specs_or_a_one_line_error(suffix, text):
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / f"s{suffix}"
+        path.write_text(text, encoding="utf-8", errors="surrogatepass")
+        try:
+            load_scenario_specs(path)
+        except TaskSpecError as exc:
+            _check_error(exc)
+            assert str(exc).startswith(str(path))
