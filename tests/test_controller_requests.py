@@ -138,7 +138,7 @@ def position(**kw):
         (position(gain=float("inf")), "gain (task 'p3'): must be a positive number"),
         (position(gain=0), "gain (task 'p3'): must be a positive number"),
         (position(target=[True, False, True]), "target (task 'p3'): must be a list of numbers"),
-        (position(target=[0.4, 0.0]), "target has 2 entries"),
+        (position(target=[0.4, 0.0]), "target (task 'p3'): has 2 entries"),
         (position(name="empty"), "'empty' is reserved for the empty stack"),
         (position(name="p3 < v"), "may use only letters"),
         ('{"name": "p3", "type": "position", "frame": "ee", "target": [1' + "0" * 5000 + ", 0, 0]}", "not valid JSON"),

@@ -45,7 +45,7 @@ class InputLimit(Declared, ABC):
         """Raise TaskSpecError if the bounds do not fit this robot (one per joint)."""
         lo, _ = self.bounds()
         if lo.size != model.nq:
-            raise TaskSpecError(f"{self.name!r}: {lo.size} bounds given, the robot has {model.nq} joints")
+            raise TaskSpecError(f"{lo.size} bounds given, the robot has {model.nq} joints", (), self.name)
 
 
 def limit_from_spec(spec: Any) -> InputLimit:

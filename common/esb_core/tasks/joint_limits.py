@@ -35,7 +35,9 @@ class JointLimitTask(Task, type_name="joint_limits"):
     def validate(self, model: RobotModel) -> None:
         """One lower and one upper limit per joint."""
         if self.lower.size != model.nq:
-            raise TaskSpecError(f"task {self.name!r}: {self.lower.size} limits given, the robot has {model.nq} joints")
+            raise TaskSpecError(
+                f"{self.lower.size} limits given, the robot has {model.nq} joints", ("lower",), self.name
+            )
 
     def evaluate(self, model: RobotModel, t: float) -> TaskValue:
         """h = [q1+ - q1, q1 - q1-, ...] [rad] with the constant gradient rows -e_j, +e_j."""

@@ -94,9 +94,9 @@ class LookAtTask(Task, Measured, type_name="look_at"):
         """The frame exists and desired (and a geometric target) has the workspace's dimension."""
         model.check_frame(self.frame)
         if self.desired.size != model.dim:
-            raise TaskSpecError(f"task {self.name!r}: desired must have {model.dim} entries for this robot")
+            raise TaskSpecError(f"must have {model.dim} entries for this robot", ("desired",), self.name)
         if self.target is not None and self.target.size != model.dim:
-            raise TaskSpecError(f"task {self.name!r}: target must have {model.dim} entries for this robot")
+            raise TaskSpecError(f"must have {model.dim} entries for this robot", ("target",), self.name)
 
     def target_in_frame(self, model: RobotModel, t: float) -> np.ndarray:
         """p [m]: the target in the frame at the model's q."""

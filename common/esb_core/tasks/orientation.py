@@ -48,9 +48,9 @@ class OrientationTask(Task, type_name="orientation"):
         """The frame exists; planar robots need `angle`, 3-D ones `axis` and `direction`."""
         model.check_frame(self.frame)
         if model.dim == 2 and self.angle is None:
-            raise TaskSpecError(f"task {self.name!r}: a planar robot needs `angle`")
+            raise TaskSpecError("missing; a planar robot needs `angle`", ("angle",), self.name)
         if model.dim == 3 and self.axis is None:
-            raise TaskSpecError(f"task {self.name!r}: a 3-D robot needs `axis` and `direction`")
+            raise TaskSpecError("missing; a 3-D robot needs `axis` and `direction`", ("axis",), self.name)
 
     def evaluate(self, model: RobotModel, t: float) -> TaskValue:
         """h, dh/dq = -k e dtheta/dq (planar) or -k (R a - d)^T (-[R a]_x J_omega) (3-D); dh/dt = 0."""

@@ -25,7 +25,7 @@ class PositionTask(Task, type_name="position"):
         model.check_frame(self.frame)
         if self.target.size != model.dim:
             raise TaskSpecError(
-                f"task {self.name!r}: target has {self.target.size} entries, this robot's workspace is {model.dim}-D"
+                f"has {self.target.size} entries, this robot's workspace is {model.dim}-D", ("target",), self.name
             )
 
     def evaluate(self, model: RobotModel, t: float) -> TaskValue:
@@ -61,7 +61,7 @@ class CoordinateTask(Task, type_name="coordinate"):
         """The frame exists and so does the axis in this workspace."""
         model.check_frame(self.frame)
         if self.AXES[self.axis] >= model.dim:
-            raise TaskSpecError(f"task {self.name!r}: axis {self.axis} does not exist in a {model.dim}-D workspace")
+            raise TaskSpecError(f"{self.axis} does not exist in a {model.dim}-D workspace", ("axis",), self.name)
 
     def evaluate(self, model: RobotModel, t: float) -> TaskValue:
         """h, dh/dq = -k e J_axis, dh/dt = k e dz_d/dt with e = p_axis(q) - z_d(t)."""
