@@ -2,10 +2,11 @@
 that turn ``{"name": ..., "type": ..., **params}`` into an object.
 
 A type registers itself under its type name when its class is defined (``class PostureTask(Task,
-type_name="posture")``), so a class defined anywhere, in a module of one's own too, is usable by name in
-scenario files, `esb task add` and the controller. Modules named in ``ESB_TASK_MODULES`` (comma-separated,
-importable: their folder on PYTHONPATH) are imported before the first look-up of a type, in every process
-that reads specs (the controller and the `esb` command alike).
+type_name="posture")``) and reads its parameters from its declared fields (esb_core.tasks.fields), errors
+carrying the parameter's path (TaskSpecError); so a class defined anywhere, in a module of one's own too,
+is usable by name in scenario files, `esb task add` and the controller. Modules named in
+``ESB_TASK_MODULES`` (comma-separated, importable: their folder on PYTHONPATH) are imported before the
+first look-up of a type, in every process that reads specs (the controller and the `esb` command alike).
 
 Limits of what a spec may hold, checked before it is parsed (a spec comes from a file or the network):
 at most MAX_SPEC_BYTES of text, nested at most MAX_SPEC_DEPTH levels, names the stack syntax can parse,
@@ -252,8 +253,9 @@ def load_task_modules(modules: str | None = None) -> list[str]:
 class TypeRegistry(Generic[T]):
     """Types by their type name, and the one way from a spec to an object of one of them.
 
-    A registered class has ``from_spec(name, params)``, which pops every parameter it uses from params (a
-    copy of the spec without name and type); what is left is reported as unknown."""
+    A registered class has ``from_spec(name, params)`` (derived from its fields, esb_core.tasks.fields),
+    which pops every parameter it uses from params (a copy of the spec without name and type); what is left
+    is reported as unknown."""
 
     def __init__(self, what: str):
         self.what = what  # "task" or "limit", for messages
