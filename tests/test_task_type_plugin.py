@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import os
 import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -49,6 +50,8 @@ class PostureTask(Task, type_name="posture"):
         return -self.k * float(qd[self.joint]) ** 2
 
 
+# This checkout's esb (the interpreter running the tests), not whichever `esb` PATH finds first.
+ESB = (sys.executable, "-m", "esb_supervisor")
 UNTIL = 60.0  # [s of sim time]: lockstep runs faster than real time, and the `esb` calls take seconds
 MAX_U = 0.2  # [rad/s] the joint velocity limit: the posture tasks alone would ask for up to 0.45
 W1 = {"name": "w1", "type": "posture", "joint": 0, "target": 0.5, "k": 1.0}  # from DEFAULT_Q0's 0
@@ -92,14 +95,12 @@ def run(tmp_path_factory):
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(here.parent), env.get("PYTHONPATH", "")) if p)
 
     def esb(*args: str) -> subprocess.CompletedProcess:
-        return subprocess.run(
-            ["esb", *args, "--connect", endpoint], env=env, capture_output=True, text=True, timeout=60
-        )
+        return subprocess.run([*ESB, *args, "--connect", endpoint], env=env, capture_output=True, text=True, timeout=60)
 
     up = Process(
         # --no-camera: no camera and no vision (the posture task does not look; the run is faster)
         [
-            *("esb", "up", "--lockstep", "--no-camera", "--scenario", str(path), "--until", str(UNTIL), "--no-log"),
+            *(*ESB, "up", "--lockstep", "--no-camera", "--scenario", str(path), "--until", str(UNTIL), "--no-log"),
             "--connect",
             endpoint,
         ],
