@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 HINT = 'pip install "esb-stack[all]"'
 
 # The import names the extras bring (sim: mujoco, example-robot-data, opencv; vision: opencv, pupil-apriltags;
-# system: zenoh, protobuf, mcap, foxglove, matplotlib, pyyaml, pydantic, zstandard): none may load with the core.
+# system: zenoh, protobuf, mcap, foxglove, matplotlib, pydantic, zstandard): none may load with the core.
 EXTRAS_MODULES = [
     "mujoco",
     "example_robot_data",
@@ -32,7 +32,6 @@ EXTRAS_MODULES = [
     "foxglove",
     "foxglove_schemas_protobuf",
     "matplotlib",
-    "yaml",
     "pydantic",
     "zstandard",
 ]
