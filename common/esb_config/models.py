@@ -1,0 +1,239 @@
+"""The system description: every setting of every service, defined once, typed, with its unit and default.
+
+A system file (YAML or JSON) holds one `System`. Unknown keys are errors; each default is what `esb up` does
+without the setting. `esb config show` prints the resolved description (esb_config.resolve) with every
+default filled in; `esb config check FILE` reports each problem on one line with its path.
+
+Units: seconds [s] of simulation time unless a field says wall time; angles in rad; rates in Hz.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+DEFAULT_ROUTER = "tcp/127.0.0.1:7447"
+DEFAULT_MODEL = "iiwa7"
+DEFAULT_RT_PRIORITY = 50  # a realtime run's controller priority (the simulator runs one above)
+MAX_RT_PRIORITY = 97  # the controller's highest: the simulator gets one more, 98 (esb_runtime.realtime)
+LOCKSTEP_SESSION_MODE = "client"  # lockstep runs every session as a client of the router (esb_supervisor.launcher)
+
+Name = Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]+$", min_length=1, max_length=64)]
+Endpoint = Annotated[str, Field(pattern=r"^[a-z0-9]+/\S+$", description="a Zenoh endpoint, e.g. tcp/127.0.0.1:7447")]
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+
+
+class Section(BaseModel):
+    """A part of the description: unknown keys are errors, values are checked as given (no silent coercion of
+    a string to a number)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True, validate_default=True)
+
+
+class QPWeightsSettings(Section):
+    """Cost weights of the controller's QPs (13) and (7)/(12), chosen on the iiwa 7 at 3 ms with the paper's tasks
+    (the reasons are in esb_controller.config's docstring). l of eqs. (7) and (12) is taken equal to l_delta."""
+
+    l_delta: Positive = Field(default=300.0, description="slack weight of eq. (13) (and l of eqs. 7, 12)")
+    l_v: Positive = Field(default=10.0, description="relaxation weight of eq. (13)")
+    kappa: float = Field(
+        default=1e4, gt=1, allow_inf_nan=False, description="priority ratio of K (eq. 14) and V (eq. 15)"
+    )
+
+
+class ControllerSettings(Section):
+    """The controller service (esb_controller): its QPs, solver, stack transitions and limits."""
+
+    kind: Literal["esb", "hqp"] = Field(
+        default="esb", description="esb: one QP (13) per stack (the paper's); hqp: the strict-hierarchy baseline"
+    )
+    solver: Literal["osqp", "daqp"] = Field(default="osqp", description="primary QP solver (esb_core.solvers)")
+    prioritization: Literal["none", "fixed", "relaxed"] = Field(default="relaxed", description="QP (7), (12) or (13)")
+    weights: QPWeightsSettings = Field(default_factory=QPWeightsSettings)
+    transition_time: float = Field(default=1.5, ge=0, allow_inf_nan=False, description="stack blend T of Prop. 7 [s]")
+    vision_max_age: Positive = Field(
+        default=0.25, description="oldest usable tag detection [s]; older suspends a vision task"
+    )
+    max_tasks: int = Field(default=64, ge=1, description="most tasks and limits held (start-up and task.add together)")
+    conflict_tol: Positive = Field(default=1e-3, description="slack delta above which a task is reported as yielding")
+    torque_damping: float = Field(
+        default=50.0,
+        ge=0,
+        allow_inf_nan=False,
+        description="torque mode: nominal torque g(q) - damping qdot [Nm s/rad]",
+    )
+    torque_gain2: Positive = Field(
+        default=4.0, description="torque mode: gamma' of the auxiliary CBF rows, eq. 50 [1/s]"
+    )
+    tag_source: Literal["vision", "simulator"] | None = Field(
+        default=None,
+        description="whose tag detections the look-at tasks take; None: vision with the camera on, else the "
+        "simulator's true pose",
+    )
+    lockstep_tag_delay: int = Field(
+        default=10, ge=1, description="lockstep: cycles from a frame to its detection's use"
+    )
+    lockstep_tag_timeout: Positive = Field(
+        default=1.0, description="lockstep: longest wait for a detection [s wall time]"
+    )
+
+
+class SimulatorSettings(Section):
+    """The simulated driver (esb_simulator): its watchdog and lockstep pacing."""
+
+    watchdog_cycles: int = Field(default=5, ge=1, description="hold after this many cycles without a fresh command")
+    lockstep_timeout: Positive = Field(
+        default=1.0, description="lockstep: wait for a command before a miss [s wall time]"
+    )
+
+
+class CameraSettings(Section):
+    """The wrist camera the simulator renders; off: no images and no vision, the tag's true pose instead."""
+
+    enabled: bool = Field(default=True, description="render images and run vision (False: `esb up --no-camera`)")
+    rate_hz: Positive = Field(default=30.0, description="frame rate [Hz of simulation time]")
+    width: int = Field(default=320, ge=16, le=1280, description="image width [px]")
+    height: int = Field(default=240, ge=16, le=960, description="image height [px]")
+
+
+class VisionSettings(Section):
+    """The tag detector (esb_vision)."""
+
+    tag_id: int = Field(default=0, ge=0, description="tag36h11 id (esb_robots.scene.TAG_ID)")
+    tag_size: Positive = Field(default=0.12, description="edge of the tag's outer black square [m]")
+    max_rate: Positive = Field(
+        default=30.0, description="most frames processed per second [Hz wall time], not in lockstep"
+    )
+    backend: Literal["aruco", "pupil"] = Field(default="aruco", description="tag detector (esb_vision.detector)")
+
+
+class Robot(Section):
+    """One robot: its arm, its driver and where it runs, its start pose and scenario, and its services' settings."""
+
+    name: Name | None = Field(
+        default=None, description="the keys esb/<name>/...; None: the model's own key (iiwa7: iiwa)"
+    )
+    model: str = Field(
+        default=DEFAULT_MODEL, min_length=1, description="a shipped arm (`esb models`) or a .urdf/MJCF path"
+    )
+    ee_frame: str | None = Field(default=None, description="the description's end-effector frame (required for a path)")
+    camera_frame: str | None = Field(
+        default=None, description="the frame the wrist camera is fixed to (default: the EE)"
+    )
+    driver: Literal["simulator"] = Field(default="simulator", description="what moves the arm (a real driver: later)")
+    host: Name = Field(default="local", description="the host (hosts[].name) its services run on")
+    start_pose: list[Annotated[float, Field(allow_inf_nan=False)]] | None = Field(
+        default=None, min_length=1, description="start configuration [rad]; None: the arm's own"
+    )
+    scenario: str | None = Field(default=None, description="scenario file or shipped name; None: the arm's own")
+    mode: Literal["velocity", "torque"] = Field(
+        default="velocity", description="the joint interface (esb_runtime.modes)"
+    )
+    camera: CameraSettings = Field(default_factory=CameraSettings)
+    controller: ControllerSettings = Field(default_factory=ControllerSettings)
+    simulator: SimulatorSettings = Field(default_factory=SimulatorSettings)
+    vision: VisionSettings = Field(default_factory=VisionSettings)
+
+
+class RecorderSettings(Section):
+    """The recorder (esb_recorder): one MCAP of everything on esb/**, and an optional live Foxglove view."""
+
+    enabled: bool = Field(default=True, description="record (False: `esb up --no-log`)")
+    log: Path | None = Field(default=None, description="the MCAP file; None: logs/run-<time>.mcap", strict=False)
+    foxglove: bool = Field(default=False, description="serve the live data to Foxglove")
+    foxglove_port: int = Field(default=8765, ge=1, le=65535, description="Foxglove WebSocket port")
+    foxglove_host: str = Field(
+        default="127.0.0.1", min_length=1, description="address it binds (0.0.0.0 in a container)"
+    )
+    images: Literal["jpeg", "png", "raw"] = Field(default="jpeg", description="how camera images are stored")
+    jpeg_quality: int = Field(default=85, ge=0, le=100, description="JPEG quality (libjpeg's 0..100)")
+    image_rate: Positive | None = Field(
+        default=None, description="most images stored per second [Hz]; None: every frame"
+    )
+
+
+class NetworkSettings(Section):
+    """The Zenoh network: the router every service connects to, session mode, access control."""
+
+    router: Endpoint = Field(
+        default=DEFAULT_ROUTER, description="endpoint the router listens on and every service connects to"
+    )
+    mode: Literal["peer", "client"] = Field(
+        default="peer", description="services' session mode; lockstep and secure runs are clients of the router"
+    )
+    secure: bool = Field(
+        default=False, description="authenticate every service, enforce the access rules (esb up --secure)"
+    )
+    multicast_scouting: bool = Field(
+        default=False, description="Zenoh multicast scouting (off: explicit endpoints only)"
+    )
+    lease_ms: int = Field(default=1000, ge=100, description="how long a silent link stays up [ms wall time]")
+
+
+class Host(Section):
+    """A machine services run on."""
+
+    name: Name
+    address: str = Field(default="127.0.0.1", min_length=1, description="how the other hosts reach it")
+
+
+class RunSettings(Section):
+    """How `esb up` runs the system."""
+
+    lockstep: bool = Field(default=False, description="the simulator steps only when the controller has answered")
+    until: float | None = Field(
+        default=None, ge=0, allow_inf_nan=False, description="stop at this time [s]; None: the end"
+    )
+    on_failure: Literal["restart", "stop"] = Field(
+        default="restart", description="a service that dies: restart it, or stop"
+    )
+    rt_priority: int | None = Field(
+        default=None,
+        ge=0,
+        le=MAX_RT_PRIORITY,
+        description=f"SCHED_FIFO priority of the controller (the simulator one above); None: "
+        f"{DEFAULT_RT_PRIORITY}, 0 in lockstep; 0: normal scheduling",
+    )
+
+
+class System(Section):
+    """A whole system: its robots, the recorder, the network, the hosts and how `esb up` runs it."""
+
+    robots: list[Robot] = Field(default_factory=lambda: [Robot()], min_length=1)
+    recorder: RecorderSettings = Field(default_factory=RecorderSettings)
+    network: NetworkSettings = Field(default_factory=NetworkSettings)
+    hosts: list[Host] = Field(default_factory=lambda: [Host(name="local")], min_length=1)
+    run: RunSettings = Field(default_factory=RunSettings)
+
+    @model_validator(mode="after")
+    def _names_refer(self) -> System:
+        """Host names and robot names are unique; each robot's host is one of the hosts."""
+        hosts = [h.name for h in self.hosts]
+        problems = [f"hosts[{i}].name: a second host of that name, got {n!r}" for i, n in _repeats(hosts)]
+        problems += [
+            f"robots[{i}].host: must be one of hosts[].name {hosts}, got {r.host!r}"
+            for i, r in enumerate(self.robots)
+            if r.host not in hosts
+        ]
+        names = [r.name for r in self.robots]
+        problems += [f"robots[{i}].name: a second robot of that name, got {n!r}" for i, n in _repeats(names)]
+        if problems:
+            raise ValueError("\n".join(problems))
+        return self
+
+    def robot(self, name: str | None) -> Robot:
+        """The robot called `name`, or the only one (None); KeyError naming the robots otherwise."""
+        if name is None and len(self.robots) == 1:
+            return self.robots[0]
+        for robot in self.robots:
+            if robot.name == name:
+                return robot
+        raise KeyError(f"no robot {name!r} in the system (robots: {', '.join(str(r.name) for r in self.robots)})")
+
+
+def _repeats(names: Sequence[str | None]) -> list[tuple[int, str | None]]:
+    """(index, name) of each name seen before it in the list (None never counts: it is resolved later)."""
+    return [(i, n) for i, n in enumerate(names) if n is not None and n in names[:i]]
