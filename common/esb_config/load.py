@@ -11,6 +11,7 @@ Nothing but SystemFileError leaves these functions for bad input.
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,7 @@ from pydantic import ValidationError
 from esb_config.models import System
 
 CONFIG_ENV = "ESB_CONFIG"  # the system file a service reads its section from (docker; `esb up` passes --config)
+PLAIN_KEY = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 GOT_CHARS = 60  # the longest value quoted in a problem line
 
 
@@ -101,7 +103,9 @@ def problem_line(error: Mapping[str, Any]) -> str:
     bounds = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<", "less_than_equal": "<="}
     if kind in bounds:
         limit = next(iter(ctx.values()), "?")
-        message = f"must be {bounds[kind]} {limit}"
+        message = (
+            f"must be {bounds[kind]} {limit:g}" if isinstance(limit, int | float) else f"must be {bounds[kind]} {limit}"
+        )
     elif kind == "string_pattern_mismatch":
         message = f"must match {ctx.get('pattern', '?')}"
     elif kind == "literal_error":
@@ -115,12 +119,15 @@ def problem_line(error: Mapping[str, Any]) -> str:
 
 
 def _path(loc: Any) -> str:
+    """`robots[0].controller.kappa`; a key that is not a plain name is quoted, `network['a b']`."""
     text = ""
     for part in loc:
         if isinstance(part, int):
             text += f"[{part}]"
+        elif isinstance(part, str) and PLAIN_KEY.match(part):
+            text += ("." if text else "") + part
         else:
-            text += ("." if text else "") + str(part)
+            text += f"[{part!r}]"
     return text or "(top)"
 
 
