@@ -62,21 +62,15 @@ def test_priority_zero_changes_nothing_and_out_of_range_is_refused():
         realtime.make_realtime(99)
 
 
-def test_the_flag_takes_the_environment_and_rejects_bad_values(monkeypatch, capsys):
-    def parse(argv):
+def test_the_flag_takes_its_default_and_rejects_bad_values(capsys):
+    def parse(argv, default=0):
         parser = argparse.ArgumentParser(prog="svc")
-        realtime.add_priority_flag(parser)
+        realtime.add_priority_flag(parser, default)
         return parser.parse_args(argv).rt_priority
 
-    monkeypatch.delenv("ESB_RT_PRIORITY", raising=False)
     assert parse([]) == 0 and parse(["--rt-priority", "40"]) == 40
-    monkeypatch.setenv("ESB_RT_PRIORITY", "30")
-    assert parse([]) == 30 and parse(["--rt-priority", "0"]) == 0
+    assert parse([], 30) == 30 and parse(["--rt-priority", "0"], 30) == 0  # the system file's, under the flag
     for bad in (["--rt-priority", "120"], ["--rt-priority", "high"]):
         with pytest.raises(SystemExit):
             parse(bad)
         assert "--rt-priority" in capsys.readouterr().err
-    monkeypatch.setenv("ESB_RT_PRIORITY", "fast")
-    with pytest.raises(SystemExit):
-        parse([])
-    assert "'fast' is not an integer" in capsys.readouterr().err

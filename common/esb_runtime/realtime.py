@@ -220,14 +220,14 @@ def priority_arg(text: str) -> int:
     return value
 
 
-def add_priority_flag(parser: argparse.ArgumentParser, env: str = "ESB_RT_PRIORITY") -> None:
-    """--rt-priority N [env ESB_RT_PRIORITY, default 0]: the one definition the 3 ms services share."""
-    # A string default goes through `type` as well, so a bad ESB_RT_PRIORITY is reported like a bad flag.
+def add_priority_flag(parser: argparse.ArgumentParser, default: int = 0) -> None:
+    """--rt-priority N (default: `default`, the system file's run.rt_priority under `esb up`, else 0): the one
+    definition the 3 ms services share."""
     parser.add_argument(
         "--rt-priority",
         type=priority_arg,
-        default=os.environ.get(env, "0").strip() or "0",
+        default=default,
         metavar="N",
         help=f"SCHED_FIFO priority 1..{MAX_PRIORITY} of the 3 ms loop, locked memory, "
-        f"no deep CPU idle; 0: normal scheduling (env {env}, default 0)",
+        "no deep CPU idle; 0: normal scheduling (default %(default)s)",
     )

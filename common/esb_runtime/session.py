@@ -1,9 +1,12 @@
-"""Zenoh session configuration and publisher QoS for every esb service.
+"""Zenoh session configuration and publisher QoS for every esb service, and the one connection helper every
+service and every `esb` command opens its session with.
 
-Sessions are peers connected to a router (`esb router`); multicast scouting is off. Endpoints come
-from, in order: an explicit argument, ESB_ZENOH_CONNECT / ESB_ZENOH_LISTEN (comma-separated), a JSON5
-file named by ESB_ZENOH_CONFIG, or the default router at tcp/127.0.0.1:7447. ESB_ZENOH_MODE=client makes
-services clients of the router, so that all traffic passes it (where it enforces access control).
+Sessions are peers connected to a router (`esb router`); multicast scouting is off. Where a session connects,
+listens and in which mode comes from the system file's `network` section (esb_config.models.NetworkSettings:
+the router's endpoint, the mode, secure mode), over which --connect / --listen / --mode flags win
+(add_connection_arguments, session_config). The one environment variable is ESB_ZENOH_CONFIG: a Zenoh JSON5
+file (a service's credentials, `esb up --secure` and the Docker deployment) whose settings the others are
+written over; its own mode is kept unless one is given.
 """
 
 from __future__ import annotations
@@ -23,15 +26,17 @@ from dataclasses import dataclass, field
 
 import zenoh
 
+from esb_config.models import DEFAULT_ROUTER, LOCKSTEP_SESSION_MODE, NetworkSettings
 from esb_runtime.topics import Qos, Topic
 
-DEFAULT_ROUTER = "tcp/127.0.0.1:7447"
+CREDENTIALS_ENV = "ESB_ZENOH_CONFIG"  # a Zenoh JSON5 file: credentials and TLS (the one session variable)
+MODES = ("peer", "client")
 
 
 def parse_endpoints(values: str | Iterable[str] | None) -> list[str] | None:
     """Zenoh endpoints from a flag that may repeat (`action="append"`) or an environment variable, each value
-    a comma-separated list; blanks are dropped. None when not given, so that SessionConfig.from_env falls
-    back to the environment; an explicit empty value gives [] (no endpoints)."""
+    a comma-separated list; blanks are dropped. None when not given, so that the network section's endpoints
+    apply; an explicit empty value gives [] (no endpoints)."""
     if values is None:
         return None
     if isinstance(values, str):
@@ -39,7 +44,6 @@ def parse_endpoints(values: str | Iterable[str] | None) -> list[str] | None:
     return [e.strip() for v in values for e in v.split(",") if e.strip()]
 
 
-LOSSLESS_ENV = "ESB_ZENOH_LOSSLESS"
 LOSSLESS_LEASE_MS = 30_000  # [ms] how long a lossless session's link may stay silent (a reader busy writing)
 LOSSLESS_WAIT_US = 60_000_000  # [us] how long a lossless session's blocked queue waits before closing the link
 
@@ -48,42 +52,62 @@ LOSSLESS_WAIT_US = 60_000_000  # [us] how long a lossless session's blocked queu
 class SessionConfig:
     """How a service's Zenoh session is opened: mode, endpoints, an optional JSON5 file, scouting, lease."""
 
-    mode: str = "peer"  # "peer", "client" or "router"
+    mode: str | None = "peer"  # "peer", "client" or "router"; None: the config file's own (else peer)
     connect: list[str] = field(default_factory=list)
     listen: list[str] = field(default_factory=list)
     config_file: str | None = None
     multicast_scouting: bool = False
     lease_ms: int = 1000  # [ms] bounds how long a frozen peer looks alive
-    # Lossless (lockstep, ESB_ZENOH_LOSSLESS=1): a session that waits on a slow reader must not be given up for
+    # Lossless (lockstep): a session that waits on a slow reader must not be given up for
     # it. A reader's full receive channel stops its Zenoh thread from reading the link; with the 1 s lease the
     # other side then closed the link (seconds of samples lost on a starved machine), and a queue blocked for
     # Zenoh's 5 s (block/wait_before_close) closes it too.
     lossless: bool = False
 
     @classmethod
+    def from_network(
+        cls,
+        network: NetworkSettings | None = None,
+        *,
+        lockstep: bool = False,
+        mode: str | None = None,
+        connect: list[str] | None = None,
+        listen: list[str] | None = None,
+    ) -> SessionConfig:
+        """The session of a service or an `esb` command in the system whose network section is `network` (None:
+        the default one): connected to its router (or `connect`), listening on `listen`, a client of the router
+        in lockstep and secure runs, lossless in lockstep; `mode` wins over all of that. With ESB_ZENOH_CONFIG
+        (credentials) and no mode given, the file's own mode holds."""
+        network = network or NetworkSettings()
+        config_file = os.environ.get(CREDENTIALS_ENV) or None
+        if mode is None:
+            if lockstep or network.secure:
+                mode = LOCKSTEP_SESSION_MODE
+            elif config_file is None or network.mode != "peer":
+                mode = network.mode
+        return cls(
+            mode=mode,
+            connect=connect if connect is not None else ([] if mode == "router" else [network.router]),
+            listen=listen or [],
+            config_file=config_file,
+            multicast_scouting=network.multicast_scouting,
+            lease_ms=network.lease_ms,
+            lossless=lockstep,
+        )
+
+    @classmethod
     def from_env(
         cls, mode: str = "peer", connect: list[str] | None = None, listen: list[str] | None = None
     ) -> SessionConfig:
-        """The configuration with the given endpoints, the ESB_ZENOH_* variables for those that are None
-        (see the module's docstring), and the default router for a peer that has neither."""
-        env = os.environ
-        if mode != "router":
-            mode = env.get("ESB_ZENOH_MODE") or mode
-        return cls(
-            mode=mode,
-            connect=connect
-            if connect is not None
-            else (parse_endpoints(env.get("ESB_ZENOH_CONNECT")) or ([] if mode == "router" else [DEFAULT_ROUTER])),
-            listen=listen if listen is not None else parse_endpoints(env.get("ESB_ZENOH_LISTEN")) or [],
-            config_file=env.get("ESB_ZENOH_CONFIG") or None,
-            multicast_scouting=env.get("ESB_ZENOH_MULTICAST", "0") == "1",
-            lossless=env.get(LOSSLESS_ENV, "0") == "1",
-        )
+        """from_network() of the default network (the router at DEFAULT_ROUTER), with the given mode and
+        endpoints; the one variable read is ESB_ZENOH_CONFIG."""
+        return cls.from_network(mode=None if mode == "peer" else mode, connect=connect, listen=listen)
 
     def to_zenoh(self) -> zenoh.Config:
         """The zenoh.Config: the file's settings (if any) with this configuration's values written over them."""
         conf = zenoh.Config.from_file(self.config_file) if self.config_file else zenoh.Config()
-        conf.insert_json5("mode", json.dumps(self.mode))
+        if self.mode is not None or not self.config_file:
+            conf.insert_json5("mode", json.dumps(self.mode or "peer"))
         if self.connect:
             conf.insert_json5("connect/endpoints", json.dumps(self.connect))
         if self.listen:
@@ -98,12 +122,12 @@ class SessionConfig:
 
 
 def open_session(config: SessionConfig | None = None) -> zenoh.Session:
-    """A Zenoh session opened with `config` (default: SessionConfig.from_env()); raises zenoh.ZError.
+    """A Zenoh session opened with `config` (default: SessionConfig.from_network()); raises zenoh.ZError.
 
     Zenoh's own log goes to stderr at level error, or as $RUST_LOG says (e.g. RUST_LOG=zenoh=warn): a session
     the router closed (a lease that expired, a blocked queue given up) is otherwise silent."""
     _init_zenoh_log()
-    return zenoh.open((config or SessionConfig.from_env()).to_zenoh())
+    return zenoh.open((config or SessionConfig.from_network()).to_zenoh())
 
 
 @functools.cache
@@ -255,3 +279,37 @@ def positive_float(text: str) -> float:
     if not value > 0:
         raise argparse.ArgumentTypeError(f"{text!r} must be positive")
     return value
+
+
+def add_connection_arguments(parser: argparse.ArgumentParser, *, listen: bool = True) -> None:
+    """--connect, --listen and --session-mode, the same way for every service and `esb` command (as zenoh-python's
+    examples share one add_config_arguments); session_config() reads them."""
+    parser.add_argument(
+        "--connect",
+        action="append",
+        metavar="ENDPOINT",
+        help="Zenoh endpoint(s) to connect to, repeatable or comma-separated (default: the system file's "
+        f"network.router, {DEFAULT_ROUTER})",
+    )
+    if listen:
+        parser.add_argument(
+            "--listen", action="append", metavar="ENDPOINT", help="Zenoh endpoint(s) to listen on (default: none)"
+        )
+    parser.add_argument(
+        "--session-mode",
+        choices=MODES,
+        help="Zenoh session mode (default: the system file's network.mode; client in lockstep and secure runs)",
+    )
+
+
+def session_config(
+    args: argparse.Namespace, network: NetworkSettings | None = None, *, lockstep: bool = False
+) -> SessionConfig:
+    """The session the flags of add_connection_arguments ask for, over the network section (None: the default)."""
+    return SessionConfig.from_network(
+        network,
+        lockstep=lockstep,
+        mode=getattr(args, "session_mode", None),
+        connect=parse_endpoints(getattr(args, "connect", None)),
+        listen=parse_endpoints(getattr(args, "listen", None)),
+    )
