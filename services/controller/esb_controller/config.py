@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from esb_config.load import SystemFileError
-from esb_config.models import ControllerSettings, QPWeightsSettings
+from esb_config.models import ControllerSettings
 from esb_config.service import add_config_argument, check_flags, settings_for
 from esb_core.qp import Prioritization, QPWeights
 from esb_core.solvers import SOLVERS
@@ -158,7 +158,7 @@ class ControllerServiceConfig:
                     kind=a.controller,
                     solver=a.solver,
                     prioritization=a.prioritization,
-                    weights=QPWeightsSettings(l_delta=a.l_delta, l_v=a.l_v, kappa=a.kappa),
+                    weights=dict(l_delta=a.l_delta, l_v=a.l_v, kappa=a.kappa),
                     transition_time=a.transition_time,
                     vision_max_age=a.vision_max_age,
                     max_tasks=a.max_tasks,
