@@ -1,5 +1,5 @@
-"""Which arm a recording ran: the recorder writes ESB_MODEL (default: the iiwa 7) into its run metadata and
-`esb log info` shows it, as text and JSON; a log from before there were other arms shows it unknown / null.
+"""Which arm a recording ran: the recorder writes its robot's model (the system file's; default: the iiwa 7) into its
+run metadata and `esb log info` shows it, as text and JSON; a log from before there were other arms shows it unknown / null.
 Logs are scripted (esb_testing.scripted_log); test_log_recorder checks a real recording."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from esb_recorder.recorder import RecorderConfig, model_from_env
-from esb_robots.catalog import DEFAULT_MODEL, MODEL_ENV
+from esb_recorder.cli import add_arguments, recorder_config
+from esb_robots.catalog import DEFAULT_MODEL
 from esb_supervisor.cli import main
 from esb_testing.scripted_log import Cycle, write_log
 
@@ -37,10 +37,15 @@ def test_an_older_log_without_a_model(tmp_path: Path, capsys: pytest.CaptureFixt
     assert json.loads(info(capsys, path, "--json"))["model"] is None
 
 
-def test_the_recorder_takes_the_model_from_the_environment(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.delenv(MODEL_ENV, raising=False)
-    assert model_from_env() == DEFAULT_MODEL == RecorderConfig(tmp_path / "a.mcap").model
-    monkeypatch.setenv(MODEL_ENV, "")  # set but empty, as compose leaves an unset variable: the default
-    assert model_from_env() == DEFAULT_MODEL
-    monkeypatch.setenv(MODEL_ENV, "/arms/my_arm.urdf")  # a user's description: recorded as given
-    assert RecorderConfig(tmp_path / "b.mcap").model == "/arms/my_arm.urdf"
+def test_the_recorder_takes_the_model_from_the_system_file(tmp_path: Path) -> None:
+    def model(*argv: str) -> str:
+        import argparse
+
+        parser = argparse.ArgumentParser()
+        add_arguments(parser)
+        return recorder_config(parser.parse_args(["--dir", str(tmp_path), *argv])).model
+
+    assert model() == DEFAULT_MODEL
+    system = tmp_path / "system.yaml"
+    system.write_text("robots:\n  - {model: /arms/my_arm.urdf, ee_frame: tool0, scenario: x.yaml}\n")
+    assert model("--config", str(system)) == "/arms/my_arm.urdf"  # a user's description: recorded as given

@@ -52,18 +52,24 @@ def settings_for(argv: Sequence[str] | None) -> ServiceSettings:
     pre.add_argument("--config")
     pre.add_argument("--robot")
     known, _ = pre.parse_known_args(argv)
-    path = known.config or os.environ.get(CONFIG_ENV) or None
+    return settings_named(known.config, known.robot)
+
+
+def settings_named(config: str | None, robot: str | None) -> ServiceSettings:
+    """The system in the file `config` (None: $ESB_CONFIG, else the built-in default) and its robot `robot`
+    (None, or a name the file's only robot does not have: that robot, under that name); SystemFileError."""
+    path = config or os.environ.get(CONFIG_ENV) or None
     system = resolve(load(path) if path else System())
-    named = [i for i, r in enumerate(system.robots) if r.name == known.robot]
+    named = [i for i, r in enumerate(system.robots) if r.name == robot]
     if named:
         index = named[0]
     elif len(system.robots) == 1:
         index = 0
-        if known.robot:  # the only robot, under the name asked for
-            system = resolve(override(system, {"robots.0.name": known.robot}))
+        if robot:  # the only robot, under the name asked for
+            system = resolve(override(system, {"robots.0.name": robot}))
     else:
         names = ", ".join(str(r.name) for r in system.robots)
-        raise SystemFileError([f"robots: no robot {known.robot!r} (robots: {names}); give --robot NAME"], path or "")
+        raise SystemFileError([f"robots: no robot {robot!r} (robots: {names}); give --robot NAME"], path or "")
     return ServiceSettings(system, system.robots[index], path)
 
 

@@ -6,9 +6,15 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+from esb_config.load import SystemFileError
+from esb_config.service import add_config_argument, settings_named
 from esb_recorder import images
-from esb_robots.catalog import robot_key_from_env
+from esb_runtime.session import add_connection_arguments
+
+if TYPE_CHECKING:
+    from esb_recorder.recorder import RecorderConfig
 
 
 class RecorderError(Exception):
@@ -19,14 +25,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--log", metavar="FILE.mcap", type=Path, help="file to write (must not exist)")
     where.add_argument("--dir", metavar="DIR", type=Path, help="directory for a time-stamped file (default: logs/)")
-    parser.add_argument("--robot", default=robot_key_from_env(), help="robot name for the status keys")
-    parser.add_argument(
-        "--connect",
-        metavar="ENDPOINT",
-        action="append",
-        help="Zenoh endpoint(s) to connect to, repeatable or comma-separated (default: ESB_ZENOH_CONNECT or the "
-        "local router)",
-    )
+    add_config_argument(parser)
+    parser.add_argument("--robot", help="robot name for the status keys (default: the system file's robot)")
+    add_connection_arguments(parser, listen=False)
     parser.add_argument(
         "--config-json",
         metavar="FILE",
@@ -48,8 +49,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="PORT",
         type=int,
         nargs="?",
-        const=8765,
-        help="also serve the channels live to Foxglove on this WebSocket port (default 8765)",
+        const=-1,
+        help="also serve the channels live to Foxglove on this WebSocket port (default: recorder.foxglove_port, "
+        "8765; the system file's recorder.foxglove turns it on too)",
     )
     images.add_arguments(parser)
 
@@ -81,32 +83,49 @@ def _read_json_object(path: Path) -> dict:
     return data
 
 
-def _record(args: argparse.Namespace) -> int:
-    from esb_recorder.recorder import SERVICE, Recorder, RecorderConfig, default_log_path
-    from esb_runtime.service import Service
-    from esb_runtime.session import SessionConfig, parse_endpoints
+def recorder_config(args: argparse.Namespace) -> RecorderConfig:
+    """The recorder's configuration: its flags over the system file's recorder section and robot (--config);
+    RecorderError for a value that cannot be used."""
+    from esb_recorder.recorder import RecorderConfig, default_log_path
+    from esb_runtime.session import session_config
 
-    path = args.log or default_log_path(args.dir or Path("logs"), args.robot)
+    try:
+        found = settings_named(args.config, args.robot)
+    except SystemFileError as exc:
+        raise RecorderError(str(exc).replace("\n", "; ")) from None
+    settings, robot = found.system.recorder, found.robot
+    path = args.log or settings.log or default_log_path(args.dir or Path("logs"), str(robot.name))
     if path.exists():
         raise RecorderError(f"{path} already exists; choose another --log file")
     for attached in args.attach:
         if not attached.is_file():
             raise RecorderError(f"--attach {attached}: no such file")
     try:
-        image_storage = images.from_arguments(args)
+        image_storage = images.from_arguments(args, settings)
     except ValueError as exc:
         raise RecorderError(str(exc)) from exc
-    config = RecorderConfig(
+    foxglove = args.foxglove if args.foxglove is not None else (-1 if settings.foxglove else None)
+    return RecorderConfig(
         path=path,
-        robot=args.robot,
-        session=SessionConfig.from_env(connect=parse_endpoints(args.connect)),
+        robot=str(robot.name),
+        session=session_config(args, found.system.network, lockstep=found.system.run.lockstep),
         config_json={p.stem: _read_json_object(p) for p in args.config_json},
         attachments=list(args.attach),
         command_line=list(sys.argv),
-        foxglove_port=args.foxglove,
+        foxglove_port=settings.foxglove_port if foxglove == -1 else foxglove,
+        foxglove_host=settings.foxglove_host,
         images=image_storage,
+        model=robot.model,
     )
-    service = Service.open(SERVICE, args.robot, config.session)
+
+
+def _record(args: argparse.Namespace) -> int:
+    from esb_recorder.recorder import SERVICE, Recorder
+    from esb_runtime.service import Service
+
+    config = recorder_config(args)
+    path = config.path
+    service = Service.open(SERVICE, config.robot, config.session)
     if service is None:
         return 1
     with service:

@@ -2,12 +2,10 @@
 
 The same payloads and schemas as in the MCAP file are forwarded, one channel per key (camera images
 compressed as in the file: esb_recorder.images).
-The server binds ESB_FOXGLOVE_HOST (default 127.0.0.1; use 0.0.0.0 inside a container).
+The server binds the system file's recorder.foxglove_host (default 127.0.0.1; use 0.0.0.0 inside a container).
 """
 
 from __future__ import annotations
-
-import os
 
 import foxglove
 from google.protobuf.message import Message
@@ -21,9 +19,7 @@ DEFAULT_PORT = 8765
 
 class LiveView:
     def __init__(self, port: int = DEFAULT_PORT, host: str | None = None) -> None:
-        self._server = foxglove.start_server(
-            name="esb recorder", host=host or os.environ.get("ESB_FOXGLOVE_HOST", "127.0.0.1"), port=port
-        )
+        self._server = foxglove.start_server(name="esb recorder", host=host or "127.0.0.1", port=port)
         self._channels: dict[str, foxglove.Channel] = {}
 
     @property

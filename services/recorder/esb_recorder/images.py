@@ -11,7 +11,6 @@ info` counts it as malformed, as for any other channel).
 from __future__ import annotations
 
 import argparse
-import os
 from dataclasses import dataclass, field
 
 import cv2
@@ -20,11 +19,12 @@ from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from google.protobuf.message import DecodeError, Message
 
+from esb_config.models import RecorderSettings
 from esb_runtime import topics
 
 FORMATS = ("jpeg", "png", "raw")
-DEFAULT_FORMAT = "jpeg"  # smaller than png, in the payload and in the file (README, Docker)
-DEFAULT_JPEG_QUALITY = 85  # libjpeg's 0..100 scale
+DEFAULT_FORMAT = RecorderSettings().images  # jpeg: smaller than png, in the payload and in the file (README, Docker)
+DEFAULT_JPEG_QUALITY = RecorderSettings().jpeg_quality  # libjpeg's 0..100 scale
 # Channels per encoding, and whether the bytes are RGB order (OpenCV encodes BGR).
 _LAYOUT = {"rgb8": (3, True), "bgr8": (3, False), "mono8": (1, False)}
 
@@ -125,16 +125,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--images",
         choices=FORMATS,
-        default=os.environ.get("ESB_IMAGES", DEFAULT_FORMAT),
         help="how camera images are stored: jpeg or png (foxglove.CompressedImage), raw (as published, "
-        f"foxglove.RawImage) (env ESB_IMAGES, default {DEFAULT_FORMAT})",
+        f"foxglove.RawImage) (default: the system file's recorder.images, {DEFAULT_FORMAT})",
     )
     parser.add_argument(
         "--jpeg-quality",
         type=int,
-        default=DEFAULT_JPEG_QUALITY,
         metavar="Q",
-        help=f"JPEG quality 0..100 (default {DEFAULT_JPEG_QUALITY})",
+        help=f"JPEG quality 0..100 (default: recorder.jpeg_quality, {DEFAULT_JPEG_QUALITY})",
     )
     parser.add_argument(
         "--image-rate",
@@ -144,6 +142,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def from_arguments(args: argparse.Namespace) -> ImageStorage:
-    """The ImageStorage of parsed arguments; ValueError with the reason for a bad value."""
-    return ImageStorage(args.images, args.jpeg_quality, args.image_rate)
+def from_arguments(args: argparse.Namespace, settings: RecorderSettings | None = None) -> ImageStorage:
+    """The ImageStorage of parsed arguments over the system file's recorder section (None: the default);
+    ValueError with the reason for a bad value."""
+    s = settings or RecorderSettings()
+    return ImageStorage(
+        s.images if args.images is None else args.images,
+        s.jpeg_quality if args.jpeg_quality is None else args.jpeg_quality,
+        s.image_rate if args.image_rate is None else args.image_rate,
+    )

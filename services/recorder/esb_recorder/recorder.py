@@ -16,7 +16,6 @@ up to a second. A full channel makes Zenoh wait too, so it holds RECEIVE_CAPACIT
 from __future__ import annotations
 
 import json
-import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -27,7 +26,7 @@ import zenoh
 
 from esb_recorder.images import ImageStorage
 from esb_recorder.mcap_sink import McapSink, software_version
-from esb_robots.catalog import DEFAULT_MODEL, MODEL_ENV
+from esb_robots.catalog import DEFAULT_MODEL
 from esb_runtime import topics
 from esb_runtime.service import Service, Status
 from esb_runtime.session import SessionConfig
@@ -39,17 +38,11 @@ IDLE_SLEEP_S = 0.002  # writer thread poll period when the channel is empty
 RECEIVE_CAPACITY = 10_000
 
 
-def model_from_env() -> str:
-    """The arm the services run, as `esb up --model` gives it to each (ESB_MODEL: a shipped arm's name or a
-    description's path), the stack's default arm without it."""
-    return os.environ.get(MODEL_ENV) or DEFAULT_MODEL
-
-
 @dataclass
 class RecorderConfig:
     path: Path
     robot: str = topics.DEFAULT_ROBOT
-    session: SessionConfig = field(default_factory=SessionConfig.from_env)
+    session: SessionConfig = field(default_factory=SessionConfig.from_network)
     config_json: dict[str, dict] = field(default_factory=dict)  # metadata name -> parsed JSON object
     attachments: list[Path] = field(default_factory=list)
     command_line: list[str] = field(default_factory=list)
@@ -57,7 +50,8 @@ class RecorderConfig:
     foxglove_port: int | None = None  # also serve the channels live (foxglove_live.LiveView)
     images: ImageStorage = field(default_factory=ImageStorage)  # how camera images are stored
     key_expr: str = "esb/**"
-    model: str = field(default_factory=model_from_env)  # the arm that ran, for the run metadata
+    model: str = DEFAULT_MODEL  # the arm that ran (its robot's model in the system file), for the run metadata
+    foxglove_host: str = "127.0.0.1"  # the address the live view binds (0.0.0.0 in a container)
 
 
 class Recorder:
@@ -71,7 +65,7 @@ class Recorder:
         if config.foxglove_port is not None:
             from esb_recorder.foxglove_live import LiveView  # starts the Rust server only when asked
 
-            self.live = LiveView(config.foxglove_port)
+            self.live = LiveView(config.foxglove_port, config.foxglove_host)
 
     # --- writer thread ----------------------------------------------------------------------
     def _write_loop(self, subscriber: zenoh.Subscriber) -> None:

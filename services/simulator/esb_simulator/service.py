@@ -4,23 +4,23 @@
                             [--mode velocity|torque] [--watchdog-cycles N] [--q0 Q1,...,Q7] [--until SECONDS]
                             [--robot NAME] [--connect EP,...] [--listen EP,...] [--rt-priority N]
 
-Flags (environment variable in brackets, the flag wins):
-  --robot NAME           keys live under esb/NAME/ [ESB_ROBOT, default: the model's key, iiwa for iiwa7]
-  --lockstep             each cycle waits for the command answering the last state [ESB_SIM_LOCKSTEP=1]
-  --lockstep-timeout S   wall time a lockstep cycle waits before it runs anyway, as a miss [default 1.0]
-  --camera-hz HZ         camera rate in simulation time; 0 turns the camera off [ESB_SIM_CAMERA_HZ, 30]
-  --camera-size WxH      rendered size [ESB_SIM_CAMERA_SIZE, 320x240]
+Settings come from the robot's section of the system file (--config FILE, default $ESB_CONFIG, else the built-in
+default system; esb_config.models: robots[].simulator, camera, mode, start_pose; run.lockstep); each flag
+overrides its value:
+  --robot NAME           keys live under esb/NAME/ (and the file's robot of that name)
+  --lockstep             each cycle waits for the command answering the last state (run.lockstep)
+  --lockstep-timeout S   wall time a lockstep cycle waits before it runs anyway, as a miss (simulator.lockstep_timeout)
+  --camera-hz HZ         camera rate in simulation time; 0 turns the camera off (camera.rate_hz)
+  --camera-size WxH      rendered size (camera.width, camera.height)
   --true-tag             no camera: publish the tag's true pose in the camera frame at the camera rate on
-                         simulator/tag instead (esb_simulator.true_tag) [ESB_SIM_TRUE_TAG=1]
+                         simulator/tag instead (esb_simulator.true_tag) (camera.enabled false)
   --mode MODE            velocity (eq. 55) or torque (the command's torque on top of gravity compensation,
-                         esb_simulator.fri); a command of the other mode is refused and the robot holds
-                         [ESB_MODE, velocity]
-  --watchdog-cycles N    hold after N cycles without a fresh command [ESB_SIM_WATCHDOG_CYCLES, 5]
-  --q0 Q1,...,Q7         start configuration [rad] [ESB_SIM_Q0, esb_robots.iiwa7.DEFAULT_Q0]
+                         esb_simulator.fri); a command of the other mode is refused and the robot holds (mode)
+  --watchdog-cycles N    hold after N cycles without a fresh command (simulator.watchdog_cycles)
+  --q0 Q1,...,Q7         start configuration [rad] (start_pose; default: the arm's own)
   --until SECONDS        stop by itself at this simulation time
-  --rt-priority N        SCHED_FIFO priority of the loop (esb_runtime.realtime) [ESB_RT_PRIORITY, 0: off]
-  --connect / --listen   Zenoh endpoints, repeatable or comma-separated [ESB_ZENOH_CONNECT / ESB_ZENOH_LISTEN,
-                         see esb_runtime.session]
+  --rt-priority N        SCHED_FIFO priority of the loop (esb_runtime.realtime) (run.rt_priority + 1 under a file)
+  --connect / --listen   Zenoh endpoints, repeatable or comma-separated (network.router; esb_runtime.session)
 
 Publishes joint_state every 3 ms of simulation time, camera_image, camera_calibration (about 1 Hz
 and with the first frame) and transforms at the camera rate (from a camera process of its own, with
@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import threading
 import time
@@ -47,20 +46,23 @@ import numpy as np
 import zenoh
 from google.protobuf.message import Message
 
+from esb_config.load import SystemFileError
+from esb_config.models import CameraSettings, SimulatorSettings
+from esb_config.service import add_config_argument, check_flags, settings_for
 from esb_robots.arm import Arm
-from esb_robots.catalog import CAMERA_FRAME_ENV, DEFAULT_MODEL, EE_FRAME_ENV, MODEL_ENV, load_arm, robot_key_from_env
+from esb_robots.catalog import load_arm
 from esb_robots.description import DescriptionError
 from esb_runtime import realtime, topics
-from esb_runtime.modes import MODE_ENV, Mode, parse_mode
+from esb_runtime.modes import Mode, parse_mode
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.service import Service, Status
 from esb_runtime.session import (
     PolledLatest,
     SessionConfig,
     StampedLatest,
+    add_connection_arguments,
     declare_publisher,
-    parse_endpoints,
-    positive_float,
+    session_config,
 )
 from esb_runtime.topics import CYCLE_S
 from esb_simulator import camera_process
@@ -73,25 +75,28 @@ SERVICE = "simulator"
 
 
 class ConfigError(ValueError):
-    """A flag or environment value that cannot be used; the message says which and why."""
+    """A flag or system file value that cannot be used; the message says which and why."""
+
+
+_CAMERA, _SIM = CameraSettings(), SimulatorSettings()  # the system's defaults (esb_config.models)
 
 
 @dataclass
 class SimulatorConfig:
     robot: str = topics.DEFAULT_ROBOT
     lockstep: bool = False
-    lockstep_timeout_s: float = 1.0
-    camera_hz: float = 30.0
-    camera_width: int = 320
-    camera_height: int = 240
+    lockstep_timeout_s: float = _SIM.lockstep_timeout  # [s wall time]
+    camera_hz: float = _CAMERA.rate_hz  # [Hz of simulation time]; 0: no camera
+    camera_width: int = _CAMERA.width  # [px]
+    camera_height: int = _CAMERA.height  # [px]
     true_tag: bool = False  # no camera: the tag's true pose on simulator/tag at the camera rate
-    watchdog_cycles: int = 5
+    watchdog_cycles: int = _SIM.watchdog_cycles
     mode: Mode = Mode.VELOCITY
     arm: Arm = field(default_factory=load_arm)  # the robot and its limits (esb_robots.catalog)
     q0: tuple[float, ...] | None = None  # None: the arm's own start
     until_s: float | None = None
     rt_priority: int = 0  # SCHED_FIFO priority of every thread (esb_runtime.realtime); 0: normal scheduling
-    session: SessionConfig = field(default_factory=SessionConfig.from_env)
+    session: SessionConfig = field(default_factory=SessionConfig.from_network)
 
     @property
     def camera_every(self) -> int:
@@ -100,31 +105,49 @@ class SimulatorConfig:
 
     @classmethod
     def from_args(cls, argv: list[str] | None = None) -> SimulatorConfig:
-        env = os.environ
+        """The robot's section of the system file (--config), each flag over its value; ConfigError."""
+        try:
+            found = settings_for(argv)
+        except SystemFileError as exc:
+            raise ConfigError(str(exc)) from None
+        robot, system = found.robot, found.system
+        cam, sim = robot.camera, robot.simulator
+        rt = (system.run.rt_priority or 0) if found.from_file else 0
         p = argparse.ArgumentParser(prog="python -m esb_simulator", description=__doc__.split("\n")[0])
-        p.add_argument("--robot", default=robot_key_from_env())
-        p.add_argument("--lockstep", action="store_true", default=env.get("ESB_SIM_LOCKSTEP", "0") == "1")
-        p.add_argument("--lockstep-timeout", type=positive_float, default=1.0)
-        p.add_argument("--camera-hz", type=float, default=float(env.get("ESB_SIM_CAMERA_HZ", "30")))
-        p.add_argument("--camera-size", default=env.get("ESB_SIM_CAMERA_SIZE", "320x240"))
-        p.add_argument("--true-tag", action="store_true", default=env.get("ESB_SIM_TRUE_TAG", "0") == "1")
-        p.add_argument("--mode", default=env.get(MODE_ENV) or Mode.VELOCITY.value, help="velocity or torque")
-        p.add_argument("--watchdog-cycles", type=int, default=int(env.get("ESB_SIM_WATCHDOG_CYCLES", "5")))
-        p.add_argument("--model", default=env.get(MODEL_ENV) or DEFAULT_MODEL, help="arm: a shipped name or a path")
-        p.add_argument("--ee-frame", default=env.get(EE_FRAME_ENV) or None)
-        p.add_argument("--camera-frame", default=env.get(CAMERA_FRAME_ENV) or None)
-        p.add_argument("--q0", default=env.get("ESB_SIM_Q0"))
+        add_config_argument(p)
+        p.add_argument("--robot", default=robot.name)
+        p.add_argument("--lockstep", action=argparse.BooleanOptionalAction, default=system.run.lockstep)
+        p.add_argument("--lockstep-timeout", type=float, default=sim.lockstep_timeout)
+        p.add_argument("--camera-hz", type=float, default=cam.rate_hz)
+        p.add_argument("--camera-size", default=f"{cam.width}x{cam.height}")
+        p.add_argument("--true-tag", action=argparse.BooleanOptionalAction, default=not cam.enabled)
+        p.add_argument("--mode", default=robot.mode, help="velocity or torque")
+        p.add_argument("--watchdog-cycles", type=int, default=sim.watchdog_cycles)
+        p.add_argument("--model", default=robot.model, help="arm: a shipped name or a path")
+        p.add_argument("--ee-frame", default=robot.ee_frame)
+        p.add_argument("--camera-frame", default=robot.camera_frame)
+        p.add_argument("--q0", default=None if robot.start_pose is None else ",".join(map(repr, robot.start_pose)))
         p.add_argument("--until", type=float, default=None)
-        realtime.add_priority_flag(p)
-        p.add_argument("--connect", action="append", metavar="ENDPOINT", help="Zenoh endpoint(s) to connect to")
-        p.add_argument("--listen", action="append", metavar="ENDPOINT", help="Zenoh endpoint(s) to listen on")
+        realtime.add_priority_flag(p, default=rt + 1 if rt else 0)  # one above the controller (esb up)
+        add_connection_arguments(p)
         a = p.parse_args(argv)
         try:
             width, height = (int(v) for v in a.camera_size.lower().split("x"))
         except ValueError:
             raise ConfigError(f"--camera-size {a.camera_size!r}: expected WIDTHxHEIGHT, e.g. 320x240") from None
-        if not (16 <= width <= 1280 and 16 <= height <= 960):
-            raise ConfigError(f"--camera-size {a.camera_size}: width 16..1280 and height 16..960")
+        if a.camera_hz < 0:
+            raise ConfigError(f"--camera-hz {a.camera_hz:g}: must be >= 0 (0 turns the camera off)")
+        try:
+            check_flags(
+                CameraSettings,
+                dict(rate_hz=a.camera_hz or cam.rate_hz, width=width, height=height),
+                {"width": "--camera-size", "height": "--camera-size", "rate_hz": "--camera-hz"},
+            )
+            settings = check_flags(
+                SimulatorSettings, dict(watchdog_cycles=a.watchdog_cycles, lockstep_timeout=a.lockstep_timeout)
+            )
+        except SystemFileError as exc:
+            raise ConfigError(str(exc)) from None
         try:
             arm = load_arm(a.model, a.ee_frame, a.camera_frame)
         except DescriptionError as exc:
@@ -144,25 +167,21 @@ class SimulatorConfig:
             mode = parse_mode(a.mode)
         except ValueError as exc:
             raise ConfigError(f"--mode: {exc}") from None
-        if a.watchdog_cycles < 1:
-            raise ConfigError(f"--watchdog-cycles {a.watchdog_cycles}: must be at least 1")
-        if a.camera_hz < 0:
-            raise ConfigError(f"--camera-hz {a.camera_hz:g}: must be >= 0 (0 turns the camera off)")
         return cls(
             robot=a.robot,
             lockstep=a.lockstep,
-            lockstep_timeout_s=a.lockstep_timeout,
+            lockstep_timeout_s=settings.lockstep_timeout,
             camera_hz=a.camera_hz,
             camera_width=width,
             camera_height=height,
             true_tag=a.true_tag,
-            watchdog_cycles=a.watchdog_cycles,
+            watchdog_cycles=settings.watchdog_cycles,
             mode=mode,
             arm=arm,
             q0=q0,
             until_s=a.until,
             rt_priority=a.rt_priority,
-            session=SessionConfig.from_env(connect=parse_endpoints(a.connect), listen=parse_endpoints(a.listen)),
+            session=session_config(a, system.network, lockstep=a.lockstep),
         )
 
 

@@ -2,9 +2,11 @@
 
 Each service runs in its own process group (Ctrl-C reaches only `esb up`, which then stops them in
 order: SIGINT, then SIGTERM, then SIGKILL). Their output is printed prefixed by the service name.
-Endpoints reach every service through the environment (ESB_ZENOH_CONNECT: the router); the rest
-of their flags come from service_commands(). The simulator is not given --until (it would stop by
-itself, racing the scenario's end): `esb up` stops every service at the end.
+`esb up [-f FILE] [flags]` resolves the system once (esb_config: the file, else the built-in default, each flag
+over its field), writes it as the run's system.json (beside the log, else in a temporary folder) and starts
+every service with `--config <system.json> --robot NAME`: each reads its section from there, the network
+section included. The simulator is not given --until (it would stop by itself, racing the scenario's end):
+`esb up` stops every service at the end.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
@@ -27,34 +30,20 @@ from pathlib import Path
 
 import zenoh
 
+from esb_config.load import CONFIG_ENV, SystemFileError, load, override, to_json
+from esb_config.models import DEFAULT_RT_PRIORITY, Robot, System
+from esb_config.resolve import resolve
 from esb_robots.arm import Arm
-from esb_robots.catalog import (
-    CAMERA_FRAME_ENV,
-    DEFAULT_MODEL,
-    EE_FRAME_ENV,
-    MODEL_ENV,
-    ROBOT_ENV,
-    SHIPPED,
-    load_arm,
-    model_names,
-)
+from esb_robots.catalog import SHIPPED, load_arm, model_names
 from esb_robots.description import DescriptionError
 from esb_runtime import realtime, topics
-from esb_runtime.modes import MODE_ENV, MODES, Mode, parse_mode
+from esb_runtime.modes import MODES
 from esb_runtime.service import ServiceStatusPublisher, Status
-from esb_runtime.session import (
-    DEFAULT_ROUTER,
-    LOSSLESS_ENV,
-    PARENT_ENV,
-    SessionConfig,
-    open_session,
-    parse_endpoints,
-)
+from esb_runtime.session import PARENT_ENV, SessionConfig, open_session, parse_endpoints
 from esb_supervisor import client, scenario, secure, supervision
 from esb_supervisor.cli import CliError
 from esb_supervisor.player import ScenarioPlayer
 
-DEFAULT_RT_PRIORITY = 50
 STARTUP_TIMEOUT_S = 60.0  # the simulator builds its model and renderer before it is alive
 STOP_STEPS = ((signal.SIGINT, 5.0), (signal.SIGTERM, 3.0), (signal.SIGKILL, 2.0))
 TAIL_LINES = 20
@@ -62,102 +51,72 @@ TAIL_LINES = 20
 # peers link to each other directly (gossip), and on a loaded machine those links came and went during a run,
 # losing seconds of samples each time (a lockstep recording missed 1,919 of 2,656 states in two gaps). Through the
 # router nothing was lost, and the run was no slower (15 s of simulation in 10.0 s with --secure's client
-# sessions against 10.7 s as peers, without the camera).
-LOCKSTEP_SESSION_MODE = "client"
+# sessions against 10.7 s as peers, without the camera). (esb_config.models.LOCKSTEP_SESSION_MODE)
 
 
 @dataclass(frozen=True)
 class UpOptions:
-    robot: str
-    router: str  # endpoint the router listens on and every service connects to
-    lockstep: bool
-    until: float  # simulation seconds
-    log: Path | None
-    foxglove: bool
-    scenario: Path  # attached to the log
-    rt_priority: int = 0  # controller's SCHED_FIFO priority (the simulator runs one above); 0: off
-    on_failure: str = "restart"  # a service dying while the system runs: restart it, or "stop" them all
+    """One run of `esb up`: the resolved system (one robot, its model and scenario as the services are told
+    them), the scenario played, and where the run's files are."""
+
+    system: System
+    scenario: Path  # the scenario file played, attached to the log
+    log: Path | None = None  # the recorder's file; None: no recorder
+    config: Path = Path("system.json")  # the run's system file every service reads (written by run_up)
     secure: Path | None = None  # --secure: this run's credentials folder (esb_supervisor.secure); None: open
-    camera: bool = True  # False (--no-camera): no rendering, no vision; the tag's true pose from the simulator
-    controller: str = "esb"  # the controller's QPs: "esb" (QP 13 per stack) or "hqp" (the strict hierarchy)
-    mode: str = "velocity"  # the joint interface (esb_runtime.modes): "velocity" or "torque"
-    model: str = DEFAULT_MODEL  # the arm (esb_robots.catalog): a shipped name or a description path
-    ee_frame: str | None = None  # the description's end-effector frame (required for a path)
-    camera_frame: str | None = None  # the frame the wrist camera is fixed to (default: the end effector)
+
+    @property
+    def robot_section(self) -> Robot:
+        return self.system.robots[0]
+
+    @property
+    def robot(self) -> str:
+        return str(self.robot_section.name)
+
+    @property
+    def router(self) -> str:  # the endpoint the router listens on and every service connects to
+        return self.system.network.router
+
+    @property
+    def lockstep(self) -> bool:
+        return self.system.run.lockstep
+
+    @property
+    def until(self) -> float:  # [s of simulation]
+        return self.system.run.until or 0.0
+
+    @property
+    def on_failure(self) -> str:
+        return self.system.run.on_failure
+
+    @property
+    def camera(self) -> bool:
+        return self.robot_section.camera.enabled
 
 
 def service_commands(opts: UpOptions) -> dict[str, list[str]]:
-    """The command line of every service, in start order: the one place their flags come from."""
+    """The command line of every service, in start order: each takes its section of the run's system file."""
     py = [sys.executable, "-m"]
-    robot = ["--robot", opts.robot]
-    lockstep = ["--lockstep"] if opts.lockstep else []
-    commands = {"router": [*py, "esb_supervisor", "router", *robot, "--listen", opts.router]}
-    if opts.log is not None or opts.foxglove:  # --foxglove without a log file still records, under logs/
-        commands["recorder"] = [
-            *py,
-            "esb_recorder",
-            *robot,
-            "--attach",
-            str(opts.scenario),
-            *(["--log", str(opts.log)] if opts.log is not None else []),
-            *(["--foxglove"] if opts.foxglove else []),
-        ]
+    section = ["--config", str(opts.config), "--robot", opts.robot]
+    commands = {"router": [*py, "esb_supervisor", "router", *section, "--listen", opts.router]}
+    if opts.log is not None:
+        commands["recorder"] = [*py, "esb_recorder", *section, "--attach", str(opts.scenario), "--log", str(opts.log)]
     # The 3 ms loops preempt camera, vision, recorder and router (esb_runtime.realtime); the simulator,
-    # standing in for the robot, one level above the controller.
-    rt = opts.rt_priority
-    true_tag = [] if opts.camera else ["--true-tag"]
-    mode = ["--mode", opts.mode]  # both ends of the joint interface: a mismatch would only hold the robot
-    commands["simulator"] = [
-        *py,
-        "esb_simulator",
-        *robot,
-        *lockstep,
-        *true_tag,
-        *mode,
-        "--rt-priority",
-        str(rt + 1 if rt else 0),
-    ]
+    # standing in for the robot, one level above the controller (run.rt_priority, read by each).
+    commands["simulator"] = [*py, "esb_simulator", *section]
     if opts.camera:
-        commands["vision"] = [*py, "esb_vision", *robot, *lockstep]
-    # The scenario's safety section (the robot's hard limits) is the controller's start-up configuration:
-    # fixed, no request can remove it; the player adds the rest.
-    commands["controller"] = [
-        *py,
-        "esb_controller",
-        *robot,
-        *lockstep,
-        "--safety",
-        str(opts.scenario),
-        *([] if opts.camera else ["--tag-source", "simulator"]),
-        "--controller",
-        opts.controller,
-        *mode,
-        "--rt-priority",
-        str(rt),
-    ]
+        commands["vision"] = [*py, "esb_vision", *section]
+    # The scenario's safety section (the robot's hard limits) is the controller's start-up configuration
+    # (robots[].scenario): fixed, no request can remove it; the player adds the rest.
+    commands["controller"] = [*py, "esb_controller", *section]
     return commands
 
 
-def service_env(opts: UpOptions) -> dict[str, str]:
-    env = dict(
-        os.environ,
-        ESB_ROBOT=opts.robot,
-        ESB_ZENOH_CONNECT=opts.router,
-        PYTHONUNBUFFERED="1",
-        **{PARENT_ENV: str(os.getpid()), MODEL_ENV: opts.model},
-    )  # the services stop by themselves if this process is killed
-    env.pop("ESB_ZENOH_LISTEN", None)  # each service would otherwise try to bind the same port
-    # every service builds the same arm: the simulator its MuJoCo scene, the controller its pinocchio model
-    for name, value in ((EE_FRAME_ENV, opts.ee_frame), (CAMERA_FRAME_ENV, opts.camera_frame)):
-        if value:
-            env[name] = value
-        else:
-            env.pop(name, None)
-    if opts.lockstep:
-        env["ESB_ZENOH_MODE"] = LOCKSTEP_SESSION_MODE
-        env[LOSSLESS_ENV] = "1"  # no link given up for a slow reader (esb_runtime.session.SessionConfig)
-    else:
-        env.pop(LOSSLESS_ENV, None)
+def service_env() -> dict[str, str]:
+    """The services' environment: this one, with ESB_PARENT_PID (they stop by themselves if this process is
+    killed) and without an ESB_CONFIG of the caller's (their --config names the run's file)."""
+    env = dict(os.environ, PYTHONUNBUFFERED="1", **{PARENT_ENV: str(os.getpid())})
+    env.pop(CONFIG_ENV, None)
     return env
 
 
@@ -169,9 +128,7 @@ def secure_env(opts: UpOptions, name: str) -> dict[str, str]:
 def supervisor_session_config(opts: UpOptions) -> SessionConfig:
     """The session of `esb up` itself (liveliness, the scenario's requests, status/supervisor): with --secure
     a client with the supervisor's credentials."""
-    config = SessionConfig.from_env(connect=[opts.router])
-    if opts.lockstep:
-        config.mode, config.lossless = LOCKSTEP_SESSION_MODE, True
+    config = SessionConfig.from_network(opts.system.network, lockstep=opts.lockstep)
     if opts.secure is not None:
         config.mode, config.config_file = "client", str(secure.config_path(opts.secure, "supervisor"))
     return config
@@ -399,7 +356,7 @@ class Restarts:
 def up(opts: UpOptions, sc: scenario.Scenario) -> int:
     check_endpoint_free(opts.router)
     signal.signal(signal.SIGINT, signal.default_int_handler)  # even when started with SIGINT ignored (a script's &)
-    env = service_env(opts)
+    env = service_env()
     services = [ServiceProcess(n, c, own_env=secure_env(opts, n)) for n, c in service_commands(opts).items()]
     for sig in (signal.SIGTERM, signal.SIGHUP):  # terminated, or its terminal closed: still stop the services
         signal.signal(sig, _raise_interrupt)
@@ -470,198 +427,246 @@ def up(opts: UpOptions, sc: scenario.Scenario) -> int:
 
 
 def register(parser: argparse.ArgumentParser) -> None:
+    """`esb up`'s flags: each one overrides a field of the system file (-f, else the built-in default)."""
+    parser.add_argument(
+        "-f",
+        "--file",
+        metavar="FILE",
+        help="system file to run (YAML or JSON, `esb config show`); default: the built-in default system",
+    )
     parser.add_argument(
         "--lockstep",
         action="store_true",
-        help="the simulator steps only when the controller has answered (deterministic)",
+        default=None,
+        help="the simulator steps only when the controller has answered (deterministic) (run.lockstep)",
     )
     parser.add_argument(
         "--scenario",
         metavar="FILE",
-        help="scenario to play (default: the arm's own, for the iiwa7 the paper's experiment, paper.yaml)",
+        help="scenario to play (robots[0].scenario; default: the arm's own, for the iiwa7 the paper's experiment)",
     )
     parser.add_argument(
         "--model",
         metavar="NAME|PATH",
-        default=os.environ.get(MODEL_ENV) or None,
         help=f"the arm: {', '.join(model_names())} (`esb models`), or a .urdf / MJCF .xml file with --ee-frame "
-        f"(env {MODEL_ENV}; default: the scenario's model, else {DEFAULT_MODEL})",
+        "(robots[0].model; default: the scenario's model, else iiwa7)",
     )
-    parser.add_argument(
-        "--ee-frame",
-        metavar="FRAME",
-        default=os.environ.get(EE_FRAME_ENV) or None,
-        help=f"the description's end-effector frame (env {EE_FRAME_ENV}; required for a description file)",
-    )
+    parser.add_argument("--ee-frame", metavar="FRAME", help="the description's end-effector frame (robots[0].ee_frame)")
     parser.add_argument(
         "--camera-frame",
         metavar="FRAME",
-        default=os.environ.get(CAMERA_FRAME_ENV) or None,
-        help=f"the frame the wrist camera is fixed to (env {CAMERA_FRAME_ENV}; default: the arm's own, or the "
-        "end effector)",
+        help="the frame the wrist camera is fixed to (robots[0].camera_frame; default: the arm's own, or the EE)",
     )
-    # --robot (system_cli gives `up` its own, default None): $ESB_ROBOT, else the model's key (esb/panda/...)
     parser.add_argument(
-        "--until", type=float, metavar="S", help="stop at this simulation time (default: the scenario's end)"
+        "--until", type=float, metavar="S", help="stop at this simulation time (run.until; default: the scenario's end)"
     )
     log = parser.add_mutually_exclusive_group()
     log.add_argument("--log", type=Path, metavar="FILE.mcap", help="log file (default: logs/run-<time>.mcap)")
-    log.add_argument("--no-log", action="store_true", help="do not start the recorder")
-    parser.add_argument("--foxglove", action="store_true", help="serve the live data to Foxglove (recorder)")
+    log.add_argument("--no-log", action="store_true", help="do not start the recorder (recorder.enabled false)")
+    parser.add_argument("--foxglove", action="store_true", help="serve the live data to Foxglove (recorder.foxglove)")
     parser.add_argument(
         "--no-camera",
         action="store_true",
         help="no camera images and no vision: the look-at task follows the tag's true pose, which the "
-        "simulator publishes on simulator/tag at the camera rate (faster, and not a test of vision)",
+        "simulator publishes on simulator/tag at the camera rate (faster, and not a test of vision) "
+        "(robots[0].camera.enabled false)",
     )
     parser.add_argument(
         "--controller",
         choices=("esb", "hqp"),
-        default=os.environ.get("ESB_CONTROLLER", "esb"),
         help="esb: the paper's controller, one QP (13) per stack; hqp: the strict-hierarchy baseline of "
-        "`esb reproduce hqp`, same stacks and transitions (env ESB_CONTROLLER, default %(default)s)",
+        "`esb reproduce hqp`, same stacks and transitions (robots[0].controller.kind, default esb)",
     )
     parser.add_argument(
         "--mode",
         choices=MODES,
-        default=os.environ.get(MODE_ENV) or Mode.VELOCITY.value,
         help="velocity: the controller commands joint velocities, which the simulator tracks by the FRI-like "
         "law of eq. 55; torque: the controller solves the torque QP of Section V (torque bounds as integral "
-        f"CBFs) and the simulator applies its torques on top of gravity compensation (env {MODE_ENV}, "
-        "default %(default)s)",
+        "CBFs) and the simulator applies its torques on top of gravity compensation (robots[0].mode, default "
+        "velocity)",
     )
     parser.add_argument(
         "--rt-priority",
         type=realtime.priority_arg,
         metavar="N",
         help="SCHED_FIFO priority of the controller (the simulator gets N+1) in realtime runs; "
-        f"0: normal scheduling (default {DEFAULT_RT_PRIORITY}; 0 with --lockstep, which "
+        f"0: normal scheduling (run.rt_priority; default {DEFAULT_RT_PRIORITY}; 0 with --lockstep, which "
         "needs no deadline)",
     )
     parser.add_argument(
         "--on-failure",
         choices=supervision.ON_FAILURE,
-        default="restart",
         help="a service that dies while the system runs: restart it (with a backoff of "
         "0.5 s doubling to 10 s; more than 5 restarts of one service within 120 s stop "
-        "the system) or stop the whole system (default: restart)",
+        "the system) or stop the whole system (run.on_failure; default: restart)",
     )
     parser.add_argument(
         "--secure",
         action="store_true",
         help="authenticate every service and enforce the access rules of the Docker deployment "
         "(fresh credentials per run in a private folder, removed at exit; the services "
-        "are clients of the router)",
+        "are clients of the router) (network.secure)",
     )
     parser.add_argument("--dry-run", action="store_true", help="print the command lines and exit")
 
 
-def choose_arm(args: argparse.Namespace) -> tuple[Arm, scenario.Scenario, str]:
-    """The arm and the scenario `esb up` runs: --model's arm with its own default scenario, or --scenario with
-    the model it names (default: the iiwa 7 and the paper's experiment), and the model as the services are to
-    be told it (a shipped name or an absolute path); CliError where they do not fit."""
-
-    def load(model: str) -> Arm:
+def flag_overrides(args: argparse.Namespace, base: Robot) -> dict[str, object]:
+    """The system file's fields the given flags set (dotted paths, esb_config.load.override). A new model
+    or scenario resets what follows from it unless given too: --model the scenario (its own) and the robot's
+    name (its key), --scenario the model (the one the scenario names)."""
+    r = "robots.0."
+    changes: dict[str, object] = {}
+    pairs = (
+        ("lockstep", "run.lockstep"),
+        ("until", "run.until"),
+        ("rt_priority", "run.rt_priority"),
+        ("on_failure", "run.on_failure"),
+        ("robot", r + "name"),
+        ("model", r + "model"),
+        ("ee_frame", r + "ee_frame"),
+        ("camera_frame", r + "camera_frame"),
+        ("scenario", r + "scenario"),
+        ("mode", r + "mode"),
+        ("controller", r + "controller.kind"),
+    )
+    for flag, path in pairs:
+        if getattr(args, flag, None) is not None:
+            changes[path] = getattr(args, flag)
+    if args.lockstep and args.rt_priority is None:
+        changes["run.rt_priority"] = None  # lockstep needs no deadline: 0 (esb_config.resolve)
+    if args.scenario is not None and args.model is None:
         try:
-            return load_arm(model, args.ee_frame, args.camera_frame)
-        except DescriptionError as exc:
-            raise CliError(f"--model: {exc}") from None
+            named = scenario.load(args.scenario).model
+        except scenario.ScenarioError as exc:
+            raise CliError(str(exc)) from exc
+        if named is not None and named != base.model:
+            changes[r + "model"] = named
+    if (r + "model") in changes and changes[r + "model"] != base.model:
+        changes.setdefault(r + "scenario", None)
+        if args.robot is None:
+            changes[r + "name"] = None
+    if args.no_camera:
+        changes[r + "camera.enabled"] = False
+        changes[r + "controller.tag_source"] = None  # the simulator's true pose (esb_config.resolve)
+    if args.no_log:
+        changes["recorder.enabled"] = False
+    if args.log is not None:
+        changes["recorder.log"], changes["recorder.enabled"] = args.log, True
+    if args.foxglove:
+        changes["recorder.foxglove"] = True
+    if args.secure:
+        changes["network.secure"] = True
+    connect = parse_endpoints(args.connect)
+    if connect:
+        changes["network.router"] = connect[0]
+    return changes
 
-    model = args.model
-    arm = load(model) if model is not None else None  # the description's errors first (an unknown name lists them)
-    path = args.scenario
-    if path is None:
-        if model is not None and model in SHIPPED:
-            path = SHIPPED[model].default_scenario
-        elif model is not None:
-            raise CliError(f"--model {model}: a description file has no scenario of its own: give --scenario FILE")
-        else:
-            path = str(scenario.DEFAULT_SCENARIO)
+
+def system_of(args: argparse.Namespace) -> System:
+    """The resolved system `esb up` runs: the file (-f; default: the built-in default) with the flags' fields
+    set; CliError with one line per problem."""
     try:
-        sc = scenario.load(path)
+        system = load(args.file) if args.file else System()
+        if len(system.robots) != 1:
+            names = ", ".join(str(r.name) for r in system.robots)
+            raise CliError(f"{args.file}: esb up runs one robot today; the file has {len(system.robots)} ({names})")
+        return resolve(override(system, flag_overrides(args, system.robots[0])))
+    except SystemFileError as exc:
+        raise CliError(f"{len(exc.problems)} problem(s) in the system:\n{exc}") from None
+
+
+def choose_arm(robot: Robot) -> tuple[Arm, scenario.Scenario, str]:
+    """The arm and the scenario the robot runs, and the model as the services are to be told it (a shipped name
+    or an absolute path); CliError where they do not fit."""
+    try:
+        arm = load_arm(robot.model, robot.ee_frame, robot.camera_frame)
+    except DescriptionError as exc:
+        raise CliError(f"robots[0].model: {exc}") from None
+    if robot.scenario is None:
+        raise CliError(
+            f"--model {robot.model}: a description file has no scenario of its own: give --scenario FILE "
+            "(robots[0].scenario)"
+        )
+    try:
+        sc = scenario.load(robot.scenario)
     except scenario.ScenarioError as exc:
         raise CliError(str(exc)) from exc
-    if model is None or arm is None:
-        model = sc.model or DEFAULT_MODEL
-        arm = load(model)
-    elif sc.model is not None and sc.model != model:
+    if sc.model is not None and sc.model != robot.model:
         raise CliError(
             f"scenario {sc.path.name} is written for the {sc.model} (its targets are in that arm's workspace), "
-            f"not for --model {model}: give a scenario for {model} (`esb models` names each arm's own)"
+            f"not for --model {robot.model}: give a scenario for {robot.model} (`esb models` names each arm's own)"
         )
     problem = scenario.joint_count_problem(sc, arm.nv)
     if problem:
         raise CliError(f"{sc.path.name}: {problem}, but the {arm.name} has {arm.nv} joints")
-    return arm, sc, model if model in SHIPPED else str(arm.description)
+    return arm, sc, robot.model if robot.model in SHIPPED else str(arm.description)
 
 
-def options(args: argparse.Namespace, sc: scenario.Scenario, arm: Arm, model: str = DEFAULT_MODEL) -> UpOptions:
-    """`model`: the arm as the services are told it (a shipped name, or the description's absolute path)."""
-    log = None if args.no_log else (args.log or Path("logs") / f"run-{time.strftime('%Y%m%d-%H%M%S')}.mcap")
-    connect = parse_endpoints(args.connect) or []
-    router = connect[0] if connect else (SessionConfig.from_env().connect or [DEFAULT_ROUTER])[0]
-    rt = args.rt_priority if args.rt_priority is not None else (0 if args.lockstep else DEFAULT_RT_PRIORITY)
-    robot = args.robot or os.environ.get(ROBOT_ENV) or arm.robot_key
-    return UpOptions(
-        robot,
-        router,
-        args.lockstep,
-        sc.until if args.until is None else args.until,
-        log,
-        args.foxglove,
-        sc.path,
-        min(rt, realtime.MAX_PRIORITY - 1),
-        controller=args.controller,
-        mode=_mode(args.mode),
-        model=model,
-        ee_frame=args.ee_frame,
-        camera_frame=args.camera_frame,
-    )
-
-
-def _mode(value: str) -> str:
-    """--mode, or $ESB_MODE (which argparse does not check against the choices), checked."""
-    try:
-        return parse_mode(value).value
-    except ValueError as exc:
-        raise CliError(f"{MODE_ENV}={value!r}: {exc}" if value == os.environ.get(MODE_ENV) else str(exc)) from None
+def options(system: System, run_folder: Path | None = None) -> UpOptions:
+    """The run of a resolved system: its arm and scenario checked, the log's name chosen, each path made
+    absolute for the services, and the run's system file placed beside the log (else in `run_folder`)."""
+    robot = system.robots[0]
+    _arm, sc, model = choose_arm(robot)
+    rec = system.recorder
+    log = (rec.log or Path("logs") / f"run-{time.strftime('%Y%m%d-%H%M%S')}.mcap") if rec.enabled else None
+    until = sc.until if system.run.until is None else system.run.until
+    changes: dict[str, object] = {
+        "robots.0.model": model,
+        "robots.0.scenario": str(sc.path.resolve()),
+        "run.until": until,
+        "recorder.log": None if log is None else log.resolve(),
+    }
+    for_services = override(system, changes)
+    config = log.with_name(log.stem + ".system.json") if log is not None else (run_folder or Path(".")) / "system.json"
+    return UpOptions(for_services, sc.path, log, config)
 
 
 def run_up(args: argparse.Namespace) -> int:
-    arm, sc, model = choose_arm(args)
-    opts = dataclasses.replace(options(args, sc, arm, model), on_failure=args.on_failure, camera=not args.no_camera)
-    if args.dry_run:
-        env = service_env(opts)
-        frames = " ".join(f"{k}={env[k]}" for k in (EE_FRAME_ENV, CAMERA_FRAME_ENV) if k in env)
-        print(
-            f"ESB_MODEL={env[MODEL_ENV]} {frames + ' ' if frames else ''}ESB_ROBOT={env['ESB_ROBOT']} "
-            f"ESB_ZENOH_CONNECT={env['ESB_ZENOH_CONNECT']}"
+    system = system_of(args)
+    with contextlib.ExitStack() as stack:
+        folder = (
+            None
+            if system.recorder.enabled
+            else Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="esb-up-")))
         )
-        if args.secure:
-            print(
-                "--secure: ESB_ZENOH_MODE=client and ESB_ZENOH_CONFIG=<folder>/<service>/zenoh.json5 for each "
-                "service, with credentials generated at start"
-            )
+        opts = options(system, folder)
+        return _run(args, opts)
+
+
+def _run(args: argparse.Namespace, opts: UpOptions) -> int:
+    robot = opts.robot_section
+    sc = scenario.load(opts.scenario)
+    if args.dry_run:
+        print(
+            f"system     {opts.config} (robot {opts.robot}, model {robot.model}, router {opts.router}; "
+            "`esb config show -f` it once written)"
+        )
+        if opts.system.network.secure:
+            print("--secure: ESB_ZENOH_CONFIG=<folder>/<service>/zenoh.json5 for each service, credentials at start")
         for name, command in service_commands(opts).items():
             print(f"{name:<10} {shlex.join(command)}")
         print(f"scenario   {sc.path} until {opts.until:g} s")
         return 0
     if opts.log is not None:
         opts.log.parent.mkdir(parents=True, exist_ok=True)
+    opts.config.parent.mkdir(parents=True, exist_ok=True)
+    opts.config.write_text(to_json(opts.system))
+    _say(f"the system: {opts.config}")
     if not opts.camera:
         print(
             "esb up: --no-camera: no camera images and no vision; the look-at task follows the tag's true pose "
             f"from the simulator ({topics.TRUE_TAG.key(opts.robot)})",
             flush=True,
         )
-    if not args.secure:
+    if not opts.system.network.secure:
         return up(opts, sc)
     with secure.LocalCredentials(opts.router) as credentials:
         supervisor = secure.client_env(credentials.folder, "supervisor")
         print(
             f"esb up: --secure: credentials in {credentials.folder} (removed at exit); `esb` commands from "
             "another terminal, as the supervisor:\n  export "
-            + " ".join(f"{k}={shlex.quote(v)}" for k, v in {**supervisor, "ESB_ZENOH_CONNECT": opts.router}.items()),
+            + " ".join(f"{k}={shlex.quote(v)}" for k, v in supervisor.items())
+            + f"  # and --connect {opts.router}",
             flush=True,
         )
         return up(dataclasses.replace(opts, secure=credentials.folder), sc)

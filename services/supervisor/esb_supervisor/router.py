@@ -12,6 +12,7 @@ import time
 
 import zenoh
 
+from esb_config.models import System
 from esb_runtime.service import Service, Status
 from esb_runtime.session import SessionConfig
 from esb_supervisor.cli import CliError
@@ -20,12 +21,15 @@ from esb_supervisor.client import zenoh_reason
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
 
 
-def router_config(listen: list[str] | None, connect: list[str] | None) -> SessionConfig:
-    """Endpoints by flag, else ESB_ZENOH_LISTEN, else the ESB_ZENOH_CONFIG file, else DEFAULT_LISTEN.
+def router_config(listen: list[str] | None, connect: list[str] | None, system: System | None = None) -> SessionConfig:
+    """Endpoints by flag, else the ESB_ZENOH_CONFIG file's, else DEFAULT_LISTEN; lossless in a lockstep system.
 
-    A router does not take ESB_ZENOH_CONNECT: that variable points services at this router.
+    A router does not connect to network.router: that is this router, where the services connect.
     """
-    config = SessionConfig.from_env(mode="router", listen=listen or None, connect=connect or [])
+    system = system or System()
+    config = SessionConfig.from_network(
+        system.network, lockstep=system.run.lockstep, mode="router", listen=listen or None, connect=connect or []
+    )
     if not config.listen and not config.config_file:
         config.listen = [DEFAULT_LISTEN]
     return config

@@ -12,36 +12,56 @@ from typing import Any
 import yaml
 import zenoh
 
+from esb_config.load import SystemFileError
+from esb_config.service import ServiceSettings, add_config_argument, settings_named
 from esb_core.tasks.spec import TaskSpecError, check_spec_text
-from esb_robots.catalog import robot_key_from_env
 from esb_runtime import topics
-from esb_runtime.session import SessionConfig, open_session, parse_endpoints
+from esb_runtime.session import open_session, parse_endpoints, session_config
 from esb_supervisor import client, launcher, router, scenario, stack_analyze, status, topic_tools
 from esb_supervisor.cli import CliError
 from esb_supervisor.player import ScenarioPlayer
 
 
+def _settings(path: str | None = None) -> ServiceSettings:
+    """The system the `esb` commands talk to: --config, else $ESB_CONFIG, else the built-in default."""
+    try:
+        return settings_named(path, None)
+    except SystemFileError as exc:
+        raise CliError(f"{len(exc.problems)} problem(s) in the system file:\n{exc}") from None
+
+
+def _default_robot() -> str:
+    """The robot of $ESB_CONFIG's system (else the default's, iiwa); a bad file is reported when used."""
+    try:
+        return str(settings_named(None, None).robot.name)
+    except SystemFileError:
+        return topics.DEFAULT_ROBOT
+
+
 def common_options(robot_default: str | None = "") -> argparse.ArgumentParser:
-    """--robot and --connect; `robot_default` "" is ESB_ROBOT's or ESB_MODEL's key (robot_key_from_env), None
-    leaves it to the command (`esb up` takes --model's)."""
+    """--config, --robot and --connect; `robot_default` "" is the system file's robot (_default_robot), None
+    leaves it to the command (`esb up` takes its system's)."""
     parent = argparse.ArgumentParser(add_help=False)
+    if robot_default == "":
+        add_config_argument(parent)
     parent.add_argument(
         "--robot",
-        default=robot_key_from_env() if robot_default == "" else robot_default,
-        help="robot name in the keys esb/<robot>/... (default: $ESB_ROBOT, else $ESB_MODEL's: %(default)s)",
+        default=_default_robot() if robot_default == "" else robot_default,
+        help="robot name in the keys esb/<robot>/... (default: the system file's robot, %(default)s)",
     )
     parent.add_argument(
         "--connect",
         action="append",
         metavar="ENDPOINT",
-        help="endpoint(s) to connect to (default: $ESB_ZENOH_CONNECT or the local router)",
+        help="endpoint(s) to connect to (default: the system file's network.router, tcp/127.0.0.1:7447)",
     )
     return parent
 
 
 @contextlib.contextmanager
 def session_for(args: argparse.Namespace) -> Iterator[zenoh.Session]:
-    config = SessionConfig.from_env(connect=parse_endpoints(args.connect))
+    """A session of the one connection helper: --connect over the system file's network section."""
+    config = session_config(args, _settings(getattr(args, "config", None)).system.network)
     try:
         session = open_session(config)
     except zenoh.ZError as exc:
@@ -169,9 +189,9 @@ def _scenario_run(args: argparse.Namespace) -> int:
 
 
 def _router(args: argparse.Namespace) -> int:
-    return router.run_router(
-        router.router_config(parse_endpoints(args.listen), parse_endpoints(args.connect) or []), args.robot
-    )
+    system = _settings(args.config).system
+    config = router.router_config(parse_endpoints(args.listen), parse_endpoints(args.connect) or [], system)
+    return router.run_router(config, args.robot)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -194,8 +214,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--listen",
         action="append",
         metavar="ENDPOINT",
-        help=f"endpoint(s) to listen on (default: $ESB_ZENOH_LISTEN, the $ESB_ZENOH_CONFIG file, "
-        f"or {router.DEFAULT_LISTEN})",
+        help=f"endpoint(s) to listen on (default: the $ESB_ZENOH_CONFIG file's, or {router.DEFAULT_LISTEN})",
     )
 
     launcher.register(
