@@ -8,6 +8,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,10 +35,17 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def system_file(endpoint: str, **sections: object) -> Path:
+    """A system file whose router is `endpoint` (and the given sections), in the temporary folder."""
+    path = Path(tempfile.mkdtemp(prefix="esb-test-")) / "system.json"
+    path.write_text(json.dumps({**sections, "network": {"router": endpoint}}))
+    return path
+
+
 def service_env(endpoint: str) -> dict[str, str]:
-    env = dict(os.environ, ESB_ZENOH_CONNECT=endpoint, PYTHONUNBUFFERED="1", MUJOCO_GL="egl")
-    env.pop("ESB_ZENOH_LISTEN", None)
-    return env
+    """The environment of services and `esb` commands started by hand on `endpoint`: ESB_CONFIG names a system
+    file whose network.router it is (`esb up` gives its services their own --config)."""
+    return dict(os.environ, ESB_CONFIG=str(system_file(endpoint)), PYTHONUNBUFFERED="1", MUJOCO_GL="egl")
 
 
 def lockstep_up(scenario: str | Path, until: float, log: Path, endpoint: str, *extra: str) -> list[str]:

@@ -8,15 +8,29 @@ import socket
 import threading
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import zenoh
 
+from esb_config.load import override
+from esb_config.models import System
+from esb_config.resolve import resolve
 from esb_core.stack import StackError, parse_stack
 from esb_core.tasks.base import TaskSpecError
 from esb_core.tasks.registry import task_from_spec
 from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.session import SessionConfig, open_session
+
+
+def up_options(changes: dict | None = None, log: Path | None = None, robot: str = "r2"):
+    """`esb up`'s options for the default system, lockstep on `robot` at tcp/127.0.0.1:17000, `changes` set
+    (dotted paths of the system file)."""
+    from esb_supervisor import launcher, scenario
+
+    base = {"robots.0.name": robot, "network.router": "tcp/127.0.0.1:17000", "run.lockstep": True, "run.until": 3.0}
+    system = resolve(override(System(), {**base, **(changes or {})}))
+    return launcher.UpOptions(system, scenario.DEFAULT_SCENARIO, log, Path("/run/esb/system.json"))
 
 
 def free_port() -> int:

@@ -7,6 +7,7 @@ runs are tests/test_e2e_paper.py and its neighbours.
 from __future__ import annotations
 
 import itertools
+import json
 import subprocess
 import sys
 
@@ -33,7 +34,8 @@ OWN = "own-urdf"  # a user's own description: a copy of the UR5's URDF, with a s
 
 def _own_arm(tmp) -> tuple[list[str], object, str, dict[str, str]]:
     """A copy of example-robot-data's UR5 URDF in a folder of its own (package:// meshes still found) and
-    paper_ur5.yaml without its model line: what a lab brings. Starts at the UR5's q0 (ESB_SIM_Q0)."""
+    paper_ur5.yaml without its model line: what a lab brings. Starts at the UR5's q0 (the system file's
+    robots[0].start_pose)."""
     ur5 = load_arm("ur5")
     urdf = tmp / "my_arm" / "my_arm.urdf"
     urdf.parent.mkdir()
@@ -41,9 +43,10 @@ def _own_arm(tmp) -> tuple[list[str], object, str, dict[str, str]]:
     scenario_file = tmp / "my_arm.yaml"
     text = esb_robots.scenario_path("paper_ur5").read_text()
     scenario_file.write_text("\n".join(line for line in text.splitlines() if not line.startswith("model:")))
-    flags = ["--model", str(urdf), "--ee-frame", "tool0", "--camera-frame", "tool0"]
-    env = {"ESB_SIM_Q0": ",".join(repr(float(v)) for v in ur5.q0)}
-    return flags, load_arm(urdf, "tool0", "tool0"), str(scenario_file), env
+    system = tmp / "system.json"
+    system.write_text(json.dumps({"robots": [{"start_pose": [float(v) for v in ur5.q0]}]}))
+    flags = ["-f", str(system), "--model", str(urdf), "--ee-frame", "tool0", "--camera-frame", "tool0"]
+    return flags, load_arm(urdf, "tool0", "tool0"), str(scenario_file), {}
 
 
 @pytest.fixture(scope="module", params=[*ARMS, OWN])
@@ -125,13 +128,16 @@ def test_the_command_is_continuous_through_the_transitions(arm_run):
 
 
 def test_stack_analyze_reads_the_arm_from_the_log(arm_run):
-    """`esb stack analyze --log` builds the arm the log names (its recorder's metadata), not ESB_MODEL's: in the
-    conflicting stack p1 < p2 < v, p2 yields to p1. A user's description is not in the catalog: ESB_MODEL names
-    it then, as for every esb command."""
-    env = {k: v for k, v in service_env("tcp/127.0.0.1:1").items() if k not in ("ESB_MODEL", "ESB_EE_FRAME")}
-    if arm_run["arm"].name not in SHIPPED:
-        env.update(ESB_MODEL=str(arm_run["arm"].description), ESB_EE_FRAME="tool0", ESB_CAMERA_FRAME="tool0")
+    """`esb stack analyze --log` builds the arm the log names (its recorder's metadata), not the system file's: in
+    the conflicting stack p1 < p2 < v, p2 yields to p1. A user's description is not in the catalog: the system
+    file (--config) names it then, as for every esb command."""
+    env = service_env("tcp/127.0.0.1:1")
     command = ["stack", "analyze", "--log", str(arm_run["log"]), "--at", "24", "--scenario", arm_run["scenario"]]
+    if arm_run["arm"].name not in SHIPPED:
+        system = arm_run["log"].with_name("own-arm-system.json")
+        own = {"model": str(arm_run["arm"].description), "ee_frame": "tool0", "camera_frame": "tool0"}
+        system.write_text(json.dumps({"robots": [{**own, "scenario": arm_run["scenario"]}]}))
+        command += ["--config", str(system)]
     out = subprocess.run([sys.executable, "-m", "esb_supervisor", *command], capture_output=True, text=True, env=env)
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith("stack p1 < p2 < v") and "p2 yields" in out.stdout, out.stdout

@@ -35,8 +35,18 @@ def live(tmp_path: Path):
     endpoint, port = f"tcp/127.0.0.1:{free_port()}", free_port()
     with open_session(SessionConfig(mode="router", listen=[endpoint], connect=[])):
         recorder = subprocess.Popen(
-            [sys.executable, "-m", "esb_recorder", "--log", str(tmp_path / "run.mcap"), "--foxglove", str(port)],
-            env=dict(os.environ, ESB_ZENOH_CONNECT=endpoint),
+            [
+                sys.executable,
+                "-m",
+                "esb_recorder",
+                "--connect",
+                endpoint,
+                "--log",
+                str(tmp_path / "run.mcap"),
+                "--foxglove",
+                str(port),
+            ],
+            env=dict(os.environ),
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,

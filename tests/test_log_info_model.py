@@ -1,5 +1,6 @@
-"""Which arm a recording ran: the recorder writes its robot's model (the system file's; default: the iiwa 7) into its
-run metadata and `esb log info` shows it, as text and JSON; a log from before there were other arms shows it unknown / null.
+"""Which arm a recording ran: the recorder writes its robot's model (the system file's; default: the iiwa 7)
+into its run metadata and `esb log info` shows it, as text and JSON; a log from before there were other arms
+shows it unknown / null.
 Logs are scripted (esb_testing.scripted_log); test_log_recorder checks a real recording."""
 
 from __future__ import annotations

@@ -20,7 +20,6 @@ from mcap.records import Chunk, Message
 from mcap.stream_reader import breakup_chunk
 from mcap_protobuf.decoder import DecoderFactory
 
-from esb_robots.catalog import MODEL_ENV
 from esb_runtime import topics
 from esb_runtime.session import SessionConfig, open_session
 from esb_supervisor.logs.plot import DPI, FIGURES
@@ -28,7 +27,7 @@ from esb_testing.synthetic_log import SyntheticRun
 
 pytestmark = pytest.mark.integration
 RUN_S = 3.0
-RECORDED_MODEL = "xarm7"  # the recorder takes the model from ESB_MODEL: not the default, to show it does
+RECORDED_MODEL = "xarm7"  # the recorder takes the model from the system file: not the default, to show it does
 
 
 def free_port() -> int:
@@ -45,11 +44,22 @@ def esb(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
 
 def start_recorder(path: Path, endpoint: str, *extra: str, model: str | None = None) -> subprocess.Popen:
     # the synthetic run publishes under esb/iiwa/: the key namespace stays that whatever model the file names
-    env = dict(os.environ, ESB_ZENOH_CONNECT=endpoint, ESB_ROBOT="iiwa")
-    if model is not None:
-        env[MODEL_ENV] = model
+    system = path.with_name(path.stem + ".system.json")  # the robot's model is what the recorder writes down
+    system.write_text(json.dumps({"robots": [{"name": "iiwa", **({"model": model} if model else {})}]}))
+    env = dict(os.environ)
     return subprocess.Popen(
-        [sys.executable, "-m", "esb_recorder", "--log", str(path), *extra],
+        [
+            sys.executable,
+            "-m",
+            "esb_recorder",
+            "--config",
+            str(system),
+            "--connect",
+            endpoint,
+            "--log",
+            str(path),
+            *extra,
+        ],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,

@@ -17,6 +17,7 @@ import pytest
 import zenoh
 from supervisor_support import free_port, router_session
 
+from esb_config.models import NetworkSettings
 from esb_runtime import topics
 from esb_runtime.service import SCHED_FIFO_COUNTER, Service, ServiceStatusPublisher, Status
 from esb_runtime.session import SessionConfig, parse_endpoints, positive_float
@@ -124,7 +125,7 @@ def test_registered_entities_are_undeclared_newest_first_before_the_session_clos
 def test_open_says_why_it_cannot_and_gives_none(capsys):
     assert Service.open("probe", ROBOT, SessionConfig(connect=["nonsense"]), handle_stop=False) is None
     err = capsys.readouterr().err
-    assert err.startswith("esb_probe: error: cannot open the Zenoh session (") and "ESB_ZENOH_CONNECT" in err
+    assert err.startswith("esb_probe: error: cannot open the Zenoh session (") and "network.router" in err
     with pytest.raises(zenoh.ZError):
         Service("probe", ROBOT, SessionConfig(connect=["nonsense"]), handle_stop=False)
 
@@ -177,7 +178,7 @@ def test_a_status_publisher_on_its_own(router):
 
 
 def test_endpoints_from_repeated_flags_comma_lists_and_blanks(monkeypatch):
-    assert parse_endpoints(None) is None  # not given: the environment decides
+    assert parse_endpoints(None) is None  # not given: the system file's network section decides
     assert parse_endpoints("tcp/a:1,tcp/b:2") == ["tcp/a:1", "tcp/b:2"]
     assert parse_endpoints(["tcp/a:1", "tcp/b:2, tcp/c:3"]) == ["tcp/a:1", "tcp/b:2", "tcp/c:3"]
     assert parse_endpoints([" tcp/a:1 ,, ", ""]) == ["tcp/a:1"]
@@ -188,27 +189,33 @@ def test_endpoints_from_repeated_flags_comma_lists_and_blanks(monkeypatch):
     args = parser.parse_args(["--connect", "tcp/a:1,tcp/b:2", "--connect", "tcp/c:3"])
     assert parse_endpoints(args.connect) == ["tcp/a:1", "tcp/b:2", "tcp/c:3"]
 
-    monkeypatch.setenv("ESB_ZENOH_CONNECT", " tcp/x:1 , tcp/y:2,")
-    monkeypatch.setenv("ESB_ZENOH_LISTEN", "")
-    monkeypatch.delenv("ESB_ZENOH_MODE", raising=False)
-    config = SessionConfig.from_env()
-    assert config.connect == ["tcp/x:1", "tcp/y:2"] and config.listen == []
-    assert SessionConfig.from_env(connect=parse_endpoints(args.connect)).connect == ["tcp/a:1", "tcp/b:2", "tcp/c:3"]
-    monkeypatch.setenv("ESB_ZENOH_CONNECT", " , ")
-    assert SessionConfig.from_env().connect == ["tcp/127.0.0.1:7447"]  # nothing usable: the default router
+    # The endpoints no longer come from ESB_ZENOH_CONNECT / ESB_ZENOH_LISTEN (read no more): the network section.
+    monkeypatch.setenv("ESB_ZENOH_CONNECT", "tcp/x:1")
+    monkeypatch.delenv("ESB_ZENOH_CONFIG", raising=False)
+    config = SessionConfig.from_network()
+    assert config.connect == ["tcp/127.0.0.1:7447"] and config.listen == [] and config.mode == "peer"
+    network = NetworkSettings(router="tcp/x:1")
+    assert SessionConfig.from_network(network).connect == ["tcp/x:1"]
+    assert SessionConfig.from_network(network, connect=parse_endpoints(args.connect)).connect == [
+        "tcp/a:1",
+        "tcp/b:2",
+        "tcp/c:3",
+    ]
+    lockstep = SessionConfig.from_network(network, lockstep=True)
+    assert (lockstep.mode, lockstep.lossless) == ("client", True)
+    assert SessionConfig.from_network(NetworkSettings(secure=True)).mode == "client"
 
 
 def test_the_simulator_takes_endpoints_like_every_command_line(monkeypatch):
-    from esb_simulator.service import SimulatorConfig
+    from esb_simulator.service import ConfigError, SimulatorConfig
 
-    monkeypatch.delenv("ESB_ZENOH_CONNECT", raising=False)
-    monkeypatch.delenv("ESB_ZENOH_LISTEN", raising=False)
+    monkeypatch.delenv("ESB_CONFIG", raising=False)
     config = SimulatorConfig.from_args(
         ["--connect", "tcp/a:1,tcp/b:2", "--connect", "tcp/c:3", "--listen", "tcp/127.0.0.1:9"]
     )
     assert config.session.connect == ["tcp/a:1", "tcp/b:2", "tcp/c:3"]
     assert config.session.listen == ["tcp/127.0.0.1:9"]
-    with pytest.raises(SystemExit):
+    with pytest.raises(ConfigError, match=r"--lockstep-timeout: must be > 0, got 0"):
         SimulatorConfig.from_args(["--lockstep-timeout", "0"])
 
 

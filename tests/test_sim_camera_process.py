@@ -51,12 +51,16 @@ def gone(pid: int) -> bool:
 
 
 def start_simulator(*flags: str) -> subprocess.Popen:
-    env = dict(os.environ, ESB_ZENOH_CONNECT=ROUTER, ESB_ROBOT="iiwa")
+    env = dict(os.environ)
     return subprocess.Popen(
         [
             sys.executable,
             "-m",
             "esb_simulator",
+            "--connect",
+            ROUTER,
+            "--robot",
+            "iiwa",
             "--camera-hz",
             str(CAMERA_HZ),
             "--camera-size",

@@ -100,12 +100,16 @@ class Client:
 @pytest.fixture(scope="module")
 def client():
     router = open_session(SessionConfig(mode="router", listen=[ROUTER], connect=[]))
-    env = dict(os.environ, ESB_ZENOH_CONNECT=ROUTER, ESB_ROBOT="iiwa")
+    env = dict(os.environ)
     proc = subprocess.Popen(
         [
             sys.executable,
             "-m",
             "esb_simulator",
+            "--connect",
+            ROUTER,
+            "--robot",
+            "iiwa",
             "--lockstep",
             "--lockstep-timeout",
             str(TIMEOUT_S),

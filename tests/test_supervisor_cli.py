@@ -185,5 +185,7 @@ def test_up_dry_run_prints_one_command_line_per_service(capsys):
     lines = {line.split()[0]: line for line in out.splitlines()}
     assert {"router", "simulator", "vision", "controller"} <= set(lines) and "recorder" not in lines
     assert "--listen tcp/127.0.0.1:17999" in lines["router"]
-    assert "-m esb_simulator" in lines["simulator"] and "--lockstep" in lines["simulator"]
+    assert "-m esb_simulator --config " in lines["simulator"] and lines["system"].endswith(
+        "router tcp/127.0.0.1:17999; `esb config show -f` it once written)"
+    )
     assert "paper.yaml until 110 s" in lines["scenario"]

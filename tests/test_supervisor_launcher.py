@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
 import os
@@ -13,38 +14,35 @@ import time
 from pathlib import Path
 
 import pytest
-from supervisor_support import free_port
+from supervisor_support import free_port, up_options
 
+from esb_config.models import System
+from esb_config.resolve import resolve
 from esb_runtime import topics
-from esb_runtime.session import LOSSLESS_ENV, LOSSLESS_LEASE_MS, LOSSLESS_WAIT_US, SessionConfig
-from esb_supervisor import launcher, router, scenario
+from esb_runtime.session import LOSSLESS_LEASE_MS, LOSSLESS_WAIT_US, SessionConfig
+from esb_supervisor import launcher, router
 from esb_supervisor.logs.read import LogFile
 
-OPTS = launcher.UpOptions(
-    robot="r2",
-    router="tcp/127.0.0.1:17000",
-    lockstep=True,
-    until=3.0,
-    log=None,
-    foxglove=False,
-    scenario=scenario.DEFAULT_SCENARIO,
-)
+CONFIG = Path("/run/esb/system.json")
 
 
-def test_a_lockstep_run_never_gives_a_link_up_for_a_slow_reader(monkeypatch):
+OPTS = up_options()
+
+
+def test_a_lockstep_run_never_gives_a_link_up_for_a_slow_reader():
     """On a starved machine a recorder's full receive channel stopped its Zenoh thread reading the link; the 1 s
     lease then closed the link and whole seconds of states were missing from the recording. Every session of a
     lockstep run (the router's too) gets a lease and a blocked-queue wait long enough to wait for the reader."""
-    lockstep = launcher.service_env(OPTS)
-    realtime = launcher.service_env(launcher.UpOptions(**{**OPTS.__dict__, "lockstep": False}))
-    assert lockstep[LOSSLESS_ENV] == "1" and LOSSLESS_ENV not in realtime
-    for env, lossless in ((lockstep, True), (realtime, False)):
-        monkeypatch.setattr(os, "environ", env)
-        for config in (SessionConfig.from_env(), router.router_config(None, None)):
+    for lockstep in (True, False):
+        system = up_options({"run.lockstep": lockstep}).system
+        for config in (
+            SessionConfig.from_network(system.network, lockstep=system.run.lockstep),
+            router.router_config(None, None, system),
+        ):
             conf = config.to_zenoh()
             lease = json.loads(conf.get_json("transport/link/tx/lease"))
             wait = json.loads(conf.get_json("transport/link/tx/queue/congestion_control/block/wait_before_close"))
-            if lossless:
+            if lockstep:
                 assert (lease, wait) == (LOSSLESS_LEASE_MS, LOSSLESS_WAIT_US)
             else:  # real time: a frozen peer is noticed within a second; Zenoh's own 5 s wait
                 assert lease == 1000 and wait < LOSSLESS_WAIT_US
@@ -52,79 +50,124 @@ def test_a_lockstep_run_never_gives_a_link_up_for_a_slow_reader(monkeypatch):
 
 
 def test_service_table():
+    """Every service gets the run's system file and its robot, nothing else; the router listens where the
+    others connect, the recorder attaches the scenario."""
     commands = launcher.service_commands(OPTS)
     assert list(commands) == ["router", "simulator", "vision", "controller"]  # no log: no recorder
     for command in commands.values():
         assert command[:2] == [sys.executable, "-m"] and command[command.index("--robot") + 1] == "r2"
-    assert "--lockstep" in commands["simulator"] and "--lockstep" in commands["controller"]
-    # the scenario's safety section is the controller's start-up configuration, fixed for the run
-    assert commands["controller"][commands["controller"].index("--safety") + 1] == str(OPTS.scenario)
+        assert command[command.index("--config") + 1] == str(CONFIG)
+    for name in ("simulator", "vision", "controller"):
+        assert commands[name][3:] == ["--config", str(CONFIG), "--robot", "r2"], name
     assert commands["router"][-2:] == ["--listen", "tcp/127.0.0.1:17000"]
-    assert commands["controller"][commands["controller"].index("--controller") + 1] == "esb"  # the default
-    hqp = launcher.service_commands(launcher.UpOptions(**{**OPTS.__dict__, "controller": "hqp"}))
-    assert hqp["controller"][hqp["controller"].index("--controller") + 1] == "hqp"
-
-    logged = launcher.service_commands(
-        launcher.UpOptions(**{**OPTS.__dict__, "log": Path("x.mcap"), "lockstep": False})
-    )
+    logged = launcher.service_commands(up_options({"run.lockstep": False}, log=Path("x.mcap")))
     assert list(logged)[:2] == ["router", "recorder"]
     assert logged["recorder"][logged["recorder"].index("--log") + 1] == "x.mcap"
-    assert "--lockstep" not in logged["simulator"]
-    # Lockstep needs no deadline: normal scheduling; realtime runs put the simulator above the controller.
-    assert commands["controller"][-2:] == commands["simulator"][-2:] == ["--rt-priority", "0"]
-    realtime_run = launcher.service_commands(
-        launcher.UpOptions(**{**OPTS.__dict__, "lockstep": False, "rt_priority": 50})
-    )
-    assert realtime_run["controller"][-2:] == ["--rt-priority", "50"]
-    assert realtime_run["simulator"][-2:] == ["--rt-priority", "51"]
-    assert "--rt-priority" not in realtime_run["vision"]
-    env = launcher.service_env(OPTS)
-    assert env["ESB_ZENOH_CONNECT"] == "tcp/127.0.0.1:17000" and "ESB_ZENOH_LISTEN" not in env
+    assert logged["recorder"][logged["recorder"].index("--attach") + 1] == str(OPTS.scenario)
+    env = launcher.service_env()
+    assert env[launcher.PARENT_ENV] == str(os.getpid()) and "ESB_CONFIG" not in env
 
 
-def test_lockstep_vision_and_no_camera_command_lines():
-    commands = launcher.service_commands(OPTS)
-    assert "--lockstep" in commands["vision"]  # every frame, in order: the controller waits for each detection
-    assert "--true-tag" not in commands["simulator"] and "--tag-source" not in commands["controller"]
-    blind = launcher.service_commands(launcher.UpOptions(**{**OPTS.__dict__, "camera": False}))
-    assert list(blind) == ["router", "simulator", "controller"]  # no vision without a camera
-    assert "--true-tag" in blind["simulator"]
-    assert blind["controller"][blind["controller"].index("--tag-source") + 1] == "simulator"
+def test_the_services_read_what_esb_up_resolved(tmp_path, monkeypatch):
+    """The settings `esb up` used to pass as flags now reach each service through the system file: lockstep,
+    the camera (off: the true tag, the simulator as tag source), the mode at both ends, the rt priorities."""
+    from esb_controller.config import ControllerServiceConfig
+    from esb_simulator.service import SimulatorConfig
+    from esb_vision.config import VisionConfig
 
-
-def test_the_mode_goes_to_both_ends_of_the_joint_interface_and_lockstep_sessions_are_clients():
-    for mode in ("velocity", "torque"):
-        commands = launcher.service_commands(launcher.UpOptions(**{**OPTS.__dict__, "mode": mode}))
-        for name in ("simulator", "controller"):
-            assert commands[name][commands[name].index("--mode") + 1] == mode, name
-    assert launcher.service_env(OPTS)["ESB_ZENOH_MODE"] == "client"  # lockstep: every sample via the router
-    assert launcher.supervisor_session_config(OPTS).mode == "client"
-    realtime_env = launcher.service_env(launcher.UpOptions(**{**OPTS.__dict__, "lockstep": False}))
-    assert realtime_env.get("ESB_ZENOH_MODE", "peer") == os.environ.get("ESB_ZENOH_MODE", "peer")
+    monkeypatch.delenv("ESB_CONFIG", raising=False)
+    monkeypatch.delenv("ESB_ZENOH_CONFIG", raising=False)
+    path = tmp_path / "system.json"
+    cases = [
+        ({}, dict(lockstep=True, true_tag=False, tag_source="vision", mode="velocity", rt=0)),
+        (
+            {"run.lockstep": False, "run.rt_priority": 50, "robots.0.camera.enabled": False, "robots.0.mode": "torque"},
+            dict(lockstep=False, true_tag=True, tag_source="simulator", mode="torque", rt=50),
+        ),
+    ]
+    for changes, want in cases:
+        opts = up_options(changes)
+        path.write_text(launcher.to_json(opts.system))
+        argv = launcher.service_commands(dataclasses.replace(opts, config=path))["simulator"][3:]
+        sim, ctl, vis = (c.from_args(argv) for c in (SimulatorConfig, ControllerServiceConfig, VisionConfig))
+        assert sim.robot == ctl.robot == vis.robot == "r2"
+        assert sim.lockstep == ctl.lockstep == vis.lockstep == want["lockstep"]
+        assert sim.true_tag == want["true_tag"] and ctl.tag_source == want["tag_source"]
+        assert sim.mode.value == ctl.mode.value == want["mode"]
+        assert ctl.rt_priority == want["rt"] and sim.rt_priority == (want["rt"] + 1 if want["rt"] else 0)
+        assert ctl.safety_file == Path(str(opts.robot_section.scenario))  # the hard limits, fixed at start-up
+        for config in (sim, ctl, vis):
+            assert config.session.connect == ["tcp/127.0.0.1:17000"]
+            assert config.session.mode == ("client" if want["lockstep"] else "peer")
+            assert config.session.lossless == want["lockstep"]
+    hqp = up_options({"robots.0.controller.kind": "hqp"})
+    path.write_text(launcher.to_json(hqp.system))
+    assert ControllerServiceConfig.from_args(["--config", str(path), "--robot", "r2"]).controller == "hqp"
 
 
 @pytest.mark.parametrize(
-    "args, env, expected",
+    "args, expected",
     [
-        (["--mode", "bogus"], {}, "invalid choice: 'bogus'"),
-        ([], {"ESB_MODE": "bogus"}, "ESB_MODE='bogus': unknown mode 'bogus': use one of velocity, torque"),
+        (["--mode", "bogus"], "invalid choice: 'bogus'"),
+        (["--rt-priority", "120"], "--rt-priority"),
     ],
 )
-def test_an_unknown_mode_is_refused_before_anything_starts(args, env, expected):
+def test_an_unknown_mode_is_refused_before_anything_starts(args, expected):
     result = subprocess.run(
-        [sys.executable, "-m", "esb_supervisor", "up", "--dry-run", *args],
-        capture_output=True,
-        text=True,
-        env={**os.environ, **env},
+        [sys.executable, "-m", "esb_supervisor", "up", "--dry-run", *args], capture_output=True, text=True
     )
     assert result.returncode != 0 and expected in result.stderr, result.stderr
+
+
+def test_a_bad_system_file_is_refused_one_line_per_problem(tmp_path):
+    path = tmp_path / "system.yaml"
+    path.write_text("robots:\n  - mode: position\n    controller: {weights: {kappa: -5}}\n")
+    result = subprocess.run(
+        [sys.executable, "-m", "esb_supervisor", "up", "--dry-run", "-f", str(path)], capture_output=True, text=True
+    )
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert sorted(result.stderr.splitlines()[1:]) == [
+        f"{path}: robots[0].controller.weights.kappa: must be > 1, got -5",
+        f"{path}: robots[0].mode: must be one of 'velocity' or 'torque', got 'position'",
+    ]
+
+
+def test_flags_override_the_files_fields(tmp_path):
+    path = tmp_path / "system.yaml"
+    path.write_text("robots:\n  - {model: panda, mode: torque}\nrun: {on_failure: stop}\n")
+    parser = launcher_parser()
+    system = launcher.system_of(parser.parse_args(["-f", str(path), "--lockstep", "--no-camera"]))
+    (robot,) = system.robots
+    assert (robot.name, robot.model, robot.scenario, robot.mode) == ("panda", "panda", "paper_panda", "torque")
+    assert system.run.lockstep and system.run.rt_priority == 0 and system.run.on_failure == "stop"
+    assert not robot.camera.enabled and robot.controller.tag_source == "simulator"
+    other = launcher.system_of(parser.parse_args(["-f", str(path), "--model", "ur5", "--mode", "velocity"]))
+    assert (other.robots[0].name, other.robots[0].scenario, other.robots[0].mode) == ("ur5", "paper_ur5", "velocity")
+    assert launcher.system_of(parser.parse_args([])) == resolve(System())  # no file, no flag: today's default
+
+
+def launcher_parser():
+    from esb_supervisor.cli import build_parser
+
+    parser = build_parser()
+    return _Sub(parser)
+
+
+class _Sub:
+    """parse_args of `esb up ARGS`."""
+
+    def __init__(self, parser):
+        self.parser = parser
+
+    def parse_args(self, argv):
+        return self.parser.parse_args(["up", *argv])
 
 
 def test_a_dead_service_is_reported_with_its_last_output():
     service = launcher.ServiceProcess(
         "boom", [sys.executable, "-c", "print('loading'); print('bad model'); raise SystemExit(3)"]
     )
-    service.start(launcher.service_env(OPTS))
+    service.start(launcher.service_env())
     service.popen.wait(10)
     time.sleep(0.2)  # let the output pump read the last lines
     assert service.died()
@@ -143,7 +186,7 @@ def test_stop_escalates_to_sigterm_for_the_whole_group(monkeypatch):
         "print(child.pid, flush=True); time.sleep(60)"
     )
     service = launcher.ServiceProcess("stubborn", [sys.executable, "-c", code])
-    service.start(launcher.service_env(OPTS))
+    service.start(launcher.service_env())
     deadline = time.monotonic() + 10
     while not service.tail and time.monotonic() < deadline:
         time.sleep(0.05)

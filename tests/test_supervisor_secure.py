@@ -7,6 +7,7 @@ cannot connect and one with vision's credentials cannot command the robot.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import re
@@ -20,23 +21,15 @@ from pathlib import Path
 
 import pytest
 import zenoh
-from supervisor_support import free_port
+from supervisor_support import free_port, up_options
 
 from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.session import declare_publisher
-from esb_supervisor import launcher, scenario, secure
+from esb_supervisor import launcher, secure
 from esb_supervisor.logs.read import LogFile
 
-OPTS = launcher.UpOptions(
-    robot="iiwa",
-    router="tcp/127.0.0.1:17000",
-    lockstep=True,
-    until=3.0,
-    log=None,
-    foxglove=False,
-    scenario=scenario.DEFAULT_SCENARIO,
-)
+OPTS = up_options(robot="iiwa")
 FORGED = "forged by vision's credentials"
 
 
@@ -54,10 +47,7 @@ def test_local_credentials_are_private_and_removed(monkeypatch, tmp_path):
         router = secure.load(folder / "router" / "zenoh.json5")
         assert router["listen"]["endpoints"] == ["tcp/127.0.0.1:17000"]
         assert Path(router["transport"]["auth"]["usrpwd"]["dictionary_file"]) == folder / "router" / "dictionary.txt"
-        assert credentials.env("vision") == {
-            "ESB_ZENOH_CONFIG": str(folder / "vision" / "zenoh.json5"),
-            "ESB_ZENOH_MODE": "client",
-        }
+        assert credentials.env("vision") == {"ESB_ZENOH_CONFIG": str(folder / "vision" / "zenoh.json5")}
         assert credentials.env("router") == {"ESB_ZENOH_CONFIG": str(folder / "router" / "zenoh.json5")}
     assert not folder.exists()
     runtime.chmod(0o755)  # a runtime folder others may enter is not used
@@ -67,19 +57,19 @@ def test_local_credentials_are_private_and_removed(monkeypatch, tmp_path):
 
 def test_the_launcher_gives_each_service_its_own_credentials(tmp_path):
     assert launcher.secure_env(OPTS, "vision") == {}  # the default: no credentials, peers
-    realtime = launcher.UpOptions(**{**OPTS.__dict__, "lockstep": False})  # lockstep sessions are clients
+    realtime = up_options({"run.lockstep": False}, robot="iiwa")  # lockstep sessions are clients
     assert launcher.supervisor_session_config(realtime).mode == "peer"
-    opts = launcher.UpOptions(**{**OPTS.__dict__, "secure": tmp_path})
+    opts = dataclasses.replace(OPTS, secure=tmp_path)
     for name in launcher.service_commands(opts):
         env = launcher.secure_env(opts, name)
         assert env["ESB_ZENOH_CONFIG"] == str(tmp_path / name / "zenoh.json5")
-        assert env.get("ESB_ZENOH_MODE") == (None if name == "router" else "client")
+        assert "ESB_ZENOH_MODE" not in env  # the credentials file makes a service a client (secure.generate)
     config = launcher.supervisor_session_config(opts)
     assert (config.mode, config.config_file) == ("client", str(tmp_path / "supervisor" / "zenoh.json5"))
     assert config.connect == ["tcp/127.0.0.1:17000"]
     show = [sys.executable, "-c", "import os; print(os.environ['ESB_ZENOH_CONFIG'])"]
     service = launcher.ServiceProcess("vision", show, own_env=launcher.secure_env(opts, "vision"))
-    service.start(launcher.service_env(opts))
+    service.start(launcher.service_env())
     service.popen.wait(10)
     time.sleep(0.2)
     assert list(service.tail) == [str(tmp_path / "vision" / "zenoh.json5")]

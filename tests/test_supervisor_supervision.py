@@ -7,9 +7,10 @@ import sys
 from dataclasses import dataclass
 
 import pytest
+from supervisor_support import up_options
 
 from esb_runtime.backoff import BackoffPolicy
-from esb_supervisor import launcher, scenario, supervision
+from esb_supervisor import launcher, supervision
 from esb_supervisor.scenario import StackChange
 
 POLICY = BackoffPolicy(initial_delay_s=0.5, max_delay_s=10.0, stable_after_s=30.0, max_restarts=5, window_s=120.0)
@@ -144,35 +145,16 @@ def test_up_options_default_to_restart_and_the_flag_parses():
     parser.add_argument("--connect", action="append")
     parser.add_argument("--robot", default="iiwa")
     launcher.register(parser)
-    assert parser.parse_args([]).on_failure == "restart"
+    assert parser.parse_args([]).on_failure is None  # not given: the system file's run.on_failure
     assert parser.parse_args(["--on-failure", "stop"]).on_failure == "stop"
     with pytest.raises(SystemExit):
         parser.parse_args(["--on-failure", "ignore"])
-    opts = launcher.UpOptions(
-        robot="r",
-        router="tcp/127.0.0.1:1",
-        lockstep=True,
-        until=1.0,
-        log=None,
-        foxglove=False,
-        scenario=scenario.DEFAULT_SCENARIO,
-    )
-    assert opts.on_failure == "restart"
+    assert up_options().on_failure == "restart"
 
 
 def test_a_restarted_service_process_starts_a_new_process(tmp_path):
     service = launcher.ServiceProcess("once", [sys.executable, "-c", "raise SystemExit(4)"])
-    env = launcher.service_env(
-        launcher.UpOptions(
-            robot="r",
-            router="tcp/127.0.0.1:1",
-            lockstep=True,
-            until=1.0,
-            log=None,
-            foxglove=False,
-            scenario=scenario.DEFAULT_SCENARIO,
-        )
-    )
+    env = launcher.service_env()
     service.start(env)
     first = service.popen
     first.wait(10)

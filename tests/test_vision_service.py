@@ -64,9 +64,19 @@ def system():
     port = _free_port()
     robot = f"vt{os.getpid()}"
     router = open_session(SessionConfig(mode="router", listen=[f"tcp/127.0.0.1:{port}"], connect=[]))
-    env = {**os.environ, "ESB_ZENOH_CONNECT": f"tcp/127.0.0.1:{port}", "ESB_ROBOT": robot}
+    env = dict(os.environ)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "esb_vision", "--max-rate", "50"],
+        [
+            sys.executable,
+            "-m",
+            "esb_vision",
+            "--connect",
+            f"tcp/127.0.0.1:{port}",
+            "--robot",
+            robot,
+            "--max-rate",
+            "50",
+        ],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,

@@ -46,6 +46,8 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from esb_runtime.session import CREDENTIALS_ENV
+
 SERVICES = ("simulator", "vision", "controller", "recorder", "supervisor")
 DOCKER_LISTEN = "tcp/0.0.0.0:7447"
 DOCKER_CONFIG_DIR = "/etc/esb/zenoh"  # where compose mounts each service's folder
@@ -231,11 +233,8 @@ def load(path: Path) -> dict:
 
 def client_env(folder: Path, service: str) -> dict[str, str]:
     """The environment that makes `service` (or "router") use its credentials under `folder`: its config
-    file and, for the services, client mode (every message through the router, which enforces the ACL)."""
-    env = {"ESB_ZENOH_CONFIG": str(config_path(folder, service))}
-    if service != "router":
-        env["ESB_ZENOH_MODE"] = "client"
-    return env
+    file, which also makes a service a client (every message through the router, which enforces the ACL)."""
+    return {CREDENTIALS_ENV: str(config_path(folder, service))}
 
 
 def _private_runtime_dir() -> str | None:

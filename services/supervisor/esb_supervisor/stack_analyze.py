@@ -27,6 +27,8 @@ from typing import Any
 import numpy as np
 from mcap.reader import make_reader
 
+from esb_config.load import SystemFileError
+from esb_config.service import settings_named
 from esb_controller.config import CONTROLLERS, DEFAULT_WEIGHTS, ControllerServiceConfig
 from esb_controller.task_specs import add_from_spec, load_scenario_specs
 from esb_core.controller import ControllerConfig, EsbController
@@ -35,7 +37,7 @@ from esb_core.models.pinocchio_model import PinocchioModel
 from esb_core.stack import Stack, StackError, parse_stack
 from esb_core.stack_analysis import DELTA_TOL, StackAnalysis, analyze_stack
 from esb_core.tasks import TAG, TaskSpecError, load_task_modules, tasks_measuring
-from esb_robots.catalog import MODEL_ENV, SHIPPED, arm_from_env, load_arm
+from esb_robots.catalog import SHIPPED, load_arm
 from esb_robots.description import DescriptionError
 from esb_robots.pinocchio_arm import arm_model
 from esb_runtime import topics
@@ -63,16 +65,23 @@ class Snapshot:
     q_detection: np.ndarray | None = None  # q at the detection's stamp (None: at q)
     source: str = ""
     qd: np.ndarray | None = None  # measured joint velocities [rad/s] (torque-mode rows need them)
-    model: str | None = None  # the shipped arm a log names (its recorder's metadata); None: ESB_MODEL's
+    model: str | None = None  # the shipped arm a log names (its recorder's metadata); None: the system file's robot's
 
 
-def build_controller(snapshot: Snapshot, kind: str) -> EsbController:
-    """A controller with the service's defaults and the snapshot's tasks, the detection applied."""
+def build_controller(snapshot: Snapshot, kind: str, system_file: str | None = None) -> EsbController:
+    """A controller with the service's defaults and the snapshot's tasks, the detection applied; the arm is the
+    one the log ran, else the robot of `system_file` (None: $ESB_CONFIG's, else the default's)."""
     load_task_modules()
-    try:  # the arm the log ran, else the one ESB_MODEL names (as the controller's)
-        arm = load_arm(snapshot.model) if snapshot.model in SHIPPED else arm_from_env()
+    try:
+        if snapshot.model in SHIPPED:
+            arm = load_arm(snapshot.model)
+        else:
+            robot = settings_named(system_file, None).robot
+            arm = load_arm(robot.model, robot.ee_frame, robot.camera_frame)
+    except SystemFileError as exc:
+        raise CliError(str(exc)) from None
     except DescriptionError as exc:
-        raise CliError(f"{MODEL_ENV}: {exc}") from None
+        raise CliError(f"robots[0].model: {exc}") from None
     model = PinocchioModel(arm_model(arm))
     config = ControllerConfig(weights=DEFAULT_WEIGHTS)
     controller = hqp_velocity_controller(model, config=config) if kind == "hqp" else EsbController(model, config=config)
@@ -236,7 +245,7 @@ def analyze(args: argparse.Namespace) -> tuple[Snapshot, StackAnalysis]:
     else:
         snapshot = from_live(args)
     kind = args.controller or snapshot.controller
-    controller = build_controller(snapshot, kind)
+    controller = build_controller(snapshot, kind, getattr(args, "config", None))
     if len(snapshot.q) != controller.model.nq:
         raise CliError(f"{len(snapshot.q)} joint values given; the robot has {controller.model.nq} joints")
     try:
