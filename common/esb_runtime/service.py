@@ -160,7 +160,8 @@ class Service:
             return cls(name, robot, config, rt_priority, status_period_s=status_period_s, handle_stop=handle_stop)
         except zenoh.ZError as exc:
             print(
-                f"esb_{name}: error: cannot open the Zenoh session ({exc}); check --connect, the system file's network.router and ESB_ZENOH_CONFIG",
+                f"esb_{name}: error: cannot open the Zenoh session ({exc}); check --connect, the system file's "
+                "network.router and ESB_ZENOH_CONFIG",
                 file=sys.stderr,
             )
             return None
