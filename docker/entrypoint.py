@@ -16,7 +16,8 @@ per service):
                  it itself (the router: its forwarding is part of every cycle's round trip); refused,
                  it starts with normal scheduling and a line says why.
 Then it re-runs itself as the user (setpriv, util-linux), which checks that the service's Zenoh
-credentials are readable, waits until the router's port answers (so that `docker compose up` needs no
+credentials are readable, waits until the router's port (the system file's network.router, $ESB_CONFIG;
+not with --no-wait) answers (so that `docker compose up` needs no
 health-gated start order, which hides a failing service's reason), and executes COMMAND.
 Started as another user (compose `user:` set), it skips the privileged part and says so.
 """
@@ -73,7 +74,7 @@ def writable_by(st: os.stat_result, uid: int, gid: int) -> bool:
 
 def own_dir(directory: Path, uid: int, gid: int) -> None:
     """Make `directory` writable by uid:gid, changing its owner if needed (its contents are left alone)."""
-    host = os.environ.get("ESB_LOGS", "./logs")
+    host = "the host folder mounted there, ./logs by default"
     try:
         st = directory.stat()
     except OSError as exc:
@@ -86,7 +87,7 @@ def own_dir(directory: Path, uid: int, gid: int) -> None:
         raise SystemExit(
             f"{_name()}: error: {directory} (host: {host}) belongs to {st.st_uid}:{st.st_gid} and is not writable "
             f"by uid {uid}, and its owner cannot be changed here ({exc.strerror}): run "
-            f"`sudo chown {uid}:{gid} {host}`, or set ESB_UID/ESB_GID to its owner"
+            f"`sudo chown {uid}:{gid}` on it, or set ESB_UID/ESB_GID to its owner"
         ) from None
     say(f"{directory} (host: {host}) belonged to {st.st_uid}:{st.st_gid}: its owner is now {uid}:{gid}")
 
@@ -107,7 +108,7 @@ def drop_privileges(args: argparse.Namespace, command: list[str]) -> None:
     if not args.realtime:
         setpriv.append("--bounding-set=-all")
     fifo = [f"--fifo={args.fifo}"] if args.fifo else []
-    me = [sys.executable, os.path.abspath(__file__), USER_PHASE, *fifo]
+    me = [sys.executable, os.path.abspath(__file__), USER_PHASE, *fifo, *(["--no-wait"] if args.no_wait else [])]
     os.execvp("setpriv", [*setpriv, "--", *me, "--", *command])
 
 
@@ -115,7 +116,7 @@ def check_credentials() -> None:
     config = os.environ.get("ESB_ZENOH_CONFIG")
     if not config:
         return
-    secrets = os.environ.get("ESB_SECRETS", "./docker/secrets")
+    secrets = "the credentials folder, ./docker/secrets by default"
     try:
         Path(config).read_bytes()
     except FileNotFoundError:
@@ -133,13 +134,18 @@ def check_credentials() -> None:
 
 
 def router_address() -> tuple[str, int] | None:
-    """host, port of the first tcp/ endpoint of ESB_ZENOH_CONNECT, None when there is none."""
-    for endpoint in os.environ.get("ESB_ZENOH_CONNECT", "").split(","):
-        proto, _, address = endpoint.strip().partition("/")
-        host, _, port = address.rpartition(":")
-        if proto == "tcp" and host and port.isdigit():
-            return host, int(port)
-    return None
+    """host, port of the system file's network.router ($ESB_CONFIG), None when it is not a tcp/ endpoint; a bad
+    file is the service's to report."""
+    from esb_config.load import SystemFileError
+    from esb_config.service import settings_named
+
+    try:
+        endpoint = settings_named(None, None).system.network.router
+    except SystemFileError:
+        return None
+    proto, _, address = endpoint.strip().partition("/")
+    host, _, port = address.rpartition(":")
+    return (host, int(port)) if proto == "tcp" and host and port.isdigit() else None
 
 
 def wait_for_router() -> None:
@@ -164,6 +170,7 @@ def main(argv: list[str]) -> None:
     parser.add_argument("--realtime", action="store_true", help="keep CAP_SYS_NICE and CAP_IPC_LOCK for the user")
     parser.add_argument("--own-dir", type=Path, metavar="DIR", help="make DIR writable by ESB_UID:ESB_GID")
     parser.add_argument("--fifo", type=int, default=0, metavar="N", help="start COMMAND in SCHED_FIFO N")
+    parser.add_argument("--no-wait", action="store_true", help="do not wait for the router (the router itself)")
     parser.add_argument(USER_PHASE, action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("command", nargs=argparse.REMAINDER)
     args = parser.parse_args(argv)
@@ -177,7 +184,8 @@ def main(argv: list[str]) -> None:
             drop_privileges(args, command)
         say(f"started as uid {os.geteuid()}, not root: ownership and real-time capabilities left as they are")
     check_credentials()
-    wait_for_router()
+    if not args.no_wait:
+        wait_for_router()
     if args.fifo:
         enter_fifo(args.fifo)
     os.execvp(command[0], command)

@@ -3,7 +3,7 @@
     python /opt/esb-docker/healthcheck.py SERVICE                  exit 0 when SERVICE's token is visible
     python /opt/esb-docker/healthcheck.py --wait S1,S2 -- CMD...   run CMD once all of S1, S2 are alive
 
-Robot from ESB_ROBOT, endpoints and credentials from the container's ESB_ZENOH_* environment, like the
+Robot and endpoints from the system file ($ESB_CONFIG), credentials from $ESB_ZENOH_CONFIG, like the
 service itself. For the router, whose config is a router's (a second session would try to listen on its
 port), a TCP connect to its port suffices. Run as root (the containers start as root: docker/entrypoint.py),
 it first becomes ESB_UID:ESB_GID, the owner of the credentials. The wait is what orders the start (the
@@ -16,9 +16,9 @@ import socket
 import sys
 import time
 
-from esb_robots.catalog import robot_key_from_env
+from esb_config.service import ServiceSettings, settings_named
 from esb_runtime import topics
-from esb_runtime.session import open_session
+from esb_runtime.session import SessionConfig, open_session
 
 TIMEOUT_S = 2.0
 ROUTER_PORT = 7447
@@ -41,10 +41,19 @@ def _alive(session, robot: str, services: list[str]) -> set[str]:
     return found
 
 
+def _system() -> ServiceSettings:
+    return settings_named(None, None)  # $ESB_CONFIG's system, as the service's
+
+
+def _session(found: ServiceSettings):
+    return open_session(SessionConfig.from_network(found.system.network))
+
+
 def wait(services: list[str], command: list[str]) -> None:
-    robot = robot_key_from_env()
+    found = _system()
+    robot = str(found.robot.name)
     reported = time.monotonic()
-    with open_session() as session:
+    with _session(found) as session:
         while missing := [s for s in services if s not in _alive(session, robot, services)]:
             if time.monotonic() - reported >= WAIT_REPORT_S:
                 print(f"waiting for {', '.join(missing)} (not alive yet)", file=sys.stderr, flush=True)
@@ -68,8 +77,9 @@ def main() -> int:
 
 
 def _alive_one(service: str) -> bool:
-    with open_session() as session:
-        return bool(_alive(session, robot_key_from_env(), [service]))
+    found = _system()
+    with _session(found) as session:
+        return bool(_alive(session, str(found.robot.name), [service]))
 
 
 if __name__ == "__main__":

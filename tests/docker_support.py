@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
+import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 IMAGE = "esb-stack:test"
@@ -58,6 +59,7 @@ class Stack:
     """One compose project (unique name, own secrets and logs folders) of the test image."""
 
     workdir: Path
+    system: dict = field(default_factory=dict)  # robot sections over docker/system.yaml's (ESB_SYSTEM)
     env_overrides: dict[str, str] = field(default_factory=dict)
     name: str = field(default_factory=lambda: f"esbtest{uuid.uuid4().hex[:8]}")
     realtime: bool = RT_GROUP_SCHED  # add the real-time override where the host needs it
@@ -69,12 +71,17 @@ class Stack:
         self.logs.mkdir()
         os.chmod(self.logs, self.logs_mode)
         run(["python3", str(ROOT / "docker" / "gen_credentials.py"), "--dir", str(self.secrets)])
+        system = {**yaml.safe_load((ROOT / "docker" / "system.yaml").read_text()), **self.system}
+        system_file = self.workdir / "system.yaml"
+        system_file.write_text(yaml.safe_dump(system))
+        os.chmod(system_file, 0o644)  # the services' user reads it
         self.env = {
             **os.environ,
             "ESB_IMAGE": IMAGE,
             "ESB_SECRETS": str(self.secrets),
             "ESB_LOGS": str(self.logs),
             "ESB_FOXGLOVE_PUBLISH": "127.0.0.1:",
+            "ESB_SYSTEM": str(system_file),
             **self.env_overrides,
         }
         files = ["-f", str(ROOT / "docker-compose.yml")]

@@ -1,5 +1,5 @@
-"""Another arm under `docker compose`: `ESB_MODEL=ur5 docker compose up` runs the UR5 with its own default
-scenario (paper_ur5), under its own key namespace (esb/ur5/...), and the recording names the model."""
+"""Another arm under `docker compose`: a system file whose robot is the UR5 (ESB_SYSTEM) runs it with its own
+default scenario (paper_ur5), under its own key namespace (esb/ur5/...), and the recording names the model."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ SCENARIO_TIMEOUT_S = 240  # paper_ur5 is 33 s of simulation time
 def test_esb_model_runs_the_ur5_with_its_own_scenario_keys_and_log(tmp_path):
     build_image()
     arm = load_arm("ur5")
-    stack = Stack(tmp_path, {"ESB_MODEL": "ur5", "ESB_SIM_LOCKSTEP": "1"})
+    stack = Stack(tmp_path, {"robots": [{"model": "ur5"}], "run": {"lockstep": True, "rt_priority": 50}})
     try:
         stack.compose("up", "-d", timeout=300)
         stack.wait_healthy()

@@ -35,9 +35,8 @@ def stack(tmp_path_factory):
     # Lockstep: the simulator waits for each command, so a busy CI machine does not trip the watchdog by
     # being late; a dead controller still makes it hold (each cycle then runs as a miss after 1 s).
     # logs_mode 0o755: the folder of whoever runs the tests (root in CI), not writable by uid 1000.
-    s = Stack(
-        tmp_path_factory.mktemp("docker"), {"ESB_SCENARIO": "paper_short", "ESB_SIM_LOCKSTEP": "1"}, logs_mode=0o755
-    )
+    system = {"robots": [{"scenario": "paper_short"}], "run": {"lockstep": True, "rt_priority": 50}}
+    s = Stack(tmp_path_factory.mktemp("docker"), system, logs_mode=0o755)
     try:
         s.compose("up", "-d", timeout=300)
         yield s

@@ -6,17 +6,10 @@ from pathlib import Path
 SCENARIO_DIR = Path(__file__).parent / "scenarios"  # the shipped scenarios (paper.yaml, paper_short.yaml)
 
 
-DEFAULT_SCENARIO_NAME = "default"  # the default scenario of ESB_MODEL's arm (paper for the iiwa 7)
-
-
 def scenario_path(path_or_name: str | Path) -> Path | None:
     """A scenario file: the path itself when it exists, else the shipped scenario of that name ("paper",
-    "paper_short.yaml", or "default": the default scenario of the arm ESB_MODEL names); None when neither
-    exists."""
-    if str(path_or_name) == DEFAULT_SCENARIO_NAME:
-        from esb_robots.catalog import default_scenario_from_env  # the catalog reads the arms' files
-
-        path_or_name = default_scenario_from_env()
+    "paper_short.yaml"); None when neither exists. (An arm's own default scenario is the system file's:
+    esb_config.resolve.)"""
     path = Path(path_or_name)
     if path.exists():
         return path

@@ -1,13 +1,12 @@
 """The arms esb-stack ships, by name, and a user's own URDF or MJCF by path: `load_arm("panda")`,
 `load_arm("my_arm.urdf", ee_frame="tool0")`.
 
-Services take the arm from ESB_MODEL (a name or a path), ESB_EE_FRAME and ESB_CAMERA_FRAME, which `esb up
---model`, `--ee-frame` and `--camera-frame` set for every service it starts.
+Services take the arm from their robot's section of the system file (esb_config.models.Robot: model,
+ee_frame, camera_frame), which `esb up --model`, `--ee-frame` and `--camera-frame` override.
 """
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -26,10 +25,6 @@ from esb_robots.description import (
     require_frame,
 )
 
-MODEL_ENV = "ESB_MODEL"
-ROBOT_ENV = "ESB_ROBOT"  # the Zenoh key namespace esb/ROBOT/...; default: the model's (robot_key)
-EE_FRAME_ENV = "ESB_EE_FRAME"
-CAMERA_FRAME_ENV = "ESB_CAMERA_FRAME"
 DEFAULT_MODEL = "iiwa7"
 DEFAULT_ARMATURE = 0.1  # [kg m^2] reflected motor inertia given to a joint whose description has none
 MJCF_VELOCITY_LIMIT = 1.0  # [rad/s] an MJCF cannot state joint speed limits: a user's MJCF arm gets this
@@ -126,7 +121,7 @@ def load_arm(model: str | Path = DEFAULT_MODEL, ee_frame: str | None = None, cam
             full = load_pinocchio(path)
             require_fixed_base(full, path)  # a legged robot is refused before the user picks a frame
             raise DescriptionError(
-                f"{path.name}: say which frame is the end effector with --ee-frame (env {EE_FRAME_ENV}); its "
+                f"{path.name}: say which frame is the end effector with --ee-frame (robots[].ee_frame); its "
                 f"frames: {', '.join(frame_names(full))}"
             )
         return _user_arm(path.resolve(), ee_frame, camera_frame or ee_frame)
@@ -148,33 +143,6 @@ def load_arm(model: str | Path = DEFAULT_MODEL, ee_frame: str | None = None, cam
         speeds = np.array(iiwa7.VELOCITY_LIMITS, float)[joints]
         arm = replace(arm, lower=-limits, upper=limits.copy(), velocity_limits=speeds)
     return arm
-
-
-def arm_from_env(env: dict[str, str] | None = None) -> Arm:
-    """The arm ESB_MODEL, ESB_EE_FRAME and ESB_CAMERA_FRAME name (default: the iiwa 7)."""
-    env = dict(os.environ) if env is None else env
-    return load_arm(
-        env.get(MODEL_ENV) or DEFAULT_MODEL, env.get(EE_FRAME_ENV) or None, env.get(CAMERA_FRAME_ENV) or None
-    )
-
-
-def robot_key_from_env(env: dict[str, str] | None = None) -> str:
-    """The key namespace every service uses: ESB_ROBOT, else the robot_key of ESB_MODEL's arm (a shipped arm's
-    own, a description file's stem), else the iiwa 7's. Reads no description, so it cannot fail."""
-    env = dict(os.environ) if env is None else env
-    if env.get(ROBOT_ENV):
-        return env[ROBOT_ENV]
-    model = env.get(MODEL_ENV) or DEFAULT_MODEL
-    shipped = SHIPPED.get(model)
-    return shipped.robot_key if shipped is not None else Path(model).stem or SHIPPED[DEFAULT_MODEL].robot_key
-
-
-def default_scenario_from_env(env: dict[str, str] | None = None) -> str:
-    """The shipped scenario of ESB_MODEL's arm (a description file's arm has none: the iiwa 7's paper, whose
-    model check then says so)."""
-    env = dict(os.environ) if env is None else env
-    shipped = SHIPPED.get(env.get(MODEL_ENV) or DEFAULT_MODEL)
-    return (shipped or SHIPPED[DEFAULT_MODEL]).default_scenario
 
 
 def _user_arm(path: Path, ee_frame: str, camera_frame: str) -> Arm:

@@ -1,4 +1,4 @@
-"""The joint interface's two modes, shared by the simulator, the controller and `esb up` (ESB_MODE).
+"""The joint interface's two modes, shared by the simulator, the controller and `esb up` (robots[].mode).
 
 * velocity: the controller commands u = qdot and q_d (its integral); the simulator's FRI-like law of eq. 55
   turns them into torques.
@@ -8,10 +8,7 @@
 
 from __future__ import annotations
 
-import os
 from enum import StrEnum
-
-MODE_ENV = "ESB_MODE"
 
 
 class Mode(StrEnum):
@@ -30,12 +27,6 @@ def parse_mode(value: str) -> Mode:
         return Mode(value.strip().lower())
     except ValueError:
         raise ValueError(f"unknown mode {value!r}: use one of {', '.join(MODES)}") from None
-
-
-def mode_from_env(default: Mode = Mode.VELOCITY) -> Mode:
-    """$ESB_MODE, or `default` when it is unset or empty; ValueError for an unknown mode."""
-    value = os.environ.get(MODE_ENV, "")
-    return parse_mode(value) if value.strip() else default
 
 
 def command_mode(value: str) -> Mode | None:

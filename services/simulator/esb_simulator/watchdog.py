@@ -164,7 +164,7 @@ class Watchdog:
             self.wrong_mode_commands += 1
             problem = (
                 f"command in {carried.value} mode refused: the robot runs in "
-                f"{self.mode.value} mode (start the controller with the same mode: esb up --mode, ESB_MODE)"
+                f"{self.mode.value} mode (start the controller with the same mode: esb up --mode, robots[].mode)"
             )
             self._hold(q, WatchdogState.HOLDING, problem)
         if problem is not None:

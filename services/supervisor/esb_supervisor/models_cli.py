@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from esb_robots.arm import Arm
-from esb_robots.catalog import CAMERA_FRAME_ENV, DEFAULT_MODEL, EE_FRAME_ENV, load_arm, model_names
+from esb_robots.catalog import DEFAULT_MODEL, load_arm, model_names
 from esb_robots.description import DescriptionError
 from esb_supervisor.cli import CliError
 
@@ -32,11 +32,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--ee-frame",
         metavar="FRAME",
-        help=f"the description's end-effector frame (needed for a path; env {EE_FRAME_ENV})",
+        help="the description's end-effector frame (needed for a path)",
     )
-    p.add_argument(
-        "--camera-frame", metavar="FRAME", help=f"the frame the wrist camera sits at (env {CAMERA_FRAME_ENV})"
-    )
+    p.add_argument("--camera-frame", metavar="FRAME", help="the frame the wrist camera sits at")
     p.add_argument("--json", action="store_true", help="the same as JSON")
     p.set_defaults(func=_models)
 

@@ -174,7 +174,8 @@ def _scenario_check(args: argparse.Namespace) -> int:
 
 
 def _scenario_run(args: argparse.Namespace) -> int:
-    sc = load_scenario(args.file)
+    found = _settings(args.config)
+    sc = load_scenario(args.file or found.robot.scenario or str(scenario.DEFAULT_SCENARIO))
     with session_for(args) as session:
         player = ScenarioPlayer(session, args.robot, sc, until=args.until)
         try:
@@ -274,5 +275,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = command(sc, "check", _scenario_check, "parse and validate a scenario file")
     p.add_argument("file", help="scenario file (YAML or TOML) or a shipped name (paper, paper_short)")
     p = command(sc, "run", _scenario_run, "play a scenario against the running system")
-    p.add_argument("file", help="scenario file (YAML or TOML) or a shipped name (paper, paper_short)")
+    p.add_argument(
+        "file",
+        nargs="?",
+        help="scenario file (YAML or TOML) or a shipped name (paper, paper_short); default: the system file's "
+        "robots[0].scenario",
+    )
     p.add_argument("--until", type=float, metavar="S", help="stop at this simulation time (default: the file's)")

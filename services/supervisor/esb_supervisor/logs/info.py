@@ -160,7 +160,7 @@ def summarize(log: LogFile) -> LogInfo:
 
 
 def recorded_model(info: LogInfo) -> str | None:
-    """The arm that ran, as the recorder wrote it (ESB_MODEL: a name or a description's path); None for a log
+    """The arm that ran, as the recorder wrote it (its robot's model: a name or a description's path); None for a log
     of a recorder from before there were other arms."""
     return info.metadata.get("recorder", {}).get("model") or None
 
