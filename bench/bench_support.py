@@ -3,8 +3,18 @@
 from __future__ import annotations
 
 import json
+import os
 import socket
+import tempfile
 from pathlib import Path
+
+
+def service_env(endpoint: str, **extra: str) -> dict[str, str]:
+    """The environment of services started by hand on `endpoint`: ESB_CONFIG names a system file whose
+    network.router it is."""
+    path = Path(tempfile.mkdtemp(prefix="esb-bench-")) / "system.json"
+    path.write_text(json.dumps({"network": {"router": endpoint}}))
+    return dict(os.environ, ESB_CONFIG=str(path), **extra)
 
 
 def free_port() -> int:

@@ -45,7 +45,7 @@ from typing import Any
 
 import numpy as np
 import zenoh
-from bench_support import free_port, write_results
+from bench_support import free_port, service_env, write_results
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 
@@ -79,8 +79,7 @@ class Up:
     def __init__(self, tmp: Path, name: str, lockstep: bool, log: Path | None, secure: bool = False) -> None:
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.name = name
-        env = dict(os.environ, ESB_ZENOH_CONNECT=self.endpoint, PYTHONUNBUFFERED="1")
-        env.pop("ESB_ZENOH_LISTEN", None)
+        env = service_env(self.endpoint, PYTHONUNBUFFERED="1")
         args = [
             "esb",
             "up",

@@ -43,7 +43,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from bench_support import free_port, write_results
+from bench_support import free_port, service_env, write_results
 
 from esb_runtime import topics
 from esb_runtime.modes import Mode
@@ -79,8 +79,7 @@ def measure(
 ) -> dict:
     """`seconds` [s] of `esb up --mode mode` with the paper's short scenario, analysed (analyse)."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    env = dict(os.environ, ESB_ZENOH_CONNECT=endpoint, PYTHONUNBUFFERED="1")
-    env.pop("ESB_ZENOH_LISTEN", None)
+    env = service_env(endpoint, PYTHONUNBUFFERED="1")
     rt = [] if rt_priority is None else ["--rt-priority", str(rt_priority)]
     log = ["--log", str(record)] if record is not None else ["--no-log"]
     run = ["--scenario", "paper_short", "--until", "1000", "--mode", mode.value, *log, "--connect", endpoint, *rt]

@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 import zenoh
-from bench_support import free_port, write_results
+from bench_support import free_port, service_env, write_results
 
 from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
@@ -41,7 +41,7 @@ def cpu_seconds(pid: int) -> float:
 
 
 def start_recorder(path: Path, endpoint: str) -> subprocess.Popen:
-    env = dict(os.environ, ESB_ZENOH_CONNECT=endpoint)
+    env = service_env(endpoint)
     return subprocess.Popen(
         [sys.executable, "-m", "esb_recorder", "--log", str(path)],
         env=env,

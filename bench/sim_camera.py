@@ -11,12 +11,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import subprocess
 import sys
 
 import zenoh
-from bench_support import free_port
+from bench_support import free_port, service_env
 
 from esb_runtime import topics
 from esb_runtime.session import SessionConfig, open_session
@@ -31,7 +30,7 @@ def run(until_s: float, camera_hz: float, size: str) -> dict[str, dict[str, floa
         for name in ("simulator", "camera")
     }
     try:
-        env = dict(os.environ, ESB_ZENOH_CONNECT=endpoint)
+        env = service_env(endpoint)
         subprocess.run(
             [
                 sys.executable,
