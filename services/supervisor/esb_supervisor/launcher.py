@@ -99,8 +99,9 @@ def service_commands(opts: UpOptions) -> dict[str, list[str]]:
     py = [sys.executable, "-m"]
     section = ["--config", str(opts.config), "--robot", opts.robot]
     commands = {"router": [*py, "esb_supervisor", "router", *section, "--listen", opts.router]}
-    if opts.log is not None:
-        commands["recorder"] = [*py, "esb_recorder", *section, "--attach", str(opts.scenario), "--log", str(opts.log)]
+    if opts.log is not None or opts.system.recorder.foxglove:  # --foxglove without a log still records, in logs/
+        log = [] if opts.log is None else ["--log", str(opts.log)]
+        commands["recorder"] = [*py, "esb_recorder", *section, "--attach", str(opts.scenario), *log]
     # The 3 ms loops preempt camera, vision, recorder and router (esb_runtime.realtime); the simulator,
     # standing in for the robot, one level above the controller (run.rt_priority, read by each).
     commands["simulator"] = [*py, "esb_simulator", *section]
