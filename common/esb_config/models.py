@@ -11,9 +11,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+if TYPE_CHECKING:
+    from esb_core.qp import QPWeights
 
 DEFAULT_ROUTER = "tcp/127.0.0.1:7447"
 DEFAULT_MODEL = "iiwa7"
@@ -42,6 +45,12 @@ class QPWeightsSettings(Section):
     kappa: float = Field(
         default=1e4, gt=1, allow_inf_nan=False, description="priority ratio of K (eq. 14) and V (eq. 15)"
     )
+
+    def to_qp(self) -> QPWeights:
+        """The esb_core.qp.QPWeights of these settings (l = l_delta)."""
+        from esb_core.qp import QPWeights
+
+        return QPWeights(l=self.l_delta, l_delta=self.l_delta, l_v=self.l_v, kappa=self.kappa)
 
 
 class ControllerSettings(Section):

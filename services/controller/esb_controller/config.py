@@ -46,9 +46,7 @@ CONTROLLERS = ("esb", "hqp")  # --controller
 
 TAG_SOURCES = ("vision", "simulator")
 _D = ControllerSettings()  # the system's defaults (esb_config.models): one definition
-DEFAULT_WEIGHTS = QPWeights(
-    l=_D.weights.l_delta, l_delta=_D.weights.l_delta, l_v=_D.weights.l_v, kappa=_D.weights.kappa
-)
+DEFAULT_WEIGHTS = _D.weights.to_qp()
 
 
 @dataclass
@@ -181,7 +179,6 @@ class ControllerServiceConfig:
             arm = load_arm(a.model, a.ee_frame, a.camera_frame)
         except DescriptionError as exc:
             p.error(f"--model: {exc}")
-        sw = settings.weights
         return cls(
             robot=a.robot,
             arm=arm,
@@ -194,7 +191,7 @@ class ControllerServiceConfig:
             torque_gain2=settings.torque_gain2,
             conflict_tol=settings.conflict_tol,
             prioritization=Prioritization(settings.prioritization),
-            weights=QPWeights(l=sw.l_delta, l_delta=sw.l_delta, l_v=sw.l_v, kappa=sw.kappa),
+            weights=settings.weights.to_qp(),
             transition_time=settings.transition_time,
             vision_max_age=settings.vision_max_age,
             lockstep=a.lockstep,

@@ -22,14 +22,14 @@ import json
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
 import numpy as np
 from mcap.reader import make_reader
 
 from esb_config.load import SystemFileError
+from esb_config.models import ControllerSettings
 from esb_config.service import settings_named
-from esb_controller.config import CONTROLLERS, DEFAULT_WEIGHTS, ControllerServiceConfig
 from esb_controller.task_specs import add_from_spec, load_scenario_specs
 from esb_core.controller import ControllerConfig, EsbController
 from esb_core.hqp import hqp_velocity_controller
@@ -49,7 +49,9 @@ from esb_supervisor.logs.read import open_log
 from esb_supervisor.scenario import DEFAULT_SCENARIO
 
 LIVE_WINDOW_S = 0.5  # how long to listen for the latest state, detection and status
-VISION_MAX_AGE = 0.25  # [s]: the controller service's default for a look-at without its own max_age
+_CONTROLLER = ControllerSettings()  # the system's controller defaults (esb_config.models)
+CONTROLLERS = get_args(ControllerSettings.model_fields["kind"].annotation)  # esb, hqp
+VISION_MAX_AGE = _CONTROLLER.vision_max_age  # [s]: the controller's default for a look-at without its own max_age
 
 
 @dataclass
@@ -83,7 +85,7 @@ def build_controller(snapshot: Snapshot, kind: str, system_file: str | None = No
     except DescriptionError as exc:
         raise CliError(f"robots[0].model: {exc}") from None
     model = PinocchioModel(arm_model(arm))
-    config = ControllerConfig(weights=DEFAULT_WEIGHTS)
+    config = ControllerConfig(weights=_CONTROLLER.weights.to_qp())  # the system's defaults
     controller = hqp_velocity_controller(model, config=config) if kind == "hqp" else EsbController(model, config=config)
     try:
         for spec in snapshot.specs:
@@ -153,7 +155,7 @@ def from_log(path: Path, at: float, scenario: str | None) -> Snapshot:
     if state is None:
         raise CliError(f"{path}: no joint state at or before t = {at:g} s")
     if state.lockstep:
-        newest = state.header.stamp - ControllerServiceConfig.lockstep_tag_delay * CYCLE_S + 1e-6
+        newest = state.header.stamp - _CONTROLLER.lockstep_tag_delay * CYCLE_S + 1e-6
         applied = [d for _, d in detections if d.header.stamp <= newest]
     else:
         applied = [d for ns, d in detections if ns <= state_ns]
@@ -285,7 +287,11 @@ def register(stack_group: Any, common: argparse.ArgumentParser) -> None:
     p.add_argument("--log", type=Path, metavar="FILE", help="take the configuration from a recording, at --at T")
     p.add_argument("--at", type=float, metavar="T", help="simulation time [s] (with --log; with --q the task time)")
     p.add_argument("--scenario", metavar="FILE", help="the tasks (default: the log's attachment, or paper.yaml)")
-    p.add_argument("--controller", choices=CONTROLLERS, help="esb or hqp (default: the one that ran, or esb)")
+    p.add_argument(
+        "--controller",
+        choices=CONTROLLERS,
+        help="esb or hqp (default: the one that ran, or esb)",
+    )
     p.add_argument(
         "--delta-tol",
         type=float,
