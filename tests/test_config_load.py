@@ -71,6 +71,10 @@ def test_references_between_sections_are_checked():
     assert problems({"robots": [{"name": "a"}, {"name": "a"}]}) == [
         "robots[1].name: a second robot of that name, got 'a'"
     ]
+    assert problems({"robots": [{"camera": {"enabled": False}, "controller": {"tag_source": "vision"}}]}) == [
+        "robots[0].controller.tag_source: 'vision' needs camera.enabled (without a camera: 'simulator', or leave it "
+        "out), got 'vision'"
+    ]
 
 
 def test_bad_yaml_and_missing_files_are_one_line(tmp_path):

@@ -219,13 +219,20 @@ class System(Section):
 
     @model_validator(mode="after")
     def _names_refer(self) -> System:
-        """Host names and robot names are unique; each robot's host is one of the hosts."""
+        """Host names and robot names are unique; each robot's host is one of the hosts; no vision without a
+        camera."""
         hosts = [h.name for h in self.hosts]
         problems = [f"hosts[{i}].name: a second host of that name, got {n!r}" for i, n in _repeats(hosts)]
         problems += [
             f"robots[{i}].host: must be one of hosts[].name {hosts}, got {r.host!r}"
             for i, r in enumerate(self.robots)
             if r.host not in hosts
+        ]
+        problems += [
+            f"robots[{i}].controller.tag_source: 'vision' needs camera.enabled (without a camera: 'simulator', or "
+            "leave it out), got 'vision'"
+            for i, r in enumerate(self.robots)
+            if r.controller.tag_source == "vision" and not r.camera.enabled
         ]
         names = [r.name for r in self.robots]
         problems += [f"robots[{i}].name: a second robot of that name, got {n!r}" for i, n in _repeats(names)]
