@@ -619,7 +619,7 @@ def options(system: System, run_folder: Path | None = None) -> UpOptions:
     }
     for_services = override(system, changes)
     config = log.with_name(log.stem + ".system.json") if log is not None else (run_folder or Path(".")) / "system.json"
-    return UpOptions(for_services, sc.path, log, config)
+    return UpOptions(for_services, sc.path, log, config.resolve())
 
 
 def run_up(args: argparse.Namespace) -> int:
@@ -666,8 +666,7 @@ def _run(args: argparse.Namespace, opts: UpOptions) -> int:
         print(
             f"esb up: --secure: credentials in {credentials.folder} (removed at exit); `esb` commands from "
             "another terminal, as the supervisor:\n  export "
-            + " ".join(f"{k}={shlex.quote(v)}" for k, v in supervisor.items())
-            + f"  # and --connect {opts.router}",
+            + " ".join(f"{k}={shlex.quote(v)}" for k, v in {**supervisor, CONFIG_ENV: str(opts.config)}.items()),
             flush=True,
         )
         return up(dataclasses.replace(opts, secure=credentials.folder), sc)
