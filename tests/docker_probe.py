@@ -14,11 +14,17 @@ import time
 
 import zenoh
 
+from esb_config.service import settings_named
 from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
-from esb_runtime.session import open_session
+from esb_runtime.session import SessionConfig, open_session
 
 IMPOSTOR = "docker-test impostor"
+
+
+def _session() -> zenoh.Session:
+    """A session on the system file's network ($ESB_CONFIG: the router, client mode), as a service opens it."""
+    return open_session(SessionConfig.from_network(settings_named(None, None).system.network))
 
 
 def watch(seconds: float) -> dict:
@@ -27,7 +33,7 @@ def watch(seconds: float) -> dict:
     def keep(into: list):  # callbacks only append: the decoding happens after the watch
         return lambda sample: into.append((time.time_ns(), sample.payload.to_bytes()))
 
-    with open_session() as session:
+    with _session() as session:
         subs = [
             session.declare_subscriber(topics.JOINT_STATE.key(), keep(states)),
             session.declare_subscriber(topics.CONTROLLER_STATUS.key(), keep(statuses)),
@@ -61,7 +67,7 @@ def watch(seconds: float) -> dict:
 
 def trespass() -> dict:
     try:
-        session = open_session()
+        session = _session()
     except zenoh.ZError as exc:
         return {"open": False, "error": str(exc).splitlines()[0]}
     with session:

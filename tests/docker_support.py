@@ -72,7 +72,7 @@ class Stack:
         os.chmod(self.logs, self.logs_mode)
         run(["python3", str(ROOT / "docker" / "gen_credentials.py"), "--dir", str(self.secrets)])
         system = {**yaml.safe_load((ROOT / "docker" / "system.yaml").read_text()), **self.system}
-        system_file = self.workdir / "system.yaml"
+        self.system_file = system_file = self.workdir / "system.yaml"
         system_file.write_text(yaml.safe_dump(system))
         os.chmod(system_file, 0o644)  # the services' user reads it
         self.env = {
@@ -129,9 +129,9 @@ class Stack:
             "--network",
             self.network,
             "-e",
-            "ESB_ZENOH_CONNECT=tcp/router:7447",
-            "-e",
-            "ESB_ZENOH_MODE=client",
+            "ESB_CONFIG=/etc/esb/system.yaml",  # the project's system: the router, client mode (secure)
+            "-v",
+            f"{self.system_file}:/etc/esb/system.yaml:ro",
             "-v",
             f"{PROBE}:/probe.py:ro",
         ]
