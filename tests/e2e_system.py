@@ -35,10 +35,16 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def system_file(endpoint: str, **sections: object) -> Path:
-    """A system file whose router is `endpoint` (and the given sections), in the temporary folder."""
-    path = Path(tempfile.mkdtemp(prefix="esb-test-")) / "system.json"
-    path.write_text(json.dumps({**sections, "network": {"router": endpoint}}))
+def system_file(endpoint: str) -> Path:
+    """A system file whose router is `endpoint`, in a temporary folder. Its robot's scenario has no safety
+    section: a controller started with it holds no task until the test adds them (as a controller started
+    without a file), where a system's scenario would give it its hard limits at start."""
+    folder = Path(tempfile.mkdtemp(prefix="esb-test-"))
+    (folder / "no_tasks.yaml").write_text("tasks: []\n")
+    path = folder / "system.json"
+    path.write_text(
+        json.dumps({"robots": [{"scenario": str(folder / "no_tasks.yaml")}], "network": {"router": endpoint}})
+    )
     return path
 
 
