@@ -1,6 +1,6 @@
 """The skeleton every esb process shares: session, liveliness token, ServiceStatus, stop handling, real time.
 
-    service = Service.open("vision", robot, SessionConfig.from_env())
+    service = Service.open("vision", robot, SessionConfig.from_network())
     if service is None:
         return 1                                  # the reason is printed
     with service:                                 # closes everything in order on the way out

@@ -95,14 +95,6 @@ class SessionConfig:
             lossless=lockstep,
         )
 
-    @classmethod
-    def from_env(
-        cls, mode: str = "peer", connect: list[str] | None = None, listen: list[str] | None = None
-    ) -> SessionConfig:
-        """from_network() of the default network (the router at DEFAULT_ROUTER), with the given mode and
-        endpoints; the one variable read is ESB_ZENOH_CONFIG."""
-        return cls.from_network(mode=None if mode == "peer" else mode, connect=connect, listen=listen)
-
     def to_zenoh(self) -> zenoh.Config:
         """The zenoh.Config: the file's settings (if any) with this configuration's values written over them."""
         conf = zenoh.Config.from_file(self.config_file) if self.config_file else zenoh.Config()
