@@ -1,6 +1,6 @@
 """The skeleton every esb process shares: session, liveliness token, ServiceStatus, stop handling, real time.
 
-    service = Service.open("vision", robot, SessionConfig.from_env())
+    service = Service.open("vision", robot, SessionConfig.from_network())
     if service is None:
         return 1                                  # the reason is printed
     with service:                                 # closes everything in order on the way out
@@ -160,7 +160,8 @@ class Service:
             return cls(name, robot, config, rt_priority, status_period_s=status_period_s, handle_stop=handle_stop)
         except zenoh.ZError as exc:
             print(
-                f"esb_{name}: error: cannot open the Zenoh session ({exc}); check ESB_ZENOH_CONNECT / ESB_ZENOH_CONFIG",
+                f"esb_{name}: error: cannot open the Zenoh session ({exc}); check --connect, the system file's "
+                "network.router and ESB_ZENOH_CONFIG",
                 file=sys.stderr,
             )
             return None

@@ -22,12 +22,14 @@ import json
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
 import numpy as np
 from mcap.reader import make_reader
 
-from esb_controller.config import CONTROLLERS, DEFAULT_WEIGHTS, ControllerServiceConfig
+from esb_config.load import SystemFileError
+from esb_config.models import ControllerSettings
+from esb_config.service import settings_named
 from esb_core.controller import ControllerConfig, EsbController
 from esb_core.hqp import hqp_velocity_controller
 from esb_core.models.pinocchio_model import PinocchioModel
@@ -35,7 +37,7 @@ from esb_core.stack import Stack, StackError, parse_stack
 from esb_core.stack_analysis import DELTA_TOL, StackAnalysis, analyze_stack
 from esb_core.task_specs import add_from_spec
 from esb_core.tasks import TAG, TaskSpecError, load_task_modules, tasks_measuring
-from esb_robots.catalog import MODEL_ENV, SHIPPED, arm_from_env, load_arm
+from esb_robots.catalog import SHIPPED, load_arm
 from esb_robots.description import DescriptionError
 from esb_robots.pinocchio_arm import arm_model
 from esb_robots.scenario_file import load_scenario_specs
@@ -48,7 +50,9 @@ from esb_supervisor.logs.read import open_log
 from esb_supervisor.scenario import DEFAULT_SCENARIO
 
 LIVE_WINDOW_S = 0.5  # how long to listen for the latest state, detection and status
-VISION_MAX_AGE = 0.25  # [s]: the controller service's default for a look-at without its own max_age
+_CONTROLLER = ControllerSettings()  # the system's controller defaults (esb_config.models)
+CONTROLLERS = get_args(ControllerSettings.model_fields["kind"].annotation)  # esb, hqp
+VISION_MAX_AGE = _CONTROLLER.vision_max_age  # [s]: the controller's default for a look-at without its own max_age
 
 
 @dataclass
@@ -64,18 +68,25 @@ class Snapshot:
     q_detection: np.ndarray | None = None  # q at the detection's stamp (None: at q)
     source: str = ""
     qd: np.ndarray | None = None  # measured joint velocities [rad/s] (torque-mode rows need them)
-    model: str | None = None  # the shipped arm a log names (its recorder's metadata); None: ESB_MODEL's
+    model: str | None = None  # the shipped arm a log names (its recorder's metadata); None: the system file's robot's
 
 
-def build_controller(snapshot: Snapshot, kind: str) -> EsbController:
-    """A controller with the service's defaults and the snapshot's tasks, the detection applied."""
+def build_controller(snapshot: Snapshot, kind: str, system_file: str | None = None) -> EsbController:
+    """A controller with the service's defaults and the snapshot's tasks, the detection applied; the arm is the
+    one the log ran, else the robot of `system_file` (None: $ESB_CONFIG's, else the default's)."""
     load_task_modules()
-    try:  # the arm the log ran, else the one ESB_MODEL names (as the controller's)
-        arm = load_arm(snapshot.model) if snapshot.model in SHIPPED else arm_from_env()
+    try:
+        if snapshot.model in SHIPPED:
+            arm = load_arm(snapshot.model)
+        else:
+            robot = settings_named(system_file, None).robot
+            arm = load_arm(robot.model, robot.ee_frame, robot.camera_frame)
+    except SystemFileError as exc:
+        raise CliError(str(exc)) from None
     except DescriptionError as exc:
-        raise CliError(f"{MODEL_ENV}: {exc}") from None
+        raise CliError(f"robots[0].model: {exc}") from None
     model = PinocchioModel(arm_model(arm))
-    config = ControllerConfig(weights=DEFAULT_WEIGHTS)
+    config = ControllerConfig(weights=_CONTROLLER.weights.to_qp())  # the system's defaults
     controller = hqp_velocity_controller(model, config=config) if kind == "hqp" else EsbController(model, config=config)
     try:
         for spec in snapshot.specs:
@@ -145,7 +156,7 @@ def from_log(path: Path, at: float, scenario: str | None) -> Snapshot:
     if state is None:
         raise CliError(f"{path}: no joint state at or before t = {at:g} s")
     if state.lockstep:
-        newest = state.header.stamp - ControllerServiceConfig.lockstep_tag_delay * CYCLE_S + 1e-6
+        newest = state.header.stamp - _CONTROLLER.lockstep_tag_delay * CYCLE_S + 1e-6
         applied = [d for _, d in detections if d.header.stamp <= newest]
     else:
         applied = [d for ns, d in detections if ns <= state_ns]
@@ -237,7 +248,7 @@ def analyze(args: argparse.Namespace) -> tuple[Snapshot, StackAnalysis]:
     else:
         snapshot = from_live(args)
     kind = args.controller or snapshot.controller
-    controller = build_controller(snapshot, kind)
+    controller = build_controller(snapshot, kind, getattr(args, "config", None))
     if len(snapshot.q) != controller.model.nq:
         raise CliError(f"{len(snapshot.q)} joint values given; the robot has {controller.model.nq} joints")
     try:
@@ -277,7 +288,11 @@ def register(stack_group: Any, common: argparse.ArgumentParser) -> None:
     p.add_argument("--log", type=Path, metavar="FILE", help="take the configuration from a recording, at --at T")
     p.add_argument("--at", type=float, metavar="T", help="simulation time [s] (with --log; with --q the task time)")
     p.add_argument("--scenario", metavar="FILE", help="the tasks (default: the log's attachment, or paper.yaml)")
-    p.add_argument("--controller", choices=CONTROLLERS, help="esb or hqp (default: the one that ran, or esb)")
+    p.add_argument(
+        "--controller",
+        choices=CONTROLLERS,
+        help="esb or hqp (default: the one that ran, or esb)",
+    )
     p.add_argument(
         "--delta-tol",
         type=float,
