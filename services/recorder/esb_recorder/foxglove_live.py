@@ -34,11 +34,11 @@ class LiveView:
         channel = self._channels.get(key)
         if channel is None:
             topic = topics.topic_for_key(key)
-            if topic is None:
+            message = message or (topic.message if topic is not None else None)
+            if message is None:
                 empty = foxglove.Schema(name="", encoding="", data=b"")
                 channel = foxglove.Channel(key, schema=empty, message_encoding=RAW_ENCODING)
-            else:
-                message = message or topic.message
+            else:  # a topic's key, or a channel the recorder writes itself (its scene) with its message type
                 schema = foxglove.Schema(
                     name=message.DESCRIPTOR.full_name,
                     encoding="protobuf",

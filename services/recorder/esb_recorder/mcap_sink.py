@@ -55,18 +55,20 @@ class McapSink:
         if channel_id is not None:
             return channel_id
         topic = topics.topic_for_key(key)
-        if topic is None:
+        message = message or (topic.message if topic is not None else None)
+        if message is None:
             self.unknown_keys.add(key)
             channel_id = self._writer.register_channel(key, RAW_ENCODING, schema_id=0)
-        else:
-            message = message or topic.message
+        else:  # a topic's key, or a channel the recorder writes itself (its scene) with its message type
             name = message.DESCRIPTOR.full_name
             schema_id = self._schemas.get(name)
             if schema_id is None:
                 fds = build_file_descriptor_set(message).SerializeToString()
                 schema_id = self._writer.register_schema(name, "protobuf", fds)
                 self._schemas[name] = schema_id
-            channel_id = self._writer.register_channel(key, "protobuf", schema_id, metadata={"topic": topic.name})
+            channel_id = self._writer.register_channel(
+                key, "protobuf", schema_id, metadata={"topic": topic.name if topic else key.rsplit("/", 1)[-1]}
+            )
         self._channels[key] = channel_id
         self.counts[key] = ChannelCounts()
         return channel_id

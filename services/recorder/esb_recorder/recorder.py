@@ -24,7 +24,9 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 import zenoh
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
+from esb_recorder import scene_publisher
 from esb_recorder.images import ImageStorage
 from esb_recorder.mcap_sink import McapSink, software_version
 from esb_robots.catalog import DEFAULT_MODEL, MODEL_ENV
@@ -72,6 +74,7 @@ class Recorder:
             from esb_recorder.foxglove_live import LiveView  # starts the Rust server only when asked
 
             self.live = LiveView(config.foxglove_port)
+        self.scene = scene_publisher.for_recorder(config.model, config.robot, config.attachments)
 
     # --- writer thread ----------------------------------------------------------------------
     def _write_loop(self, subscriber: zenoh.Subscriber) -> None:
@@ -106,6 +109,11 @@ class Recorder:
         self.sink.write(key, payload, attachment, receive_ns, message)
         if self.live is not None:
             self.live.log(key, payload, receive_ns, message)
+        if self.scene is not None:
+            for update in self.scene.observe(key, payload, attachment, receive_ns):
+                self.sink.write(self.scene.key, update, None, receive_ns, SceneUpdate)
+                if self.live is not None:
+                    self.live.log(self.scene.key, update, receive_ns, SceneUpdate)
 
     # --- status -------------------------------------------------------------------------------
     def counters(self) -> dict[str, float]:
@@ -134,6 +142,8 @@ class Recorder:
                 "images": self.config.images.describe(),
             },
         )
+        if self.scene is not None:
+            self.sink.add_metadata("scene", self.scene.metadata())
         for name, data in self.config.config_json.items():
             self.sink.add_metadata(name, data)
         for path in self.config.attachments:

@@ -16,17 +16,12 @@ from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 
 from esb_robots.camera import CAMERA_NAME, CameraIntrinsics
 from esb_robots.scene import CAMERA_SITE, EE_SITE, TAG_SITE
+from esb_robots.scene_geometry import arm_bodies
 from esb_simulator.gl import gl_backend_in_use
 from esb_simulator.physics import Snapshot
 
 WORLD_FRAME = "world"
 FRAME_SITES = (EE_SITE, CAMERA_SITE, TAG_SITE)
-
-
-def arm_bodies(model: mujoco.MjModel) -> list[str]:
-    """The bodies of the arm (its base and everything it carries), in the model's order."""
-    root = int(model.body_rootid[model.jnt_bodyid[0]])
-    return [model.body(i).name for i in range(1, model.nbody) if model.body_rootid[i] == root]
 
 
 class CameraRenderer:

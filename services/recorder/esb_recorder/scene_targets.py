@@ -1,0 +1,104 @@
+"""The targets of the position tasks a run holds, where they are at a simulation time: what the scene (live and in the
+log, esb_recorder.scene_publisher) and `esb log video` draw.
+
+The tasks come from the scenario (its `tasks:` list, from the file the recorder attaches) and from the controller's
+events (task_added: the spec as JSON; task_removed: the name). A position task's target p_d(t) [m, world frame] is
+a constant or a trajectory of simulation time (esb_core.tasks.trajectory), as the controller evaluates it.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import yaml
+
+from esb_core.tasks.spec import TaskSpecError
+from esb_core.tasks.trajectory import Trajectory, trajectory_from_spec
+
+POSITION_TYPE = "position"
+
+
+@dataclass(frozen=True)
+class PositionTarget:
+    """A position task's name, the frame it moves and its target p_d(t)."""
+
+    name: str
+    frame: str
+    target: Trajectory
+
+    @property
+    def moving(self) -> bool:
+        return self.target.kind != "constant"
+
+    def at(self, t: float) -> np.ndarray:
+        """p_d(t) [m] in the world frame, 3 entries (a planar target at z = 0)."""
+        p = np.asarray(self.target.value(t), float)
+        return np.pad(p, (0, 3 - p.size)) if p.size < 3 else p[:3]
+
+
+def position_target(spec: Any) -> PositionTarget | None:
+    """The target of a task spec ({name, type: position, frame, target}); None for another type or a spec that
+    does not parse (the controller refuses those)."""
+    if not isinstance(spec, dict) or spec.get("type") != POSITION_TYPE:
+        return None
+    name, frame = spec.get("name"), spec.get("frame")
+    if not isinstance(name, str) or not isinstance(frame, str):
+        return None
+    try:
+        return PositionTarget(name, frame, trajectory_from_spec(spec.get("target"), name))
+    except TaskSpecError:
+        return None
+
+
+def scenario_task_specs(text: str) -> list[dict]:
+    """The `tasks:` entries of a scenario's YAML text; [] when it is not a scenario."""
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return []
+    tasks = data.get("tasks") if isinstance(data, dict) else None
+    return [t for t in tasks if isinstance(t, dict)] if isinstance(tasks, list) else []
+
+
+class TaskTargets:
+    """The position targets held now, in the order they came."""
+
+    def __init__(self, specs: list[dict] | None = None) -> None:
+        self._targets: dict[str, PositionTarget] = {}
+        for spec in specs or []:
+            self.add(spec)
+
+    def add(self, spec: Any) -> bool:
+        """Take a task spec; True when it is a position task (a task of the same name is replaced)."""
+        target = position_target(spec)
+        if target is None:
+            return False
+        self._targets.pop(target.name, None)
+        self._targets[target.name] = target
+        return True
+
+    def remove(self, name: str) -> bool:
+        return self._targets.pop(name, None) is not None
+
+    def apply_event(self, kind: str, detail: str) -> bool:
+        """A ControllerEvent's task_added (detail: the spec as JSON) or task_removed (detail: the name); True when
+        the targets changed."""
+        if kind == "task_removed":
+            return self.remove(detail.strip())
+        if kind == "task_added":
+            try:
+                return self.add(json.loads(detail))
+            except ValueError:
+                return False
+        return False
+
+    @property
+    def targets(self) -> list[PositionTarget]:
+        return list(self._targets.values())
+
+    @property
+    def moving(self) -> bool:
+        return any(t.moving for t in self._targets.values())
