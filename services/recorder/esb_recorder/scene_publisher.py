@@ -59,12 +59,12 @@ class ScenePublisher:
         from esb_robots.mujoco_scene import scene_model
         from esb_robots.scene_geometry import scene_shapes, tag_face
 
-        model = scene_model(arm)
+        mj = scene_model(arm)
         self.arm, self.model = arm, model or arm.name
         self.key = scene_key(robot)
         self._robot = robot
-        self._static = scene_entities.geometry_entities(scene_shapes(model))
-        face = tag_face(model)
+        self._static = scene_entities.geometry_entities(scene_shapes(mj))
+        face = tag_face(mj)
         if face is not None:
             self._static.append(scene_entities.tag_entity(face))
         self.targets = TaskTargets(task_specs)

@@ -1,4 +1,5 @@
-"""`esb record` (the recorder service, esb_recorder) and `esb log info|plot|compare|export|cat|recover`."""
+"""`esb record` (the recorder service, esb_recorder) and the `esb log` commands (info, plot, compare, export, cat,
+video, snapshot, recover)."""
 
 from __future__ import annotations
 
@@ -46,6 +47,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     cat.add_argument("--topic", action="append", metavar="KEY", help="key or topic name (repeatable)")
     cat.add_argument("--limit", type=int, metavar="N", help="stop after N messages")
     cat.set_defaults(func=_cat)
+
+    from esb_supervisor.logs import video
+
+    video.add_arguments(sub)
 
     recover = sub.add_parser("recover", help="rewrite a truncated or damaged MCAP file into a valid one")
     recover.add_argument("file", type=Path)
