@@ -1,0 +1,78 @@
+"""When the recorder's scene goes out: the whole scene at the first sample and again every SCENE_PERIOD_S of log time
+(so that a seek finds it), a moving target every TARGET_PERIOD_S at its p_d(t) of simulation time, and a task's
+addition or removal at once (a removal as a deletion of its target)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from foxglove_schemas_protobuf.SceneEntityDeletion_pb2 import SceneEntityDeletion
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+
+from esb_recorder.scene_entities import link_entity_id, target_entity_id
+from esb_recorder.scene_publisher import SCENE_PERIOD_S, TARGET_PERIOD_S, ScenePublisher
+from esb_robots.catalog import load_arm
+from esb_runtime import topics
+from esb_runtime.msgs import esb_pb2 as pb
+
+S = 1_000_000_000  # ns per s
+SINE = {"type": "sine", "center": [0.4, 0.0, 0.6], "amplitude": [0.0, 0.1, 0.0], "frequency_hz": 0.25}
+ROBOT = "iiwa"
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return load_arm("iiwa7")
+
+
+def sample(publisher: ScenePublisher, log_s: float, sim_s: float, key: str = "joint_state", payload: bytes = b""):
+    """The updates after one sample on esb/iiwa/<key> received at log_s [s] carrying simulation time sim_s [s]."""
+    attachment = topics.attachment(1, sim_s, 0)
+    return [
+        SceneUpdate.FromString(u)
+        for u in publisher.observe(f"esb/{ROBOT}/{key}", payload, attachment, round((100 + log_s) * S))
+    ]
+
+
+def ids(update: SceneUpdate) -> set[str]:
+    return {e.id for e in update.entities}
+
+
+def test_the_whole_scene_goes_out_first_and_every_period(arm) -> None:
+    p1 = {"name": "p1", "type": "position", "frame": "ee", "target": [0.3, 0.2, 0.8]}
+    publisher = ScenePublisher(arm, ROBOT, [p1])
+    first = sample(publisher, 0.0, 0.0)
+    assert len(first) == 1 and link_entity_id("link3") in ids(first[0]) and "tag" in ids(first[0])
+    assert target_entity_id("p1") in ids(first[0])
+    assert sample(publisher, 1.0, 0.3) == [] and sample(publisher, SCENE_PERIOD_S - 0.01, 1.0) == []  # static
+    again = sample(publisher, SCENE_PERIOD_S, 1.5)
+    assert len(again) == 1 and ids(again[0]) == ids(first[0])
+    assert again[0].entities[0].timestamp.ToNanoseconds() == round(1.5 * S)  # simulation time, as the tf's
+
+
+def test_a_moving_target_follows_its_trajectory(arm) -> None:
+    publisher = ScenePublisher(arm, ROBOT, [{"name": "p2", "type": "position", "frame": "ee", "target": SINE}])
+    sample(publisher, 0.0, 0.0)
+    assert sample(publisher, TARGET_PERIOD_S / 2, 0.5) == []
+    (update,) = sample(publisher, TARGET_PERIOD_S, 1.0)
+    assert ids(update) == {target_entity_id("p2")}  # only the target, not the whole scene
+    p = update.entities[0].spheres[0].pose.position
+    expected = [0.4, 0.1 * np.sin(2 * np.pi * 0.25 * 1.0), 0.6]
+    assert (p.x, p.y, p.z) == pytest.approx(expected)
+
+
+def test_task_events_add_and_delete_targets_at_once(arm) -> None:
+    publisher = ScenePublisher(arm, ROBOT, [])
+    (first,) = sample(publisher, 0.0, 0.0)
+    assert not any(i.startswith("target/") for i in ids(first))
+    spec = {"name": "p3", "type": "position", "frame": "ee", "target": [0.5, 0.0, 0.5]}
+    added = pb.ControllerEvent(kind="task_added", detail=json.dumps(spec)).SerializeToString()
+    (update,) = sample(publisher, 0.5, 0.5, "controller/event", added)
+    assert ids(update) == {target_entity_id("p3")}
+    removed = pb.ControllerEvent(kind="task_removed", detail="p3").SerializeToString()
+    (update,) = sample(publisher, 0.6, 0.6, "controller/event", removed)
+    assert [(d.type, d.id) for d in update.deletions] == [(SceneEntityDeletion.MATCHING_ID, target_entity_id("p3"))]
+    malformed = sample(publisher, 0.7, 0.7, "controller/event", b"\xff\xff")
+    assert malformed == []  # a payload that does not parse changes nothing
