@@ -20,6 +20,7 @@ from mcap.records import Chunk, Message
 from mcap.stream_reader import breakup_chunk
 from mcap_protobuf.decoder import DecoderFactory
 
+from esb_recorder.scene_publisher import scene_key
 from esb_robots.catalog import MODEL_ENV
 from esb_runtime import topics
 from esb_runtime.session import SessionConfig, open_session
@@ -28,6 +29,7 @@ from esb_testing.synthetic_log import SyntheticRun
 
 pytestmark = pytest.mark.integration
 RUN_S = 3.0
+SCENE_KEY = scene_key("iiwa")
 RECORDED_MODEL = "xarm7"  # the recorder takes the model from ESB_MODEL: not the default, to show it does
 
 
@@ -111,7 +113,8 @@ def test_recorded_file_has_schemas_counts_and_decodes(recording: tuple[Path, Cou
             assert message.publish_time <= message.log_time + 1_000_000_000  # same host, wall clocks
             counts[channel.topic] += 1
             sequences.setdefault(channel.topic, []).append(message.sequence)
-        raw = [c for c in summary.channels.values() if topics.topic_for_key(c.topic) is None]
+        # the keys topics does not know, but for the recorder's own scene channel (test_scene_recorded)
+        raw = [c for c in summary.channels.values() if topics.topic_for_key(c.topic) is None and c.topic != SCENE_KEY]
         assert [c.topic for c in raw] == ["esb/iiwa/debug/raw"] and all(c.schema_id == 0 for c in raw)
         raw_count = summary.statistics.channel_message_counts[raw[0].id]
         per_topic = {c.topic: summary.statistics.channel_message_counts[c.id] for c in summary.channels.values()}
