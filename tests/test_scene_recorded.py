@@ -26,7 +26,7 @@ from esb_runtime.session import SessionConfig, open_session
 from esb_simulator.camera import frame_transforms
 from esb_testing.synthetic_log import SyntheticRun
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
 ROBOT = "iiwa"  # the synthetic run's key namespace, whatever the arm
 SCENARIO = """name: scene_test
 tasks:

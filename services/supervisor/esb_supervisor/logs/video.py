@@ -125,8 +125,11 @@ def write_video(
                     progress(k + 1, len(times))
         for packet in stream.encode():
             container.mux(packet)
-    finally:
+    except BaseException:
         container.close()
+        output.unlink(missing_ok=True)  # no half-written video
+        raise
+    container.close()
     return len(times)
 
 

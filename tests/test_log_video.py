@@ -1,0 +1,162 @@
+"""`esb log video` and `esb log snapshot`, run as the `esb` command: a short lockstep run of the whole stack gives a
+browser-playable video (H.264, yuv420p, read back with PyAV) with the frames --fps, --from, --to and --speed ask for
+and the size --size asks for; the arm's pixels change where its joints move and stay where they are still; every
+shipped arm replays from a log of an earlier version (no scene metadata: the arm from the recorder's "model"); bad
+input gets one line saying what is wrong."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+from e2e_system import free_port, lockstep_up
+
+from esb_recorder.mcap_sink import McapSink
+from esb_robots.catalog import load_arm, model_names
+from esb_runtime import topics
+from esb_runtime.msgs import esb_pb2 as pb
+
+av = pytest.importorskip("av", reason="esb log video needs the video extra (PyAV)")
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
+UNTIL = 2.5  # [s] of simulation: still on [0, 0.5) (the empty stack), moving towards p1 after
+SIZE = (320, 240)
+
+
+def esb(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "esb_supervisor", *args], capture_output=True, text=True, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def lockstep_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    tmp = tmp_path_factory.mktemp("video")
+    scenario = tmp / "short.yaml"
+    scenario.write_text(
+        yaml.safe_dump(
+            {
+                "name": "video_test",
+                "model": "iiwa7",
+                "tasks": [{"name": "p1", "type": "position", "frame": "ee", "target": [0.2, 0.35, 0.6], "k": 5.0}],
+                "timeline": [{"time": 0, "stack": "empty"}, {"time": 0.5, "stack": "p1"}],
+                "until": UNTIL,
+            }
+        )
+    )
+    log = tmp / "run.mcap"
+    result = subprocess.run(
+        lockstep_up(scenario, UNTIL, log, f"tcp/127.0.0.1:{free_port()}"), capture_output=True, text=True, timeout=600
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    return log
+
+
+def decode(path: Path) -> tuple[list[np.ndarray], av.video.stream.VideoStream]:
+    with av.open(str(path)) as container:
+        stream = container.streams.video[0]
+        frames = [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
+        return frames, stream
+
+
+def scene_region(image: np.ndarray) -> np.ndarray:
+    """The frame without the overlay (top left), the camera inset (bottom right) and the time line (bottom)."""
+    h, w = image.shape[:2]
+    mask = np.ones((h, w), bool)
+    mask[: int(0.45 * h), : int(0.5 * w)] = False
+    mask[int(0.55 * h) :, int(0.6 * w) :] = False
+    mask[h - 24 :, :] = False
+    return image[mask].astype(int)
+
+
+def changed(a: np.ndarray, b: np.ndarray) -> float:
+    """The fraction of the scene's pixels that changed by more than a little (video compression)."""
+    return float(np.mean(np.abs(scene_region(a) - scene_region(b)).max(axis=-1) > 40))
+
+
+def test_video_of_a_lockstep_run_is_h264_with_the_frames_asked_for(lockstep_log: Path, tmp_path: Path) -> None:
+    out = tmp_path / "run.mp4"
+    result = esb("log", "video", str(lockstep_log), "-o", str(out), "--fps", "10", "--size", "320x240",
+                 "--from", "0.1", "--to", "2.5", "--speed", "2")  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert "frame 13/13" in result.stderr  # the progress bar: floor(2.4 s * 10 fps / 2) + 1 frames
+    frames, stream = decode(out)
+    assert stream.codec_context.name == "h264" and stream.codec_context.pix_fmt == "yuv420p"
+    assert (stream.width, stream.height) == SIZE and len(frames) == 13
+    assert all(f.shape == (240, 320, 3) for f in frames)
+    # t = 0.1 and 0.3 s: the empty stack, the arm still; t = 2.5 s: it has moved towards p1
+    assert changed(frames[0], frames[1]) < 0.001
+    assert changed(frames[0], frames[-1]) > 0.005
+
+
+def test_snapshots_differ_where_the_arm_moved(lockstep_log: Path, tmp_path: Path) -> None:
+    shots = {}
+    for at in ("0.3", "2.5"):
+        path = tmp_path / f"at{at}.png"
+        result = esb("log", "snapshot", str(lockstep_log), "--at", at, "-o", str(path), "--size", "640x480")
+        assert result.returncode == 0, result.stderr
+        shots[at] = cv2.imread(str(path))[..., ::-1]
+        assert shots[at].shape == (480, 640, 3)
+    assert changed(shots["0.3"], shots["2.5"]) > 0.005
+
+
+def write_old_log(path: Path, model: str | None, joints: tuple[str, ...], q0: np.ndarray) -> None:
+    """A log as an earlier recorder wrote it (no scene channel or metadata): the arm still at q0 until 1 s, then
+    its first two joints turned by 0.5 rad."""
+    sink = McapSink(path)
+    sink.add_metadata("recorder", {"robot": "iiwa"} | ({"model": model} if model else {}))
+    for seq in range(1, 201):
+        t = seq * 0.01
+        q = q0 + (np.r_[0.5, 0.5, np.zeros(len(q0) - 2)] if t >= 1.0 else 0.0)
+        msg = pb.JointState(names=joints, position=q.tolist())
+        msg.header.seq, msg.header.stamp = seq, t
+        ns = 1_700_000_000_000_000_000 + seq * 10_000_000
+        sink.write(topics.JOINT_STATE.key("iiwa"), msg.SerializeToString(), topics.attachment(seq, t, ns), ns)
+    sink.finish()
+
+
+@pytest.mark.parametrize("model", [*model_names(), None])
+def test_every_arm_replays_from_a_log_of_an_earlier_version(model: str | None, tmp_path: Path) -> None:
+    arm = load_arm(model or "iiwa7")  # a log without the model is the iiwa 7's, the only arm there was
+    log = tmp_path / "old.mcap"
+    write_old_log(log, model, arm.joint_names, arm.q0)
+    out = tmp_path / "old.mp4"
+    result = esb("log", "video", str(log), "-o", str(out), "--fps", "1", "--from", "0.5", "--to", "1.5",
+                 "--size", "320x240", "--view", "side")  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    frames, _ = decode(out)
+    assert len(frames) == 2
+    assert changed(frames[0], frames[1]) > 0.005, f"{arm.name}: the arm's turn does not show"
+
+
+def test_bad_input_gets_one_line_errors(lockstep_log: Path, tmp_path: Path) -> None:
+    no_states = tmp_path / "no_states.mcap"
+    sink = McapSink(no_states)
+    status = pb.ServiceStatus(service="recorder", state="recording")
+    sink.write(topics.service_status_key("recorder"), status.SerializeToString(), None, 1)
+    sink.finish()
+    cases = {
+        "no such file": ("log", "video", str(tmp_path / "missing.mcap"), "-o", str(tmp_path / "a.mp4")),
+        "outside the log": ("log", "snapshot", str(lockstep_log), "--at", "50", "-o", str(tmp_path / "a.png")),
+        "no joint states": ("log", "snapshot", str(no_states), "--at", "0", "-o", str(tmp_path / "b.png")),
+        "even width and height": (
+            "log",
+            "video",
+            str(lockstep_log),
+            "-o",
+            str(tmp_path / "c.mp4"),
+            "--size",
+            "321x240",
+        ),
+        "name the file *.mp4": ("log", "video", str(lockstep_log), "-o", str(tmp_path / "d.avi")),
+        "lie outside the log": ("log", "video", str(lockstep_log), "-o", str(tmp_path / "e.mp4"), "--from", "99"),
+    }
+    for expected, args in cases.items():
+        result = esb(*args)
+        lines = result.stderr.strip().splitlines()
+        assert result.returncode == 2 and len(lines) == 1 and expected in lines[0], (expected, result.stderr)
+        assert lines[0].startswith("esb: error: ")
+    assert not list(tmp_path.glob("*.mp4")) and not list(tmp_path.glob("*.png"))  # nothing half-written
