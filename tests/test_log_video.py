@@ -103,11 +103,15 @@ def test_snapshots_differ_where_the_arm_moved(lockstep_log: Path, tmp_path: Path
     assert changed(shots["0.3"], shots["2.5"]) > 0.005
 
 
-def write_old_log(path: Path, model: str | None, joints: tuple[str, ...], q0: np.ndarray) -> None:
-    """A log as an earlier recorder wrote it (no scene channel or metadata): the arm still at q0 until 1 s, then
-    its first two joints turned by 0.5 rad."""
+def write_old_log(
+    path: Path, model: str | None, joints: tuple[str, ...], q0: np.ndarray, scene: dict[str, str] | None = None
+) -> None:
+    """A log as an earlier recorder wrote it (no scene channel or metadata, unless `scene` is given): the arm still
+    at q0 until 1 s, then its first two joints turned by 0.5 rad."""
     sink = McapSink(path)
     sink.add_metadata("recorder", {"robot": "iiwa"} | ({"model": model} if model else {}))
+    if scene is not None:
+        sink.add_metadata("scene", scene)
     for seq in range(1, 201):
         t = seq * 0.01
         q = q0 + (np.r_[0.5, 0.5, np.zeros(len(q0) - 2)] if t >= 1.0 else 0.0)
@@ -130,6 +134,24 @@ def test_every_arm_replays_from_a_log_of_an_earlier_version(model: str | None, t
     frames, _ = decode(out)
     assert len(frames) == 2
     assert changed(frames[0], frames[1]) > 0.005, f"{arm.name}: the arm's turn does not show"
+
+
+def test_a_users_urdf_replays_from_the_scene_metadata(tmp_path: Path) -> None:
+    urdf = tmp_path / "my_arm" / "my_arm.urdf"  # a copy of the UR5's, as tests/test_e2e_arms.py brings one
+    urdf.parent.mkdir()
+    urdf.write_text(load_arm("ur5").description.read_text())
+    arm = load_arm(urdf, "tool0", "tool0")
+    log = tmp_path / "own.mcap"
+    write_old_log(log, str(urdf), arm.joint_names, load_arm("ur5").q0,
+                  {"model": str(urdf), "ee_frame": "tool0", "camera_frame": "tool0"})  # fmt: skip
+    out = tmp_path / "own.png"
+    result = esb("log", "snapshot", str(log), "--at", "1.5", "-o", str(out), "--size", "320x240")
+    assert result.returncode == 0, result.stderr
+    assert cv2.imread(str(out)).shape == (240, 320, 3)
+    urdf.unlink()  # the description is gone: one line saying so
+    result = esb("log", "snapshot", str(log), "--at", "1.5", "-o", str(out), "--size", "320x240")
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert "cannot be loaded" in result.stderr
 
 
 def test_bad_input_gets_one_line_errors(lockstep_log: Path, tmp_path: Path) -> None:

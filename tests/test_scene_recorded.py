@@ -1,7 +1,7 @@
 """Every log carries the arm's 3D scene: the real recorder process, for each shipped arm, writes esb/<robot>/scene
 (foxglove.SceneUpdate) with an entity for every link that has geometry, locked to a frame the simulator's tf
-carries, and the tag, the camera's frustum and the scenario's position targets. Read back from the MCAP file
-with the mcap library's own protobuf decoder."""
+carries, and the tag, the camera's frustum and the scenario's position targets; so does a user's own URDF. Read
+back from the MCAP file with the mcap library's own protobuf decoder."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
 from esb_recorder.scene_entities import link_entity_id, target_entity_id
-from esb_robots.catalog import MODEL_ENV, load_arm, model_names
+from esb_robots.catalog import CAMERA_FRAME_ENV, EE_FRAME_ENV, MODEL_ENV, load_arm, model_names
 from esb_robots.mujoco_scene import scene_model
 from esb_robots.scene_geometry import WORLD_FRAME, arm_bodies, scene_shapes
 from esb_runtime.session import SessionConfig, open_session
@@ -28,6 +28,7 @@ from esb_testing.synthetic_log import SyntheticRun
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 ROBOT = "iiwa"  # the synthetic run's key namespace, whatever the arm
+OWN = "own-urdf"  # a user's URDF (a copy of the UR5's)
 SCENARIO = """name: scene_test
 tasks:
   - {name: p1, type: position, frame: ee, target: [0.3, 0.2, 0.8]}
@@ -43,12 +44,12 @@ def router() -> str:
         yield endpoint
 
 
-def record(tmp_path: Path, endpoint: str, model: str) -> Path:
+def record(tmp_path: Path, endpoint: str, model: str, env_extra: dict[str, str]) -> Path:
     """A short synthetic run recorded by the real recorder process with ESB_MODEL=model."""
     scenario = tmp_path / "scenario.yaml"
     scenario.write_text(SCENARIO)
-    path = tmp_path / f"{model}.mcap"
-    env = dict(os.environ, ESB_ZENOH_CONNECT=endpoint, ESB_ROBOT=ROBOT, **{MODEL_ENV: model})
+    path = tmp_path / "run.mcap"
+    env = dict(os.environ, ESB_ZENOH_CONNECT=endpoint, ESB_ROBOT=ROBOT, **{MODEL_ENV: model}, **env_extra)
     proc = subprocess.Popen(
         [sys.executable, "-m", "esb_recorder", "--log", str(path), "--attach", str(scenario), "--images", "raw"],
         env=env,
@@ -82,16 +83,25 @@ def scene_updates(path: Path) -> tuple[list, dict[str, str]]:
     return updates, metadata.get("scene", {})
 
 
-@pytest.mark.parametrize("model", model_names())
+def own_urdf(tmp_path: Path) -> tuple[str, dict[str, str]]:
+    """A user's own description: a copy of the UR5's URDF in a folder of its own (as tests/test_e2e_arms.py)."""
+    urdf = tmp_path / "my_arm" / "my_arm.urdf"
+    urdf.parent.mkdir()
+    urdf.write_text(load_arm("ur5").description.read_text())
+    return str(urdf), {EE_FRAME_ENV: "tool0", CAMERA_FRAME_ENV: "tool0"}
+
+
+@pytest.mark.parametrize("model", [*model_names(), OWN])
 def test_every_log_carries_the_arms_scene(model: str, router: str, tmp_path: Path) -> None:
-    path = record(tmp_path, router, model)
+    model, env = own_urdf(tmp_path) if model == OWN else (model, {})
+    path = record(tmp_path, router, model, env)
     updates, scene_metadata = scene_updates(path)
     assert updates, f"no esb/{ROBOT}/scene messages in the {model} log"
     channel, schema, first = updates[0]
     assert schema.name == "foxglove.SceneUpdate" and channel.message_encoding == "protobuf"
     assert scene_metadata["model"] == model
 
-    mj = scene_model(load_arm(model))
+    mj = scene_model(load_arm(model, env.get(EE_FRAME_ENV), env.get(CAMERA_FRAME_ENV)))
     data = mujoco.MjData(mj)
     mujoco.mj_kinematics(mj, data)
     tf_frames = {t.child_frame_id for t in frame_transforms(mj, data, 0.0).transforms} | {WORLD_FRAME}
