@@ -157,6 +157,6 @@ def for_recorder(model: str, robot: str, attachments: list[Path]) -> ScenePublis
     try:
         arm = load_arm(model, os.environ.get(EE_FRAME_ENV) or None, os.environ.get(CAMERA_FRAME_ENV) or None)
         return ScenePublisher(arm, robot, scenario_specs(attachments), model)
-    except (DescriptionError, ValueError, OSError) as exc:
+    except (DescriptionError, ValueError, OSError, ImportError) as exc:  # ImportError: an install without MuJoCo
         print(f"esb record: warning: no 3D scene in this log: {exc}", file=sys.stderr)
         return None
