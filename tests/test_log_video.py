@@ -92,7 +92,14 @@ def test_video_of_a_lockstep_run_is_h264_with_the_frames_asked_for(lockstep_log:
     assert changed(frames[0], frames[-1]) > 0.005
 
 
-def test_snapshots_differ_where_the_arm_moved(lockstep_log: Path, tmp_path: Path) -> None:
+def overlay_pixels(image: np.ndarray) -> tuple[int, int]:
+    """In the overlay's corner of a 640x480 frame (above the arm): the white pixels (text) and the coloured ones
+    (a stacked task's bar, a transition: orange or green; a task not stacked is grey)."""
+    corner = image[:90, :250].astype(int)
+    return int((corner.min(axis=-1) > 200).sum()), int((corner.max(axis=-1) - corner.min(axis=-1) > 100).sum())
+
+
+def test_snapshots_show_the_arm_moving_and_the_overlay(lockstep_log: Path, tmp_path: Path) -> None:
     shots = {}
     for at in ("0.3", "2.5"):
         path = tmp_path / f"at{at}.png"
@@ -101,6 +108,10 @@ def test_snapshots_differ_where_the_arm_moved(lockstep_log: Path, tmp_path: Path
         shots[at] = cv2.imread(str(path))[..., ::-1]
         assert shots[at].shape == (480, 640, 3)
     assert changed(shots["0.3"], shots["2.5"]) > 0.005
+    white, coloured = overlay_pixels(shots["0.3"])
+    assert white > 100 and coloured == 0  # the time and "stack: empty"; p1 not stacked: a grey bar
+    white, coloured = overlay_pixels(shots["2.5"])
+    assert white > 100 and coloured > 200  # "stack: p1", its bar (and the transition's) in colour
 
 
 def write_old_log(
