@@ -1,5 +1,6 @@
 """`esb record`: writes every sample under esb/** into an MCAP file, payloads unchanged but for the camera's
-images, stored compressed by default (esb_recorder.images).
+images, stored compressed by default (esb_recorder.images), and beside them the arm's 3D scene on a channel of
+its own (esb_recorder.scene_publisher).
 
 Threads: the samples wait in a Zenoh FIFO channel (RECEIVE_CAPACITY), filled by Zenoh's own thread without
 Python; the writer thread drains it into the file (compressing camera images on the way) and flushes it (chunk
