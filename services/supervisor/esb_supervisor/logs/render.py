@@ -139,7 +139,7 @@ class ReplayRenderer:
         if status is not None:
             _text(image, f"stack: {status.stack}", (10, y), scale, WHITE)
             y += line
-            if status.previous_stack and status.progress < 1.0:
+            if status.previous_stack and status.progress < 0.995:  # "100 %" would say it is over
                 _text(
                     image,
                     f"transition from {status.previous_stack}: {100 * status.progress:3.0f} %",
@@ -195,16 +195,14 @@ class ReplayRenderer:
             return
         detection = self.replay.detections.at(t)
         intrinsics = self.replay.intrinsics
-        if detection is not None and intrinsics is not None:
+        found = detection is not None and detection.position is not None and detection.position[2] > 0
+        if found and intrinsics is not None:
             fx, fy, cx, cy, w, h = intrinsics
             sx, sy = camera.shape[1] / (w or camera.shape[1]), camera.shape[0] / (h or camera.shape[0])
-            if detection.position is not None and detection.position[2] > 0:
-                x, y, z = detection.position
-                u, v = int((fx * x / z + cx) * sx), int((fy * y / z + cy) * sy)
-                cv2.circle(camera, (u, v), max(camera.shape[0] // 12, 6), GREEN, 2)
-                cv2.drawMarker(camera, (u, v), GREEN, cv2.MARKER_CROSS, max(camera.shape[0] // 20, 4), 2)
-            else:
-                _text(camera, "tag not detected", (6, camera.shape[0] - 8), camera.shape[0] / 480, RED)
+            x, y, z = detection.position
+            u, v = int((fx * x / z + cx) * sx), int((fy * y / z + cy) * sy)
+            cv2.circle(camera, (u, v), max(camera.shape[0] // 12, 6), GREEN, 2)
+            cv2.drawMarker(camera, (u, v), GREEN, cv2.MARKER_CROSS, max(camera.shape[0] // 20, 4), 2)
         width = int(self.width * INSET_FRACTION)
         height = max(int(camera.shape[0] * width / camera.shape[1]), 1)
         small = cv2.resize(camera, (width, height), interpolation=cv2.INTER_AREA)
@@ -213,6 +211,8 @@ class ReplayRenderer:
             return
         image[y0 : y0 + height, x0 : x0 + width] = small
         cv2.rectangle(image, (x0 - 1, y0 - 1), (x0 + width, y0 + height), WHITE, 1)
+        if detection is not None and not found:
+            _text(image, "tag not detected", (x0 + 6, y0 + height - 8), max(self.height / 720.0, 0.4) * 0.8, RED)
 
 
 def _decode(schema: str, payload: bytes) -> np.ndarray | None:
