@@ -3,8 +3,9 @@ tf (esb_simulator.camera.frame_transforms): the links' geometry, the static worl
 obstacles), the tag's face with its pattern, the wrist camera's frustum and the position tasks' targets.
 
 MuJoCo's shapes map onto Foxglove's primitives (a capsule is a cylinder and two spheres, a plane a thin cube);
-meshes are triangle lists, their vertices merged on a grid of MESH_CELL_M (vertex clustering) so that a detailed
-arm stays small enough to republish every few seconds. Nothing needs a mesh file beside the log.
+meshes are triangle lists, their vertices merged on a grid of MESH_CELL_M (vertex clustering), which thins the
+finest meshes (the xArm 7's by a third) for republishing every few seconds and leaves coarse ones as they are.
+Nothing needs a mesh file beside the log.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from esb_recorder.scene_targets import PositionTarget
 from esb_robots.scene import CAMERA_SITE, TAG_SITE
 from esb_robots.scene_geometry import WORLD_FRAME, Shape, TagFace
 
-MESH_CELL_M = 0.002  # [m] grid the mesh vertices are merged on: a 2 mm detail is below what a viewer shows
+MESH_CELL_M = 0.002  # [m] grid the mesh vertices are merged on: finer detail is lost, which a 3D view hardly shows
 PLANE_SIDE_M = 10.0  # [m] side of an infinite MuJoCo plane (size 0)
 FRUSTUM_DEPTH_M = 0.3  # [m] how far the camera's frustum is drawn
 TARGET_RADIUS_M = 0.025  # [m] the sphere at a position task's target
