@@ -96,7 +96,7 @@ def test_docker_requirements_are_the_core_and_every_extra_once():
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     optional = project["optional-dependencies"]
     expected = set(project["dependencies"]) | {
-        r for extra in ("sim", "vision", "system") for r in optional[extra] if not r.startswith("esb-stack")
+        r for extra in ("sim", "vision", "system", "video") for r in optional[extra] if not r.startswith("esb-stack")
     }
     result = _run([sys.executable, "docker/requirements.py", "pyproject.toml"], ROOT)
     assert result.returncode == 0, result.stderr
@@ -110,7 +110,7 @@ def test_docker_requirements_reject_an_unknown_extra_in_one_line():
     result = _run([sys.executable, "docker/requirements.py", "--extras", "simulator", "pyproject.toml"], ROOT)
     assert result.returncode == 2 and result.stdout == ""
     assert result.stderr.splitlines() == [
-        "requirements.py: pyproject.toml has no extra 'simulator'; it has: sim, vision, system, all, dev"
+        "requirements.py: pyproject.toml has no extra 'simulator'; it has: sim, vision, system, video, all, dev"
     ]
 
 

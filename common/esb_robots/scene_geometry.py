@@ -10,11 +10,14 @@ face is given apart (TagFace): its texture as cells of colour, for viewers that 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import mujoco
 import numpy as np
 
 from esb_robots.scene import TAG_SITE
+
+if TYPE_CHECKING:
+    import mujoco
 
 WORLD_FRAME = "world"
 TAG_CELLS = 10  # a tag36h11 face across: 6 data cells, a black and a white border each side (the 0.15 m face)
@@ -59,6 +62,8 @@ def arm_bodies(model: mujoco.MjModel) -> list[str]:
 def scene_shapes(model: mujoco.MjModel) -> list[Shape]:
     """Every visible geom of the scene, in the frame it moves with; static bodies' geoms at their pose in the
     world at the model's reference configuration."""
+    import mujoco  # the [sim] extra's: the core imports esb_robots without it
+
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
     arm = set(arm_bodies(model))
@@ -107,6 +112,8 @@ def tag_face(model: mujoco.MjModel, tag_geom: str = TAG_SITE, cells: int = TAG_C
 
 def _texture(model: mujoco.MjModel, mat: int) -> np.ndarray | None:
     """The RGB texture of material `mat` (rows x cols x 3, 0..1, top row first), None without one."""
+    import mujoco
+
     tex = int(model.mat_texid[mat][int(mujoco.mjtTextureRole.mjTEXROLE_RGB)])
     if tex < 0:
         return None
