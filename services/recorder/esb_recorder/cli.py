@@ -116,6 +116,8 @@ def recorder_config(args: argparse.Namespace) -> RecorderConfig:
         foxglove_host=settings.foxglove_host,
         images=image_storage,
         model=robot.model,
+        ee_frame=robot.ee_frame,
+        camera_frame=robot.camera_frame,
     )
 
 

@@ -55,6 +55,8 @@ class RecorderConfig:
     key_expr: str = "esb/**"
     model: str = DEFAULT_MODEL  # the arm that ran (its robot's model in the system file), for the run metadata
     foxglove_host: str = "127.0.0.1"  # the address the live view binds (0.0.0.0 in a container)
+    ee_frame: str | None = None  # the robot's frames in the system file (None: the model's own), for the 3D scene
+    camera_frame: str | None = None
 
 
 class Recorder:
@@ -69,7 +71,9 @@ class Recorder:
             from esb_recorder.foxglove_live import LiveView  # starts the Rust server only when asked
 
             self.live = LiveView(config.foxglove_port, config.foxglove_host)
-        self.scene = scene_publisher.for_recorder(config.model, config.robot, config.attachments)
+        self.scene = scene_publisher.for_recorder(
+            config.model, config.robot, config.attachments, config.ee_frame, config.camera_frame
+        )
 
     # --- writer thread ----------------------------------------------------------------------
     def _write_loop(self, subscriber: zenoh.Subscriber) -> None:

@@ -11,7 +11,6 @@ time comes from the samples' attachments (esb_runtime.topics.attachment).
 from __future__ import annotations
 
 import math
-import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -148,14 +147,16 @@ def scenario_specs(attachments: list[Path]) -> list[dict]:
     return []
 
 
-def for_recorder(model: str, robot: str, attachments: list[Path]) -> ScenePublisher | None:
-    """The scene of the arm `model` (ESB_EE_FRAME and ESB_CAMERA_FRAME as the services read them); None, with
-    the reason on stderr, when its description cannot be built (the recording goes on without a scene)."""
-    from esb_robots.catalog import CAMERA_FRAME_ENV, EE_FRAME_ENV, load_arm
+def for_recorder(
+    model: str, robot: str, attachments: list[Path], ee_frame: str | None = None, camera_frame: str | None = None
+) -> ScenePublisher | None:
+    """The scene of the arm `model` with the system file's frames (None: the model's own); None, with the reason
+    on stderr, when its description cannot be built (the recording goes on without a scene)."""
+    from esb_robots.catalog import load_arm
     from esb_robots.description import DescriptionError
 
     try:
-        arm = load_arm(model, os.environ.get(EE_FRAME_ENV) or None, os.environ.get(CAMERA_FRAME_ENV) or None)
+        arm = load_arm(model, ee_frame, camera_frame)
         return ScenePublisher(arm, robot, scenario_specs(attachments), model)
     except (DescriptionError, ValueError, OSError, ImportError) as exc:  # ImportError: an install without MuJoCo
         print(f"esb record: warning: no 3D scene in this log: {exc}", file=sys.stderr)
