@@ -5,7 +5,7 @@ back from the MCAP file with the mcap library's own protobuf decoder."""
 
 from __future__ import annotations
 
-import os
+import json
 import signal
 import subprocess
 import sys
@@ -19,7 +19,7 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
 from esb_recorder.scene_entities import link_entity_id, target_entity_id
-from esb_robots.catalog import CAMERA_FRAME_ENV, EE_FRAME_ENV, MODEL_ENV, load_arm, model_names
+from esb_robots.catalog import load_arm, model_names
 from esb_robots.mujoco_scene import scene_model
 from esb_robots.scene_geometry import WORLD_FRAME, arm_bodies, scene_shapes
 from esb_runtime.session import SessionConfig, open_session
@@ -44,15 +44,19 @@ def router() -> str:
         yield endpoint
 
 
-def record(tmp_path: Path, endpoint: str, model: str, env_extra: dict[str, str]) -> Path:
-    """A short synthetic run recorded by the real recorder process with ESB_MODEL=model."""
+def record(tmp_path: Path, endpoint: str, model: str, frames: dict[str, str]) -> Path:
+    """A short synthetic run recorded by the real recorder process, its robot's model (and frames) in the system
+    file it is given."""
     scenario = tmp_path / "scenario.yaml"
     scenario.write_text(SCENARIO)
     path = tmp_path / "run.mcap"
-    env = dict(os.environ, ESB_ZENOH_CONNECT=endpoint, ESB_ROBOT=ROBOT, **{MODEL_ENV: model}, **env_extra)
+    system = tmp_path / "system.json"
+    system.write_text(json.dumps({"robots": [{"name": ROBOT, "model": model, **frames}]}))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "esb_recorder", "--log", str(path), "--attach", str(scenario), "--images", "raw"],
-        env=env,
+        [
+            *(sys.executable, "-m", "esb_recorder", "--config", str(system), "--connect", endpoint),
+            *("--log", str(path), "--attach", str(scenario), "--images", "raw"),
+        ],
         stderr=subprocess.PIPE,
         text=True,
     )
@@ -88,7 +92,7 @@ def own_urdf(tmp_path: Path) -> tuple[str, dict[str, str]]:
     urdf = tmp_path / "my_arm" / "my_arm.urdf"
     urdf.parent.mkdir()
     urdf.write_text(load_arm("ur5").description.read_text())
-    return str(urdf), {EE_FRAME_ENV: "tool0", CAMERA_FRAME_ENV: "tool0"}
+    return str(urdf), {"ee_frame": "tool0", "camera_frame": "tool0"}
 
 
 @pytest.mark.parametrize("model", [*model_names(), OWN])
@@ -101,7 +105,7 @@ def test_every_log_carries_the_arms_scene(model: str, router: str, tmp_path: Pat
     assert schema.name == "foxglove.SceneUpdate" and channel.message_encoding == "protobuf"
     assert scene_metadata["model"] == model
 
-    mj = scene_model(load_arm(model, env.get(EE_FRAME_ENV), env.get(CAMERA_FRAME_ENV)))
+    mj = scene_model(load_arm(model, env.get("ee_frame"), env.get("camera_frame")))
     data = mujoco.MjData(mj)
     mujoco.mj_kinematics(mj, data)
     tf_frames = {t.child_frame_id for t in frame_transforms(mj, data, 0.0).transforms} | {WORLD_FRAME}
