@@ -3,12 +3,13 @@ README.md stays short, every relative link resolves, and no command runs the sys
 
 A block is runnable when its fence's info string is `sh runnable` (GitHub highlights it as `sh`). Each such
 block runs as one bash script in the checkout, with the venv's bin first on PATH and a router port of its
-own (ESB_ZENOH_CONNECT), so that it can run beside other systems on the machine."""
+own (a system file naming it, in ESB_CONFIG), so that it can run beside other systems on the machine."""
 
 from __future__ import annotations
 
 import contextlib
 import io
+import json
 import os
 import re
 import shlex
@@ -29,7 +30,7 @@ README_MAX_LINES = 300
 RUNNABLE = "runnable"  # the info string's word that marks a block: ```sh runnable
 BLOCK_TIMEOUT_S = 300
 # Pages other branches add; README links them before they exist. Only these may be missing.
-PENDING_PAGES = frozenset(ROOT / "docs" / name for name in ("configuration.md", "decode-boundary.md", "tasks.md"))
+PENDING_PAGES = frozenset(ROOT / "docs" / name for name in ("decode-boundary.md",))
 # The one command the pages may show on the system's python3: it needs the standard library only.
 STDLIB_COMMANDS = ("python3 docker/gen_credentials.py",)
 
@@ -269,12 +270,13 @@ def test_fences_nest_by_length(tmp_path):
 
 @pytest.mark.integration
 @pytest.mark.parametrize("block", runnable_params())
-def test_runnable_block_exits_0(block):
+def test_runnable_block_exits_0(block, tmp_path):
     env = dict(os.environ)
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
-    env["ESB_ZENOH_CONNECT"] = f"tcp/127.0.0.1:{free_port()}"
-    for key in ("ESB_ZENOH_LISTEN", "ESB_ZENOH_CONFIG", "ESB_ZENOH_MODE"):
-        env.pop(key, None)
+    system = tmp_path / "system.json"
+    system.write_text(json.dumps({"network": {"router": f"tcp/127.0.0.1:{free_port()}"}}))
+    env["ESB_CONFIG"] = str(system)  # `esb up` and every `esb` command read the system file from it
+    env.pop("ESB_ZENOH_CONFIG", None)
     done = subprocess.run(
         ["bash", "-euo", "pipefail", "-c", block.text],
         cwd=ROOT,

@@ -4,20 +4,22 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from typing import Any
 
 import yaml
 
-from esb_config.load import SystemFileError, load
+from esb_config.load import CONFIG_ENV, SystemFileError, load
 from esb_config.models import System
 from esb_config.resolve import resolve
 from esb_supervisor.cli import CliError
 
 
 def system_from(path: str | None) -> System:
-    """The resolved system of `path` (None: the built-in default, today's `esb up`); CliError listing every
-    problem, one line each."""
+    """The resolved system of `path` (None: $ESB_CONFIG, else the built-in default, as `esb up`); CliError
+    listing every problem, one line each."""
+    path = path or os.environ.get(CONFIG_ENV) or None
     try:
         return resolve(System() if path is None else load(path))
     except SystemFileError as exc:
@@ -49,8 +51,8 @@ def register(subparsers: Any) -> None:
     show = sub.add_parser(
         "show",
         help="print the resolved system with every default filled in",
-        description="print the resolved system with every default filled in (no -f: the built-in default, "
-        "what `esb up` runs without a file)",
+        description="print the resolved system with every default filled in (no -f: $ESB_CONFIG, else the "
+        "built-in default: what `esb up` runs without a file)",
     )
     show.add_argument("-f", "--file", metavar="FILE", help="system file (YAML or JSON)")
     show.add_argument("--json", action="store_true", help="JSON instead of YAML")

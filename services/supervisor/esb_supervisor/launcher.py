@@ -433,7 +433,8 @@ def register(parser: argparse.ArgumentParser) -> None:
         "-f",
         "--file",
         metavar="FILE",
-        help="system file to run (YAML or JSON, `esb config show`); default: the built-in default system",
+        help=f"system file to run (YAML or JSON, `esb config show`); default: ${CONFIG_ENV}, else the built-in "
+        "default system",
     )
     parser.add_argument(
         "--lockstep",
@@ -564,8 +565,10 @@ def flag_overrides(args: argparse.Namespace, base: Robot) -> dict[str, object]:
 
 
 def system_of(args: argparse.Namespace) -> System:
-    """The resolved system `esb up` runs: the file (-f; default: the built-in default) with the flags' fields
-    set; CliError with one line per problem."""
+    """The resolved system `esb up` runs: the file (-f; default: $ESB_CONFIG, else the built-in default) with the
+    flags' fields set; CliError with one line per problem."""
+    if not args.file and os.environ.get(CONFIG_ENV):
+        args.file = os.environ[CONFIG_ENV]  # as every service and `esb` command reads it
     try:
         system = load(args.file) if args.file else System()
         if len(system.robots) != 1:
