@@ -19,6 +19,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = {
+    "esb_config": "common/esb_config",
     "esb_core": "common/esb_core",
     "esb_runtime": "common/esb_runtime",
     "esb_robots": "common/esb_robots",
@@ -112,6 +113,12 @@ def test_core_does_no_io():
 @pytest.mark.parametrize("package", COMMON)
 def test_common_imports_no_service(package):
     assert _offending(package, set(SERVICES)) == []
+
+
+@pytest.mark.parametrize("package", SERVICES)
+def test_no_service_imports_another_service(package):
+    """Each service (and the esb tools) is a shell around common/: what two of them share lives there."""
+    assert _offending(package, set(SERVICES) - {package}) == []
 
 
 def test_the_import_scan_sees_every_form(tmp_path):

@@ -16,7 +16,7 @@ from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from mcap.reader import make_reader
 from test_log_recorder import esb, free_port, publish_run, start_recorder
 
-from esb_recorder.images import ImageStorage, compress, pixels
+from esb_runtime.images import ImageStorage, compress, pixels
 from esb_runtime.session import SessionConfig, open_session
 from esb_testing.synthetic_log import SyntheticRun
 

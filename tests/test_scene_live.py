@@ -12,8 +12,8 @@ import pytest
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from test_log_foxglove_live import MESSAGE_DATA, _connect, live  # noqa: F401 -- the fixture is used by name
 
-from esb_recorder.scene_entities import link_entity_id
 from esb_recorder.scene_publisher import SCENE_PERIOD_S, scene_key
+from esb_runtime.scene_entities import link_entity_id
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 

@@ -11,11 +11,11 @@ import pytest
 from foxglove_schemas_protobuf.SceneEntityDeletion_pb2 import SceneEntityDeletion
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
-from esb_recorder.scene_entities import link_entity_id, target_entity_id
 from esb_recorder.scene_publisher import SCENE_PERIOD_S, TARGET_PERIOD_S, ScenePublisher
 from esb_robots.catalog import load_arm
 from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.scene_entities import link_entity_id, target_entity_id
 
 S = 1_000_000_000  # ns per s
 SINE = {"type": "sine", "center": [0.4, 0.0, 0.6], "amplitude": [0.0, 0.1, 0.0], "frequency_hz": 0.25}

@@ -18,10 +18,10 @@ from e2e_system import free_port
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
-from esb_recorder.scene_entities import link_entity_id, target_entity_id
 from esb_robots.catalog import load_arm, model_names
 from esb_robots.mujoco_scene import scene_model
 from esb_robots.scene_geometry import WORLD_FRAME, arm_bodies, scene_shapes
+from esb_runtime.scene_entities import link_entity_id, target_entity_id
 from esb_runtime.session import SessionConfig, open_session
 from esb_simulator.camera import frame_transforms
 from esb_testing.synthetic_log import SyntheticRun

@@ -1,7 +1,7 @@
 """pinocchio (iiwa7.xml) and MuJoCo (the scene esb_robots.mujoco_scene builds on it) agree on kinematics and
 inertia; the iiwa 7 numbers hold."""
 
-import esb_simulator  # noqa: F401  (selects MUJOCO_GL before mujoco is imported; see esb_simulator.gl)
+import esb_simulator  # noqa: F401  (selects MUJOCO_GL before mujoco is imported; see esb_robots.gl)
 
 # isort: split
 import mujoco

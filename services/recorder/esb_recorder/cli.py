@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 from esb_config.load import SystemFileError
 from esb_config.service import add_config_argument, settings_named
-from esb_recorder import images
+from esb_runtime import images
 from esb_runtime.session import add_connection_arguments
 
 if TYPE_CHECKING:

@@ -1,7 +1,7 @@
 """Live view of the recorded channels over the Foxglove WebSocket protocol (`esb record --foxglove`).
 
 The same payloads and schemas as in the MCAP file are forwarded, one channel per key (camera images
-compressed as in the file: esb_recorder.images).
+compressed as in the file: esb_runtime.images).
 The server binds the system file's recorder.foxglove_host (default 127.0.0.1; use 0.0.0.0 inside a container).
 """
 

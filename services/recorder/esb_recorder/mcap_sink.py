@@ -1,7 +1,7 @@
 """MCAP file writer of the recorder: one channel per concrete Zenoh key, payloads stored as given.
 
 Each known key gets the protobuf FileDescriptorSet of its message type as schema (or of the type the
-recorder stores it as: the camera's compressed images, esb_recorder.images); a key that
+recorder stores it as: the camera's compressed images, esb_runtime.images); a key that
 esb_runtime.topics does not know is stored as raw bytes without schema. ``flush()`` closes the
 open chunk and fsyncs, so a crash loses only what arrived since the last flush.
 """

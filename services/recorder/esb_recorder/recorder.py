@@ -1,5 +1,5 @@
 """`esb record`: writes every sample under esb/** into an MCAP file, payloads unchanged but for the camera's
-images, stored compressed by default (esb_recorder.images), and beside them the arm's 3D scene on a channel of
+images, stored compressed by default (esb_runtime.images), and beside them the arm's 3D scene on a channel of
 its own (esb_recorder.scene_publisher).
 
 Threads: the samples wait in a Zenoh FIFO channel (RECEIVE_CAPACITY), filled by Zenoh's own thread without
@@ -27,10 +27,10 @@ import zenoh
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
 from esb_recorder import scene_publisher
-from esb_recorder.images import ImageStorage
 from esb_recorder.mcap_sink import McapSink, software_version
 from esb_robots.catalog import DEFAULT_MODEL
 from esb_runtime import topics
+from esb_runtime.images import ImageStorage
 from esb_runtime.service import Service, Status
 from esb_runtime.session import SessionConfig
 

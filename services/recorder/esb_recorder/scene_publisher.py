@@ -21,11 +21,10 @@ from foxglove_schemas_protobuf.SceneEntityDeletion_pb2 import SceneEntityDeletio
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from google.protobuf.message import DecodeError
 
-from esb_recorder import scene_entities
-from esb_recorder.scene_targets import TaskTargets, scenario_task_specs
 from esb_robots.arm import Arm
 from esb_robots.camera import CAMERA_FOVY_DEG
-from esb_runtime import topics
+from esb_robots.scene_targets import TaskTargets, scenario_task_specs
+from esb_runtime import scene_entities, topics
 from esb_runtime.msgs import esb_pb2 as pb
 
 SCENE_SUFFIX = "scene"  # the channel esb/<robot>/scene

@@ -15,9 +15,9 @@ from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 
 from esb_robots.camera import CAMERA_NAME, CameraIntrinsics
+from esb_robots.gl import gl_backend_in_use
 from esb_robots.scene import CAMERA_SITE, EE_SITE, TAG_SITE
 from esb_robots.scene_geometry import arm_bodies
-from esb_simulator.gl import gl_backend_in_use
 from esb_simulator.physics import Snapshot
 
 WORLD_FRAME = "world"

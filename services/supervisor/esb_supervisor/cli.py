@@ -60,6 +60,11 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _run(argv: list[str] | None) -> int:
+    words = sys.argv[1:] if argv is None else argv
+    if words[:1] == ["record"]:  # the recorder's own command line, passed on as it is
+        from esb_supervisor.logs.cli import run_recorder
+
+        return run_recorder(words[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

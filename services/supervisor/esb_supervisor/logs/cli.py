@@ -4,18 +4,28 @@ video, snapshot, recover)."""
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
+from typing import NoReturn
 
 from esb_supervisor.cli import CliError
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    from esb_recorder import cli as recorder_cli
+def run_recorder(args: list[str]) -> NoReturn:
+    """Become the recorder service with these arguments (exec: its signals and exit code are esb record's)."""
+    os.execv(sys.executable, [sys.executable, "-m", "esb_recorder", *args])
 
-    rec = subparsers.add_parser("record", help="record every esb/** sample to an MCAP file (the recorder service)")
-    recorder_cli.add_arguments(rec)
-    rec.set_defaults(func=recorder_cli.run)
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    # `esb record ARGS` is the recorder service itself (`python -m esb_recorder ARGS`, its own --help): esb's main
+    # hands the arguments over unparsed (esb_supervisor.cli), so that no tool imports a service's modules.
+    rec = subparsers.add_parser(
+        "record",
+        help="record every esb/** sample to an MCAP file (the recorder service; `esb record --help`)",
+        add_help=False,
+    )
+    rec.set_defaults(func=lambda _args: run_recorder([]))
 
     log = subparsers.add_parser("log", help="inspect recorded MCAP logs")
     sub = log.add_subparsers(dest="log_command", metavar="SUBCOMMAND")

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from esb_simulator.gl import gl_backend_in_use, select_gl_backend
+from esb_robots.gl import gl_backend_in_use, select_gl_backend
 
 select_gl_backend()  # before mujoco is imported: the GL backend is fixed then
 
@@ -21,10 +21,10 @@ import numpy as np  # noqa: E402
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage  # noqa: E402
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage  # noqa: E402
 
-from esb_recorder.images import ImageError, pixels  # noqa: E402
-from esb_recorder.scene_entities import TARGET_COLORS, TARGET_RADIUS_M  # noqa: E402
 from esb_robots.camera import CAMERA_NAME  # noqa: E402
 from esb_robots.mujoco_scene import scene_spec  # noqa: E402
+from esb_runtime.images import ImageError, pixels  # noqa: E402
+from esb_runtime.scene_entities import TARGET_COLORS, TARGET_RADIUS_M  # noqa: E402
 from esb_supervisor.cli import CliError  # noqa: E402
 from esb_supervisor.logs.replay import Replay, Status  # noqa: E402
 from esb_supervisor.logs.video import VIEWS  # noqa: E402

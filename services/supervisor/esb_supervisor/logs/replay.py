@@ -16,10 +16,10 @@ import numpy as np
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
-from esb_recorder.scene_targets import TaskTargets, scenario_task_specs
 from esb_robots.arm import Arm
 from esb_robots.catalog import DEFAULT_MODEL, SHIPPED, load_arm
 from esb_robots.description import DescriptionError
+from esb_robots.scene_targets import TaskTargets, scenario_task_specs
 from esb_supervisor.cli import CliError
 from esb_supervisor.logs.read import LogFile
 

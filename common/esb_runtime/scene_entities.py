@@ -22,9 +22,9 @@ from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
 from foxglove_schemas_protobuf.TriangleListPrimitive_pb2 import TriangleListPrimitive
 from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 
-from esb_recorder.scene_targets import PositionTarget
 from esb_robots.scene import CAMERA_SITE, TAG_SITE
 from esb_robots.scene_geometry import WORLD_FRAME, Shape, TagFace
+from esb_robots.scene_targets import PositionTarget
 
 MESH_CELL_M = 0.002  # [m] grid the mesh vertices are merged on: finer detail is lost, which a 3D view hardly shows
 PLANE_SIDE_M = 10.0  # [m] side of an infinite MuJoCo plane (size 0)
