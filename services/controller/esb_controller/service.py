@@ -37,11 +37,11 @@ from esb_core.tasks import TAG, TaskSpecError, load_task_modules
 from esb_core.torque import TorqueBound, TorqueConfig, torque_controller
 from esb_robots.pinocchio_arm import arm_model
 from esb_runtime import topics
+from esb_runtime.decode import Drops, Rejected, parse_request, rejected_reply
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.service import Service, Status
 from esb_runtime.session import declare_publisher, latest_value_subscriber
-from esb_runtime.topics import DecodeError
 
 ARM_VELOCITY_LIMITS = "arm_velocity_limits"  # the input limit build_controller adds from the arm's description
 _SOLVE_WINDOW = 1000  # cycles behind the solve-time figures of the ServiceStatus
@@ -119,6 +119,8 @@ class ControllerService:
             for t in (topics.JOINT_COMMAND, topics.CONTROLLER_STATUS, topics.CONTROLLER_EVENT)
         )
         self.counters = dict.fromkeys(("dropped_messages", "requests", "rejected_requests", "skipped_states"), 0)
+        self.drops = Drops()  # every payload goes through the decode boundary (esb_runtime.decode)
+        self._tag_topic = topics.TRUE_TAG if config.tag_source == "simulator" else topics.TAG_DETECTION
         self._solve_us: collections.deque[float] = collections.deque(maxlen=_SOLVE_WINDOW)
         self._last_state_seq: int | None = None
         self._last_status: pb.ControllerStatus | None = None
@@ -149,14 +151,19 @@ class ControllerService:
         self.counters["dropped_messages"] += 1
         self._last_drop = why
 
+    def _receive(self, topic: topics.Topic, payload: bytes) -> Any:
+        """The validated message (esb_runtime.decode), or None: dropped and counted by topic and reason."""
+        msg = self.drops.take(topic, payload, joints=self.cycle.nq)
+        if msg is None:
+            self._drop(self.drops.last)
+        return msg
+
     def _poll_tag(self) -> bool:
         sample = self._tag_sub.try_recv()
         if sample is None:
             return False
-        try:
-            msg = topics.decode(topics.TAG_DETECTION, sample.payload.to_bytes())
-        except DecodeError as exc:
-            self._drop(str(exc))
+        msg = self._receive(self._tag_topic, sample.payload.to_bytes())
+        if msg is None:
             return True
         if self.lockstep_tags is not None:
             self.lockstep_tags.on_detection(msg)  # applied when its frame is due (_apply_due_tags)
@@ -167,10 +174,8 @@ class ControllerService:
     def _next_tag(self) -> pb.TagDetection | None:
         """The next decodable detection received, or None (lockstep_tags' poll)."""
         while (sample := self._tag_sub.try_recv()) is not None:
-            try:
-                return topics.decode(topics.TAG_DETECTION, sample.payload.to_bytes())
-            except DecodeError as exc:
-                self._drop(str(exc))
+            if (msg := self._receive(self._tag_topic, sample.payload.to_bytes())) is not None:
+                return msg
         return None
 
     def _apply_tag(self, msg: pb.TagDetection) -> None:
@@ -194,13 +199,15 @@ class ControllerService:
             return False
         taken_ns = time.time_ns()
         due: list[Event] = []
+        state = self._receive(topics.JOINT_STATE, sample.payload.to_bytes())
+        if state is None:
+            return True
         try:
-            state = topics.decode(topics.JOINT_STATE, sample.payload.to_bytes())
             self._schedule.observe(state.header.wall_ns, taken_ns)
             self._apply_due_tags(state)
             due = self.requests.apply_due(state.header.stamp)  # stack changes effective at this cycle's stamp
             out = self.cycle.on_state(state)
-        except (DecodeError, MalformedMessageError) as exc:
+        except MalformedMessageError as exc:
             self._drop(str(exc))
             for event in due:
                 self._publish_event(event)
@@ -254,12 +261,12 @@ class ControllerService:
             return False
         with query:  # the final reply goes out when the query is dropped
             self.counters["requests"] += 1
-            request = pb.Request()
             try:
-                request.ParseFromString(query.payload.to_bytes() if query.payload is not None else b"")
-            except Exception:  # protobuf's DecodeError and friends: a malformed request
-                self._drop("malformed esb.Request")
-                reply, event = pb.Reply(ok=False, error="malformed request: expected an esb.Request payload"), None
+                request = parse_request(query.payload.to_bytes() if query.payload is not None else None)
+            except Rejected as exc:
+                self.drops.count(exc)
+                self._drop(str(exc))
+                reply, event = rejected_reply(exc), None
             else:
                 reply, event = self.requests.handle(request, self.cycle.t or 0.0)
             if not reply.ok:
@@ -309,6 +316,7 @@ class ControllerService:
             hold_cycles=self.cycle.holds,
             resyncs=self.cycle.resyncs,
         )
+        counters.update(self.drops.counters())
         if gate is not None:
             counters.update(late_tags=gate.late, tag_wait_s=gate.waited_s)
         if self._solve_us:

@@ -18,9 +18,9 @@ import cv2
 import numpy as np
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
-from google.protobuf.message import DecodeError, Message
+from google.protobuf.message import Message
 
-from esb_runtime import topics
+from esb_runtime import decode, topics
 
 FORMATS = ("jpeg", "png", "raw")
 DEFAULT_FORMAT = "jpeg"  # smaller than png, in the payload and in the file (README, Docker)
@@ -70,8 +70,8 @@ class ImageStorage:
     def store(self, payload: bytes) -> bytes | None:
         """The payload to record for one published camera payload, or None when the rate leaves it out."""
         try:
-            raw = RawImage.FromString(payload)
-        except DecodeError:
+            raw = decode.receive(topics.CAMERA_IMAGE, payload)  # the decode boundary; a bad one is kept as sent
+        except topics.DecodeError:
             self.unreadable += 1
             return payload
         if self.rate_hz is not None and not self._due(raw.timestamp.seconds + raw.timestamp.nanos * 1e-9):

@@ -51,6 +51,7 @@ from esb_robots.arm import Arm
 from esb_robots.catalog import CAMERA_FRAME_ENV, DEFAULT_MODEL, EE_FRAME_ENV, MODEL_ENV, load_arm, robot_key_from_env
 from esb_robots.description import DescriptionError
 from esb_runtime import realtime, topics
+from esb_runtime.decode import Drops, Rejected, parse_request, rejected_reply
 from esb_runtime.modes import MODE_ENV, Mode, parse_mode
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.service import Service, Status
@@ -188,6 +189,7 @@ class SimulatorService:
         # Where the loop's wall time goes [s in all]: the physics, publishing the states, waiting for the
         # command (lockstep) or the next period (realtime), and waiting for the camera to take a snapshot.
         self.time_s = dict(physics=0.0, publish=0.0, wait=0.0, frame=0.0)
+        self.drops = Drops()  # every payload goes through the decode boundary (esb_runtime.decode)
         self._lateness_sum = 0.0
         self._lateness_n = 0
         self._last_command_header_seq: int | None = None
@@ -313,9 +315,8 @@ class SimulatorService:
         if got is None:
             return None
         arrived_ns, sample = got
-        try:
-            command = topics.decode(topics.JOINT_COMMAND, sample.payload.to_bytes())
-        except topics.DecodeError:
+        command = self.drops.take(topics.JOINT_COMMAND, sample.payload.to_bytes(), joints=self.config.arm.nv)
+        if command is None:
             self.counters["dropped_messages"] += 1
             return None
         self._arrived = (command, arrived_ns)
@@ -336,12 +337,12 @@ class SimulatorService:
             query.drop()
 
     def _handle(self, query: zenoh.Query) -> pb.Reply:
-        request = pb.Request()
         try:
-            request.ParseFromString(query.payload.to_bytes() if query.payload is not None else b"")
-        except Exception:
+            request = parse_request(query.payload.to_bytes() if query.payload is not None else None)
+        except Rejected as exc:
+            self.drops.count(exc)
             self.counters["dropped_messages"] += 1
-            return pb.Reply(ok=False, error="request is not an esb.Request")
+            return rejected_reply(exc)
         wd = self.robot.watchdog
         if request.command == "rearm":  # idempotent: afterwards no hold is in force (esb_simulator.watchdog)
             released = wd.rearm()
@@ -379,6 +380,7 @@ class SimulatorService:
             ignored_commands=wd.ignored_commands,
             guard_steps=self.robot.physics.guard_steps,
             sim_time=self.robot.physics.time,
+            **self.drops.counters(),
         )
         message = wd.status_message
         if cam is not None and cam.message:  # the robot does not depend on the camera: a message, not a state

@@ -22,7 +22,7 @@ from typing import Any
 
 import zenoh
 
-from esb_runtime import topics
+from esb_runtime import decode, topics
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.session import latest_value_subscriber
 from esb_runtime.topics import CYCLE_S
@@ -193,7 +193,7 @@ class ScenarioPlayer:
                 self._warned = True
             return
         try:
-            state = topics.decode(topics.JOINT_STATE, sample.payload.to_bytes())
+            state = decode.receive(topics.JOINT_STATE, sample.payload.to_bytes())
         except topics.DecodeError:
             self.dropped_messages += 1
             return

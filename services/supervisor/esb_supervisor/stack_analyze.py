@@ -38,7 +38,7 @@ from esb_core.tasks import TAG, TaskSpecError, load_task_modules, tasks_measurin
 from esb_robots.catalog import MODEL_ENV, SHIPPED, arm_from_env, load_arm
 from esb_robots.description import DescriptionError
 from esb_robots.pinocchio_arm import arm_model
-from esb_runtime import topics
+from esb_runtime import decode, topics
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.topics import CYCLE_S
 from esb_supervisor import client
@@ -199,7 +199,7 @@ def from_live(args: argparse.Namespace) -> Snapshot:
         if key not in samples:
             return None
         try:
-            return topics.decode(topic, samples[key].payload.to_bytes())
+            return decode.receive(topic, samples[key].payload.to_bytes())
         except topics.DecodeError:
             return None
 

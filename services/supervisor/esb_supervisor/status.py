@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import zenoh
 
-from esb_runtime import topics
+from esb_runtime import decode, topics
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.service import SCHED_FIFO_COUNTER
 from esb_supervisor.client import alive_services, latest_samples
@@ -17,7 +17,7 @@ def _decode(topic: topics.Topic, sample: zenoh.Sample | None):
     if sample is None:
         return None
     try:
-        return topics.decode(topic, sample.payload.to_bytes())
+        return decode.receive(topic, sample.payload.to_bytes())
     except topics.DecodeError:
         return None
 

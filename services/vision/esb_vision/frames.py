@@ -9,16 +9,20 @@ import numpy as np
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 
-from esb_runtime import topics
-from esb_runtime.topics import DecodeError
+from esb_runtime import decode, topics
 
 _CHANNELS = {"mono8": 1, "rgb8": 3, "bgr8": 3}
 _DISTORTION_LENGTHS = (0, 4, 5, 8, 12, 14)  # what OpenCV's pinhole model accepts
 _PINHOLE_MODELS = ("", "plumb_bob", "rational_polynomial")
 
 
-class FrameError(DecodeError):
-    """A message that parses but whose content cannot be used (encoding, size, intrinsics)."""
+class FrameError(decode.Rejected):
+    """A message that passed the decode boundary but whose content vision cannot use (encoding, size,
+    intrinsics): counted as dropped.<topic>.unusable. `message` is "<topic>: <what is wrong>"."""
+
+    def __init__(self, message: str) -> None:
+        topic, _, detail = message.partition(": ")
+        super().__init__(topic, "unusable", detail)
 
 
 @dataclass(frozen=True)
@@ -70,13 +74,13 @@ def gray_from_raw(msg: RawImage, intrinsics: Intrinsics) -> np.ndarray:
 
 
 def decode_calibration(payload: bytes) -> Intrinsics:
-    """Raises DecodeError (FrameError included) for anything unusable."""
-    return intrinsics_from_calibration(topics.decode(topics.CAMERA_CALIBRATION, payload))
+    """Raises decode.Rejected (FrameError included) for anything unusable."""
+    return intrinsics_from_calibration(decode.receive(topics.CAMERA_CALIBRATION, payload))
 
 
 def decode_image(payload: bytes, intrinsics: Intrinsics) -> tuple[RawImage, np.ndarray]:
-    """The message and its gray image; raises DecodeError (FrameError included) for anything unusable."""
-    msg = topics.decode(topics.CAMERA_IMAGE, payload)
+    """The message and its gray image; raises decode.Rejected (FrameError included) for anything unusable."""
+    msg = decode.receive(topics.CAMERA_IMAGE, payload)
     return msg, gray_from_raw(msg, intrinsics)
 
 

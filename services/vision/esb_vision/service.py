@@ -17,10 +17,10 @@ import numpy as np
 import zenoh
 
 from esb_runtime import topics
+from esb_runtime.decode import Drops, Rejected
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.service import Service, Status
 from esb_runtime.session import declare_publisher, latest_value_subscriber
-from esb_runtime.topics import DecodeError
 from esb_vision.config import SERVICE, VisionConfig
 from esb_vision.detector import Detection, TagDetector
 from esb_vision.frames import Intrinsics, decode_calibration, decode_image, stamp_seconds
@@ -56,6 +56,7 @@ class VisionService:
         self._seq = 0
         self._last_image_seq: int | None = None
         self._last_drop = ""
+        self.drops = Drops()  # every payload goes through the decode boundary (esb_runtime.decode)
         self._last_stamp = 0.0  # sim time of the newest processed image, stamps the status
         self._next_frame = 0.0
 
@@ -70,9 +71,10 @@ class VisionService:
             if not worked:
                 time.sleep(self._idle_s)
 
-    def _drop(self, reason: str) -> None:
+    def _drop(self, exc: Rejected) -> None:
+        self.drops.count(exc)
         self.counters["dropped_messages"] += 1
-        self._last_drop = f"last dropped: {reason}"
+        self._last_drop = f"last dropped: {exc}"
 
     def _poll_calibration(self) -> None:
         sample = self._calib_sub.try_recv()
@@ -80,8 +82,8 @@ class VisionService:
             return
         try:
             self.intrinsics = decode_calibration(sample.payload.to_bytes())
-        except DecodeError as exc:
-            self._drop(str(exc))
+        except Rejected as exc:
+            self._drop(exc)
 
     def _poll_image(self, now: float) -> bool:
         intrinsics = self.intrinsics
@@ -99,8 +101,8 @@ class VisionService:
         self._count_skipped(image_seq)
         try:
             msg, gray = decode_image(sample.payload.to_bytes(), intrinsics)
-        except DecodeError as exc:
-            self._drop(str(exc))
+        except Rejected as exc:
+            self._drop(exc)
             return True
         t0 = time.perf_counter()
         det = self.detector.detect(gray, intrinsics.K, intrinsics.dist)
@@ -139,6 +141,7 @@ class VisionService:
     def _status(self) -> Status:
         waiting = self.intrinsics is None
         counters = {k: float(v) for k, v in self.counters.items()}
+        counters.update(self.drops.counters())
         for name, window in (("latency", self._latency_ms), ("detect", self._detect_ms)):
             if window:
                 values = np.fromiter(window, dtype=float)

@@ -1,0 +1,204 @@
+"""Fuzzing the decode boundary (esb_runtime.decode) and what sits behind it: arbitrary bytes, mutated valid
+messages, every float field NaN, ±inf and 1e308 in turn, every repeated field too short and too long. Nothing
+raises past the boundary but decode.Rejected, and what it lets through never makes a consumer raise (the
+controller's cycle and lockstep tags, the robot's command check, vision's frames, the request handler)."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+
+import numpy as np
+import pytest
+from decode_variants import JOINTS, float_variants, length_variants, valid_messages
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from esb_controller.config import ControllerServiceConfig
+from esb_controller.cycle import ControlCycle, MalformedMessageError
+from esb_controller.lockstep_tags import LockstepTags
+from esb_controller.requests import RequestHandler
+from esb_controller.service import build_controller
+from esb_runtime import decode, topics
+from esb_runtime.msgs import esb_pb2 as pb
+from esb_simulator.command_check import command_problem
+from esb_supervisor.scenario import SCENARIO_DIR
+from esb_vision.frames import decode_calibration, decode_image, intrinsics_from_calibration
+
+# deadline=None: this machine is shared and noisy; max_examples keeps each property to a second or two
+settings.register_profile("esb-ci", deadline=None, max_examples=150, suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile("esb-long", deadline=None, max_examples=5000)
+settings.load_profile(os.environ.get("ESB_HYPOTHESIS_PROFILE", "esb-ci"))
+
+VALID = valid_messages()
+TOPIC_NAMES = sorted(VALID)
+JOINTS_OR_NONE = st.sampled_from([JOINTS, None, 0, 1])
+
+
+def _topic(name: str) -> topics.Topic:
+    return topics.topic_by_name(name)
+
+
+def _receive(name: str, payload: bytes, joints: int | None = JOINTS):
+    """The boundary's answer: the message, or the Rejected raised; anything else fails the test."""
+    try:
+        return decode.receive(_topic(name), payload, joints=joints)
+    except decode.Rejected as exc:
+        assert exc.reason and exc.topic == name and "\n" not in str(exc)
+        return exc
+
+
+@pytest.fixture(scope="module")
+def controller():
+    """The controller's consumers of joint states, tag detections and requests, as the service wires them."""
+    config = ControllerServiceConfig(tasks_file=SCENARIO_DIR / "paper_short.yaml", solver="daqp")
+    built = build_controller(config)
+    cycle = ControlCycle(built, config)
+    requests = RequestHandler(built, config.vision_max_age)
+    requests.handle(pb.Request(command="stack.set", argument="p1 < v"), 0.0)
+    return cycle, requests, LockstepTags(delay_cycles=2, timeout_s=0.0)
+
+
+def _consume(controller, name: str, msg) -> None:
+    """What the controller service does with a message that passed the boundary; only a MalformedMessageError
+    (dropped and counted by the service) may come out."""
+    cycle, requests, tags = controller
+    try:
+        if name == topics.JOINT_STATE.name:
+            tags.on_state(msg)
+            list(tags.due(msg.header.seq, lambda: None, wanted=False))
+            requests.apply_due(msg.header.stamp)
+            cycle.on_state(msg).status  # noqa: B018 - building the status is part of the cycle
+        elif name in (topics.TAG_DETECTION.name, topics.TRUE_TAG.name):
+            tags.on_detection(msg)
+            cycle.on_detection(msg, requests.vision_tasks())
+        elif name == topics.JOINT_COMMAND.name:
+            command_problem(msg, latest_seq=10, max_age=5)
+            command_problem(msg, latest_seq=10, max_age=5, torque=True)
+        elif name == topics.CAMERA_CALIBRATION.name:
+            with contextlib.suppress(decode.Rejected):
+                intrinsics_from_calibration(msg)
+    except MalformedMessageError:
+        pass
+
+
+def test_every_topic_has_a_validator_and_every_valid_message_passes():
+    assert {t.name for t in topics.TOPICS} == set(decode.VALIDATORS) == set(VALID)
+    for name, msg in VALID.items():
+        assert not isinstance(_receive(name, msg.SerializeToString()), Exception), name
+
+
+@given(name=st.sampled_from(TOPIC_NAMES), payload=st.binary(max_size=2048), joints=JOINTS_OR_NONE)
+def test_arbitrary_bytes_are_a_message_or_rejected(controller, name, payload, joints):
+    got = _receive(name, payload, joints)
+    if joints == JOINTS and not isinstance(got, Exception):
+        _consume(controller, name, got)
+
+
+@st.composite
+def mutated(draw):
+    """A valid message's bytes, bit-flipped, truncated, spliced or with bytes inserted."""
+    name = draw(st.sampled_from(TOPIC_NAMES))
+    data = bytearray(VALID[name].SerializeToString())
+    for _ in range(draw(st.integers(1, 6))):
+        op = draw(st.sampled_from(["flip", "truncate", "insert", "delete"]))
+        at = draw(st.integers(0, max(0, len(data) - 1)))
+        if op == "flip" and data:
+            data[at] ^= 1 << draw(st.integers(0, 7))
+        elif op == "truncate":
+            del data[at:]
+        elif op == "insert":
+            data[at:at] = draw(st.binary(min_size=1, max_size=16))
+        elif op == "delete" and data:
+            del data[at : at + draw(st.integers(1, 8))]
+    return name, bytes(data)
+
+
+@given(case=mutated())
+def test_mutated_valid_messages_are_a_message_or_rejected(controller, case):
+    name, payload = case
+    got = _receive(name, payload)
+    if not isinstance(got, Exception):
+        _consume(controller, name, got)
+
+
+@pytest.mark.parametrize("name", TOPIC_NAMES)
+def test_every_float_field_nan_inf_and_1e308_in_turn(controller, name):
+    variants = list(float_variants(VALID[name]))
+    assert variants or name == topics.CAMERA_IMAGE.name, f"{name}: no float field found to mutate"  # ints only
+    for what, msg in variants:
+        got = _receive(name, msg.SerializeToString())
+        if isinstance(got, Exception):
+            continue
+        value = float(what.rsplit("=", 1)[1])
+        # what an interpreting consumer relies on never passes non-finite (its robot command check aside)
+        if name in (topics.JOINT_STATE.name, topics.TAG_DETECTION.name, topics.TRUE_TAG.name):
+            assert np.isfinite(value), f"{name} {what} passed the boundary"
+        _consume(controller, name, got)
+
+
+@pytest.mark.parametrize("name", TOPIC_NAMES)
+def test_every_repeated_field_too_short_too_long_and_empty(controller, name):
+    for _, msg in length_variants(VALID[name]):
+        got = _receive(name, msg.SerializeToString())
+        if not isinstance(got, Exception):
+            _consume(controller, name, got)
+
+
+def test_the_nan_stamp_of_issue_21_is_rejected_before_the_lockstep_tags():
+    tag = pb.TagDetection()
+    tag.CopyFrom(VALID[topics.TAG_DETECTION.name])
+    for stamp in (float("nan"), float("inf"), -1.0, 1e308):
+        tag.header.stamp = stamp
+        with pytest.raises(decode.Rejected) as caught:
+            decode.receive(topics.TAG_DETECTION, tag.SerializeToString())
+        assert caught.value.reason == "bad_stamp"
+
+
+def test_drops_are_counted_by_topic_and_reason():
+    drops = decode.Drops()
+    assert drops.take(topics.TAG_DETECTION, b"\xff\xff") is None
+    bad = pb.TagDetection()
+    bad.header.stamp = float("nan")
+    assert drops.take(topics.TAG_DETECTION, bad.SerializeToString()) is None
+    assert drops.take(topics.JOINT_STATE, VALID[topics.JOINT_STATE.name].SerializeToString(), joints=6) is None
+    assert drops.counters() == {
+        "dropped.tag_detection.undecodable": 1.0,
+        "dropped.tag_detection.bad_stamp": 1.0,
+        "dropped.joint_state.wrong_length": 1.0,
+    }
+    assert drops.total == 3 and "position has 7 values, expected 6" in drops.last
+
+
+@given(payload=st.binary(max_size=1024))
+def test_requests_arbitrary_bytes_get_a_request_or_an_error_reply(controller, payload):
+    _, requests, _ = controller
+    try:
+        request = decode.parse_request(payload)
+    except decode.Rejected as exc:
+        reply = decode.rejected_reply(exc)
+        assert not reply.ok and "esb.Request" in reply.error
+        return
+    if request.command not in ("stack.set", "task.add", "task.remove"):
+        reply, _ = requests.handle(request, 0.0)  # never raises: an answer, ok or not
+        assert isinstance(reply, pb.Reply)
+
+
+@given(
+    command=st.sampled_from(["task.list", "status", "stack.show", "task.add", "stack.set", "x"]),
+    argument=st.text(max_size=200),
+)
+def test_requests_mutated_arguments_get_a_reply(controller, command, argument):
+    _, requests, _ = controller
+    payload = pb.Request(command=command, argument=argument).SerializeToString()
+    reply, _ = requests.handle(decode.parse_request(payload), 0.0)
+    assert isinstance(reply, pb.Reply) and (reply.ok or reply.error)
+    requests.handle(pb.Request(command="stack.set", argument="p1 < v"), 0.0)  # back to the fixture's stack
+
+
+@given(image=st.binary(max_size=512), calibration=st.binary(max_size=512))
+def test_vision_frames_raise_only_rejected(image, calibration):
+    good = decode_calibration(VALID[topics.CAMERA_CALIBRATION.name].SerializeToString())
+    for payload, decoder in ((image, lambda p: decode_image(p, good)), (calibration, decode_calibration)):
+        with contextlib.suppress(decode.Rejected):
+            decoder(payload)
