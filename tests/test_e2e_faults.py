@@ -12,9 +12,11 @@ import json
 
 import numpy as np
 import pytest
+from decode_variants import float_variants, length_variants, valid_messages
 from e2e_system import PAPER_SHORT, Capture, Process, free_port, python_module, service_env, wait_for
 
 from esb_runtime import topics
+from esb_runtime.msgs import esb_pb2 as pb
 from esb_supervisor import client, scenario
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
@@ -125,3 +127,98 @@ def test_controller_killed_the_simulator_holds_then_a_restart_resumes_without_a_
     # q_d follows the measured q while the simulator still holds (the hold creeps by ~1e-7 rad per cycle),
     # then stays put: no jump anywhere (a jump would be the mrad-sized gap between stale q_d and q).
     assert np.abs(np.diff(q_d, axis=0)).max() < 1e-5 and np.abs(q_d[-1] - q_held).max() < 2e-3
+
+
+# --- malformed messages against `esb up` (issue 21): the decode boundary keeps every service running -------
+SERVICES = {"simulator", "vision", "controller", "recorder"}
+
+
+class Up:
+    """`esb up` on a router port of its own, stopping everything when a service dies (--on-failure stop), so
+    a crash shows as a gone `esb up` and its "exited" line."""
+
+    def __init__(self, tmp_path, lockstep: bool):
+        self.endpoint = f"tcp/127.0.0.1:{free_port()}"
+        mode = ["--lockstep"] if lockstep else []
+        args = [
+            *python_module("esb_supervisor", "up", *mode, "--scenario", str(PAPER_SHORT), "--until", "100000"),
+            *("--log", str(tmp_path / "run.mcap"), "--on-failure", "stop", "--connect", self.endpoint),
+        ]
+        self.proc = Process(args, service_env(self.endpoint), tmp_path / "esb-up.log")
+
+    def running(self) -> bool:
+        return self.proc.popen.poll() is None and " exited " not in self.proc.output()
+
+
+def _controller_counters(session, timeout: float = 3.0) -> dict[str, float]:
+    got = client.latest_samples(session, [topics.service_status_key("controller")], timeout)
+    if not got:
+        return {}
+    return dict(topics.decode(topics.SERVICE_STATUS, next(iter(got.values())).payload.to_bytes()).counters)
+
+
+@pytest.fixture(scope="module", params=["lockstep", "realtime"])
+def up(request, tmp_path_factory):
+    system = Up(tmp_path_factory.mktemp(f"up_{request.param}"), lockstep=request.param == "lockstep")
+    try:
+        with Capture(system.endpoint) as capture:
+            assert wait_for(lambda: "stack 'p1 < v': applied" in system.proc.output(), 120), system.proc.output()
+            assert not client.wait_alive(capture.session, topics.DEFAULT_ROBOT, SERVICES, 30)
+            system.capture = capture
+            yield system
+    finally:
+        system.proc.stop(30)
+
+
+def _loop_runs(capture: Capture, seconds: float = 1.0) -> bool:
+    n_states, n_status = len(capture.states), len(capture.statuses)
+    wait_for(lambda: False, seconds, capture)
+    return len(capture.states) > n_states + 10 and len(capture.statuses) > n_status + 10
+
+
+def test_a_nan_stamped_tag_detection_is_dropped_and_counted_not_a_crash(up):
+    """Issue 21: a TagDetection whose header.stamp is NaN on vision/tag ended the lockstep controller
+    (ValueError in lockstep_tags._frame) and, restarted, the next one did again."""
+    session = up.capture.session
+    pub = session.declare_publisher(topics.TAG_DETECTION.key())
+    for stamp in (float("nan"), float("inf"), -1.0, 1e308):
+        msg = pb.TagDetection(visible=True, position=[0.0, 0.0, 0.5], bearing=[0.0, 0.0, 1.0], source="vision")
+        msg.header.stamp = stamp
+        for _ in range(3):
+            pub.put(msg.SerializeToString())
+            wait_for(lambda: False, 0.05)
+    pub.undeclare()
+    wait_for(lambda: False, 1.0, up.capture)
+    assert up.running(), up.proc.output()[-3000:]
+    assert client.alive_services(session, topics.DEFAULT_ROBOT) >= SERVICES, up.proc.output()[-3000:]
+    assert wait_for(lambda: _controller_counters(session).get("dropped.tag_detection.bad_stamp", 0) >= 4, 10)
+    assert _loop_runs(up.capture)
+
+
+def test_non_finite_values_in_every_float_field_of_every_subscribed_topic_leave_every_service_running(up):
+    session = up.capture.session
+    subscribed = (
+        topics.JOINT_STATE,
+        topics.JOINT_COMMAND,
+        topics.TAG_DETECTION,
+        topics.TRUE_TAG,
+        topics.CAMERA_IMAGE,
+        topics.CAMERA_CALIBRATION,
+    )
+    valid = valid_messages()
+    sent = 0
+    for topic in subscribed:
+        pub = session.declare_publisher(topic.key())
+        for _, msg in [*float_variants(valid[topic.name]), *length_variants(valid[topic.name])]:
+            pub.put(msg.SerializeToString())
+            sent += 1
+            if sent % 20 == 0:
+                wait_for(lambda: False, 0.02)
+        pub.undeclare()
+    assert sent > 200
+    wait_for(lambda: False, 1.0, up.capture)
+    assert up.running(), up.proc.output()[-3000:]
+    assert client.alive_services(session, topics.DEFAULT_ROBOT) >= SERVICES, up.proc.output()[-3000:]
+    counters = _controller_counters(session)
+    assert counters.get("dropped.joint_state.non_finite", 0) >= 1, counters
+    assert _loop_runs(up.capture, 2.0)
