@@ -1,6 +1,10 @@
 """Fault suite (issue 10): the real system under malformed input, forged commands, invalid requests and kills.
 
-    python bench/faults.py [--out results/faults.json]
+    python bench/faults.py [--out results/faults.json] [--short]
+
+--short is the CI run (tests/test_e2e_faults.py, about a minute): the lockstep sections and the real-time
+malformed and forged-command sections, with fewer faults, no kills and no --secure run, checked against their
+targets; the exit status is 1 when one is missed.
 
 Starts `esb up` twice, each on its own router port, with logs in a temporary folder, and injects faults
 with a plain Zenoh session connected to the system's router:
@@ -10,9 +14,10 @@ with a plain Zenoh session connected to the system's router:
   and garbage queries to controller/request and simulator/request), ``evil_commands`` (forged JointCommands
   answering the latest state: q_d = 2.6 rad on joints 2 and 4 with u = 3 rad/s, NaN, wrong lengths,
   state_seq = 2^63, hold = true), ``requests`` (requests the controller must refuse);
-* real time (`esb up`): ``kills`` (SIGKILL of each service of this run, found among the children of its
-  `esb up`, and of the simulator's camera process) and ``recorder_kill`` (`esb log recover` on the killed
-  recorder's file against what a subscriber on esb/** received meanwhile);
+* real time (`esb up`): ``malformed_realtime`` (as ``malformed``), ``evil_commands`` again, ``kills`` (SIGKILL
+  of each service of this run, found among the children of its `esb up`, and of the simulator's camera
+  process) and ``recorder_kill`` (`esb log recover` on the killed recorder's file against what a subscriber on
+  esb/** received meanwhile);
 * ``unauthorized`` needs `esb up --secure`.
 
 A crash is a service that exited (`esb up` prints "esb up: NAME exited ...; restarting") or, for the camera
@@ -66,6 +71,7 @@ OPERATOR = "operator hold"  # how the simulator's hold_reason of an operator's h
 RESTART_LINE = re.compile(r"^esb up: (\w+) (exited[^;]*); restarting")
 KILL_TIMEOUT_S = {"camera": 10.0}  # nobody restarts the camera process: do not wait long for it
 RECOVERY_TIMEOUT_S = 40.0
+ESB = (sys.executable, "-m", "esb_supervisor")  # `esb` of this interpreter's installation, not whichever is on PATH
 
 
 def now_ns() -> int:
@@ -82,7 +88,7 @@ class Up:
         env = dict(os.environ, ESB_ZENOH_CONNECT=self.endpoint, PYTHONUNBUFFERED="1")
         env.pop("ESB_ZENOH_LISTEN", None)
         args = [
-            "esb",
+            *ESB,
             "up",
             "--scenario",
             "paper_short",
@@ -420,9 +426,25 @@ def absurd_messages(rng: random.Random, suffix: str) -> list[bytes]:
     return []
 
 
+def nan_stamped(own: bytes, suffix: str) -> bytes | None:
+    """The key's own message with header.stamp NaN (issue 21: one on vision/tag ended the lockstep controller),
+    or None for a type without a header."""
+    message = {"joint_state": pb.JointState, "joint_command": pb.JointCommand, "vision/tag": pb.TagDetection}.get(
+        suffix
+    )
+    if message is None:
+        return None
+    msg = message.FromString(own)
+    msg.header.stamp = float("nan")
+    return msg.SerializeToString()
+
+
 def garbage(rng: random.Random, own: bytes, others: list[bytes], suffix: str) -> tuple[str, bytes]:
     """One malformed payload for a key whose own message type serializes to `own`."""
-    kind = rng.choice(["random", "random", "truncated", "bitflip", "other_type", "empty", "absurd"])
+    kind = rng.choice(["random", "random", "truncated", "bitflip", "other_type", "empty", "absurd", "nan_stamp"])
+    if kind == "nan_stamp":
+        payload = nan_stamped(own, suffix)
+        return ("nan_stamp", payload) if payload is not None else ("random", rng.randbytes(64))
     if kind == "random":
         return kind, rng.randbytes(rng.choice([1, 7, 64, 512, 4096]))
     if kind == "truncated":
@@ -854,7 +876,7 @@ def recover_count(log: Path, t0: int, t1: int, tmp: Path) -> dict:
     from mcap.reader import make_reader
 
     out = tmp / "killed.recovered.mcap"
-    proc = subprocess.run(["esb", "log", "recover", str(log), "-o", str(out)], capture_output=True, text=True)
+    proc = subprocess.run([*ESB, "log", "recover", str(log), "-o", str(out)], capture_output=True, text=True)
     if proc.returncode != 0:
         return {"recover_exit": proc.returncode, "recover_output": (proc.stdout + proc.stderr)[-500:]}
     n, last = 0, 0
@@ -915,7 +937,7 @@ def uncommitted() -> list[str]:
     return [line[3:] for line in out.splitlines() if line.strip()]
 
 
-def lockstep_part(tmp: Path, result: dict, rng: random.Random) -> None:
+def lockstep_part(tmp: Path, result: dict, rng: random.Random, short: bool = False) -> None:
     up = Up(tmp, "lockstep", lockstep=True, log=tmp / "lockstep.mcap")
     try:
         t = time.monotonic()
@@ -927,21 +949,23 @@ def lockstep_part(tmp: Path, result: dict, rng: random.Random) -> None:
             t0 = now_ns()
             time.sleep(2.0)  # how fast lockstep runs undisturbed, to compare with the sections' states per second
             result["lockstep_states_per_s_undisturbed"] = round(len(mon.states_between(t0, now_ns())) / 2.0, 1)
+            per_key, queries, evil_s, extra = (100, 50, 3.0, 20) if short else (500, 200, 8.0, 500)
             for name, run in (
-                ("malformed", lambda: section_malformed(up, mon, inj, rng)),
-                ("evil_commands", lambda: section_evil(up, mon, inj)),
-                ("requests", lambda: section_requests(up, mon, inj)),
+                ("malformed", lambda: section_malformed(up, mon, inj, rng, per_key, queries)),
+                ("evil_commands", lambda: section_evil(up, mon, inj, evil_s)),
+                ("requests", lambda: section_requests(up, mon, inj, extra)),
             ):
                 t = time.monotonic()
                 result[name] = run()
                 result[name]["section_s"] = round(time.monotonic() - t, 1)
                 print(f"faults: {name}: {json.dumps(result[name])[:400]}", flush=True)
-            result["probe_forged_stamp"] = section_stamp_probe(up, inj)
+            if not short:
+                result["probe_forged_stamp"] = section_stamp_probe(up, inj)
     finally:
         up.stop()
 
 
-def realtime_part(tmp: Path, result: dict) -> None:
+def realtime_part(tmp: Path, result: dict, rng: random.Random, short: bool = False) -> None:
     log = tmp / "realtime.mcap"
     up = Up(tmp, "realtime", lockstep=False, log=log)
     try:
@@ -952,10 +976,17 @@ def realtime_part(tmp: Path, result: dict) -> None:
         with Monitor(up.endpoint) as mon:
             time.sleep(2.0)
             with open_session(SessionConfig(mode="client", connect=[up.endpoint])) as inj:
-                t = time.monotonic()
-                result["evil_commands_realtime"] = section_evil(up, mon, inj, seconds=5.0)
-                result["evil_commands_realtime"]["section_s"] = round(time.monotonic() - t, 1)
-            print(f"faults: evil_commands_realtime: {json.dumps(result['evil_commands_realtime'])[:400]}", flush=True)
+                per_key, queries = (100, 50) if short else (200, 100)
+                for name, run in (
+                    ("malformed_realtime", lambda: section_malformed(up, mon, inj, rng, per_key, queries)),
+                    ("evil_commands_realtime", lambda: section_evil(up, mon, inj, seconds=3.0 if short else 5.0)),
+                ):
+                    t = time.monotonic()
+                    result[name] = run()
+                    result[name]["section_s"] = round(time.monotonic() - t, 1)
+                    print(f"faults: {name}: {json.dumps(result[name])[:400]}", flush=True)
+            if short:
+                return
             time.sleep(1.0)
             t_window = now_ns()
             kills: dict[str, dict] = {}
@@ -1083,6 +1114,8 @@ def unauthorized_part(tmp: Path) -> dict:
 TARGETS = [
     ("malformed.crashes", "== 0"),
     ("malformed.operator_holds", "== 0"),
+    ("malformed_realtime.crashes", "== 0"),
+    ("malformed_realtime.operator_holds", "== 0"),
     ("evil_commands.states_beyond_limits", "== 0"),
     ("evil_commands.max_speed_over_limit", "<= 1.0"),
     ("evil_commands.operator_holds", "== 0"),
@@ -1098,9 +1131,13 @@ TARGETS = [
 ]
 
 
-def check_targets(result: dict) -> dict:
+SHORT_SECTIONS = ("malformed", "malformed_realtime", "evil_commands", "requests")
+SHORT_TARGETS = [(path, target) for path, target in TARGETS if path.split(".")[0] in SHORT_SECTIONS]
+
+
+def check_targets(result: dict, targets: list[tuple[str, str]] = TARGETS) -> dict:
     out = {}
-    for path, target in TARGETS:
+    for path, target in targets:
         value: Any = result
         for part in path.split("."):
             value = value.get(part) if isinstance(value, dict) else None
@@ -1119,6 +1156,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=Path, default=REPO / "results" / "faults.json")
     parser.add_argument("--seed", type=int, default=10)
+    parser.add_argument("--short", action="store_true", help="the CI run: fewer faults, no kills")
     args = parser.parse_args(argv)
     t_start = time.monotonic()
     result: dict = {
@@ -1127,13 +1165,14 @@ def main(argv: list[str] | None = None) -> int:
         "machine": machine(),
         "seed": args.seed,
         "startup_s": {},
+        "short": args.short,
     }
     rng = random.Random(args.seed)
     with tempfile.TemporaryDirectory(prefix="esb-faults-") as tmp_name:
         tmp = Path(tmp_name)
         try:
-            lockstep_part(tmp, result, rng)
-            realtime_part(tmp, result)
+            lockstep_part(tmp, result, rng, args.short)
+            realtime_part(tmp, result, rng, args.short)
         except Exception as exc:
             result["error"] = f"{type(exc).__name__}: {exc}"
             traceback.print_exc()
@@ -1141,20 +1180,22 @@ def main(argv: list[str] | None = None) -> int:
                 result.setdefault("console_tail", {})[console.name] = console.read_text()[-3000:]
             print(f"faults: {result['error']}", file=sys.stderr)
     combine_evil(result)
-    t = time.monotonic()
-    with tempfile.TemporaryDirectory(prefix="esb-faults-secure-") as tmp_name:
-        try:
-            result["unauthorized"] = unauthorized_part(Path(tmp_name))
-        except Exception as exc:
-            result["unauthorized"] = {"attempts": 0, "obeyed": None, "error": f"{type(exc).__name__}: {exc}"}
-            traceback.print_exc()
-    result["unauthorized"]["section_s"] = round(time.monotonic() - t, 1)
+    if not args.short:
+        t = time.monotonic()
+        with tempfile.TemporaryDirectory(prefix="esb-faults-secure-") as tmp_name:
+            try:
+                result["unauthorized"] = unauthorized_part(Path(tmp_name))
+            except Exception as exc:
+                result["unauthorized"] = {"attempts": 0, "obeyed": None, "error": f"{type(exc).__name__}: {exc}"}
+                traceback.print_exc()
+        result["unauthorized"]["section_s"] = round(time.monotonic() - t, 1)
     result["total_s"] = round(time.monotonic() - t_start, 1)
     print("faults: figures against their targets:")
-    result["targets"] = check_targets(result)
+    result["targets"] = check_targets(result, SHORT_TARGETS if args.short else TARGETS)
     write_results(args.out, result)
     print(f"faults: wrote {args.out} ({result['total_s']} s)")
-    return 1 if "error" in result else 0
+    missed = [path for path, t in result["targets"].items() if not t["met"]]
+    return 1 if "error" in result or (args.short and missed) else 0
 
 
 if __name__ == "__main__":

@@ -9,11 +9,14 @@ exactly one of them by process id.
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 from decode_variants import float_variants, length_variants, valid_messages
-from e2e_system import PAPER_SHORT, Capture, Process, free_port, python_module, service_env, wait_for
+from e2e_system import PAPER_SHORT, REPO, Capture, Process, free_port, python_module, service_env, wait_for
 
 from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
@@ -222,3 +225,20 @@ def test_non_finite_values_in_every_float_field_of_every_subscribed_topic_leave_
     counters = _controller_counters(session)
     assert counters.get("dropped.joint_state.non_finite", 0) >= 1, counters
     assert _loop_runs(up.capture, 2.0)
+
+
+def test_the_short_fault_bench_meets_its_targets(tmp_path):
+    """bench/faults.py --short (about a minute): malformed payloads and queries, forged commands and invalid
+    requests against `esb up` in lockstep and real time; a crash like issue 21's misses malformed.crashes."""
+    out = tmp_path / "faults.json"
+    bench = [sys.executable, str(REPO / "bench" / "faults.py"), "--short", "--out", str(out)]
+    env = dict(os.environ, MUJOCO_GL="egl")
+    for name in ("ESB_ZENOH_CONNECT", "ESB_ZENOH_LISTEN"):
+        env.pop(name, None)
+    proc = subprocess.run(bench, env=env, cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert out.exists(), proc.stdout[-3000:] + proc.stderr[-3000:]
+    result = json.loads(out.read_text())
+    assert "error" not in result, result.get("console_tail", result["error"])
+    missed = {path: t for path, t in result["targets"].items() if not t["met"]}
+    assert not missed, (missed, result.get("malformed", {}).get("crashed"))
+    assert proc.returncode == 0, proc.stdout[-3000:]
