@@ -429,12 +429,16 @@ def absurd_messages(rng: random.Random, suffix: str) -> list[bytes]:
 def nan_stamped(own: bytes, suffix: str) -> bytes | None:
     """The key's own message with header.stamp NaN (issue 21: one on vision/tag ended the lockstep controller),
     or None for a type without a header."""
-    message = {"joint_state": pb.JointState, "joint_command": pb.JointCommand, "vision/tag": pb.TagDetection}.get(
-        suffix
-    )
+    types: dict[str, type[pb.JointState | pb.JointCommand | pb.TagDetection]] = {
+        "joint_state": pb.JointState,
+        "joint_command": pb.JointCommand,
+        "vision/tag": pb.TagDetection,
+    }
+    message = types.get(suffix)
     if message is None:
         return None
-    msg = message.FromString(own)
+    msg = message()
+    msg.ParseFromString(own)
     msg.header.stamp = float("nan")
     return msg.SerializeToString()
 

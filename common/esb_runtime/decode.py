@@ -15,7 +15,9 @@ What is left to the consumers is domain logic, not decoding: the robot's command
 (esb_simulator.command_check: NaN or inf in u and q_d, wrong lengths, limits, stale state_seq) refuses a
 command as the robot would and counts it as rejected_commands, so joint_command's validator only checks
 its header and mode here; the camera image's encoding and size against the calibration, and whether the
-calibration's K and D make a camera, are vision's (esb_vision.frames, counted as dropped.<topic>.unusable). The recorder records raw bytes and interprets nothing, so it is not behind it.
+calibration's K and D make a camera, are vision's (esb_vision.frames, counted as dropped.<topic>.unusable).
+The recorder records every payload's raw bytes; only its image compression (esb_recorder.images) interprets
+one, through receive(), and keeps a rejected image as it was sent.
 """
 
 from __future__ import annotations
