@@ -92,8 +92,8 @@ def _joint_state(msg: pb.JointState, joints: int | None) -> None:
     name = topics.JOINT_STATE.name
     _header(name, msg.header)
     n = len(msg.position) if joints is None else joints
-    for field in ("position", "velocity"):
-        _length(name, field, getattr(msg, field), (n,))
+    _length(name, "position", msg.position, (n,))
+    _length(name, "velocity", msg.velocity, (n,) if joints is not None else (0, n))  # the clock needs no qdot
     for field in ("effort", "position_desired"):
         _length(name, field, getattr(msg, field), (0, n))
     _length(name, "names", msg.names, (0, n))
@@ -130,11 +130,11 @@ def _tag(topic: topics.Topic[pb.TagDetection]) -> Validator:
 def _controller_status(msg: pb.ControllerStatus, joints: int | None) -> None:
     name = topics.CONTROLLER_STATUS.name
     _header(name, msg.header)
-    for field in ("velocity", "position_desired"):
-        _length(name, field, getattr(msg, field), (0, joints) if joints is not None else (len(getattr(msg, field)),))
-    _finite(name, "transition_progress", (msg.transition_progress,))
-    for task in msg.tasks:
-        _finite(name, f"tasks[{task.name[:40]!r}].h/delta", (task.h, task.delta))
+    if joints is not None:
+        for field in ("velocity", "position_desired"):
+            _length(name, field, getattr(msg, field), (0, joints))
+    # h, delta, v and the timings are shown and analysed, never acted on: NaN (a task without a measurement) is
+    # a value there, not a fault
 
 
 def _controller_event(msg: pb.ControllerEvent, joints: int | None) -> None:
