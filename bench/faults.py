@@ -608,11 +608,16 @@ def section_evil(up: Up, mon: Monitor, inj: zenoh.Session, seconds: float = 8.0)
             cmd.state_seq = 2**63
         elif kind == "hold":
             cmd.hold = True
-        pub.put(cmd.SerializeToString(), attachment=MARK)
+        with lock:  # never while the publisher is undeclared (zenoh: "Already borrowed")
+            if not stopped:
+                pub.put(cmd.SerializeToString(), attachment=MARK)
 
     t0 = now_ns()
+    stopped = False
     sub = inj.declare_subscriber(topics.JOINT_STATE.key(ROBOT), forge)
     time.sleep(seconds)
+    with lock:
+        stopped = True
     sub.undeclare()
     pub.undeclare()
     t1 = now_ns()
