@@ -60,7 +60,21 @@ def _reject(topic: str, reason: str, detail: str) -> Rejected:
     return Rejected(topic, reason, detail)
 
 
+def _within(values: Sequence[float], bound: float) -> bool:
+    """All finite and within ±bound. A finite sum means no NaN and no inf, and then min and max are exact."""
+    return not values or (math.isfinite(sum(values)) and -bound <= min(values) and max(values) <= bound)
+
+
+def _finite_fields(topic: str, msg: Message, fields: tuple[str, ...], bound: float = math.inf) -> None:
+    """_finite for each of the repeated float `fields` of msg, in one pass when they are all fine (the 3 ms loop)."""
+    if not _within([value for field in fields for value in getattr(msg, field)], bound):
+        for field in fields:
+            _finite(topic, field, getattr(msg, field), bound)
+
+
 def _finite(topic: str, field: str, values: Sequence[float], bound: float = math.inf) -> None:
+    if _within(values, bound):
+        return
     for value in values:
         if not math.isfinite(value) or abs(value) > bound:
             of = f"{field} has {len(values)} values, one of them" if len(values) > 1 else f"{field} is"
@@ -97,8 +111,7 @@ def _joint_state(msg: pb.JointState, joints: int | None) -> None:
     for field in ("effort", "position_desired"):
         _length(name, field, getattr(msg, field), (0, n))
     _length(name, "names", msg.names, (0, n))
-    for field in ("position", "velocity", "effort", "position_desired"):
-        _finite(name, field, getattr(msg, field), MAX_JOINT_VALUE)
+    _finite_fields(name, msg, ("position", "velocity", "effort", "position_desired"), MAX_JOINT_VALUE)
     _finite(name, "command_latency_us", (msg.command_latency_us,))
     _known(name, "mode", msg.mode, ("", *MODES))
 
