@@ -14,10 +14,10 @@ with a plain Zenoh session connected to the system's router:
   and garbage queries to controller/request and simulator/request), ``evil_commands`` (forged JointCommands
   answering the latest state: q_d = 2.6 rad on joints 2 and 4 with u = 3 rad/s, NaN, wrong lengths,
   state_seq = 2^63, hold = true), ``requests`` (requests the controller must refuse);
-* real time (`esb up`): ``malformed_realtime`` (as ``malformed``), ``evil_commands`` again, ``kills`` (SIGKILL
-  of each service of this run, found among the children of its `esb up`, and of the simulator's camera
-  process) and ``recorder_kill`` (`esb log recover` on the killed recorder's file against what a subscriber on
-  esb/** received meanwhile);
+* real time (`esb up`): ``evil_commands`` again, ``kills`` (SIGKILL of each service of this run, found among
+  the children of its `esb up`, and of the simulator's camera process), ``recorder_kill`` (`esb log recover`
+  on the killed recorder's file against what a subscriber on esb/** received meanwhile) and
+  ``malformed_realtime`` (as ``malformed``);
 * ``unauthorized`` needs `esb up --secure`.
 
 A crash is a service that exited (`esb up` prints "esb up: NAME exited ...; restarting") or, for the camera
@@ -974,6 +974,15 @@ def lockstep_part(tmp: Path, result: dict, rng: random.Random, short: bool = Fal
         up.stop()
 
 
+def realtime_malformed(up: Up, mon: Monitor, result: dict, rng: random.Random, per_key: int, queries: int) -> None:
+    """The malformed section against the real-time system, from a session of its own."""
+    with open_session(SessionConfig(mode="client", connect=[up.endpoint])) as inj:
+        t = time.monotonic()
+        result["malformed_realtime"] = section_malformed(up, mon, inj, rng, per_key, queries)
+        result["malformed_realtime"]["section_s"] = round(time.monotonic() - t, 1)
+    print(f"faults: malformed_realtime: {json.dumps(result['malformed_realtime'])[:400]}", flush=True)
+
+
 def realtime_part(tmp: Path, result: dict, rng: random.Random, short: bool = False) -> None:
     log = tmp / "realtime.mcap"
     up = Up(tmp, "realtime", lockstep=False, log=log)
@@ -984,16 +993,15 @@ def realtime_part(tmp: Path, result: dict, rng: random.Random, short: bool = Fal
         result["startup_s"]["realtime"] = round(time.monotonic() - t, 1)
         with Monitor(up.endpoint) as mon:
             time.sleep(2.0)
+            # The full run floods last: the recorder's backlog of its several-MB payloads would land in the
+            # recorder kill's window.
+            if short:
+                realtime_malformed(up, mon, result, rng, 100, 50)
             with open_session(SessionConfig(mode="client", connect=[up.endpoint])) as inj:
-                per_key, queries = (100, 50) if short else (200, 100)
-                for name, run in (
-                    ("malformed_realtime", lambda: section_malformed(up, mon, inj, rng, per_key, queries)),
-                    ("evil_commands_realtime", lambda: section_evil(up, mon, inj, seconds=3.0 if short else 5.0)),
-                ):
-                    t = time.monotonic()
-                    result[name] = run()
-                    result[name]["section_s"] = round(time.monotonic() - t, 1)
-                    print(f"faults: {name}: {json.dumps(result[name])[:400]}", flush=True)
+                t = time.monotonic()
+                result["evil_commands_realtime"] = section_evil(up, mon, inj, seconds=3.0 if short else 5.0)
+                result["evil_commands_realtime"]["section_s"] = round(time.monotonic() - t, 1)
+            print(f"faults: evil_commands_realtime: {json.dumps(result['evil_commands_realtime'])[:400]}", flush=True)
             if short:
                 return
             time.sleep(1.0)
@@ -1034,6 +1042,7 @@ def realtime_part(tmp: Path, result: dict, rng: random.Random, short: bool = Fal
                     controller_kills.append(kills.pop(name))
                 time.sleep(1.0)
             result["kills"] = {"controller": combine_controller_kills(controller_kills), **kills}
+            realtime_malformed(up, mon, result, rng, 200, 100)
     finally:
         up.stop()
 
