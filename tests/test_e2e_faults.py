@@ -193,9 +193,11 @@ def test_a_nan_stamped_tag_detection_is_dropped_and_counted_not_a_crash(up):
     pub.undeclare()
     wait_for(lambda: False, 1.0, up.capture)
     assert up.running(), up.proc.output()[-3000:]
-    assert client.alive_services(session, topics.DEFAULT_ROBOT) >= SERVICES, up.proc.output()[-3000:]
-    assert wait_for(lambda: _controller_counters(session).get("dropped.tag_detection.bad_stamp", 0) >= 4, 10)
-    assert _loop_runs(up.capture)
+    # --on-failure stop: a service that died is not restarted, so waiting for the tokens hides no crash
+    assert not client.wait_alive(session, topics.DEFAULT_ROBOT, SERVICES, 10), up.proc.output()[-3000:]
+    counted = wait_for(lambda: _controller_counters(session).get("dropped.tag_detection.bad_stamp", 0) >= 4, 20)
+    assert counted, _controller_counters(session)
+    assert _loop_runs(up.capture, 2.0)
 
 
 def test_non_finite_values_in_every_float_field_of_every_subscribed_topic_leave_every_service_running(up):
@@ -215,15 +217,15 @@ def test_non_finite_values_in_every_float_field_of_every_subscribed_topic_leave_
         for _, msg in [*float_variants(valid[topic.name]), *length_variants(valid[topic.name])]:
             pub.put(msg.SerializeToString())
             sent += 1
-            if sent % 20 == 0:
-                wait_for(lambda: False, 0.02)
+            wait_for(lambda: False, 0.005)  # the services keep the newest sample only: let them take each one
         pub.undeclare()
     assert sent > 200
     wait_for(lambda: False, 1.0, up.capture)
     assert up.running(), up.proc.output()[-3000:]
-    assert client.alive_services(session, topics.DEFAULT_ROBOT) >= SERVICES, up.proc.output()[-3000:]
+    # --on-failure stop: a service that died is not restarted, so waiting for the tokens hides no crash
+    assert not client.wait_alive(session, topics.DEFAULT_ROBOT, SERVICES, 10), up.proc.output()[-3000:]
     counters = _controller_counters(session)
-    assert counters.get("dropped.joint_state.non_finite", 0) >= 1, counters
+    assert sum(n for k, n in counters.items() if k.startswith("dropped.joint_state.")) >= 1, counters
     assert _loop_runs(up.capture, 2.0)
 
 

@@ -111,7 +111,8 @@ class TagDetector:
         corners = refine_corners(gray, corners)
         dist = np.zeros(5) if dist is None else np.asarray(dist, dtype=np.float64)
         ok, rvec, tvec = cv2.solvePnP(self._object, corners, K, dist, flags=cv2.SOLVEPNP_IPPE_SQUARE)
-        if not ok:
+        # an absurd calibration (K or D of 1e308) gives a non-finite pose: no detection, not an exception
+        if not ok or not (np.isfinite(rvec).all() and np.isfinite(tvec).all() and np.linalg.norm(tvec) > 0):
             return None
         projected, _ = cv2.projectPoints(self._object, rvec, tvec, K, dist)
         error = float(np.sqrt(np.mean(np.sum((projected.reshape(4, 2) - corners) ** 2, axis=1))))

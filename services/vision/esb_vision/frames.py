@@ -14,6 +14,7 @@ from esb_runtime import decode, topics
 _CHANNELS = {"mono8": 1, "rgb8": 3, "bgr8": 3}
 _DISTORTION_LENGTHS = (0, 4, 5, 8, 12, 14)  # what OpenCV's pinhole model accepts
 _PINHOLE_MODELS = ("", "plumb_bob", "rational_polynomial")
+MAX_INTRINSIC = 1e6  # |K| [px] and |D| beyond this (NaN included) is no camera: 1e308 made solvePnP's pose NaN
 
 
 class FrameError(decode.Rejected):
@@ -37,11 +38,11 @@ def intrinsics_from_calibration(msg: CameraCalibration) -> Intrinsics:
     if len(msg.K) != 9:
         raise FrameError(f"camera_calibration: K has {len(msg.K)} values, expected 9")
     K = np.array(msg.K, dtype=np.float64).reshape(3, 3)  # row-major
-    if not (np.all(np.isfinite(K)) and K[0, 0] > 0 and K[1, 1] > 0 and K[2, 2] == 1.0):
+    if not (np.all(np.abs(K) <= MAX_INTRINSIC) and K[0, 0] > 0 and K[1, 1] > 0 and K[2, 2] == 1.0):
         raise FrameError(f"camera_calibration: K is not a camera matrix: {list(msg.K)}")
     if msg.distortion_model not in _PINHOLE_MODELS:
         raise FrameError(f"camera_calibration: unsupported distortion model {msg.distortion_model!r}")
-    if len(msg.D) not in _DISTORTION_LENGTHS or not np.all(np.isfinite(msg.D)):
+    if len(msg.D) not in _DISTORTION_LENGTHS or not np.all(np.abs(msg.D) <= MAX_INTRINSIC):
         raise FrameError(
             f"camera_calibration: D has {len(msg.D)} values, expected one of {_DISTORTION_LENGTHS} finite values"
         )
