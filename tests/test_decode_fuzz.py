@@ -11,6 +11,7 @@ import os
 import numpy as np
 import pytest
 from decode_variants import JOINTS, float_variants, length_variants, valid_messages
+from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -202,3 +203,26 @@ def test_vision_frames_raise_only_rejected(image, calibration):
     for payload, decoder in ((image, lambda p: decode_image(p, good)), (calibration, decode_calibration)):
         with contextlib.suppress(decode.Rejected):
             decoder(payload)
+
+
+def test_every_calibration_vision_accepts_detects_a_real_tag_without_raising():
+    """A calibration of 1e308 passed vision's check and made solvePnP's pose NaN: scipy raised, vision died."""
+    from esb_testing.tag_images import look_rotation, realsense_like_intrinsics, render_tag
+    from esb_vision.detector import TagDetector
+
+    K = realsense_like_intrinsics()
+    image = render_tag(K, look_rotation(), np.array([0.0, 0.0, 0.5]), 320, 240)
+    detector = TagDetector()
+    assert detector.detect(image, K) is not None
+    calibration = CameraCalibration()
+    calibration.CopyFrom(VALID[topics.CAMERA_CALIBRATION.name])
+    calibration.K[:] = K.ravel().tolist()
+    accepted = 0
+    for _, msg in [*float_variants(calibration, (float("nan"), float("inf"), 1e308, 1e5, -1e5)), ("", calibration)]:
+        try:
+            intrinsics = intrinsics_from_calibration(decode.receive(topics.CAMERA_CALIBRATION, msg.SerializeToString()))
+        except decode.Rejected:
+            continue
+        accepted += 1
+        detector.detect(image, intrinsics.K, intrinsics.dist)
+    assert accepted >= 1
