@@ -11,7 +11,7 @@
 # i.e. 95 ms per 100 ms: the defaults below take all of it, for one project), minus what other cgroups
 # already hold: a container whose budget does not fit is refused at start ("invalid argument" writing
 # cpu.rt_runtime_us); lower ESB_RT_RUNTIME_* to run two projects at once. A budget that is exceeded stalls
-# its service until the next period: the shares follow what each uses (README, "Run with Docker"; a
+# its service until the next period: the shares follow what each uses (docs/docker.md, "Real time in containers"; a
 # shorter period with the same shares throttled far more often). No daemon change is needed. On cgroup v2
 # hosts (RT group scheduling is then off) the plain docker-compose.yml suffices: do not add this file.
 

@@ -1,6 +1,6 @@
 # The whole esb stack in containers: `docker compose up` (or docker-compose 1.29+; no version key, no
 # features newer than both). Before the first run: python3 docker/gen_credentials.py && mkdir -p logs
-# (README.md, "Run with Docker"). Every service is a command of one image and a Zenoh *client* of the router,
+# (docs/docker.md). Every service is a command of one image and a Zenoh *client* of the router,
 # which authenticates each one (user/password) and enforces the access control of docker/gen_credentials.py.
 #
 # Each container starts as root with every capability dropped but the few it needs, and

@@ -19,7 +19,7 @@ IMAGE = "esb-stack:test"
 BASE_IMAGE = "esb-base:bookworm"  # the default of docker/build-offline-base.sh
 PROBE = Path(__file__).with_name("docker_probe.py")
 SERVICES = ("router", "simulator", "vision", "controller", "recorder")  # the long-running ones
-# cgroup v1 with RT group scheduling: containers need docker-compose.rt.yml for SCHED_FIFO (README, Docker).
+# cgroup v1 with RT group scheduling: containers need docker-compose.rt.yml for SCHED_FIFO (docs/docker.md).
 RT_GROUP_SCHED = Path("/sys/fs/cgroup/cpu/docker/cpu.rt_runtime_us").exists()
 
 

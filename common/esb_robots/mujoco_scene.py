@@ -188,7 +188,7 @@ def _surroundings(spec: mujoco.MjSpec) -> None:
     vis.global_.offwidth, vis.global_.offheight = 1280, 960
     vis.headlight.ambient, vis.headlight.diffuse, vis.headlight.specular = [0.35] * 3, [0.5] * 3, [0.0] * 3
     # offsamples 0: no multisampling, which doubles the CPU renderer's time per frame and does not change where
-    # vision finds the tag (README, Benchmarks: "Lockstep")
+    # vision finds the tag (docs/benchmarks.md, "Lockstep")
     vis.quality.shadowsize, vis.quality.offsamples = 0, 0
     spec.add_texture(
         name="floor", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,

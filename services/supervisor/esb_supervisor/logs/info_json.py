@@ -48,7 +48,7 @@ def _strict(value: Any) -> Any:
 
 
 def info_object(info: LogInfo, inputs: SegmentInputs, segments: list[StackSegment]) -> dict[str, Any]:
-    """The JSON object of `esb log info --json` (README: "esb log info --json" lists its keys)."""
+    """The JSON object of `esb log info --json` (docs/logs.md lists its keys)."""
     obj = {
         "file": str(info.path),
         "robot": _robot(info),
