@@ -23,7 +23,7 @@ from esb_config.models import RecorderSettings
 from esb_runtime import topics
 
 FORMATS = ("jpeg", "png", "raw")
-DEFAULT_FORMAT = RecorderSettings().images  # jpeg: smaller than png, in the payload and in the file (docs/logs.md, "Camera images in the log")
+DEFAULT_FORMAT = RecorderSettings().images  # jpeg: smaller than png, in the payload and in the file (docs/logs.md)
 DEFAULT_JPEG_QUALITY = RecorderSettings().jpeg_quality  # libjpeg's 0..100 scale
 # Channels per encoding, and whether the bytes are RGB order (OpenCV encodes BGR).
 _LAYOUT = {"rgb8": (3, True), "bgr8": (3, False), "mono8": (1, False)}
