@@ -160,7 +160,7 @@ def live(arm_name: str, mode: Mode, solver: str, cycles: int) -> dict:
     controller = build_controller(config)
     cycle = ControlCycle(controller, config)
     requests = RequestHandler(controller, config.vision_max_age)
-    while controller.build_spare_qp():  # as the service does before its first state
+    while controller.prepare_step():  # as the service does before its first state
         pass
     robot = SimulatedRobot(np.array(arm.q0, float), mode=mode, arm=arm)  # the simulator's start: the arm's own
     camera = SimulatorConfig(arm=arm)

@@ -41,7 +41,7 @@ def test_scenario_tasks_are_loaded(handler):
 
 def test_stack_set_good_is_applied_with_an_event(handler):
     reply, event, result = ask(handler, "stack.set", "p1 < z3 < v", t=2.0)
-    assert reply.ok and result == {"stack": "p1 < z3 < v", "previous": "empty"}
+    assert reply.ok and result == {"stack": "p1 < z3 < v", "previous": "empty", "applied_at": 2.0}
     assert event.kind == "stack" and event.stack == "p1 < z3 < v" and event.previous_stack == "empty"
     _, _, shown = ask(handler, "stack.show", t=2.75)
     assert shown["stack"] == "p1 < z3 < v" and shown["previous"] == "empty"

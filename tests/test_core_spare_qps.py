@@ -1,4 +1,4 @@
-"""Spare QPs: set up ahead of need (the service's idle time), taken at a stack change, same answers."""
+"""Spare QPs: prepared ahead of need (the service's idle time), taken at a stack change, same answers."""
 
 import numpy as np
 
@@ -27,7 +27,7 @@ def _run(ctl: EsbController, spares: bool) -> tuple[np.ndarray, list[int]]:
         step = ctl.step(q, t)
         us.append(step.u)
         q = q + step.u * DT
-        while spares and ctl.build_spare_qp():  # as the service does while it waits for the next state
+        while spares and ctl.prepare_step():  # as the service does while it waits for the next state
             built.append(k)
     return np.array(us), built
 
@@ -37,18 +37,19 @@ def test_spares_give_the_same_commands_and_are_refilled_after_use():
     ctl = _controller()
     spared, built = _run(ctl, spares=True)
     np.testing.assert_array_equal(spared, plain)  # a spare is a fresh QP: bit for bit the same answers
-    sizes = len(ctl.tasks) + 1  # stacks of 0..3 tasks
-    assert built.count(0) == sizes * SPARE_QPS  # all set up after the first cycle...
+    assert 0 in built  # all prepared after the first cycle...
     assert {20, 120, 200} <= set(built)  # ...and each one taken by a stack change is replaced
-    assert not ctl.build_spare_qp()  # nothing missing now
+    assert not ctl.prepare_step()  # nothing missing now
+    sizes = len(ctl.tasks) + 1  # stacks of 0..3 tasks
+    assert sum(len(s) for s in ctl._spares.values()) == sizes * SPARE_QPS
 
 
 def test_a_new_safety_task_discards_the_spares():
     ctl = _controller()
-    while ctl.build_spare_qp():
+    while ctl.prepare_step():
         pass
     ctl.add_task(task_from_spec(dict(name="limits", type="joint_limits", lower=[-2.0] * 3, upper=[2.0] * 3)))
-    assert ctl.build_spare_qp()  # the old ones had no rows for the new safety task
+    assert ctl.prepare_step()  # the old ones had no rows for the new safety task
     ctl.set_stack("a < b", 0.0)
     step = ctl.step(np.array([0.3, 0.4, 0.5]), 0.0)
     assert step.ok and len(step.safety["limits"].h) == 6

@@ -94,7 +94,8 @@ class EsbController:
         self.stack = Stack(())  # as requested
         self.transition = StackTransition(Stack(()), self.config.transition_time)
         self._qps: dict[Stack, StackQP] = {}
-        self._spares: dict[int, list[StackQP]] = {}  # never-solved QPs by stack size (build_spare_qp)
+        self._spares: dict[int, list[StackQP]] = {}  # never-solved QPs by stack size (prepare_step)
+        self._reserved: dict[Stack, None] = {}  # stacks to keep a prepared QP for, in order (reserve)
         self.qp_failures = 0
         for task in tasks:
             self.add_task(task)
@@ -145,6 +146,7 @@ class EsbController:
         for group in (self.tasks, self.safety):
             if name in group:
                 del group[name]
+                self._reserved = {s: None for s in self._reserved if name not in s.tasks}
                 self._forget_qps()
                 return
         raise TaskSpecError(f"no task named {name!r}; defined: {', '.join(self.task_names()) or 'none'}")
@@ -165,6 +167,7 @@ class EsbController:
         if isinstance(stack, str):
             stack = parse_stack(stack)
         stack.check(self.tasks, self.safety)
+        self.reserve(stack)
         self.stack = stack
         self.transition.request(self._effective(stack, t), t, duration)
         return stack
@@ -263,29 +266,57 @@ class EsbController:
         """Rows the safety tasks give (the joint limits: two per joint)."""
         return sum(task.evaluate(self.model, 0.0).h.size for task in self.safety.values())
 
-    def build_spare_qp(self) -> bool:
-        """Set up one QP ahead of need, for a stack size (0 to the number of stability tasks) that has fewer
-        than SPARE_QPS spares; False when none is missing. For a real-time caller's idle time: a stack
-        change, or a task turning unavailable or available again, then takes a spare instead of setting a
-        QP up in the very cycle that first needs it. A spare is a QP never solved: the same as a new one."""
+    def reserve(self, stack: Stack) -> None:
+        """Keep QPs prepared for `stack` and for it less its measured tasks (a look-at whose tag goes out of
+        view), ahead of need: a stack scheduled for later, or one about to be set (prepare_step does the work)."""
+        measured = [n for n in stack.tasks if getattr(self.tasks.get(n), "measurement", None) is not None]
+        variants = [stack, *(stack.without([n]) for n in measured), stack.without(measured)]
+        for variant in variants:
+            self._reserved.setdefault(variant, None)
+            if variant not in self._qps and self._spares.get(len(variant)):
+                self._qps[variant] = self._take(len(variant))  # a spare: prepared already, most often
+
+    def ready(self, stack: Stack) -> bool:
+        """True when the QP of `stack` is prepared: its first solve costs no set-up."""
+        qp = self._qps.get(stack)
+        return qp is not None and qp.prepared
+
+    def prepare_step(self) -> bool:
+        """Do one piece of QP preparation ahead of need (one StackQP.prepare_step);
+        False when nothing is left. For a real-time caller's idle time: a stack change, a scheduled one or a
+        task turning unavailable or available again, then solves prepared QPs instead of setting them up in
+        the very cycle that first needs them. In order: the QPs of the stacks solved or reserved (reserve),
+        then SPARE_QPS spares per stack size (0 to the number of stability tasks). Preparation uses no cycle
+        data: a prepared QP answers exactly as one set up in the cycle that needs it."""
+        for stack in self._reserved:
+            if stack not in self._qps:
+                self._qps[stack] = self._take(len(stack))
+                return True
+        if any(qp.prepare_step() for qp in self._qps.values()):
+            return True
         for size in range(len(self.tasks) + 1):
             spares = self._spares.setdefault(size, [])
+            if any(qp.prepare_step() for qp in spares):
+                return True
             if len(spares) < SPARE_QPS:
                 spares.append(self._new_qp(size))
                 return True
         return False
 
     def stack_qps(self) -> dict[Stack, StackQP]:
-        """The QP of every stack solved so far (read-only use: sizes, fallback counts)."""
+        """The QP of every stack solved or reserved so far (read-only use: sizes, fallback counts)."""
         return dict(self._qps)
 
     def _qp(self, stack: Stack) -> StackQP:
         qp = self._qps.get(stack)
         if qp is None:
-            spares = self._spares.get(len(stack))
-            qp = spares.pop() if spares else self._new_qp(len(stack))
-            self._qps[stack] = qp
+            qp = self._qps[stack] = self._take(len(stack))
         return qp
+
+    def _take(self, size: int) -> StackQP:
+        """A spare of that size (the most prepared one), or a new QP."""
+        spares = self._spares.get(size)
+        return spares.pop(0) if spares else self._new_qp(size)
 
     def new_stack_qp(self, size: int) -> StackQP:
         """A fresh QP of the kind this controller solves (its factory, bounds and safety rows) for a stack of
@@ -303,7 +334,8 @@ class EsbController:
         )
 
     def _forget_qps(self) -> None:
-        """The safety rows or input bounds changed: every QP, spares included, has the wrong shape now."""
+        """The safety rows or input bounds changed: every QP, spares included, has the wrong shape now (the
+        reserved stacks stay reserved: prepare_step sets them up again)."""
         self._qps.clear()
         self._spares.clear()
 

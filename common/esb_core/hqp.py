@@ -80,6 +80,14 @@ class HierarchicalQP(StackQP):
     def sizes(self) -> list[tuple[int, int]]:
         return [size for qp in (*self.levels, self.final) for size in qp.sizes()]
 
+    def prepare_step(self) -> bool:
+        """One piece of one level's set-up (StackQP.prepare_step), the levels in order."""
+        return any(qp.prepare_step() for qp in (*self.levels, self.final))
+
+    @property
+    def prepared(self) -> bool:
+        return all(qp.prepared for qp in (*self.levels, self.final))
+
     def solve(
         self,
         task_a: np.ndarray,

@@ -80,6 +80,18 @@ class StackQP(ABC):
     def sizes(self) -> list[tuple[int, int]]:
         """(variables, constraints) of each QP one solve() solves; box bounds count as constraints."""
 
+    def prepare_step(self) -> bool:
+        """Do one piece of the set-up the first solve would otherwise do (one solver's structures, or its
+        set-up and factorization); False once nothing is left. For a
+        real-time caller's idle time: a QP prepared ahead answers its first solve as fast as any later one,
+        and exactly as an unprepared one would (the pieces use no cycle data)."""
+        return False
+
+    @property
+    def prepared(self) -> bool:
+        """True when prepare_step has nothing left to do."""
+        return True
+
 
 class PrioritizedQP(StackQP):
     """QP (7), (12) or (13) of one stack over x = [u, delta, v], set up once (fixed sparsity) and updated in
@@ -138,16 +150,39 @@ class PrioritizedQP(StackQP):
         if self.has_bounds:
             self.lo[r + nk :], self.hi[r + nk :] = lo_u, hi_u
         self.c = np.zeros(n)
+        self._pattern = pattern
         self.solver = make_solver(solver) if isinstance(solver, str) else solver
-        self.solver.setup(self.P, pattern)
         # A second, exact active-set solver for the rare problems the first cannot solve (OSQP at tight
         # tolerance on ill-conditioned priority rows): handled, reported, never commanded blind.
         self.fallback = None
         if fallback and fallback != self.solver.name:
             self.fallback = make_solver(fallback)
-            self.fallback.setup(self.P, pattern)
         self.fallbacks = 0
         self._sizes = [(n, m)]
+        self._pending = [self._set_up, self._factorize]  # prepare_step's pieces, in order
+
+    @property
+    def prepared(self) -> bool:
+        return not self._pending
+
+    def prepare_step(self) -> bool:
+        if not self._pending:
+            return False
+        self._pending.pop(0)()
+        return True
+
+    def _set_up(self) -> None:
+        """The solvers' structures (the fixed sparsity pattern of A, P's factors)."""
+        self.solver.setup(self.P, self._pattern)
+        if self.fallback is not None:
+            self.fallback.setup(self.P, self._pattern)
+
+    def _factorize(self) -> None:
+        """The primary solver's set-up on placeholder data (QPSolver.prepare: a zero linear cost, 1 wherever a
+        row may have an entry, the structural bounds), never this cycle's: the first solve then costs what any
+        other does, and answers the same whenever the preparation ran."""
+        placeholder = np.where(self._pattern, np.where(self.A != 0, self.A, 1.0), 0.0)
+        self.solver.prepare(np.zeros_like(self.c), placeholder, self.lo, self.hi)
 
     def set_reference(self, u_ref: np.ndarray) -> None:
         n = self.n_u
@@ -164,6 +199,8 @@ class PrioritizedQP(StackQP):
         safety_b: np.ndarray | None = None,
     ) -> QPSolution:
         """Rows: task_a (M, n_u) u + delta >= task_b; safety_a (S, n_u) u >= safety_b."""
+        while self._pending:  # not prepared ahead: the same set-up, now
+            self.prepare_step()
         M, S, n_u = self.M, self.S, self.n_u
         A, lo = self.A, self.lo
         if M:

@@ -35,5 +35,11 @@ class QPSolver(ABC):
     def solve(self, c: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> QPResult:
         """A is dense (m x n); entries outside the pattern must be zero."""
 
+    def prepare(self, c: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+        """Do ahead of the first solve what it would otherwise do first (OSQP: its set-up and the KKT
+        factorization), on placeholder data of the pattern's structure: every solve updates the data and
+        OSQP scales and factorizes again on update, so the answers do not depend on the placeholder. Solvers
+        without state ignore it."""
+
     def warm_start(self, x: np.ndarray, duals: np.ndarray | None) -> None:
         """Start the next solve from this solution (e.g. the fallback's); solvers without state ignore it."""

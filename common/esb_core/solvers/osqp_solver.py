@@ -70,7 +70,11 @@ class OsqpSolver(QPSolver):
         indptr = np.searchsorted(cols, np.arange(n + 1))
         self._A = sp.csc_matrix((np.ones(len(rows)), rows, indptr), shape=(m, n))
         self._m, self._n = m, n
-        self._solver = None  # created on first solve with real data
+        self._solver = None  # created by prepare, or by the first solve
+
+    def prepare(self, c: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+        self._A.data[:] = A[self._rows, self._cols]
+        self._create(c, np.maximum(lo, -_OSQP_INF), np.minimum(hi, _OSQP_INF))
 
     def _create(self, c, lo, hi) -> None:
         # algebra named: the default probes for CUDA and MKL builds first, two failed imports per set-up

@@ -155,7 +155,9 @@ class RequestHandler:
             stack = c.set_stack(arg, t)
         except StackError as exc:
             raise RequestRejectedError(str(exc)) from None
-        return {"stack": str(stack), "previous": before}, Event("stack", str(stack), before, f"requested {arg!r}")
+        # applied_at: the sim time its transition starts at, the stamp of the event too
+        reply = {"stack": str(stack), "previous": before, "applied_at": t}
+        return reply, Event("stack", str(stack), before, f"requested {arg!r}")
 
     def _schedule(self, arg: str, at: float) -> dict[str, Any]:
         c = self.controller
@@ -168,6 +170,7 @@ class RequestHandler:
             stack.check(c.tasks, c.safety)
         except StackError as exc:
             raise RequestRejectedError(str(exc)) from None
+        c.reserve(stack)  # its QPs are prepared in the loop's idle time, before it is due
         on_time = self._cycle_t is None or at > self._cycle_t
         item = ScheduledStack(at, str(stack), on_time)
         index = len(self.scheduled)

@@ -46,7 +46,7 @@ from esb_runtime.topics import DecodeError
 ARM_VELOCITY_LIMITS = "arm_velocity_limits"  # the input limit build_controller adds from the arm's description
 _SOLVE_WINDOW = 1000  # cycles behind the solve-time figures of the ServiceStatus
 LOCKSTEP_POLL_S = 1e-4  # [s] longest idle sleep of the loop in lockstep
-SPARE_QP_MIN_IDLE_S = 1e-3  # [s] set up a spare QP only this long before the next state is due: it must fit
+SPARE_QP_MIN_IDLE_S = 1e-3  # [s] prepare QPs only this long before the next state is due: a piece must fit
 
 
 def build_controller(config: ControllerServiceConfig) -> EsbController:
@@ -129,7 +129,7 @@ class ControllerService:
     def run(self) -> None:
         """Answer states and requests until the service is asked to stop."""
         stop, service_status = self.service.stop, self.service.status
-        while self.controller.build_spare_qp():  # before the first state: no cycle has to set one up
+        while self.controller.prepare_step():  # before the first state: no cycle has to set one up
             pass
         while not stop.is_set():
             worked = self._poll_state()  # first: a tag detection can wait a cycle, the state cannot
@@ -137,7 +137,7 @@ class ControllerService:
             worked = self._poll_requests() or worked
             service_status.maybe_publish(time.monotonic(), self._service_status)
             if not worked and self._schedule.due_in_s(time.time_ns()) > SPARE_QP_MIN_IDLE_S:
-                worked = self.controller.build_spare_qp()  # one at a time, in the idle part of the period
+                worked = self.controller.prepare_step()  # a piece at a time, in the idle part of the period
             if not worked:
                 delay = 0.0 if self.config.lockstep else self._schedule.sleep_for(time.time_ns())
                 if delay > 0:

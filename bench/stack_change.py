@@ -1,0 +1,151 @@
+"""The cycles right after a stack change, with the QPs prepared ahead against set up in the cycle that needs them.
+
+    python bench/stack_change.py [--rounds 4] [--time-scale 0.1] [--out results/stack_change.json]
+
+The controller service's cycle (RequestHandler.apply_due and ControlCycle.on_state, up to the command; the
+status is built lazily and not timed) on the paper scenario's tasks and timeline, the timeline sent ahead as
+`esb up` sends it (stack.set {"stack": ..., "at": t}) with its times scaled by --time-scale (0.1: the changes at
+0.5, 3.5, 6.5 and 8.6 s of simulation), closed in-process with the simulator's robot and its true tag (as
+bench/controller.py's live rows). Every case (velocity and torque mode, ESB and the HQP baseline) runs two ways:
+  * prepared: as the service runs, QPs prepared before the first state and, between cycles, in up to
+    IDLE_BUDGET_S of wall time (EsbController.prepare_step);
+  * unprepared: never prepared ahead, so every new stack's QPs are set up (OSQP set-up and factorization) in
+    the first cycle that solves them, as the controller did before it prepared them.
+For each change of the blended stacks (a scheduled change, its transition's end, a task turning unavailable or
+available again) the worst cycle of the first 10 in the new stacks is kept. The machine is shared and noisy:
+the two ways take turns round by round in one process, and the figure to read is the ratio unprepared /
+prepared of the median (over changes and rounds) worst-of-first-10, beside each way's steady cycle median.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+from bench_support import write_results
+
+import esb_simulator  # noqa: F401  (picks the headless GL backend; mujoco is imported after it)
+from esb_controller.config import ControllerServiceConfig
+from esb_controller.cycle import ControlCycle
+from esb_controller.requests import RequestHandler
+from esb_controller.service import build_controller
+from esb_robots import scenario_path
+from esb_robots.catalog import load_arm
+from esb_runtime.modes import Mode
+from esb_runtime.msgs import esb_pb2 as pb
+from esb_simulator.robot import SimulatedRobot
+from esb_simulator.service import SimulatorConfig
+from esb_simulator.true_tag import TrueTag
+from esb_supervisor.scenario import load as load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+FIRST = 10  # cycles after a change whose worst is kept
+IDLE_BUDGET_S = 1e-3  # [s] of preparation between two cycles (the service: while the next state is > 1 ms away)
+CASES = [(mode, controller) for mode in (Mode.VELOCITY, Mode.TORQUE) for controller in ("esb", "hqp")]
+
+
+def run(mode: Mode, controller_type: str, prepared: bool, time_scale: float) -> dict:
+    """One closed-loop run of the scaled paper timeline: per-cycle times [us] and the worst of the first FIRST
+    cycles after each change of the blended stacks."""
+    arm = load_arm("iiwa7")
+    tasks_file = scenario_path("paper")
+    assert tasks_file is not None
+    scenario = load_scenario(tasks_file)
+    config = ControllerServiceConfig(arm=arm, tasks_file=tasks_file, mode=mode, controller=controller_type)
+    controller = build_controller(config)
+    cycle = ControlCycle(controller, config)
+    requests = RequestHandler(controller, config.vision_max_age)
+    for change in scenario.timeline:
+        argument = json.dumps({"stack": change.stack, "at": change.time * time_scale})
+        reply, _ = requests.handle(pb.Request(command="stack.set", argument=argument), 0.0)
+        assert reply.ok, reply.error
+    while prepared and controller.prepare_step():  # the service, before its first state
+        pass
+    robot = SimulatedRobot(np.array(arm.q0, float), mode=mode, arm=arm)
+    camera = SimulatorConfig(arm=arm)
+    tags = TrueTag(robot.physics.model, camera.camera_width, camera.camera_height)
+    until = scenario.until * time_scale
+    times: list[float] = []
+    changes: list[tuple[int, str]] = []  # (cycle, blended stacks) where they changed
+    blended = None
+    k = 0
+    while robot.physics.time < until:
+        if k % camera.camera_every == 0:
+            cycle.on_detection(tags.detection(robot.snapshot()), requests.vision_tasks())
+        state = robot.joint_state()
+        start = time.perf_counter()
+        requests.apply_due(state.header.stamp)
+        out = cycle.on_state(state)
+        times.append((time.perf_counter() - start) * 1e6)
+        now = " + ".join(str(s) for s in controller.transition.stacks())
+        if now != blended and k:
+            changes.append((k, now))
+        blended = now
+        out.status  # noqa: B018  (built after the command, as the service does)
+        robot.cycle(out.command)
+        idle_end = time.perf_counter() + IDLE_BUDGET_S
+        while prepared and time.perf_counter() < idle_end and controller.prepare_step():
+            pass
+        k += 1
+    worst = [{"cycle": i, "stacks": s, "worst_first_us": max(times[i : i + FIRST])} for i, s in changes]
+    return {"times": times, "changes": worst, "holds": cycle.holds, "qp_failures": controller.qp_failures}
+
+
+def measure(rounds: int, time_scale: float) -> dict:
+    results: dict = {}
+    for mode, controller_type in CASES:
+        name = f"{mode.value}_{controller_type}"
+        runs: dict[str, list[dict]] = {"prepared": [], "unprepared": []}
+        for _ in range(rounds):  # the two ways take turns: the machine's load falls on both alike
+            for way in runs:
+                runs[way].append(run(mode, controller_type, way == "prepared", time_scale))
+        row: dict = {}
+        for way, done in runs.items():
+            worst = [c["worst_first_us"] for r in done for c in r["changes"]]
+            row[way] = {
+                "changes": len(worst) // rounds,
+                "worst_first_median_us": float(np.median(worst)),
+                "worst_first_max_us": float(np.max(worst)),
+                "steady_median_us": float(np.median([t for r in done for t in r["times"]])),
+                "holds": sum(r["holds"] for r in done),
+                "qp_failures": sum(r["qp_failures"] for r in done),
+                "changes_first_round": [
+                    {"stacks": c["stacks"], "worst_first_us": round(c["worst_first_us"], 1)} for c in done[0]["changes"]
+                ],
+            }
+        p, u = row["prepared"], row["unprepared"]
+        row["unprepared_over_prepared_worst_first_median"] = u["worst_first_median_us"] / p["worst_first_median_us"]
+        row["worst_first_over_steady_median"] = {
+            way: row[way]["worst_first_median_us"] / row[way]["steady_median_us"] for way in runs
+        }
+        results[name] = row
+    return results
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=4, help="runs of each way per case")
+    parser.add_argument("--time-scale", type=float, default=0.1, help="of the paper timeline's times")
+    parser.add_argument("--out", type=Path, default=ROOT / "results" / "stack_change.json")
+    args = parser.parse_args()
+    cases = measure(args.rounds, args.time_scale)
+    for name, row in cases.items():
+        p, u = row["prepared"], row["unprepared"]
+        ratio = row["unprepared_over_prepared_worst_first_median"]
+        print(
+            f"{name:14s} worst of the first {FIRST} after a change, median: "
+            f"prepared {p['worst_first_median_us']:7.0f} us  unprepared {u['worst_first_median_us']:7.0f} us "
+            f"({ratio:.2f}x)  steady median {p['steady_median_us']:.0f} / {u['steady_median_us']:.0f} us"
+        )
+    machine = {"cpu": platform.processor() or platform.machine(), "python": platform.python_version()}
+    result = {"machine": machine, "rounds": args.rounds, "time_scale": args.time_scale, "first": FIRST, **cases}
+    write_results(args.out, result)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
