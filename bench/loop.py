@@ -14,7 +14,7 @@
   loop) and cycle_us (taken -> command published); and the same round trip seen by this process
   (observer_round_trip_us: the command's arrival here);
 * stack changes: the controller's first cycle in each new stack (cycle_us, step_us) and whether its
-  command was applied in time;
+  command was applied in time, and the worst cycle of the first 10 there (and how many of them came late);
 * camera frame -> tag: TagDetection.latency_ms (image receipt -> detection) and image time (the
   wall time of the joint state with the image's sim stamp) to the detection's arrival here.
 Arrival times are taken in a Zenoh callback that only stores (time, bytes). --rt-priority is passed
@@ -186,12 +186,23 @@ def analyse(received: dict, seconds: float) -> dict:
     }
 
 
+FIRST_CYCLES = 10  # cycles after a stack change whose worst is reported
+
+
 def _stack_changes(statuses: list, by_seq: dict) -> list[dict]:
-    """The controller's first cycle in each new stack: its cost, and whether the simulator applied it in time."""
+    """The controller's first cycle in each new stack (its cost, and whether the simulator applied it in time)
+    and the worst of its first FIRST_CYCLES cycles there (cycle_us, and how many of them were applied late)."""
     out, stack = [], None
-    for m in sorted(statuses, key=lambda m: m.header.seq):
-        if stack is not None and m.stack != stack and m.cycle_us:
+    ordered = [m for m in sorted(statuses, key=lambda m: m.header.seq) if m.cycle_us]
+    for i, m in enumerate(ordered):
+        if stack is not None and m.stack != stack:
             after = by_seq.get(m.state_seq + 1)
+            first = ordered[i : i + FIRST_CYCLES]
+            late = [
+                s
+                for s in first
+                if s.state_seq + 1 in by_seq and by_seq[s.state_seq + 1].command_state_seq != s.state_seq
+            ]
             out.append(
                 {
                     "stack": m.stack,
@@ -199,6 +210,9 @@ def _stack_changes(statuses: list, by_seq: dict) -> list[dict]:
                     "cycle_us": round(m.cycle_us, 1),
                     "step_us": round(m.solve_us, 1),
                     "in_time": None if after is None else after.command_state_seq == m.state_seq,
+                    f"first_{FIRST_CYCLES}_worst_cycle_us": round(max(s.cycle_us for s in first), 1),
+                    f"first_{FIRST_CYCLES}_worst_step_us": round(max(s.solve_us for s in first), 1),
+                    f"first_{FIRST_CYCLES}_late": len(late),
                 }
             )
         stack = m.stack
