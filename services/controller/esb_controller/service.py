@@ -118,6 +118,12 @@ class ControllerService:
             declare_publisher(session, t, t.key(robot), lossless=config.lockstep)
             for t in (topics.JOINT_COMMAND, topics.CONTROLLER_STATUS, topics.CONTROLLER_EVENT)
         )
+        # Undeclared when the service closes, newest first: what brings data in (the states every 3 ms) before
+        # the publishers and the session. A session closed with its subscribers declared still receives their
+        # data for a moment, and Zenoh logs an ERROR ("Received Data for unknown expr_id") for each sample.
+        for entity in (self._command_pub, self._status_pub, self._event_pub, self._queryable, self._tag_sub):
+            service.register(entity)
+        service.register(self._state_sub)  # the newest: undeclared first
         self.counters = dict.fromkeys(("dropped_messages", "requests", "rejected_requests", "skipped_states"), 0)
         self._solve_us: collections.deque[float] = collections.deque(maxlen=_SOLVE_WINDOW)
         self._last_state_seq: int | None = None
