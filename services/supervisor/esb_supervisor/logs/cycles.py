@@ -5,6 +5,10 @@ a state misses its deadline when no command answering it (JointCommand.state_seq
 within one period; a watchdog hold is a JointState.holding transition from false to true. The robot's
 own view comes from each JointState's command_state_seq / command_latency_us: the round trip of the
 command it applied, and whether state N + 1 applied the answer to state N.
+
+The hold at stop is apart from the holds during the run: `esb up` stops the controller first, so a
+recording that goes on to the simulator's stop ends in a hold. It is the last hold when it lasts to the
+end of the log and no command answered a state from its start on (the controller had stopped for good).
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ class StateSample:
 
 @dataclass(frozen=True)
 class Hold:
-    t: float
+    t: float  # since the start of the log [s]
     reason: str
     duration_s: float | None  # None when still holding at the end of the log
 
@@ -53,23 +57,33 @@ class CycleStats:
     robot_round_trip_median_ms: float | None = None  # JointState.command_latency_us
     robot_round_trip_p99_ms: float | None = None
     not_applied_next_cycle: int = 0  # states N whose answer state N + 1 did not apply
-    holds: list[Hold] = field(default_factory=list)
+    holds: list[Hold] = field(default_factory=list)  # during the run
+    stop_hold: Hold | None = None  # the hold at stop (module docstring), None when the log has none
 
 
-def _holds(states: list[StateSample]) -> list[Hold]:
-    holds: list[Hold] = []
+def _holds(states: list[StateSample]) -> list[tuple[Hold, int]]:
+    holds: list[tuple[Hold, int]] = []
     start: StateSample | None = None
     was_holding = False
     for s in states:
         if s.holding and not was_holding:
             start = s
         elif was_holding and not s.holding and start is not None:
-            holds.append(Hold(start.t, start.hold_reason, s.t - start.t))
+            holds.append((Hold(start.t, start.hold_reason, s.t - start.t), start.seq))
             start = None
         was_holding = s.holding
     if start is not None:
-        holds.append(Hold(start.t, start.hold_reason, None))
+        holds.append((Hold(start.t, start.hold_reason, None), start.seq))
     return holds
+
+
+def _split_stop_hold(holds: list[tuple[Hold, int]], answers_ns: dict[int, int]) -> tuple[list[Hold], Hold | None]:
+    """(the holds during the run, the hold at stop or None) of (hold, seq of its first state): see the module
+    docstring."""
+    run = [hold for hold, _ in holds]
+    if holds and holds[-1][0].duration_s is None and max(answers_ns, default=0) < holds[-1][1]:
+        return run[:-1], run[-1]
+    return run, None
 
 
 def cycle_stats(
@@ -90,6 +104,7 @@ def cycle_stats(
     round_trips = np.array([s.command_latency_us / 1e3 for s in states if s.command_state_seq])
     judged = [q for q in by_seq if q + 1 in by_seq]
     reported = bool(len(round_trips))  # logs from before these fields carry none
+    run_holds, stop_hold = _split_stop_hold(_holds(states), answers_ns)
     return CycleStats(
         states=len(states),
         period_median_ms=float(np.median(wall)),
@@ -107,5 +122,6 @@ def cycle_stats(
         robot_round_trip_median_ms=float(np.median(round_trips)) if reported else None,
         robot_round_trip_p99_ms=float(np.percentile(round_trips, 99)) if reported else None,
         not_applied_next_cycle=sum(1 for q in judged if by_seq[q + 1].command_state_seq != q) if reported else 0,
-        holds=_holds(states),
+        holds=run_holds,
+        stop_hold=stop_hold,
     )

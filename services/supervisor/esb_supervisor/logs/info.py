@@ -13,7 +13,7 @@ from mcap.exceptions import EndOfFile, McapError
 from mcap.records import Chunk, MessageIndex
 from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
-from esb_supervisor.logs.cycles import CycleStats, StateSample, cycle_stats
+from esb_supervisor.logs.cycles import CycleStats, Hold, StateSample, cycle_stats
 from esb_supervisor.logs.read import LogFile
 from esb_supervisor.logs.timeline import Event, StackTimeline, StatusSample, stack_timeline
 
@@ -189,13 +189,17 @@ def _format_cycles(c: CycleStats) -> list[str]:
             f"p99 {_ms(c.robot_round_trip_p99_ms)}  answers not applied in the next cycle "
             f"{c.not_applied_next_cycle}"
         )
-    lines += [
-        f"  watchdog holds  {len(c.holds)}",
-    ]
+    lines.append(f"  watchdog holds  {len(c.holds)} during the run")
     for hold in c.holds:
-        held = "until the end" if hold.duration_s is None else f"{hold.duration_s:.3f} s"
-        lines.append(f"    at {hold.t:8.3f} s for {held}: {hold.reason or 'no reason given'}")
+        lines.append(f"    at {hold.t:8.3f} s for {_held(hold)}: {hold.reason or 'no reason given'}")
+    if c.stop_hold is not None:
+        hold = c.stop_hold
+        lines.append(f"  hold at stop    at {hold.t:8.3f} s for {_held(hold)}: {hold.reason or 'no reason given'}")
     return lines
+
+
+def _held(hold: Hold) -> str:
+    return "until the end" if hold.duration_s is None else f"{hold.duration_s:.3f} s"
 
 
 def _format_timeline(timeline: StackTimeline) -> list[str]:
