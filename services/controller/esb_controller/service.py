@@ -29,6 +29,7 @@ from esb_controller.lockstep_tags import LockstepTags
 from esb_controller.requests import Event, RequestHandler
 from esb_controller.schedule import StateSchedule
 from esb_controller.task_specs import add_from_spec, load_scenario_specs
+from esb_controller.warm_up import warm_up
 from esb_core.controller import ControllerConfig, EsbController
 from esb_core.hqp import hqp_torque_controller, hqp_velocity_controller
 from esb_core.limits.joint_velocity import JointVelocityLimit
@@ -135,6 +136,7 @@ class ControllerService:
     def run(self) -> None:
         """Answer states and requests until the service is asked to stop."""
         stop, service_status = self.service.stop, self.service.status
+        warm_up(build_controller(self.config), self.config)  # the first cycles' one-off costs, paid now
         while self.controller.prepare_step():  # before the first state: no cycle has to set one up
             pass
         while not stop.is_set():

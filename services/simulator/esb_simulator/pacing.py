@@ -35,6 +35,12 @@ class RealtimePacer:
         self.period_s = period_s
         self._next = time.perf_counter() + period_s
 
+    def start(self) -> None:
+        """The schedule starts now (the first state's publication): the next cycle is due a period later,
+        not at once because setting up took longer than a period (two states at once, the first one
+        overwritten before the controller could answer it)."""
+        self._next = time.perf_counter() + self.period_s
+
     def wait(self, poll: Poll, state_seq: int) -> Wake:
         delay = self._next - time.perf_counter()
         if delay > 0:
@@ -51,6 +57,9 @@ class LockstepPacer:
         self.timeout_s = timeout_s
         self.poll_interval_s = poll_interval_s
         self.spin_s = spin_s
+
+    def start(self) -> None:
+        """Nothing to do: every cycle waits for the answer to the state before it."""
 
     def wait(self, poll: Poll, state_seq: int) -> Wake:
         start = time.perf_counter()

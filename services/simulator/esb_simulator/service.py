@@ -245,6 +245,7 @@ class SimulatorService:
         spent = self.time_s
         clock = time.perf_counter
         self._publish_state(None, False)
+        self.pacer.start()
         while not stop.is_set():
             t0 = clock()
             wake = self.pacer.wait(self._poll_command, self.robot.seq)

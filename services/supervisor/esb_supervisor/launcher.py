@@ -408,9 +408,10 @@ def up(opts: UpOptions, sc: scenario.Scenario) -> int:
         services[0].start(env)
         with _open_supervisor_session(opts, services) as session:
             _wait_alive(session, opts, services, {"router"})
-            # Lockstep: the simulator starts last, once the controller holds the scenario's tasks and its whole
-            # timeline, so the run is the same from cycle 0 on (the simulator's first state starts the clock).
-            later = [s for s in services[1:] if opts.lockstep and s.name == "simulator"]
+            # The simulator starts last, once the controller holds the scenario's tasks and its whole timeline
+            # (and so runs its loop): the controller answers from the simulator's first state on, and a lockstep
+            # run is the same from cycle 0 on (the simulator's first state starts the clock).
+            later = [s for s in services[1:] if s.name == "simulator"]
             for service in services[1:]:
                 if service not in later:
                     service.start(env)
