@@ -1,7 +1,7 @@
 """The 3 ms loop under `docker compose` against a local `esb up`, in one invocation (issue 14).
 
     python bench/compose_loop.py [--seconds 110] [--rt auto|on|off] [--image esb-stack:latest]
-                                 [--out results/compose_loop.json] [--keep DIR]
+                                 [--out results/compose_loop.json] [--keep DIR] [--no-build]
 
 1. compose: a project of its own (unique name, fresh credentials and logs folder in a temporary folder,
    as the docker tests do) plays the paper's experiment in real time (no lockstep); with --rt on (auto:
@@ -13,8 +13,11 @@
 Both logs give: missed deadlines (no command within 3 ms of a state, in % of the states), watchdog holds,
 and the robot's round trip (JointState.command_latency_us, state published -> its command applied) p50 and
 p99, as `esb log info` computes them. Also the scheduling each compose service reported (ServiceStatus).
-Needs the image (docker/build-offline-base.sh) and a Docker engine; run it on a quiet machine for figures
-to compare (the results say what else was running: the load average).
+Needs a Docker engine with compose and the image: when the image is missing it is built first, as the README
+says (docker/build-offline-base.sh: root and debootstrap, minutes), unless --no-build; when it cannot be built
+here, or Docker or compose is missing, it stops with one line saying what to run. A compose or `esb up`
+command that fails stops it with that command's own output. Run it on a quiet machine for figures to compare
+(the results say what else was running: the load average).
 """
 
 from __future__ import annotations
@@ -36,10 +39,56 @@ RT_CGROUP = Path("/sys/fs/cgroup/cpu/docker/cpu.rt_runtime_us")  # present: cgro
 ALIVE_TIMEOUT_S = 240
 
 
-def compose_command() -> list[str]:
+BUILD_SCRIPT = ROOT / "docker" / "build-offline-base.sh"
+OUTPUT_TAIL = 3000  # characters of a failed command's output shown
+
+
+def compose_command() -> list[str] | None:
+    """`docker compose` (the plugin) or `docker-compose`; None when neither is installed."""
     if subprocess.run(["docker", "compose", "version"], capture_output=True).returncode == 0:
         return ["docker", "compose"]
-    return ["docker-compose"]
+    if shutil.which("docker-compose"):
+        return ["docker-compose"]
+    return None
+
+
+def run(cmd: list[str], what: str, **kwargs) -> subprocess.CompletedProcess:
+    """`cmd`, its output captured; on failure SystemExit with `what`, the exit code and the output's end."""
+    try:
+        done = subprocess.run(cmd, capture_output=True, text=True, **kwargs)
+    except subprocess.TimeoutExpired as exc:
+        raise SystemExit(f"compose_loop: {what} did not finish in {exc.timeout:g} s") from None
+    if done.returncode != 0:
+        output = (done.stdout + done.stderr).strip()[-OUTPUT_TAIL:] or "(no output)"
+        raise SystemExit(f"compose_loop: {what} failed (exit code {done.returncode}):\n{output}")
+    return done
+
+
+def preflight(image: str, build: bool) -> list[str]:
+    """The compose command, once Docker answers and `image` exists (built first when it can be, see the module
+    docstring); SystemExit with one line saying what to do otherwise."""
+    if shutil.which("docker") is None:
+        raise SystemExit("compose_loop: docker is not installed; install Docker Engine and its compose plugin")
+    info = subprocess.run(["docker", "info"], capture_output=True, text=True)
+    if info.returncode != 0:
+        why = (info.stderr.strip().splitlines() or ["no answer"])[-1]
+        raise SystemExit(f"compose_loop: the Docker engine does not answer ({why}); start it (systemctl start docker)")
+    compose = compose_command()
+    if compose is None:
+        raise SystemExit("compose_loop: neither `docker compose` nor docker-compose is installed; install one")
+    if subprocess.run(["docker", "image", "inspect", image], capture_output=True).returncode == 0:
+        return compose
+    how = f"ESB_IMAGE={image} sudo bash docker/build-offline-base.sh (README: Building without a container registry)"
+    if not build:
+        raise SystemExit(f"compose_loop: no image {image}; build it first: {how}")
+    if os.geteuid() != 0 or shutil.which("debootstrap") is None:
+        raise SystemExit(f"compose_loop: no image {image}, and building it needs root and debootstrap: {how}")
+    print(f"compose_loop: no image {image}; building it with {BUILD_SCRIPT.relative_to(ROOT)} (minutes)", flush=True)
+    done = subprocess.run(["bash", str(BUILD_SCRIPT)], env={**os.environ, "ESB_IMAGE": image})
+    if done.returncode != 0:
+        script = BUILD_SCRIPT.relative_to(ROOT)
+        raise SystemExit(f"compose_loop: {script} failed (exit code {done.returncode}); its output is above")
+    return compose
 
 
 def figures(path: Path) -> dict:
@@ -77,11 +126,11 @@ def figures(path: Path) -> dict:
     }
 
 
-def run_compose(seconds: float, rt: bool, image: str, work: Path) -> dict:
+def run_compose(compose: list[str], seconds: float, rt: bool, image: str, work: Path) -> dict:
     name = f"esbbench{uuid.uuid4().hex[:8]}"
     secrets, logs = work / "secrets", work / "logs"
     logs.mkdir()
-    subprocess.run([sys.executable, str(ROOT / "docker" / "gen_credentials.py"), "--dir", str(secrets)], check=True)
+    run([sys.executable, str(ROOT / "docker" / "gen_credentials.py"), "--dir", str(secrets)], "gen_credentials.py")
     env = {
         **os.environ,
         "ESB_IMAGE": image,
@@ -91,9 +140,9 @@ def run_compose(seconds: float, rt: bool, image: str, work: Path) -> dict:
         "ESB_SCENARIO": "paper",
     }
     files = ["-f", str(ROOT / "docker-compose.yml")] + (["-f", str(ROOT / "docker-compose.rt.yml")] if rt else [])
-    base = [*compose_command(), *files, "-p", name]
+    base = [*compose, *files, "-p", name]
     try:
-        subprocess.run([*base, "up", "-d"], env=env, check=True, capture_output=True, timeout=300)
+        run([*base, "up", "-d"], f"`{' '.join(compose)} up -d` (project {name})", env=env, timeout=300)
         deadline = time.monotonic() + ALIVE_TIMEOUT_S
         while True:  # the supervisor starts playing once every service is alive (healthcheck.py --wait)
             out = subprocess.run([*base, "logs", "supervisor"], env=env, capture_output=True, text=True).stdout
@@ -106,8 +155,10 @@ def run_compose(seconds: float, rt: bool, image: str, work: Path) -> dict:
         time.sleep(seconds)
     finally:
         subprocess.run([*base, "down", "-t", "30"], env=env, capture_output=True, timeout=300)
-    (log,) = sorted(logs.glob("*.mcap"))
-    return figures(log)
+    found = sorted(logs.glob("*.mcap"))
+    if len(found) != 1:
+        raise SystemExit(f"compose_loop: expected one recording in {logs}, found {len(found)}")
+    return figures(found[0])
 
 
 def run_local(seconds: float, work: Path) -> dict:
@@ -115,7 +166,7 @@ def run_local(seconds: float, work: Path) -> dict:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     cmd = [sys.executable, "-m", "esb_supervisor", "up", "--until", f"{seconds:g}", "--log", str(log)]
     print(f"compose_loop: local esb up for {seconds:g} s", flush=True)
-    subprocess.run([*cmd, "--connect", endpoint], check=True, capture_output=True, timeout=seconds + 300)
+    run([*cmd, "--connect", endpoint], "the local esb up", timeout=seconds + 300)
     return figures(log)
 
 
@@ -126,14 +177,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--image", default=os.environ.get("ESB_IMAGE", "esb-stack:latest"))
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "compose_loop.json")
     parser.add_argument("--keep", type=Path, metavar="DIR", help="copy both logs here (compose.mcap, local.mcap)")
+    parser.add_argument("--no-build", action="store_true", help="stop, not build, when the image is missing")
     args = parser.parse_args(argv)
+    compose_cmd = preflight(args.image, build=not args.no_build)
     rt = args.rt == "on" or (args.rt == "auto" and RT_CGROUP.exists())
     with tempfile.TemporaryDirectory(prefix="compose_loop-") as tmp:
         work = Path(tmp)
         (work / "compose").mkdir()
         (work / "local").mkdir()
         load_before = os.getloadavg()
-        compose = run_compose(args.seconds, rt, args.image, work / "compose")
+        compose = run_compose(compose_cmd, args.seconds, rt, args.image, work / "compose")
         local = run_local(args.seconds, work / "local")
         load_after = os.getloadavg()
         if args.keep:
