@@ -12,9 +12,11 @@ bench/controller.py's live rows). Every case (velocity and torque mode, ESB and 
   * unprepared: never prepared ahead, so every new stack's QPs are set up (OSQP set-up and factorization) in
     the first cycle that solves them, as the controller did before it prepared them.
 For each change of the blended stacks (a scheduled change, its transition's end, a task turning unavailable or
-available again) the worst cycle of the first 10 in the new stacks is kept. The machine is shared and noisy:
-the two ways take turns round by round in one process, and the figure to read is the ratio unprepared /
-prepared of the median (over changes and rounds) worst-of-first-10, beside each way's steady cycle median.
+available again) the worst cycle of the first 10 in the new stacks is kept, in the thread's CPU time (what the
+cycle computes: another process taking the CPU does not count) and in wall time (what the deadline sees). The
+machine may be shared and noisy: the two ways take turns round by round in one process, and the figure to read
+is the ratio unprepared / prepared of the median (over changes and rounds) worst-of-first-10, beside each way's
+steady cycle median.
 """
 
 from __future__ import annotations
@@ -69,7 +71,8 @@ def run(mode: Mode, controller_type: str, prepared: bool, time_scale: float) -> 
     camera = SimulatorConfig(arm=arm)
     tags = TrueTag(robot.physics.model, camera.camera_width, camera.camera_height)
     until = scenario.until * time_scale
-    times: list[float] = []
+    times: list[float] = []  # wall [us]
+    cpu: list[float] = []  # the thread's CPU time [us]
     changes: list[tuple[int, str]] = []  # (cycle, blended stacks) where they changed
     blended = None
     k = 0
@@ -77,10 +80,11 @@ def run(mode: Mode, controller_type: str, prepared: bool, time_scale: float) -> 
         if k % camera.camera_every == 0:
             cycle.on_detection(tags.detection(robot.snapshot()), requests.vision_tasks())
         state = robot.joint_state()
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.thread_time()
         requests.apply_due(state.header.stamp)
         out = cycle.on_state(state)
         times.append((time.perf_counter() - start) * 1e6)
+        cpu.append((time.thread_time() - start_cpu) * 1e6)
         now = " + ".join(str(s) for s in controller.transition.stacks())
         if now != blended and k:
             changes.append((k, now))
@@ -91,8 +95,12 @@ def run(mode: Mode, controller_type: str, prepared: bool, time_scale: float) -> 
         while prepared and time.perf_counter() < idle_end and controller.prepare_step():
             pass
         k += 1
-    worst = [{"cycle": i, "stacks": s, "worst_first_us": max(times[i : i + FIRST])} for i, s in changes]
-    return {"times": times, "changes": worst, "holds": cycle.holds, "qp_failures": controller.qp_failures}
+    worst = [
+        {"cycle": i, "stacks": s, "wall_us": max(times[i : i + FIRST]), "cpu_us": max(cpu[i : i + FIRST])}
+        for i, s in changes
+    ]
+    failures = controller.qp_failures
+    return {"wall_us": times, "cpu_us": cpu, "changes": worst, "holds": cycle.holds, "qp_failures": failures}
 
 
 def measure(rounds: int, time_scale: float) -> dict:
@@ -105,22 +113,22 @@ def measure(rounds: int, time_scale: float) -> dict:
                 runs[way].append(run(mode, controller_type, way == "prepared", time_scale))
         row: dict = {}
         for way, done in runs.items():
-            worst = [c["worst_first_us"] for r in done for c in r["changes"]]
-            row[way] = {
-                "changes": len(worst) // rounds,
-                "worst_first_median_us": float(np.median(worst)),
-                "worst_first_max_us": float(np.max(worst)),
-                "steady_median_us": float(np.median([t for r in done for t in r["times"]])),
-                "holds": sum(r["holds"] for r in done),
-                "qp_failures": sum(r["qp_failures"] for r in done),
-                "changes_first_round": [
-                    {"stacks": c["stacks"], "worst_first_us": round(c["worst_first_us"], 1)} for c in done[0]["changes"]
-                ],
-            }
-        p, u = row["prepared"], row["unprepared"]
-        row["unprepared_over_prepared_worst_first_median"] = u["worst_first_median_us"] / p["worst_first_median_us"]
-        row["worst_first_over_steady_median"] = {
-            way: row[way]["worst_first_median_us"] / row[way]["steady_median_us"] for way in runs
+            row[way] = {"changes": len(done[0]["changes"]), "holds": sum(r["holds"] for r in done)}
+            row[way]["qp_failures"] = sum(r["qp_failures"] for r in done)
+            for clock in ("cpu_us", "wall_us"):
+                worst = [c[clock] for r in done for c in r["changes"]]
+                row[way][clock] = {
+                    "worst_first_median": float(np.median(worst)),
+                    "worst_first_max": float(np.max(worst)),
+                    "steady_median": float(np.median([t for r in done for t in r[clock]])),
+                }
+            row[way]["changes_first_round"] = [
+                {"stacks": c["stacks"], "cpu_us": round(c["cpu_us"], 1), "wall_us": round(c["wall_us"], 1)}
+                for c in done[0]["changes"]
+            ]
+        row["unprepared_over_prepared_worst_first_median"] = {
+            clock: row["unprepared"][clock]["worst_first_median"] / row["prepared"][clock]["worst_first_median"]
+            for clock in ("cpu_us", "wall_us")
         }
         results[name] = row
     return results
@@ -134,13 +142,14 @@ def main() -> None:
     args = parser.parse_args()
     cases = measure(args.rounds, args.time_scale)
     for name, row in cases.items():
-        p, u = row["prepared"], row["unprepared"]
-        ratio = row["unprepared_over_prepared_worst_first_median"]
-        print(
-            f"{name:14s} worst of the first {FIRST} after a change, median: "
-            f"prepared {p['worst_first_median_us']:7.0f} us  unprepared {u['worst_first_median_us']:7.0f} us "
-            f"({ratio:.2f}x)  steady median {p['steady_median_us']:.0f} / {u['steady_median_us']:.0f} us"
-        )
+        for clock in ("cpu_us", "wall_us"):
+            p, u = row["prepared"][clock], row["unprepared"][clock]
+            ratio = row["unprepared_over_prepared_worst_first_median"][clock]
+            print(
+                f"{name:14s} {clock[:-3]:4s} worst of the first {FIRST} after a change, median: prepared "
+                f"{p['worst_first_median']:7.0f} us  unprepared {u['worst_first_median']:7.0f} us ({ratio:.2f}x)  "
+                f"steady median {p['steady_median']:.0f} / {u['steady_median']:.0f} us"
+            )
     machine = {"cpu": platform.processor() or platform.machine(), "python": platform.python_version()}
     result = {"machine": machine, "rounds": args.rounds, "time_scale": args.time_scale, "first": FIRST, **cases}
     write_results(args.out, result)
