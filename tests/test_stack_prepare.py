@@ -109,3 +109,38 @@ def test_a_scheduled_stack_is_prepared_ahead():
         pass
     for stack in ("p1 < z3 < v", "p1 < z3"):  # and the stack the look-at leaves when its tag is lost
         assert controller.ready(parse_stack(stack))
+
+
+def _cycle_after(counter: SetUpCounter, requests: RequestHandler, cycle: ControlCycle, t: float) -> None:
+    """One cycle at t, counting the set-ups in it."""
+    state = pb.JointState(position=load_arm("iiwa7").q0, velocity=[0.0] * 7)
+    state.header.seq, state.header.stamp = round(t / 0.003) + 1, t
+    counter.counting = True
+    requests.apply_due(t)
+    cycle.on_state(state)
+    counter.counting = False
+
+
+@pytest.mark.parametrize("controller_type", ["esb", "hqp"])
+def test_a_live_stack_set_or_safety_task_leaves_the_next_cycle_nothing_to_set_up(monkeypatch, controller_type):
+    counter = SetUpCounter(monkeypatch)
+    config = ControllerServiceConfig(tasks_file=scenario_path("paper"), controller=controller_type)
+    controller = build_controller(config)  # never prepared in idle time: no spares at all
+    cycle = ControlCycle(controller, config)
+    requests = RequestHandler(controller, config.vision_max_age)
+    _cycle_after(counter, requests, cycle, 0.0)
+    for k, (command, argument) in enumerate(
+        [
+            ("stack.set", "p1 < z3"),
+            ("stack.set", "z3 < p2 < p1"),  # a blend of two stacks, both new
+            (
+                "task.add",
+                json.dumps({"name": "elbow", "type": "joint_limits", "lower": [-2.9] * 7, "upper": [2.9] * 7}),
+            ),
+        ]
+    ):
+        t = 0.003 * (k + 1)
+        reply, _ = requests.handle(pb.Request(command=command, argument=argument), t - 0.003)
+        assert reply.ok, reply.error
+        _cycle_after(counter, requests, cycle, t)
+        assert counter.in_cycles == 0, f"{command} {argument}: the next cycle set a solver up"

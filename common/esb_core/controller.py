@@ -163,13 +163,15 @@ class EsbController:
         return [*self.tasks, *self.safety, *self.limits]
 
     def set_stack(self, stack: Stack | str, t: float, duration: float | None = None) -> Stack:
-        """Validate and start the transition to `stack`; raises StackError and changes nothing on error."""
+        """Validate and start the transition to `stack`, its QPs prepared (prepare_now: a spare, most often) and
+        its variants reserved; raises StackError and changes nothing on error."""
         if isinstance(stack, str):
             stack = parse_stack(stack)
         stack.check(self.tasks, self.safety)
         self.reserve(stack)
         self.stack = stack
         self.transition.request(self._effective(stack, t), t, duration)
+        self.prepare_now(self.transition.stacks())  # set between cycles: the next one only solves
         return stack
 
     # --- one cycle --------------------------------------------------------------------------
@@ -335,9 +337,19 @@ class EsbController:
 
     def _forget_qps(self) -> None:
         """The safety rows or input bounds changed: every QP, spares included, has the wrong shape now (the
-        reserved stacks stay reserved: prepare_step sets them up again)."""
+        reserved stacks stay reserved: prepare_step sets them up again). The stacks in use get theirs at once
+        (prepare_now): a request changes this between cycles, and the next cycle sets nothing up."""
         self._qps.clear()
         self._spares.clear()
+        self.prepare_now(self.transition.stacks())
+
+    def prepare_now(self, stacks: Iterable[Stack]) -> None:
+        """Prepare the QPs of `stacks` completely, now: for a change applied between two cycles (a live request),
+        so that the next cycle only solves. A spare of the size is taken when there is one (prepared already)."""
+        for stack in stacks:
+            qp = self._qp(stack)
+            while qp.prepare_step():
+                pass
 
     def _effective(self, stack: Stack, t: float) -> Stack:
         return stack.without(name for name in stack.tasks if not self.tasks[name].available(t))
