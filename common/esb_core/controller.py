@@ -284,10 +284,10 @@ class EsbController:
         return qp is not None and qp.prepared
 
     def prepare_step(self) -> bool:
-        """Do one piece of QP preparation ahead of need (one StackQP.prepare_step);
-        False when nothing is left. For a real-time caller's idle time: a stack change, a scheduled one or a
-        task turning unavailable or available again, then solves prepared QPs instead of setting them up in
-        the very cycle that first needs them. In order: the QPs of the stacks solved or reserved (reserve),
+        """Do one piece of QP preparation ahead of need (one StackQP.prepare_step); False when nothing is left.
+        For a real-time caller's idle time: a stack change, a scheduled one or a task turning unavailable or
+        available again, then solves prepared QPs instead of setting them up in the very cycle that first
+        needs them. In order: the QPs of the stacks solved or reserved (reserve),
         then SPARE_QPS spares per stack size (0 to the number of stability tasks). Preparation uses no cycle
         data: a prepared QP answers exactly as one set up in the cycle that needs it."""
         for stack in self._reserved:

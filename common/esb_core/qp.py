@@ -4,8 +4,9 @@
   eq. (12) fixed:          ... and K delta <= 0
   eq. (13) relaxed:        min ||u||^2 + l_delta ||delta||^2 + l_v ||v||^2  s.t. ...  K delta <= V v
 Safety rows a_s u >= b_s are hard; lo <= u <= hi are input bounds. Rows come from the caller
-(kinematic or dynamic model), so one assembly serves both. Set up once per stack (fixed sparsity),
-updated in place each cycle; every solution is checked against the constraints before it is returned.
+(kinematic or dynamic model), so one assembly serves both. Set up once per stack (fixed sparsity), ahead
+of its first solve when the caller has the time (StackQP.prepare_step), updated in place each cycle; every
+solution is checked against the constraints before it is returned.
 """
 
 from __future__ import annotations
@@ -82,9 +83,9 @@ class StackQP(ABC):
 
     def prepare_step(self) -> bool:
         """Do one piece of the set-up the first solve would otherwise do (one solver's structures, or its
-        set-up and factorization); False once nothing is left. For a
-        real-time caller's idle time: a QP prepared ahead answers its first solve as fast as any later one,
-        and exactly as an unprepared one would (the pieces use no cycle data)."""
+        set-up and factorization); False once nothing is left. For a real-time caller's idle time: a QP
+        prepared ahead answers its first solve as fast as any later one, and exactly as an unprepared one
+        would (the pieces use no cycle data)."""
         return False
 
     @property
