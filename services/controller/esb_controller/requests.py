@@ -3,11 +3,14 @@
 Commands: stack.show, stack.set <"p1 < z3 < v" | "empty" | {"stack": "p1 < v", "at": 5.0}>, task.list,
 task.add <spec JSON>, task.remove <name>, status. A rejected request changes nothing and its `error` says why.
 
-A plain stack.set applies at once (at the sim time of the latest state). With an effective time (`at`, sim
+A plain stack.set applies at once, between two cycles, at the sim time of the latest state (its reply's
+`applied_at`, the stamp of its event), with the QPs the next cycle needs prepared first (EsbController.set_stack:
+that cycle only solves). With an effective time (`at`, sim
 seconds) the stack is checked on arrival and applied by the first cycle whose state stamp is at or after `at`
 (apply_due, called before each cycle), its Prop. 7 transition starting at `at`: wherever and whenever the
 request arrives before that cycle, the change lands in the same cycle with the same blend, so a scenario sent
-ahead (the player of `esb up`) plays deterministically in lockstep. One that arrives after its time (the
+ahead (the player of `esb up`) plays deterministically in lockstep; its QPs are reserved on arrival and prepared
+in the loop's idle time before it is due (EsbController.reserve). One that arrives after its time (the
 cycle at or after `at` has passed) is applied by the next cycle, its transition starting there.
 
 What a request may carry is checked before it is parsed: an argument of at most MAX_ARGUMENT_BYTES, a spec
