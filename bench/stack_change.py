@@ -16,13 +16,14 @@ available again) the worst cycle of the first 10 in the new stacks is kept, in t
 cycle computes: another process taking the CPU does not count) and in wall time (what the deadline sees). The
 machine may be shared and noisy: the two ways take turns round by round in one process, and the figure to read
 is the ratio unprepared / prepared of the median (over changes and rounds) worst-of-first-10, beside each way's
-steady cycle median.
+steady cycle median. The results say what else was running: the load average.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -140,7 +141,9 @@ def main() -> None:
     parser.add_argument("--time-scale", type=float, default=0.1, help="of the paper timeline's times")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "stack_change.json")
     args = parser.parse_args()
+    load_before = os.getloadavg()
     cases = measure(args.rounds, args.time_scale)
+    load = {"before": round(load_before[0], 2), "after": round(os.getloadavg()[0], 2)}
     for name, row in cases.items():
         for clock in ("cpu_us", "wall_us"):
             p, u = row["prepared"][clock], row["unprepared"][clock]
@@ -151,7 +154,8 @@ def main() -> None:
                 f"steady median {p['steady_median']:.0f} / {u['steady_median']:.0f} us"
             )
     machine = {"cpu": platform.processor() or platform.machine(), "python": platform.python_version()}
-    result = {"machine": machine, "rounds": args.rounds, "time_scale": args.time_scale, "first": FIRST, **cases}
+    result = {"machine": machine, "load_average_1min": load, "rounds": args.rounds, "time_scale": args.time_scale}
+    result |= {"first": FIRST, **cases}
     write_results(args.out, result)
     print(f"wrote {args.out}")
 
