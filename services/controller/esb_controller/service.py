@@ -47,7 +47,7 @@ from esb_runtime.topics import DecodeError
 ARM_VELOCITY_LIMITS = "arm_velocity_limits"  # the input limit build_controller adds from the arm's description
 _SOLVE_WINDOW = 1000  # cycles behind the solve-time figures of the ServiceStatus
 LOCKSTEP_POLL_S = 1e-4  # [s] longest idle sleep of the loop in lockstep
-SPARE_QP_MIN_IDLE_S = 1e-3  # [s] prepare QPs only this long before the next state is due: a piece must fit
+PREPARE_MIN_IDLE_S = 1e-3  # [s] prepare QPs only this long before the next state is due: a piece must fit
 
 
 def build_controller(config: ControllerServiceConfig) -> EsbController:
@@ -144,7 +144,7 @@ class ControllerService:
             worked = self._poll_tag() or worked
             worked = self._poll_requests() or worked
             service_status.maybe_publish(time.monotonic(), self._service_status)
-            if not worked and self._schedule.due_in_s(time.time_ns()) > SPARE_QP_MIN_IDLE_S:
+            if not worked and self._schedule.due_in_s(time.time_ns()) > PREPARE_MIN_IDLE_S:
                 worked = self.controller.prepare_step()  # a piece at a time, in the idle part of the period
             if not worked:
                 delay = 0.0 if self.config.lockstep else self._schedule.sleep_for(time.time_ns())
