@@ -28,6 +28,7 @@ from esb_controller.cycle import ControlCycle, CycleOutput, MalformedMessageErro
 from esb_controller.lockstep_tags import LockstepTags
 from esb_controller.requests import Event, RequestHandler
 from esb_controller.schedule import StateSchedule
+from esb_controller.warm_up import warm_up
 from esb_core.controller import ControllerConfig, EsbController
 from esb_core.hqp import hqp_torque_controller, hqp_velocity_controller
 from esb_core.limits.joint_velocity import JointVelocityLimit
@@ -47,7 +48,7 @@ from esb_runtime.session import declare_publisher, latest_value_subscriber
 ARM_VELOCITY_LIMITS = "arm_velocity_limits"  # the input limit build_controller adds from the arm's description
 _SOLVE_WINDOW = 1000  # cycles behind the solve-time figures of the ServiceStatus
 LOCKSTEP_POLL_S = 1e-4  # [s] longest idle sleep of the loop in lockstep
-SPARE_QP_MIN_IDLE_S = 1e-3  # [s] set up a spare QP only this long before the next state is due: it must fit
+PREPARE_MIN_IDLE_S = 1e-3  # [s] prepare QPs only this long before the next state is due: a piece must fit
 
 
 def build_controller(config: ControllerServiceConfig) -> EsbController:
@@ -119,6 +120,12 @@ class ControllerService:
             declare_publisher(session, t, t.key(robot), lossless=config.lockstep)
             for t in (topics.JOINT_COMMAND, topics.CONTROLLER_STATUS, topics.CONTROLLER_EVENT)
         )
+        # Undeclared when the service closes, newest first: what brings data in (the states every 3 ms) before
+        # the publishers and the session. A session closed with its subscribers declared still receives their
+        # data for a moment, and Zenoh logs an ERROR ("Received Data for unknown expr_id") for each sample.
+        for entity in (self._command_pub, self._status_pub, self._event_pub, self._queryable, self._tag_sub):
+            service.register(entity)
+        service.register(self._state_sub)  # the newest: undeclared first
         self.counters = dict.fromkeys(("dropped_messages", "requests", "rejected_requests", "skipped_states"), 0)
         self.drops = Drops()  # every payload goes through the decode boundary (esb_runtime.decode)
         self._tag_topic = topics.TRUE_TAG if config.tag_source == "simulator" else topics.TAG_DETECTION
@@ -132,15 +139,16 @@ class ControllerService:
     def run(self) -> None:
         """Answer states and requests until the service is asked to stop."""
         stop, service_status = self.service.stop, self.service.status
-        while self.controller.build_spare_qp():  # before the first state: no cycle has to set one up
+        warm_up(build_controller(self.config), self.config)  # the first cycles' one-off costs, paid now
+        while self.controller.prepare_step():  # before the first state: no cycle has to set one up
             pass
         while not stop.is_set():
             worked = self._poll_state()  # first: a tag detection can wait a cycle, the state cannot
             worked = self._poll_tag() or worked
             worked = self._poll_requests() or worked
             service_status.maybe_publish(time.monotonic(), self._service_status)
-            if not worked and self._schedule.due_in_s(time.time_ns()) > SPARE_QP_MIN_IDLE_S:
-                worked = self.controller.build_spare_qp()  # one at a time, in the idle part of the period
+            if not worked and self._schedule.due_in_s(time.time_ns()) > PREPARE_MIN_IDLE_S:
+                worked = self.controller.prepare_step()  # a piece at a time, in the idle part of the period
             if not worked:
                 delay = 0.0 if self.config.lockstep else self._schedule.sleep_for(time.time_ns())
                 if delay > 0:
