@@ -84,7 +84,7 @@ def measure(
     log = ["--log", str(record)] if record is not None else ["--no-log"]
     run = ["--scenario", "paper_short", "--until", "1000", "--mode", mode.value, *log, "--connect", endpoint, *rt]
     up = subprocess.Popen(
-        ["esb", "up", *run],
+        [sys.executable, "-m", "esb_supervisor", "up", *run],  # this interpreter's esb, not PATH's
         env=env,
         cwd=REPO,
         stdout=subprocess.PIPE,

@@ -54,6 +54,14 @@ def service_env(endpoint: str) -> dict[str, str]:
     return dict(os.environ, ESB_CONFIG=str(system_file(endpoint)), PYTHONUNBUFFERED="1", MUJOCO_GL="egl")
 
 
+def up_env() -> dict[str, str]:
+    """The environment of an `esb up` a test starts: no ESB_CONFIG of the caller's (`esb up` would run that
+    system; its flags, --connect among them, say what the test runs)."""
+    env = dict(os.environ, PYTHONUNBUFFERED="1", MUJOCO_GL="egl")
+    env.pop("ESB_CONFIG", None)
+    return env
+
+
 def lockstep_up(scenario: str | Path, until: float, log: Path, endpoint: str, *extra: str) -> list[str]:
     """The command line of `esb up --lockstep` playing `scenario` to `until` [s of simulation] into `log` on
     `endpoint`, stopping every service when one dies (a test wants the failure, not a restart); `extra` flags

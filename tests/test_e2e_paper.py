@@ -7,6 +7,8 @@ supervisor plays the compressed timeline (empty, p1 < v at 1 s, p1 < z3 < v at 9
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 from e2e_system import (
@@ -39,7 +41,7 @@ def run(tmp_path_factory):
     log = tmp_path_factory.mktemp("e2e_paper") / "esb_up.log"
     up = Process(
         [
-            "esb",
+            *(sys.executable, "-m", "esb_supervisor"),  # this checkout's esb, not PATH's
             "up",
             "--lockstep",
             "--scenario",

@@ -10,7 +10,7 @@ import subprocess
 import sys
 
 import pytest
-from e2e_system import free_port, log_info_json, play, service_env
+from e2e_system import free_port, log_info_json, play, up_env
 
 from esb_supervisor.logs.cycles import StateSample, cycle_stats
 
@@ -50,7 +50,7 @@ def test_a_recorded_run_reports_its_stop_hold_apart(tmp_path):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     log = tmp_path / "run.mcap"
     command = [sys.executable, "-m", "esb_supervisor", "up", "--no-camera", "--until", "3", "--log", str(log)]
-    play([*command, "--on-failure", "stop", "--connect", endpoint], service_env(endpoint), tmp_path / "up.txt")
+    play([*command, "--on-failure", "stop", "--connect", endpoint], up_env(), tmp_path / "up.txt")
     cycles = log_info_json(log)["cycles"]
     stop = cycles["stop_hold"]
     assert stop is not None and stop["duration_s"] is None and "no fresh command" in stop["reason"]

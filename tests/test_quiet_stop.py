@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 
 import pytest
-from e2e_system import free_port, play, service_env
+from e2e_system import free_port, play, up_env
 
 
 @pytest.mark.integration
@@ -21,7 +21,7 @@ def test_a_normal_stop_prints_no_error_line(tmp_path, lockstep):
     flags = ["--lockstep"] if lockstep else []
     command = [sys.executable, "-m", "esb_supervisor", "up", *flags, "--no-camera", "--until", "3", "--no-log"]
     output = tmp_path / "up.txt"
-    play([*command, "--connect", endpoint], service_env(endpoint), output)
+    play([*command, "--connect", endpoint], up_env(), output)
     text = output.read_text()
     assert "stopping" in text  # it ran to its end and stopped as usual
     errors = [line for line in text.splitlines() if "ERROR" in line]
