@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from esb_robots import iiwa7
+from esb_robots import fr3, iiwa7
 from esb_robots.arm import Arm, CameraMount
 from esb_robots.description import (
     DescriptionError,
@@ -101,6 +101,16 @@ SHIPPED: dict[str, Shipped] = {
         robot_key="xarm7",
         default_scenario="paper_xarm7",
     ),
+    "fr3": Shipped(
+        describe=fr3.model_path,
+        source="esb-stack's mesh-less FR3 URDF (common/esb_robots/model/fr3.urdf, from franka-sim's; esb_robots.fr3)",
+        ee_frame="link8",  # the flange: no hand
+        camera=CameraMount("link8", (0.06, 0.0, 0.0), UPRIGHT_WHEN_X_UP),
+        link_frame="link4",  # the elbow
+        q0=tuple(fr3.DEFAULT_Q0),
+        robot_key="fr3",
+        default_scenario="fr3",
+    ),
 }
 
 
@@ -147,6 +157,8 @@ def load_arm(model: str | Path = DEFAULT_MODEL, ee_frame: str | None = None, cam
         limits = np.array(iiwa7.POSITION_LIMITS, float)[joints]
         speeds = np.array(iiwa7.VELOCITY_LIMITS, float)[joints]
         arm = replace(arm, lower=-limits, upper=limits.copy(), velocity_limits=speeds)
+    if name == "fr3" and arm.nv == len(fr3.JOINT_NAMES):  # the data sheet's ranges, a little inside the URDF's
+        arm = replace(arm, lower=fr3.POSITION_LOWER.copy(), upper=fr3.POSITION_UPPER.copy())
     return arm
 
 
