@@ -1,0 +1,5 @@
+import sys
+
+from esb_franka.service import main
+
+sys.exit(main())
