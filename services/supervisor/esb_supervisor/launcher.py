@@ -84,6 +84,8 @@ class UpOptions:
     model: str = DEFAULT_MODEL  # the arm (esb_robots.catalog): a shipped name or a description path
     ee_frame: str | None = None  # the description's end-effector frame (required for a path)
     camera_frame: str | None = None  # the frame the wrist camera is fixed to (default: the end effector)
+    driver: str = "simulator"  # the robot side: esb-stack's simulator, or "franka" (esb_franka, a real FR3)
+    robot_ip: str | None = None  # the FR3's address (--driver franka)
 
 
 def service_commands(opts: UpOptions) -> dict[str, list[str]]:
@@ -135,7 +137,39 @@ def service_commands(opts: UpOptions) -> dict[str, list[str]]:
         "--rt-priority",
         str(rt),
     ]
-    return commands
+    return with_driver(commands, opts)
+
+
+DRIVERS = ("simulator", "franka")
+
+
+def with_driver(commands: dict[str, list[str]], opts: UpOptions) -> dict[str, list[str]]:
+    """`commands` with the robot side --driver names: the simulator's entry replaced, in its place, by the FR3
+    driver's (esb_franka) for --driver franka."""
+    if opts.driver != "franka":
+        return commands
+    rt = opts.rt_priority
+    franka = [sys.executable, "-m", "esb_franka", "--robot", opts.robot, "--robot-ip", str(opts.robot_ip)]
+    franka += ["--mode", opts.mode, "--rt-priority", str(rt + 1 if rt else 0)]
+    return {
+        ("franka" if name == "simulator" else name): franka if name == "simulator" else command
+        for name, command in commands.items()
+    }
+
+
+def driver_options(args: argparse.Namespace, opts: UpOptions) -> UpOptions:
+    """--driver and --robot-ip into `opts`; CliError where they do not fit the rest."""
+    if args.driver == "simulator":
+        if args.robot_ip:
+            raise CliError("--robot-ip is for --driver franka (the simulator has no address)")
+        return opts
+    if not args.robot_ip:
+        raise CliError("--driver franka needs the robot's address: --robot-ip IP (franka-sim: 127.0.0.1)")
+    if opts.model != "fr3":
+        raise CliError(f"--driver franka drives a Franka FR3: give --model fr3 (not {opts.model})")
+    if opts.lockstep:
+        raise CliError("--lockstep steps esb-stack's simulator; a robot runs on its own clock: leave it out")
+    return dataclasses.replace(opts, driver="franka", robot_ip=args.robot_ip, camera=False)
 
 
 def service_env(opts: UpOptions) -> dict[str, str]:
@@ -553,6 +587,16 @@ def register(parser: argparse.ArgumentParser) -> None:
         "(fresh credentials per run in a private folder, removed at exit; the services "
         "are clients of the router)",
     )
+    parser.add_argument(
+        "--driver",
+        choices=DRIVERS,
+        default="simulator",
+        help="the robot side: esb-stack's simulator, or franka: a Franka FR3 through libfranka (esb_franka; "
+        "with --model fr3 and --robot-ip; docs/franka.md)",
+    )
+    parser.add_argument(
+        "--robot-ip", metavar="IP", help="the FR3's address, for --driver franka (franka-sim: 127.0.0.1)"
+    )
     parser.add_argument("--dry-run", action="store_true", help="print the command lines and exit")
 
 
@@ -630,6 +674,7 @@ def _mode(value: str) -> str:
 def run_up(args: argparse.Namespace) -> int:
     arm, sc, model = choose_arm(args)
     opts = dataclasses.replace(options(args, sc, arm, model), on_failure=args.on_failure, camera=not args.no_camera)
+    opts = driver_options(args, opts)
     if args.dry_run:
         env = service_env(opts)
         frames = " ".join(f"{k}={env[k]}" for k in (EE_FRAME_ENV, CAMERA_FRAME_ENV) if k in env)
