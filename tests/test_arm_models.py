@@ -22,7 +22,7 @@ def models(request):
 
 
 def test_the_shipped_arms():
-    assert model_names() == ["iiwa7", "panda", "ur5", "xarm7"]
+    assert model_names() == ["iiwa7", "panda", "ur5", "xarm7", "fr3"]
 
 
 def test_both_models_have_the_arms_joints(models):

@@ -22,7 +22,8 @@ from esb_runtime import topics
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
-ARMS = [name for name in SHIPPED if name != "iiwa7"]
+# The FR3's scenario has no look-at task (no camera on that arm): tests/test_franka_e2e.py runs it, over franka-sim.
+ARMS = [name for name in SHIPPED if name not in ("iiwa7", "fr3")]
 UNTIL = 33.0  # the default scenarios' whole timeline
 TOP_H_TOL = 1e-2  # the issue's bound on the top task's |h| at each segment's end
 STACKS = ["empty", "p1 < v", "p1 < z3 < v", "p1 < p2 < v", "p2 < p1 < v"]

@@ -27,9 +27,10 @@ PACKAGES = {
     "esb_controller": "services/controller/esb_controller",
     "esb_recorder": "services/recorder/esb_recorder",
     "esb_supervisor": "services/supervisor/esb_supervisor",
+    "esb_franka": "services/franka/esb_franka",
 }
 PRODUCT = [name for name in PACKAGES if name != "esb_testing"]
-SERVICES = ["esb_simulator", "esb_vision", "esb_controller", "esb_recorder", "esb_supervisor"]
+SERVICES = ["esb_simulator", "esb_vision", "esb_controller", "esb_recorder", "esb_supervisor", "esb_franka"]
 # What "no I/O" keeps out of esb_core: transport, log and live-view libraries, the runtime, the services.
 NOT_IN_CORE = {
     "zenoh",

@@ -70,7 +70,7 @@ def test_list_as_json(capsys: pytest.CaptureFixture[str]) -> None:
         "default_scenario": "paper_panda",
         "source": SHIPPED["panda"].source,
     }
-    assert [a["default"] for a in arms] == [True, False, False, False]
+    assert [a["default"] for a in arms] == [True] + [False] * (len(arms) - 1)
 
 
 def test_one_arm_in_detail_with_limits_in_degrees(capsys: pytest.CaptureFixture[str]) -> None:
