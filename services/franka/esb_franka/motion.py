@@ -12,6 +12,8 @@ two 3 ms commands (q_d + u t, t the time since the command took effect, up to a 
   braking before each end of range;
 * by the FCI's position-based speed envelope (esb_robots.fr3.velocity_envelope);
 
+both taken where the joints will be 2 tau_v ahead at the commanded velocity (the shaping lags by about tau_v);
+
 and then shaping it so that the acceleration and the jerk stay within ``fraction`` (0.5) of the FR3's limits
 (10 rad/s^2, 5000 rad/s^3): the acceleration towards the bounded r is (r - v) / tau_v, clipped to the
 acceleration bound, and reached at the jerk bound. A hold (u = 0, q_d = q_held) is the same law: the arm
@@ -37,6 +39,7 @@ from esb_simulator.watchdog import Setpoint
 STEP_S = 0.001  # [s] libfranka's control period
 LIMIT_FRACTION = 0.5  # of the FR3's acceleration, jerk and torque-rate limits
 VELOCITY_TIME_CONSTANT_S = 0.02  # [s] tau_v: how fast the commanded velocity closes on its target
+LOOKAHEAD_TIME_CONSTANTS = 2.0  # the bounds are taken where the joints will be this many tau_v ahead
 HOLD_STIFFNESS = np.array([600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0])  # [Nm/rad], libfranka's example
 HOLD_DAMPING = np.array([50.0, 50.0, 50.0, 50.0, 30.0, 25.0, 15.0])  # [Nm s/rad]
 
@@ -76,8 +79,11 @@ class VelocityShaper:
     def step(self, setpoint: Setpoint, q: np.ndarray, since_s: float) -> np.ndarray:
         """The joint velocity [rad/s] to command this millisecond."""
         r = self.target(setpoint, q, since_s)
-        low, high = self.guard.bounds(q)
-        env_low, env_high = fr3.velocity_envelope(q)
+        # The bounds where the joints will be once the shaped velocity has caught up with them: it lags its
+        # target by about tau_v, so bounds at q alone were overrun while braking towards a range's end.
+        ahead = q + self.v * (LOOKAHEAD_TIME_CONSTANTS * self.time_constant_s)
+        low, high = self.guard.bounds(ahead)
+        env_low, env_high = fr3.velocity_envelope(ahead)
         low, high = np.maximum(low, env_low), np.minimum(high, env_high)
         r_safe = np.minimum(np.maximum(r, low), high)
         self.bounded += int(not np.array_equal(r_safe, r))

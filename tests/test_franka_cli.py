@@ -1,0 +1,83 @@
+"""How the FR3 side starts, and how it says no: `esb up --driver franka`, `esb franka-sim`, `python -m esb_franka`
+and `esb robot recover`, each bad input a one-line error with what to do."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from esb_robots import fr3
+from esb_robots.catalog import load_arm
+
+
+def esb(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "esb_supervisor", *args], capture_output=True, text=True, env=env, timeout=120
+    )
+
+
+def test_up_dry_run_puts_the_driver_in_the_simulator_s_place():
+    out = esb("up", "--model", "fr3", "--driver", "franka", "--robot-ip", "127.0.0.1", "--dry-run")
+    assert out.returncode == 0, out.stderr
+    names = [line.split()[0] for line in out.stdout.splitlines()[1:-1]]
+    assert names == ["router", "recorder", "franka", "controller"]  # no simulator, no vision
+    franka = next(line for line in out.stdout.splitlines() if line.startswith("franka"))
+    assert "-m esb_franka --robot fr3 --robot-ip 127.0.0.1 --mode velocity" in franka
+
+
+@pytest.mark.parametrize(
+    "flags, says",
+    [
+        (["--model", "fr3", "--driver", "franka"], "--robot-ip IP"),
+        (["--model", "panda", "--driver", "franka", "--robot-ip", "127.0.0.1"], "give --model fr3"),
+        (["--model", "fr3", "--driver", "franka", "--robot-ip", "127.0.0.1", "--lockstep"], "leave it out"),
+        (["--model", "fr3", "--robot-ip", "127.0.0.1"], "--robot-ip is for --driver franka"),
+    ],
+)
+def test_up_refuses_a_driver_that_does_not_fit(flags, says):
+    out = esb("up", *flags, "--dry-run")
+    assert out.returncode == 2 and says in out.stderr and len(out.stderr.strip().splitlines()) == 1, out.stderr
+
+
+def test_franka_sim_serves_on_loopback_only_and_says_how_to_install_it():
+    out = esb("franka-sim", "--host", "192.0.2.1")
+    assert out.returncode == 2 and "loopback address only" in out.stderr, out.stderr
+    missing = esb("franka-sim", env={**os.environ, "ESB_FRANKA_SIM_PYTHON": "/nonexistent/python"})
+    assert missing.returncode == 2 and "bash scripts/setup-franka-sim.sh" in missing.stderr, missing.stderr
+
+
+def test_the_driver_wants_an_address_and_a_known_mode():
+    env = {k: v for k, v in os.environ.items() if k != "ESB_ROBOT_IP"}
+    for args, says in (
+        (["--mode", "velocity"], "--robot-ip IP"),
+        (["--robot-ip", "1.2.3.4", "--mode", "fast"], "--mode"),
+    ):
+        out = subprocess.run([sys.executable, "-m", "esb_franka", *args], capture_output=True, text=True, env=env)
+        assert out.returncode == 2 and says in out.stderr and len(out.stderr.strip().splitlines()) == 1, out.stderr
+
+
+def test_recover_without_a_driver_says_so():
+    out = esb("robot", "recover", "--robot", "fr3", "--connect", "tcp/127.0.0.1:1")
+    assert out.returncode == 2 and out.stderr.startswith("esb: error:"), out.stderr
+
+
+def test_the_fr3_arm_has_the_data_sheet_s_limits_inside_the_urdf_s():
+    arm = load_arm("fr3")
+    assert arm.joint_names == fr3.JOINT_NAMES and arm.ee_frame == "link8" and arm.robot_key == "fr3"
+    np.testing.assert_array_equal(arm.lower, fr3.POSITION_LOWER)
+    np.testing.assert_array_equal(arm.velocity_limits, fr3.VELOCITY_LIMITS)
+    np.testing.assert_array_equal(arm.torque_limits, fr3.TORQUE_LIMITS)
+    assert arm.within_limits(fr3.DEFAULT_Q0)
+
+
+def test_the_speed_envelope_closes_at_each_end_of_a_range():
+    low, high = fr3.velocity_envelope(fr3.DEFAULT_Q0)
+    assert (low < 0).all() and (high > 0).all() and (high <= fr3.VELOCITY_LIMITS).all()
+    low, high = fr3.velocity_envelope(fr3.POSITION_UPPER)
+    assert (high == 0).all() and (low < 0).all()
+    low, high = fr3.velocity_envelope(fr3.POSITION_LOWER)
+    assert (low == 0).all() and (high > 0).all()
