@@ -15,6 +15,7 @@ from esb_simulator.watchdog import DEFAULT_TIMEOUT_CYCLES
 ROBOT_IP_ENV = "ESB_ROBOT_IP"
 REALTIME_ENV = "ESB_FRANKA_REALTIME"
 REALTIME_CHOICES = ("auto", "enforce", "ignore")
+SPEED_ENV = "ESB_FRANKA_SPEED_FRACTION"
 
 
 class ConfigError(ValueError):
@@ -26,14 +27,16 @@ class FrankaConfig:
     """robot_ip: the FR3's (or franka-sim's) address; robot: the key namespace esb/ROBOT/...; mode: the joint
     interface (velocity or torque); watchdog_cycles: hold after this many 3 ms cycles without a fresh command;
     realtime: libfranka's real-time check, "enforce" (a real-time kernel is required), "ignore", or "auto"
-    (ignore for a loopback address, franka-sim; enforce otherwise); rt_priority: SCHED_FIFO priority of the
-    loop (0: normal scheduling)."""
+    (ignore for a loopback address, franka-sim; enforce otherwise); speed_fraction: no joint is commanded
+    faster than this fraction of its speed limit (the joint guard's, esb_franka.motion); rt_priority: SCHED_FIFO
+    priority of the loop (0: normal scheduling)."""
 
     robot_ip: str
     robot: str = "fr3"
     mode: Mode = Mode.VELOCITY
     watchdog_cycles: int = DEFAULT_TIMEOUT_CYCLES
     realtime: str = "auto"
+    speed_fraction: float = 0.9  # the joint guard's bound, a fraction of each joint's speed limit (first runs: 0.1)
     rt_priority: int = 0
     session: SessionConfig = field(default_factory=SessionConfig.from_env)
 
@@ -46,6 +49,7 @@ class FrankaConfig:
         p.add_argument("--mode", default=env.get(MODE_ENV) or Mode.VELOCITY.value, help="velocity or torque")
         p.add_argument("--watchdog-cycles", type=int, default=int(env.get("ESB_SIM_WATCHDOG_CYCLES", "5")))
         p.add_argument("--realtime", choices=REALTIME_CHOICES, default=env.get(REALTIME_ENV) or "auto")
+        p.add_argument("--speed-fraction", type=float, default=float(env.get(SPEED_ENV) or 0.9))
         realtime.add_priority_flag(p)
         p.add_argument("--connect", action="append", metavar="ENDPOINT", help="Zenoh endpoint(s) to connect to")
         p.add_argument("--listen", action="append", metavar="ENDPOINT", help="Zenoh endpoint(s) to listen on")
@@ -58,6 +62,8 @@ class FrankaConfig:
             raise ConfigError(f"--mode: {exc}") from None
         if a.watchdog_cycles < 1:
             raise ConfigError(f"--watchdog-cycles {a.watchdog_cycles}: must be at least 1")
+        if not 0.0 < a.speed_fraction <= 0.9:
+            raise ConfigError(f"--speed-fraction {a.speed_fraction:g} ({SPEED_ENV}): must be in (0, 0.9]")
         if a.realtime not in REALTIME_CHOICES:
             raise ConfigError(f"{REALTIME_ENV}={a.realtime!r}: use one of {', '.join(REALTIME_CHOICES)}")
         return cls(
@@ -66,6 +72,7 @@ class FrankaConfig:
             mode=mode,
             watchdog_cycles=a.watchdog_cycles,
             realtime=a.realtime,
+            speed_fraction=a.speed_fraction,
             rt_priority=a.rt_priority,
             session=SessionConfig.from_env(connect=parse_endpoints(a.connect), listen=parse_endpoints(a.listen)),
         )

@@ -44,9 +44,11 @@ HOLD_STIFFNESS = np.array([600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0])  # [
 HOLD_DAMPING = np.array([50.0, 50.0, 50.0, 50.0, 30.0, 25.0, 15.0])  # [Nm s/rad]
 
 
-def fr3_guard() -> JointGuard:
-    """The simulator's joint guard at the FR3's data-sheet ranges and speed limits."""
-    return JointGuard(fr3.POSITION_LOWER.copy(), fr3.POSITION_UPPER.copy(), fr3.VELOCITY_LIMITS.copy())
+def fr3_guard(speed_fraction: float = 0.9) -> JointGuard:
+    """The simulator's joint guard at the FR3's data-sheet ranges and speed limits, its speed bound
+    `speed_fraction` of them (0.9, the simulator's)."""
+    limits = (fr3.POSITION_LOWER.copy(), fr3.POSITION_UPPER.copy(), fr3.VELOCITY_LIMITS.copy())
+    return JointGuard(*limits, speed_fraction=speed_fraction)
 
 
 @dataclass

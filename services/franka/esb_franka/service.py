@@ -1,7 +1,12 @@
 """The Franka FR3 driver: the robot behind the simulator's joint interface, over Zenoh, driven through libfranka.
 
     python -m esb_franka --robot-ip IP [--mode velocity|torque] [--watchdog-cycles N] [--realtime auto|enforce|ignore]
-                         [--robot NAME] [--rt-priority N] [--connect EP,...] [--listen EP,...]
+                         [--speed-fraction F] [--robot NAME] [--rt-priority N] [--connect EP,...] [--listen EP,...]
+
+Flags (environment variable in brackets, the flag wins): --robot-ip [ESB_ROBOT_IP], --mode [ESB_MODE],
+--watchdog-cycles [ESB_SIM_WATCHDOG_CYCLES, 5], --realtime [ESB_FRANKA_REALTIME, auto: libfranka's real-time check
+ignored on a loopback address, enforced otherwise], --speed-fraction [ESB_FRANKA_SPEED_FRACTION, 0.9: the fastest
+a joint is commanded, as a fraction of its speed limit; 0.1 for first runs on a robot] (esb_franka.config).
 
 It speaks the simulator's contract (esb_simulator.service), so that the controller, the recorder, `esb` and the
 logs work unchanged: a JointState on esb/<robot>/joint_state every 3 ms of the robot's clock (every third
@@ -41,7 +46,7 @@ import zenoh
 
 from esb_franka.config import ConfigError, FrankaConfig
 from esb_franka.fci import FciError, FciLink, Measured, is_loopback
-from esb_franka.motion import STEP_S, TorqueShaper, VelocityShaper
+from esb_franka.motion import STEP_S, TorqueShaper, VelocityShaper, fr3_guard
 from esb_robots import fr3
 from esb_runtime import topics
 from esb_runtime.modes import Mode
@@ -112,8 +117,9 @@ class FrankaDriver:
             dropped_messages=0,
             guard_steps=0,
         )
-        self._velocity = VelocityShaper()
-        self._torque = TorqueShaper()
+        guard = fr3_guard(config.speed_fraction)
+        self._velocity = VelocityShaper(guard)
+        self._torque = TorqueShaper(guard)
 
     # -- the loop -----------------------------------------------------------------------------------------------
 
