@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import subprocess
 
 from esb_franka import sim_command
@@ -25,12 +26,18 @@ def _franka_sim(args: argparse.Namespace) -> int:
         flush=True,
     )
     with subprocess.Popen(command, stdin=subprocess.DEVNULL) as server:
+        # SIGTERM as Ctrl-C: the server goes with this command, not left behind serving the FCI's ports
+        signal.signal(signal.SIGTERM, lambda *_: _interrupt())
         try:
             return server.wait()
         except KeyboardInterrupt:
             server.terminate()
             server.wait(20)
             return 130
+
+
+def _interrupt() -> None:
+    raise KeyboardInterrupt
 
 
 def _recover(args: argparse.Namespace) -> int:

@@ -27,7 +27,8 @@ writeOnce) in this one thread. Faults:
   then waits for the controller's commands as at start-up.
 
 Status counters: rate_hz (libfranka cycles per wall second over the last status period), success_rate and
-success_rate_min (libfranka's control_command_success_rate, now and the least since the motion started),
+success_rate_min (libfranka's control_command_success_rate in a motion, now and the least since its first
+SUCCESS_RATE_WARMUP cycles: libfranka's figure starts at 0),
 missed_cycles (robot milliseconds without a cycle of ours), round_trip_p50_us / p99_us (a JointState published
 -> the command that answers it written to libfranka, over the last period), loop_p50_us / p99_us / max_us (the
 driver's own time per cycle: readOnce returned -> writeOnce returned), reflexes, reconnects and the watchdog's
@@ -59,6 +60,7 @@ from esb_simulator.watchdog import Setpoint, Watchdog
 SERVICE = "franka"
 CYCLE_MS = round(topics.CYCLE_S * 1000)  # libfranka cycles per JointState
 RECONNECT_S = (0.5, 5.0)  # [s] first and longest wait between two connection attempts
+SUCCESS_RATE_WARMUP = 200  # libfranka cycles of a motion before its control_command_success_rate counts
 SWITCH_INTERVAL_S = 1e-4  # [s] Python's thread switch interval in the driver (main())
 STOP_BRAKE_S = 1.0  # [s] at most, braking before a motion is ended on shutdown
 LIMITS = CommandLimits(
@@ -118,6 +120,7 @@ class FrankaDriver:
             guard_steps=0,
         )
         guard = fr3_guard(config.speed_fraction)
+        self._motion_cycles = 0  # libfranka cycles since the motion in force started (0: none)
         self._velocity = VelocityShaper(guard)
         self._torque = TorqueShaper(guard)
 
@@ -181,6 +184,7 @@ class FrankaDriver:
         self._velocity.reset(np.zeros(7))
         self._torque.reset()
         self.counters["success_rate_min"] = 1.0
+        self._motion_cycles = 0
         braking_until: float | None = None
         clock = time.perf_counter
         while True:
@@ -189,6 +193,7 @@ class FrankaDriver:
             self.last = state
             steps = max(1, round(period_s / STEP_S))
             self.counters["cycles"] += 1
+            self._motion_cycles += 1
             self.counters["missed_cycles"] += steps - 1
             self._since_s += period_s
             self._maybe_cycle(state)
@@ -196,7 +201,10 @@ class FrankaDriver:
                 wd.hold(state.q, "driver stopping")
                 braking_until = time.monotonic() + STOP_BRAKE_S
             command = self._command(state)
-            if braking_until is not None and (np.abs(command).max() < 1e-3 or time.monotonic() > braking_until):
+            at_rest = np.abs(state.dq).max() < 5e-3 and (
+                self.config.mode is Mode.TORQUE or np.abs(command).max() < 1e-3
+            )
+            if braking_until is not None and (at_rest or time.monotonic() > braking_until):
                 self.link.write(np.zeros(7), finished=True)
                 return
             self.link.write(command)
@@ -239,13 +247,15 @@ class FrankaDriver:
                 self._answer = (command.state_seq, published)
         self._serve_requests()
         self._publish_state(state, command, cycles)
-        self.counters["success_rate"] = state.success_rate
-        self.counters["success_rate_min"] = min(self.counters["success_rate_min"], state.success_rate)
+        if self._motion_cycles > SUCCESS_RATE_WARMUP:  # in a motion, past libfranka's figure's start
+            self.counters["success_rate"] = state.success_rate
+            self.counters["success_rate_min"] = min(self.counters["success_rate_min"], state.success_rate)
         self._service.status.maybe_publish(time.monotonic(), self._report)
 
     def _faulted(self, stop: threading.Event) -> None:
         """After a reflex: the robot's state published (holding, the reason) until a recover request."""
         assert self.link is not None
+        self._motion_cycles = 0
         while not stop.is_set():
             state = self.link.read()
             self.last = state
