@@ -171,7 +171,7 @@ def kill(tmp: Path) -> dict:
     answered = next(s for s in got_states if s.header.seq == last.state_seq)
     first_hold = next(s for s in got_states if s.holding and s.header.seq > last.state_seq)
     return {
-        "hold_ms": (first_hold.header.stamp - answered.header.stamp) * 1e3,
+        "hold_ms": round((first_hold.header.stamp - answered.header.stamp) * 1e3, 6),
         "hold_cycles": first_hold.header.seq - last.state_seq,
         "hold_reason": first_hold.hold_reason,
         "speed_after_2_s": float(np.abs(got_states[-1].velocity).max()),

@@ -72,6 +72,14 @@ def test_the_fr3_arm_has_the_data_sheet_s_limits_inside_the_urdf_s():
     np.testing.assert_array_equal(arm.velocity_limits, fr3.VELOCITY_LIMITS)
     np.testing.assert_array_equal(arm.torque_limits, fr3.TORQUE_LIMITS)
     assert arm.within_limits(fr3.DEFAULT_Q0)
+    np.testing.assert_array_equal(arm.armature, fr3.ARMATURE)
+
+
+def test_franka_sim_s_model_has_the_controller_s_armature():
+    from esb_franka import sim_server  # imports only mujoco, as in franka-sim's environment
+
+    assert sim_server.ARMATURE == fr3.ARMATURE
+    assert fr3.model_path() == sim_server.DEFAULT_URDF
 
 
 def test_the_speed_envelope_closes_at_each_end_of_a_range():

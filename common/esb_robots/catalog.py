@@ -158,7 +158,9 @@ def load_arm(model: str | Path = DEFAULT_MODEL, ee_frame: str | None = None, cam
         speeds = np.array(iiwa7.VELOCITY_LIMITS, float)[joints]
         arm = replace(arm, lower=-limits, upper=limits.copy(), velocity_limits=speeds)
     if name == "fr3" and arm.nv == len(fr3.JOINT_NAMES):  # the data sheet's ranges, a little inside the URDF's
-        arm = replace(arm, lower=fr3.POSITION_LOWER.copy(), upper=fr3.POSITION_UPPER.copy())
+        arm = replace(
+            arm, lower=fr3.POSITION_LOWER.copy(), upper=fr3.POSITION_UPPER.copy(), armature=np.full(7, fr3.ARMATURE)
+        )
     return arm
 
 

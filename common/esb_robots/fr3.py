@@ -31,6 +31,10 @@ TORQUE_RATE_LIMITS = np.full(7, 1000.0)  # [Nm/s]
 # The URDF's position_based_velocity_limits: deceleration a_dec [rad/s^2] and offset v_offset [rad/s] per joint.
 ENVELOPE_DECELERATION = np.array([6.0, 2.585, 3.5, 4.0, 17.0, 5.5, 17.0])
 ENVELOPE_OFFSET = np.array([0.30, 0.20, 0.20, 0.30, 0.35, 0.35, 0.35])
+# [kg m^2] the reflected motor inertia both models give each joint (the data sheet has none): franka-sim's
+# velocity servo (450 Nm s/rad on joint 1, 200 on joint 7, stepped at 1 ms) chattered and drifted on the mesh-less
+# model with 0.1 (joint 7's own inertia is 6e-7); with 0.5 it tracks a commanded velocity cleanly.
+ARMATURE = 0.5
 
 # franka-sim's start (and a common FR3 start): elbow up, flange pointing down, 0.3 m in front of the base.
 DEFAULT_Q0 = np.array([0.0, 0.0, 0.0, -1.57, 0.0, 1.57, 0.785])

@@ -8,8 +8,8 @@ not in esb-stack's: it imports only the standard library, mujoco and franka_sim.
 
 franka-sim needs an MJCF of the FR3 ($FR3_MJCF; otherwise it downloads one). It is built here, at every start,
 from the URDF esb-stack's controller uses (common/esb_robots/model/fr3.urdf), so that the two models agree: the
-URDF through MuJoCo's importer, every joint given the 0.1 kg m^2 armature the controller's model adds
-(esb_robots.catalog.DEFAULT_ARMATURE) and every geom left out of contacts (the spheres are drawing aids).
+URDF through MuJoCo's importer, every joint given the 0.5 kg m^2 armature the controller's model adds
+(esb_robots.fr3.ARMATURE) and every geom left out of contacts (the spheres are drawing aids).
 franka-sim serves its own fr3.urdf to libfranka (GetRobotModel): the same links and inertials.
 
 The server binds the FCI's fixed ports (TCP 1337, UDP state to the client) on --host only: a loopback address
@@ -27,7 +27,7 @@ from pathlib import Path
 
 import mujoco
 
-ARMATURE = 0.1  # [kg m^2] as esb_robots.catalog.DEFAULT_ARMATURE
+ARMATURE = 0.5  # [kg m^2] as esb_robots.fr3.ARMATURE (tests/test_franka_cli.py checks that they agree)
 DEFAULT_URDF = Path(__file__).resolve().parents[3] / "common" / "esb_robots" / "model" / "fr3.urdf"
 
 
