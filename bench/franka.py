@@ -11,7 +11,8 @@ Two runs, each with franka-sim on a loopback address of its own, enforcing the F
   the driver -> the command answering it written to libfranka, p50 and p99), the driver's own time per cycle,
   reflexes; and the segments as `esb log info --json` gives them (each top task's h at its segment's end);
 * kill: franka-sim, router, driver and controller as processes, the stack "p1" set; the controller is killed
-  (SIGKILL) and hold_ms is the robot time from the state its last command answered to the first holding state.
+  (SIGKILL) and hold_ms is the time from the state its last command answered to the first holding state, in
+  3 ms cycles (hold_robot_clock_ms: the same on the robot's clock).
 
 Targets (the issue's): success rate >= 0.99 median and >= 0.95 minimum, no reflex, every top task |h| <= 1e-2 at
 its segment's end, holding within 18 ms of a controller kill. franka-sim is itself a Python program pacing MuJoCo
@@ -171,7 +172,10 @@ def kill(tmp: Path) -> dict:
     answered = next(s for s in got_states if s.header.seq == last.state_seq)
     first_hold = next(s for s in got_states if s.holding and s.header.seq > last.state_seq)
     return {
-        "hold_ms": round((first_hold.header.stamp - answered.header.stamp) * 1e3, 6),
+        # the cycles from the state the last command answered to the first holding state, 3 ms each (as the
+        # simulator's test counts them), and the same on the robot's clock (cycles libfranka lost included)
+        "hold_ms": (first_hold.header.seq - last.state_seq) * topics.CYCLE_S * 1e3,
+        "hold_robot_clock_ms": round((first_hold.header.stamp - answered.header.stamp) * 1e3, 3),
         "hold_cycles": first_hold.header.seq - last.state_seq,
         "hold_reason": first_hold.hold_reason,
         "speed_after_2_s": float(np.abs(got_states[-1].velocity).max()),
