@@ -48,6 +48,7 @@ from esb_supervisor.logs.read import LogFile
 ROBOT = "fr3"
 TOP_H_TOL = 1e-2
 HOLD_MS_TARGET = 18.0
+FLOAT32_EPS = 1e-6  # libfranka's control_command_success_rate is a float32 (0.95 reads 0.9499999880)
 PY = [sys.executable, "-m"]
 
 
@@ -174,7 +175,7 @@ def kill(tmp: Path) -> dict:
     return {
         # the cycles from the state the last command answered to the first holding state, 3 ms each (as the
         # simulator's test counts them), and the same on the robot's clock (cycles libfranka lost included)
-        "hold_ms": (first_hold.header.seq - last.state_seq) * topics.CYCLE_S * 1e3,
+        "hold_ms": (first_hold.header.seq - last.state_seq) * round(topics.CYCLE_S * 1e3),
         "hold_robot_clock_ms": round((first_hold.header.stamp - answered.header.stamp) * 1e3, 3),
         "hold_cycles": first_hold.header.seq - last.state_seq,
         "hold_reason": first_hold.hold_reason,
@@ -199,8 +200,8 @@ def main() -> int:
         **run,
         **held,
         "targets": {
-            "success_rate_median_ge_0.99": rate["median"] >= 0.99,
-            "success_rate_min_ge_0.95": rate["min"] >= 0.95,
+            "success_rate_median_ge_0.99": rate["median"] >= 0.99 - FLOAT32_EPS,
+            "success_rate_min_ge_0.95": rate["min"] >= 0.95 - FLOAT32_EPS,
             "no_reflex": run["reflexes"] == 0,
             "top_tasks_within_1e-2": run["top_tasks_reached"],
             "hold_within_18_ms": held["hold_ms"] <= HOLD_MS_TARGET,

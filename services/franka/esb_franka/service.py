@@ -10,10 +10,11 @@ a joint is commanded, as a fraction of its speed limit; 0.1 for first runs on a 
 
 It speaks the simulator's contract (esb_simulator.service), so that the controller, the recorder, `esb` and the
 logs work unchanged: a JointState on esb/<robot>/joint_state every 3 ms of the robot's clock (every third
-libfranka cycle; header.stamp is the robot's time [s]), the JointCommands on esb/<robot>/joint_command through
-the simulator's command check and watchdog (esb_simulator.watchdog) at the FR3's limits, the requests "hold",
-"rearm" and "recover" on esb/<robot>/simulator/request (so that `esb sim hold|rearm` work as they are), its
-esb.ServiceStatus on esb/<robot>/status/franka and the liveliness token esb/<robot>/alive/franka.
+libfranka cycle; header.stamp is the robot's time [s]), the JointCommands on esb/<robot>/joint_command, taken in
+the millisecond they arrive, through the simulator's command check and watchdog (esb_simulator.watchdog) at the
+FR3's limits, the requests "hold", "rearm" and "recover" on esb/<robot>/simulator/request (so that `esb sim
+hold|rearm` work as they are), its esb.ServiceStatus on esb/<robot>/status/franka and the liveliness token
+esb/<robot>/alive/franka.
 
 Between two JointStates it runs libfranka's 1 kHz loop (readOnce, the motion shaping of esb_franka.motion,
 writeOnce) in this one thread. Faults:
@@ -97,6 +98,7 @@ class FrankaDriver:
         self._published_ms = 0  # the robot's clock [ms] of the latest JointState
         self.last: Measured | None = None
         self._since_s = 0.0  # [s] since the setpoint in force was taken
+        self._cycle_command: pb.JointCommand | None = None  # the last command taken since the last JointState
         self._published: dict[int, int] = {}  # state seq -> its publication wall_ns
         self._answer: tuple[int, int] | None = None  # (state_seq, its publication wall_ns) to time when written
         self._arrived: tuple[pb.JointCommand, int] | None = None
@@ -222,9 +224,13 @@ class FrankaDriver:
         return self._velocity.step(setpoint, state.q, self._since_s)
 
     def _maybe_cycle(self, state: Measured) -> None:
-        """A cycle when 3 ms of the robot's clock have passed since the last JointState. Its seq counts the
-        cycles of the robot's clock, so that seq and stamp advance together (3 ms a seq) as the simulator's do:
-        where libfranka lost cycles, the seqs of the states not published are skipped."""
+        """Every millisecond: a command that came is taken at once (it is applied in this cycle's write). A cycle
+        when 3 ms of the robot's clock have passed since the last JointState; its seq counts the cycles of the
+        robot's clock, so that seq and stamp advance together (3 ms a seq) as the simulator's do: where
+        libfranka lost cycles, the seqs of the states not published are skipped."""
+        command = self._poll_command()
+        if command is not None:
+            self._take(state, command)
         now_ms = round(state.time_s * 1000)
         if self._t0_ms is None:
             self._t0_ms = self._published_ms = now_ms - CYCLE_MS
@@ -233,18 +239,23 @@ class FrankaDriver:
             self._published_ms += due * CYCLE_MS
             self._cycle(state, due)
 
-    def _cycle(self, state: Measured, cycles: int) -> None:
-        """Every 3 ms of the robot's clock: the newest command through the watchdog, the requests, a JointState
-        (`cycles` 3 ms cycles after the last one)."""
-        command = self._poll_command()
+    def _take(self, state: Measured, command: pb.JointCommand) -> None:
+        """The command through the watchdog (checked against the latest JointState's seq)."""
         wd = self.watchdog
         taken = wd.last_command_seq
         wd.step(self.seq, state.q, command)
-        if command is not None and wd.last_command_seq != taken:
+        self._cycle_command = command
+        if wd.last_command_seq != taken:
             self._since_s = 0.0
             published = self._published.get(command.state_seq)
             if published is not None:
                 self._answer = (command.state_seq, published)
+
+    def _cycle(self, state: Measured, cycles: int) -> None:
+        """Every 3 ms of the robot's clock: the watchdog's timeout, the requests, a JointState (`cycles` 3 ms
+        cycles after the last one)."""
+        self.watchdog.step(self.seq, state.q, None)
+        command, self._cycle_command = self._cycle_command, None
         self._serve_requests()
         self._publish_state(state, command, cycles)
         if self._motion_cycles > SUCCESS_RATE_WARMUP:  # in a motion, past libfranka's figure's start
