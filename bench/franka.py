@@ -1,6 +1,6 @@
 """The FR3 driver over franka-sim (issue 24): how fast its loop runs and how it holds.
 
-    python bench/franka.py [--out results/franka.json] [--rt-priority N]
+    .venv/bin/python bench/franka.py [--out results/franka.json] [--rt-priority N]
 
 Two runs, each with franka-sim on a loopback address of its own, enforcing the FCI's communication constraints
 (20 lost commands in a row end the motion with a reflex, as on the robot):
