@@ -157,8 +157,9 @@ class FrankaDriver:
             self.last = self.link.read()
         except FciError as fault:
             self.link = None
+            if fault.reason != self.disconnected:  # once per reason, not at every attempt
+                self._say(f"cannot reach the robot at {self.config.robot_ip}: {fault.reason}; retrying")
             self.disconnected = fault.reason
-            self._say(f"cannot reach the robot at {self.config.robot_ip}: {fault.reason}; retrying")
             return False
         if self.counters["cycles"]:  # a reconnection: the robot stopped meanwhile, start over as at start-up
             self.counters["reconnects"] += 1
