@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from esb_robots import iiwa7 as iiwa
+from esb_runtime.fri import IIWA7_GUARD, guarded_torque
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
-from esb_simulator.fri import IIWA7_GUARD, guarded_torque
+from esb_runtime.watchdog import Setpoint, Watchdog, WatchdogState
 from esb_simulator.physics import Simulation
 from esb_simulator.robot import SimulatedRobot
-from esb_simulator.watchdog import Setpoint, Watchdog, WatchdogState
 
 L, V, T = iiwa.POSITION_LIMITS, iiwa.VELOCITY_LIMITS, iiwa.TORQUE_LIMITS
 Q0 = np.linspace(-0.3, 0.3, 7)
@@ -29,7 +29,7 @@ def velocity_command(state_seq: int, seq: int = 1, mode: str = "") -> pb.JointCo
     return msg
 
 
-# --- the mode contract (esb_simulator.watchdog) -------------------------------------------------------------
+# --- the mode contract (esb_runtime.watchdog) -------------------------------------------------------------
 def test_a_torque_command_runs_the_torque_robot_and_carries_its_torque():
     wd = Watchdog(Q0, mode=Mode.TORQUE)
     setpoint = wd.step(1, Q0, torque_command(1, 2.5))

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
+from esb_runtime.fri import FriGains, fri_torque
 from esb_runtime.msgs import esb_pb2 as pb
-from esb_simulator.fri import FriGains, fri_torque
-from esb_simulator.watchdog import Watchdog, WatchdogState
+from esb_runtime.watchdog import Watchdog, WatchdogState
 
 Q0 = np.linspace(-0.3, 0.3, 7)
 

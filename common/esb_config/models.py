@@ -99,6 +99,26 @@ class SimulatorSettings(Section):
     )
 
 
+class FrankaSettings(Section):
+    """The Franka FR3 driver (esb_franka, `driver: franka`): the robot's address and how carefully it is driven."""
+
+    ip: str | None = Field(
+        default=None, min_length=1, description="the FR3's (or franka-sim's) address; required with driver franka"
+    )
+    realtime: Literal["auto", "enforce", "ignore"] = Field(
+        default="auto",
+        description="libfranka's real-time check: enforce (a real-time kernel is required), ignore, or auto "
+        "(ignore for a loopback address, franka-sim; enforce otherwise)",
+    )
+    speed_fraction: float = Field(
+        default=0.9,
+        gt=0,
+        le=0.9,
+        allow_inf_nan=False,
+        description="no joint is commanded faster than this fraction of its speed limit (first runs: 0.1)",
+    )
+
+
 class CameraSettings(Section):
     """The wrist camera the simulator renders; off: no images and no vision, the tag's true pose instead."""
 
@@ -132,7 +152,10 @@ class Robot(Section):
     camera_frame: str | None = Field(
         default=None, description="the frame the wrist camera is fixed to (default: the EE)"
     )
-    driver: Literal["simulator"] = Field(default="simulator", description="what moves the arm (a real driver: later)")
+    driver: Literal["simulator", "franka"] = Field(
+        default="simulator",
+        description="what moves the arm: esb-stack's simulator, or franka: a Franka FR3 (esb_franka, docs/franka.md)",
+    )
     host: Name = Field(default="local", description="the host (hosts[].name) its services run on")
     start_pose: list[Annotated[float, Field(allow_inf_nan=False)]] | None = Field(
         default=None, min_length=1, description="start configuration [rad]; None: the arm's own"
@@ -145,6 +168,7 @@ class Robot(Section):
     controller: ControllerSettings = Field(default_factory=ControllerSettings)
     simulator: SimulatorSettings = Field(default_factory=SimulatorSettings)
     vision: VisionSettings = Field(default_factory=VisionSettings)
+    franka: FrankaSettings = Field(default_factory=FrankaSettings)
 
 
 class RecorderSettings(Section):
@@ -234,6 +258,8 @@ class System(Section):
             for i, r in enumerate(self.robots)
             if r.controller.tag_source == "vision" and not r.camera.enabled
         ]
+        for i, r in enumerate(self.robots):
+            problems += _driver_problems(f"robots[{i}]", r, self.run.lockstep)
         names = [r.name for r in self.robots]
         problems += [f"robots[{i}].name: a second robot of that name, got {n!r}" for i, n in _repeats(names)]
         if problems:
@@ -248,6 +274,23 @@ class System(Section):
             if robot.name == name:
                 return robot
         raise KeyError(f"no robot {name!r} in the system (robots: {', '.join(str(r.name) for r in self.robots)})")
+
+
+def _driver_problems(path: str, robot: Robot, lockstep: bool) -> list[str]:
+    """What a robot's driver needs of the rest: the FR3 driver an address, the fr3 model and no lockstep."""
+    if robot.driver != "franka":
+        return []
+    problems = []
+    if robot.franka.ip is None:
+        problems.append(f"{path}.franka.ip: driver franka needs the robot's address (franka-sim: 127.0.0.1)")
+    if robot.model != "fr3":
+        problems.append(f"{path}.model: driver franka drives a Franka FR3: must be 'fr3', got {robot.model!r}")
+    if lockstep:
+        problems.append(
+            f"run.lockstep: steps esb-stack's simulator; driver franka ({path}) runs on the robot's clock: "
+            "must be false, got true"
+        )
+    return problems
 
 
 def _repeats(names: Sequence[str | None]) -> list[tuple[int, str | None]]:

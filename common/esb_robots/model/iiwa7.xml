@@ -7,7 +7,7 @@
   Joint ranges = esb_robots.iiwa7.POSITION_LIMITS (KUKA data sheet). In the simulator they are the mechanical
   end stop: stiff (solreflimit 2 ms, MuJoCo's stiffest stable time constant at the 1 ms step; a joint driven
   into it at full torque gives way by about 0.2 deg, against 1.6 deg with MuJoCo's default 20 ms). The joint
-  guard of esb_simulator/fri.py stops every joint 1 deg before it, so it is only the last line.
+  guard of common/esb_runtime/fri.py stops every joint 1 deg before it, so it is only the last line.
   armature = reflected motor inertia; pinocchio reads it into model.armature (tests/test_sim_model.py).
   Loaded by pinocchio.buildModelFromMJCF (controller) and included by scene.xml (simulator).
 -->

@@ -6,7 +6,7 @@ No Zenoh here, so the safety rules are testable on their own:
   ``max_tracking_error`` of the measured q; it is re-synchronised to the measured q at start-up,
   after a jump in the stamps, while the simulator holds and after the controller's own hold, so a
   resumed robot never jumps. The simulator's holds for missing or late commands, and the hold this
-  controller asks for, clear themselves with the next good command (esb_simulator.watchdog), so the
+  controller asks for, clear themselves with the next good command (esb_runtime.watchdog), so the
   controller never re-arms the simulator: only an operator does, for the hold an operator asked for.
 * NaN/inf in the state or in a tag measurement: refuse to command motion (hold=True with the
   reason, q_d frozen) until the data are finite again.

@@ -10,11 +10,11 @@ import numpy as np
 
 from esb_robots.arm import Arm
 from esb_robots.catalog import load_arm
+from esb_runtime.command_check import CommandLimits
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
-from esb_simulator.command_check import CommandLimits
+from esb_runtime.watchdog import DEFAULT_TIMEOUT_CYCLES, Watchdog
 from esb_simulator.physics import Simulation, Snapshot
-from esb_simulator.watchdog import DEFAULT_TIMEOUT_CYCLES, Watchdog
 
 
 class SimulatedRobot:

@@ -15,7 +15,7 @@ overrides its value:
   --true-tag             no camera: publish the tag's true pose in the camera frame at the camera rate on
                          simulator/tag instead (esb_simulator.true_tag) (camera.enabled false)
   --mode MODE            velocity (eq. 55) or torque (the command's torque on top of gravity compensation,
-                         esb_simulator.fri); a command of the other mode is refused and the robot holds (mode)
+                         esb_runtime.fri); a command of the other mode is refused and the robot holds (mode)
   --watchdog-cycles N    hold after N cycles without a fresh command (simulator.watchdog_cycles)
   --q0 Q1,...,Q7         start configuration [rad] (start_pose; default: the arm's own)
   --until SECONDS        stop by itself at this simulation time
@@ -362,7 +362,7 @@ class SimulatorService:
             self.counters["dropped_messages"] += 1
             return pb.Reply(ok=False, error="request is not an esb.Request")
         wd = self.robot.watchdog
-        if request.command == "rearm":  # idempotent: afterwards no hold is in force (esb_simulator.watchdog)
+        if request.command == "rearm":  # idempotent: afterwards no hold is in force (esb_runtime.watchdog)
             released = wd.rearm()
             return pb.Reply(ok=True, result=json.dumps({"state": wd.state.value, "released": released}))
         if request.command == "hold":

@@ -4,7 +4,7 @@ Every esb.JointCommand names ``state_seq``, the esb.JointState it answers. Once 
 simulator calls :meth:`Watchdog.step` with the seq of the latest published state, the measured q and
 the command received since the last cycle (or None); it returns the setpoint (u, q_d) to track.
 
-Every command first passes the robot's check (esb_simulator.command_check): fresh (it answers one of
+Every command first passes the robot's check (esb_runtime.command_check): fresh (it answers one of
 the last N states, none newer, none older than the command in force), and unless it asks to hold, 7
 finite entries each, q_d within the position limits and u within the velocity limits. A command that
 fails is *rejected*: counted (``rejected_commands``), its reason kept (``last_rejection``), and dropped;
@@ -50,9 +50,9 @@ from enum import Enum
 
 import numpy as np
 
+from esb_runtime.command_check import IIWA7_LIMITS, CommandLimits, command_problem
 from esb_runtime.modes import Mode, command_mode
 from esb_runtime.msgs import esb_pb2 as pb
-from esb_simulator.command_check import IIWA7_LIMITS, CommandLimits, command_problem
 
 DEFAULT_TIMEOUT_CYCLES = 5
 
