@@ -1,12 +1,12 @@
-"""The robot's own check of a joint command (esb_simulator.command_check): freshness, shape, the robot's limits."""
+"""The robot's own check of a joint command (esb_runtime.command_check): freshness, shape, the robot's limits."""
 
 import numpy as np
 import pytest
 
 from esb_robots import iiwa7 as iiwa
 from esb_robots.catalog import load_arm
+from esb_runtime.command_check import IIWA7_LIMITS, CommandLimits, command_problem
 from esb_runtime.msgs import esb_pb2 as pb
-from esb_simulator.command_check import IIWA7_LIMITS, CommandLimits, command_problem
 
 CONTROLLER_LIMITS = np.deg2rad([165, 115, 165, 115, 165, 115, 165])  # the paper scenario's joint_limits task
 

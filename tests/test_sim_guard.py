@@ -1,4 +1,4 @@
-"""The robot protects itself in the physics: the joint guard around eq. 55 (esb_simulator.fri) keeps every joint
+"""The robot protects itself in the physics: the joint guard around eq. 55 (esb_runtime.fri) keeps every joint
 inside its position and speed limits whatever setpoint it is given, and changes nothing for the commands the
 controller sends."""
 
@@ -9,11 +9,11 @@ import esb_simulator.physics as physics
 from esb_robots import iiwa7 as iiwa
 from esb_robots.catalog import load_arm
 from esb_robots.mujoco_scene import scene_model
+from esb_runtime.fri import IIWA7_GUARD, fri_torque, guarded_fri_torque
 from esb_runtime.msgs import esb_pb2 as pb
-from esb_simulator.fri import IIWA7_GUARD, fri_torque, guarded_fri_torque
+from esb_runtime.watchdog import Setpoint
 from esb_simulator.physics import CYCLE_S, Simulation
 from esb_simulator.robot import SimulatedRobot
-from esb_simulator.watchdog import Setpoint
 
 L, V, T = iiwa.POSITION_LIMITS, iiwa.VELOCITY_LIMITS, iiwa.TORQUE_LIMITS
 

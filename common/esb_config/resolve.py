@@ -4,7 +4,8 @@ and `esb up` runs them.
 * a robot's name: its model's key (iiwa7: iiwa; a description file: the file's stem);
 * a robot's scenario: its model's own (iiwa7: paper); a description file has none (None: `esb up` says so);
 * run.rt_priority: DEFAULT_RT_PRIORITY in real time, 0 in lockstep (no deadline to keep);
-* a controller's tag_source: vision with the camera on, else the simulator's true pose.
+* a controller's tag_source: vision with the camera on, else the simulator's true pose;
+* driver franka: no camera (the FR3 driver renders none), so the tag's true pose.
 """
 
 from __future__ import annotations
@@ -33,6 +34,8 @@ def _robot(robot: Robot) -> dict:
         data["name"] = shipped.robot_key if shipped is not None else Path(robot.model).stem or "robot"
     if robot.scenario is None and shipped is not None:
         data["scenario"] = shipped.default_scenario
+    if robot.driver == "franka":
+        data["camera"]["enabled"] = False
     if robot.controller.tag_source is None:
-        data["controller"]["tag_source"] = "vision" if robot.camera.enabled else "simulator"
+        data["controller"]["tag_source"] = "vision" if data["camera"]["enabled"] else "simulator"
     return data

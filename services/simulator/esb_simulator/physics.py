@@ -10,9 +10,9 @@ import numpy as np
 from esb_robots.arm import Arm
 from esb_robots.catalog import load_arm
 from esb_robots.mujoco_scene import scene_model
+from esb_runtime.fri import PAPER_GAINS, FriGains, JointGuard, guarded_fri_torque, guarded_torque
 from esb_runtime.topics import CYCLE_S
-from esb_simulator.fri import PAPER_GAINS, FriGains, JointGuard, guarded_fri_torque, guarded_torque
-from esb_simulator.watchdog import Setpoint
+from esb_runtime.watchdog import Setpoint
 
 
 @dataclass(frozen=True)
@@ -45,7 +45,7 @@ class Simulation:
         self.gains = gains
         self.guard = guard or JointGuard.for_arm(self.arm)
         self.torque_limits = np.array(self.arm.torque_limits, float)
-        self.guard_steps = 0  # physics steps in which the joint guard acted (esb_simulator.fri)
+        self.guard_steps = 0  # physics steps in which the joint guard acted (esb_runtime.fri)
         self._base = int(self.model.body_rootid[self.model.jnt_bodyid[0]])  # the arm's base, a child of the world
         self._jac = np.zeros((3, self.model.nv))
         # Read once: each attribute access through the bindings builds a new array object, every physics step.

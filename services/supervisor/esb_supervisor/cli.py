@@ -14,6 +14,7 @@ COMMAND_MODULES = (
     "esb_supervisor.logs.cli",
     "esb_supervisor.models_cli",
     "esb_supervisor.config_cli",
+    "esb_supervisor.franka_cli",
 )
 
 

@@ -44,6 +44,7 @@ from esb_supervisor import client, scenario, secure, supervision
 from esb_supervisor.cli import CliError
 from esb_supervisor.player import ScenarioPlayer
 
+DRIVERS = ("simulator", "franka")  # robots[].driver (esb_config.models.Robot)
 STARTUP_TIMEOUT_S = 60.0  # the simulator builds its model and renderer before it is alive
 STOP_STEPS = ((signal.SIGINT, 5.0), (signal.SIGTERM, 3.0), (signal.SIGKILL, 2.0))
 TAIL_LINES = 20
@@ -104,7 +105,11 @@ def service_commands(opts: UpOptions) -> dict[str, list[str]]:
         commands["recorder"] = [*py, "esb_recorder", *section, "--attach", str(opts.scenario), *log]
     # The 3 ms loops preempt camera, vision, recorder and router (esb_runtime.realtime); the simulator,
     # standing in for the robot, one level above the controller (run.rt_priority, read by each).
-    commands["simulator"] = [*py, "esb_simulator", *section]
+    # The robot side (robots[].driver): esb-stack's simulator, or in its place the FR3 driver (esb_franka).
+    if opts.robot_section.driver == "franka":
+        commands["franka"] = [*py, "esb_franka", *section]
+    else:
+        commands["simulator"] = [*py, "esb_simulator", *section]
     if opts.camera:
         commands["vision"] = [*py, "esb_vision", *section]
     # The scenario's safety section (the robot's hard limits) is the controller's start-up configuration
@@ -510,6 +515,17 @@ def register(parser: argparse.ArgumentParser) -> None:
         "(fresh credentials per run in a private folder, removed at exit; the services "
         "are clients of the router) (network.secure)",
     )
+    parser.add_argument(
+        "--driver",
+        choices=DRIVERS,
+        help="the robot side: esb-stack's simulator, or franka: a Franka FR3 through libfranka (esb_franka; "
+        "with --model fr3 and --robot-ip; docs/franka.md) (robots[0].driver; default simulator)",
+    )
+    parser.add_argument(
+        "--robot-ip",
+        metavar="IP",
+        help="the FR3's address, for --driver franka (robots[0].franka.ip; franka-sim: 127.0.0.1)",
+    )
     parser.add_argument("--dry-run", action="store_true", help="print the command lines and exit")
 
 
@@ -531,10 +547,14 @@ def flag_overrides(args: argparse.Namespace, base: Robot) -> dict[str, object]:
         ("scenario", r + "scenario"),
         ("mode", r + "mode"),
         ("controller", r + "controller.kind"),
+        ("driver", r + "driver"),
+        ("robot_ip", r + "franka.ip"),
     )
     for flag, path in pairs:
         if getattr(args, flag, None) is not None:
             changes[path] = getattr(args, flag)
+    if getattr(args, "robot_ip", None) and changes.get(r + "driver", base.driver) != "franka":
+        raise CliError("--robot-ip is for --driver franka (the simulator has no address)")
     if args.lockstep and args.rt_priority is None:
         changes["run.rt_priority"] = None  # lockstep needs no deadline: 0 (esb_config.resolve)
     if args.scenario is not None and args.model is None:
@@ -577,6 +597,8 @@ def system_of(args: argparse.Namespace) -> System:
             raise CliError(f"{args.file}: esb up runs one robot today; the file has {len(system.robots)} ({names})")
         return resolve(override(system, flag_overrides(args, system.robots[0])))
     except SystemFileError as exc:
+        if len(exc.problems) == 1:  # one line: the problem with its path
+            raise CliError(str(exc)) from None
         raise CliError(f"{len(exc.problems)} problem(s) in the system:\n{exc}") from None
 
 

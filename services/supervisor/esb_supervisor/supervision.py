@@ -38,6 +38,8 @@ CONSEQUENCES = {
     "controller": "the simulator holds the robot meanwhile; the restarted controller's first commands resume it, "
     "and it gets the scenario's tasks and current stack again",
     "simulator": "the simulated robot starts over from its initial state and the simulation clock from 0",
+    "franka": "the FR3 stops meanwhile (a reflex without commands); the restarted driver reconnects, and a fault "
+    "in force waits for `esb robot recover`",
     "recorder": "recording continues in a new file",
     "router": "the services' data flows peer to peer meanwhile",
     "vision": "the controller suspends the vision task meanwhile",

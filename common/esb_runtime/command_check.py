@@ -1,5 +1,5 @@
 """What the robot accepts as a joint command: the check every esb.JointCommand passes before the watchdog
-takes it (esb_simulator.watchdog), independent of the controller.
+takes it (esb_runtime.watchdog), independent of the controller.
 
 A command is refused, and never applied, when it
 * answers no recent state: ``state_seq`` is 0 (none), newer than the latest published state (e.g. 2^63,
@@ -10,7 +10,7 @@ A command is refused, and never applied, when it
 * in torque mode (unless it asks to hold): a torque of the wrong length, NaN or inf in it, or a torque beyond
   a joint's torque limit (the command is added to gravity compensation; the sum is clipped to the limit too).
 
-A command of the other mode is refused by the watchdog before this check (esb_simulator.watchdog).
+A command of the other mode is refused by the watchdog before this check (esb_runtime.watchdog).
 
 A command with ``hold`` set only has to be fresh: it asks for less than any motion command.
 
