@@ -21,8 +21,8 @@ from esb_controller.lockstep_tags import LockstepTags
 from esb_controller.requests import RequestHandler
 from esb_controller.service import build_controller
 from esb_runtime import decode, topics
+from esb_runtime.command_check import command_problem
 from esb_runtime.msgs import esb_pb2 as pb
-from esb_simulator.command_check import command_problem
 from esb_supervisor.scenario import SCENARIO_DIR
 from esb_vision.frames import decode_calibration, decode_image, intrinsics_from_calibration
 

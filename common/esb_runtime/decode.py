@@ -12,7 +12,7 @@ with a short ``reason`` (the counter's name) and a one-line ``detail``; nothing 
 :func:`parse_request` does the same for the esb.Request payload of a query.
 
 What is left to the consumers is domain logic, not decoding: the robot's command check
-(esb_simulator.command_check: NaN or inf in u and q_d, wrong lengths, limits, stale state_seq) refuses a
+(esb_runtime.command_check: NaN or inf in u and q_d, wrong lengths, limits, stale state_seq) refuses a
 command as the robot would and counts it as rejected_commands, so joint_command's validator only checks
 its header and mode here; the camera image's encoding and size against the calibration, and whether the
 calibration's K and D make a camera, are vision's (esb_vision.frames, counted as dropped.<topic>.unusable).
@@ -117,7 +117,7 @@ def _joint_state(msg: pb.JointState, joints: int | None) -> None:
 
 
 def _joint_command(msg: pb.JointCommand, joints: int | None) -> None:
-    # u, q_d and torque are the robot's command check (esb_simulator.command_check): see the module docstring
+    # u, q_d and torque are the robot's command check (esb_runtime.command_check): see the module docstring
     name = topics.JOINT_COMMAND.name
     _header(name, msg.header)
     _known(name, "mode", msg.mode, ("", *MODES))
