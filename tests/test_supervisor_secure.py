@@ -227,3 +227,14 @@ def test_secure_up_runs_the_short_scenario_and_refuses_the_others(tmp_path):
     ):
         assert key in channels, (key, sorted(channels))
     assert forged == []
+
+
+def test_gen_credentials_runs_without_the_esb_packages(tmp_path):
+    """docker/gen_credentials.py is run with the host's python3 before any install: the standard library only
+    (`-S`: no site-packages, so no esb package is importable)."""
+    script = Path(__file__).resolve().parent.parent / "docker" / "gen_credentials.py"
+    done = subprocess.run(
+        [sys.executable, "-S", str(script), "--dir", str(tmp_path / "secrets")], capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "secrets" / "router" / "zenoh.json5").is_file()

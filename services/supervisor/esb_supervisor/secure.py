@@ -46,7 +46,6 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from esb_runtime.session import CREDENTIALS_ENV
 
 SERVICES = ("simulator", "vision", "controller", "recorder", "supervisor")
 DOCKER_LISTEN = "tcp/0.0.0.0:7447"
@@ -234,6 +233,9 @@ def load(path: Path) -> dict:
 def client_env(folder: Path, service: str) -> dict[str, str]:
     """The environment that makes `service` (or "router") use its credentials under `folder`: its config
     file, which also makes a service a client (every message through the router, which enforces the ACL)."""
+    # Imported here: docker/gen_credentials.py runs this module on a host without the esb packages installed.
+    from esb_runtime.session import CREDENTIALS_ENV
+
     return {CREDENTIALS_ENV: str(config_path(folder, service))}
 
 
