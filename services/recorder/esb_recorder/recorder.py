@@ -93,10 +93,14 @@ class Recorder:
             self._writer_error = exc
 
     def _write(self, sample: zenoh.Sample) -> None:
+        attachment = sample.attachment.to_bytes() if sample.attachment is not None else None
+        self.write(str(sample.key_expr), sample.payload.to_bytes(), attachment)
+
+    def write(self, key: str, payload: bytes, attachment: bytes | None) -> None:
+        """Record one sample as published on `key` (the camera's images as ImageStorage stores them)."""
         # the log time is when the writer takes the sample: its arrival, within IDLE_SLEEP_S, while it keeps up
         receive_ns = time.time_ns()
-        key, payload, message = str(sample.key_expr), sample.payload.to_bytes(), None
-        attachment = sample.attachment.to_bytes() if sample.attachment is not None else None
+        message = None
         images = self.config.images
         if images.handles(key):
             stored = images.store(payload)
@@ -119,6 +123,15 @@ class Recorder:
 
     def _status(self, state: str) -> Status:
         return Status(state, str(self.config.path), self.counters())
+
+    def begin(self) -> None:
+        """Write the run's metadata and attachments (before the first sample; run() does it itself)."""
+        self._write_run_metadata()
+
+    def end(self) -> None:
+        """Write the recording's summary and finish the file (after the last sample; run() does it itself)."""
+        self._write_summary_metadata()
+        self.sink.finish()
 
     def _write_run_metadata(self) -> None:
         self.sink.add_metadata(

@@ -553,6 +553,12 @@ def register(parser: argparse.ArgumentParser) -> None:
         "(fresh credentials per run in a private folder, removed at exit; the services "
         "are clients of the router)",
     )
+    parser.add_argument(
+        "--in-process",
+        action="store_true",
+        help="every service in this one process, stepped as in --lockstep (the same recording, bit for bit, "
+        "and several times faster; no Zenoh: nothing to connect to while it runs; esb_inprocess)",
+    )
     parser.add_argument("--dry-run", action="store_true", help="print the command lines and exit")
 
 
@@ -654,6 +660,10 @@ def run_up(args: argparse.Namespace) -> int:
             f"from the simulator ({topics.TRUE_TAG.key(opts.robot)})",
             flush=True,
         )
+    if args.in_process:
+        from esb_inprocess.up import up as up_in_process  # the one place that composes the services' cycles
+
+        return up_in_process(dataclasses.replace(opts, lockstep=True, secure=Path() if args.secure else None), sc)
     if not args.secure:
         return up(opts, sc)
     with secure.LocalCredentials(opts.router) as credentials:

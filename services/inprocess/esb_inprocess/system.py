@@ -1,0 +1,216 @@
+"""The whole system in one process: simulator, camera and vision, controller, scenario player and recorder.
+
+The same blocks a lockstep `esb up` runs as processes, configured from the very command lines the launcher gives
+them (esb_supervisor.launcher.service_commands), stepped in the order the lockstep handshake imposes on them:
+
+1. the controller holds its safety section (--safety); the player adds the scenario's tasks and sends its whole
+   timeline ahead (stack.set with "at"), as esb_supervisor.player.ScenarioPlayer does before the simulator starts;
+2. the simulator publishes its first state (seq 1, t = 0);
+3. per cycle: the controller answers the latest state (the tag detections due, the stack changes due, the step),
+   then the frame taken of that state, if any, goes through the camera, vision and into the controller's
+   lockstep_tags (or the true tag does, without the camera); the simulator steps with the command;
+4. until the simulation time reaches `until` [s]; the recorder then writes each block's ServiceStatus and closes.
+
+Every message between blocks is a payload on the Wire (esb_inprocess.wire): serialised and parsed as over Zenoh.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from esb_controller.config import ControllerServiceConfig
+from esb_inprocess.controller import ControllerBlock
+from esb_inprocess.simulator import SimulatorBlock
+from esb_inprocess.vision import VisionBlock
+from esb_inprocess.wire import Wire, decode
+from esb_recorder.images import ImageStorage
+from esb_recorder.recorder import Recorder, RecorderConfig
+from esb_runtime import topics
+from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.service import Status
+from esb_runtime.topics import DecodeError
+from esb_simulator.service import ConfigError, SimulatorConfig
+from esb_supervisor import scenario
+from esb_supervisor.launcher import UpOptions, service_commands
+from esb_vision.config import VisionConfig
+
+
+class InProcessError(ValueError):
+    """A configuration the in-process system cannot run; the message says which and what to do."""
+
+
+@dataclass(frozen=True)
+class RunResult:
+    sim_s: float  # simulation time reached [s]
+    wall_s: float  # wall time of the cycles [s] (set-up excluded)
+    setup_s: float  # wall time building the blocks and playing the scenario's requests [s]
+    cycles: int
+    rejected: tuple[scenario.StackChange, ...]  # stack changes the controller refused
+
+    @property
+    def speed(self) -> float:
+        """Simulation seconds per wall second of the cycles."""
+        return self.sim_s / self.wall_s if self.wall_s > 0 else float("inf")
+
+
+def _argv(command: list[str]) -> list[str]:
+    """The flags of a service's command line ([python, -m, module, *flags])."""
+    return command[3:]
+
+
+def _arm_flags(opts: UpOptions) -> list[str]:
+    """What the launcher hands every service through the environment (ESB_MODEL and the frames), as flags."""
+    flags = ["--model", opts.model]
+    for flag, value in (("--ee-frame", opts.ee_frame), ("--camera-frame", opts.camera_frame)):
+        if value:
+            flags += [flag, value]
+    return flags
+
+
+class InProcessSystem:
+    """The blocks of one lockstep run of `sc` with `opts` (UpOptions of `esb up`); `controller_flags` are added to
+    the controller's command line (esb sweep's weights: --kappa 1e2, ...)."""
+
+    def __init__(
+        self,
+        opts: UpOptions,
+        sc: scenario.Scenario,
+        controller_flags: Sequence[str] = (),
+        emit: Callable[[str], None] = print,
+        images: ImageStorage | None = None,
+    ) -> None:
+        if opts.secure is not None or opts.foxglove:
+            raise InProcessError("it runs no Zenoh session: --secure and --foxglove need `esb up`'s processes")
+        started = time.perf_counter()
+        self.opts = opts = dataclasses.replace(opts, lockstep=True)
+        self.sc = sc
+        self.emit = emit
+        commands = service_commands(opts)
+        arm = _arm_flags(opts)
+        try:
+            sim_config = SimulatorConfig.from_args([*_argv(commands["simulator"]), *arm])
+        except ConfigError as exc:
+            raise InProcessError(f"simulator: {exc}") from None
+        ctrl_config = ControllerServiceConfig.from_args([*_argv(commands["controller"]), *arm, *controller_flags])
+        if opts.log is not None and opts.log.exists():
+            raise InProcessError(f"{opts.log} already exists; choose another --log file")
+        self.wire = wire = Wire(opts.robot)
+        self.controller = ControllerBlock(ctrl_config, wire)
+        self.vision: VisionBlock | None = None
+        if "vision" in commands:
+            self.vision = VisionBlock(VisionConfig.from_args(_argv(commands["vision"])), wire)
+            wire.route(topics.CAMERA_CALIBRATION, self.vision.on_calibration)
+            wire.route(topics.CAMERA_IMAGE, self.vision.on_image)
+        tag_topic = topics.TRUE_TAG if ctrl_config.tag_source == "simulator" else topics.TAG_DETECTION
+        wire.route(tag_topic, self.controller.on_tag)
+        self.simulator = SimulatorBlock(sim_config, wire)  # its renderer before the log: no GL, no file
+        self.recorder: Recorder | None = None
+        if opts.log is not None:
+            self.recorder = Recorder(
+                RecorderConfig(
+                    path=opts.log,
+                    robot=opts.robot,
+                    attachments=[opts.scenario],
+                    command_line=list(sys.argv),
+                    images=images or ImageStorage(),
+                    model=opts.model,
+                )
+            )
+            self.recorder.begin()
+            wire.sink = self.recorder
+        self.rejected: list[scenario.StackChange] = []
+        self._play_requests()  # the tasks' events are the recording's first messages, as in `esb up`
+        self._cursor = scenario.TimelineCursor(sc.timeline)
+        self._closed = False
+        self.setup_s = time.perf_counter() - started
+
+    # --- the scenario player's requests --------------------------------------------------------
+    def _request(self, command: str, argument: str = "") -> pb.Reply:
+        payload = self.controller.request(pb.Request(command=command, argument=argument).SerializeToString())
+        return pb.Reply.FromString(payload)
+
+    def _command(self, command: str, argument: str = "") -> object:
+        reply = self._request(command, argument)
+        if not reply.ok:
+            raise InProcessError(f"controller rejected {command} {argument[:80]}: {reply.error}")
+        return json.loads(reply.result) if reply.result else None
+
+    def _play_requests(self) -> None:
+        """What ScenarioPlayer.install_tasks and schedule_timeline send, to a fresh controller."""
+        listing = self._command("task.list")
+        fixed = set(listing.get("fixed", [])) if isinstance(listing, dict) else set()
+        specs = [t for t in self.sc.all_tasks if t["name"] not in fixed]
+        for spec in specs:
+            self._command("task.add", json.dumps(spec))
+        kept = [t["name"] for t in self.sc.all_tasks if t["name"] in fixed]
+        self.emit(
+            f"added {len(specs)} task(s): {', '.join(t['name'] for t in specs)}"
+            + (f"; fixed at controller start-up: {', '.join(kept)}" if kept else "")
+        )
+        for change in self.sc.timeline:
+            if change.time > self.opts.until:
+                continue
+            reply = self._request("stack.set", json.dumps({"stack": change.stack, "at": change.time}))
+            if not reply.ok:
+                self.rejected.append(change)
+                self.emit(f"stack {change.stack!r} at {change.time:g} s: REJECTED: {reply.error or 'no reason given'}")
+
+    def _report_due(self, t: float) -> None:
+        for change in self._cursor.due(t):
+            if change not in self.rejected:
+                self.emit(f"t={t:7.3f} s  stack {change.stack!r}: applied (scheduled at {change.time:g} s)")
+
+    # --- the run -------------------------------------------------------------------------------
+    def run(self, progress: Callable[[float], None] | None = None) -> RunResult:
+        """Cycle until the simulation time reaches opts.until; `progress(sim_time)` is called every 100 cycles."""
+        sim, controller, until = self.simulator, self.controller, self.opts.until
+        started = time.perf_counter()
+        state, frame = sim.first_state(), False
+        try:
+            while True:
+                answer = controller.on_state(state)
+                if frame:
+                    sim.take_frame()
+                t = sim.time
+                self._report_due(t)
+                if t >= until - 1e-9:
+                    break
+                command = None
+                if answer is not None:
+                    try:
+                        command = decode(topics.JOINT_COMMAND, answer)
+                    except DecodeError:
+                        command = None
+                state, frame = sim.cycle(command)
+                if progress is not None and sim.cycles % 100 == 0:
+                    progress(sim.time)
+        finally:
+            wall_s = time.perf_counter() - started
+            self.close()
+        return RunResult(
+            sim_s=sim.time, wall_s=wall_s, setup_s=self.setup_s, cycles=sim.cycles, rejected=tuple(self.rejected)
+        )
+
+    def close(self) -> None:
+        """Each block's final ServiceStatus, then the recording's end; idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        wire = self.wire
+        wire.put_status("simulator", self.simulator.status())
+        wire.put_status("controller", self.controller.status())
+        camera = self.simulator.camera_status()
+        if camera is not None:
+            wire.put_status("camera", camera)
+        if self.vision is not None:
+            wire.put_status("vision", self.vision.status())
+        self.simulator.close()
+        if self.recorder is not None:
+            wire.put_status("recorder", Status("stopped", str(self.opts.log), self.recorder.counters()))
+            self.recorder.end()
+            self.recorder = None
