@@ -64,6 +64,25 @@ def lockstep_up(scenario: str | Path, until: float, log: Path, endpoint: str, *e
     ]
 
 
+def in_process_up(scenario: str | Path, until: float, log: Path, *extra: str) -> list[str]:
+    """The command line of `esb up --in-process` playing `scenario` to `until` [s of simulation] into `log`: the
+    same system as lockstep_up's, in one process (esb_inprocess); `extra` flags (--mode, --no-camera, ...)."""
+    return [
+        sys.executable,
+        "-m",
+        "esb_supervisor",
+        "up",
+        "--in-process",
+        "--scenario",
+        str(scenario),
+        "--until",
+        str(until),
+        "--log",
+        str(log),
+        *extra,
+    ]
+
+
 class Process:
     """A child process in its own group; stop() sends SIGINT, then SIGKILL, to that group only."""
 
