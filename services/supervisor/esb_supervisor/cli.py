@@ -13,6 +13,7 @@ COMMAND_MODULES = (
     "esb_supervisor.system_cli",
     "esb_supervisor.logs.cli",
     "esb_supervisor.models_cli",
+    "esb_inprocess.sweep",
 )
 
 
