@@ -174,10 +174,10 @@ def run_sweep(args: argparse.Namespace) -> int:
             }
         )
     write_summary(out, rows, {"scenario": sc.name, "until_s": max(u for _, _, u in jobs), "jobs": args.jobs})
-    failed = [r for r in rows if not r["ok"]]
+    failed = [row for row in rows if not row["ok"]]
     print(f"esb sweep: {len(rows) - len(failed)} of {len(rows)} run(s) ok; {out / 'summary.md'}", flush=True)
-    for r in failed:
-        print(f"esb sweep: {r['run']} ({r['label']}) failed: {r['error']}", file=sys.stderr)
+    for row in failed:
+        print(f"esb sweep: {row['run']} ({row['label']}) failed: {row['error']}", file=sys.stderr)
     return 1 if failed else 0
 
 
