@@ -15,6 +15,7 @@ import time
 import numpy as np
 from google.protobuf.message import Message
 
+from esb_inprocess.frames import FrameWorker
 from esb_inprocess.wire import Wire
 from esb_robots.mujoco_scene import scene_model
 from esb_runtime import topics
@@ -27,22 +28,26 @@ from esb_simulator.true_tag import TrueTag
 
 
 class SimulatorBlock:
-    """The robot of `config` (a lockstep one) publishing on `wire`; frames go to `wire` as the camera's would."""
+    """The robot of `config` (a lockstep one) publishing on `wire`; frames go to `wire` as the camera's would,
+    rendered by a FrameWorker, each due `frame_delay` cycles after its state (the controller's tag delay)."""
 
-    def __init__(self, config: SimulatorConfig, wire: Wire) -> None:
+    def __init__(self, config: SimulatorConfig, wire: Wire, frame_delay: int) -> None:
         self.config = config
         self.wire = wire
         q0 = np.array(config.q0 if config.q0 is not None else config.arm.q0, float)
         self.robot = SimulatedRobot(q0, config.watchdog_cycles, True, config.mode, arm=config.arm)
         self.every = config.camera_every
-        self.camera: CameraStream | None = None
+        self.frame_delay = frame_delay
+        self.frames: FrameWorker | None = None
         self.true_tag: TrueTag | None = None
         if self.every and config.true_tag:
             self.true_tag = TrueTag(self.robot.physics.model, config.camera_width, config.camera_height)
         elif self.every:
-            self.camera = CameraStream(scene_model(config.arm), config.camera_width, config.camera_height, self._put)
+            model, width, height = scene_model(config.arm), config.camera_width, config.camera_height
+            self.frames = FrameWorker(lambda: CameraStream(model, width, height, self._put))
         self.cycles = 0
-        self.time_s = dict(physics=0.0, publish=0.0, frame=0.0)  # [s of wall time] where the cycles went
+        # [s of wall time] where the cycles went; frame_wait: waiting for the frame worker's detections
+        self.time_s = dict(physics=0.0, publish=0.0, frame=0.0, frame_wait=0.0)
         self._published_ns: dict[int, int] = {}  # state seq -> wall_ns of its publication (command round trip)
         self._wrong_mode_said = 0
 
@@ -72,20 +77,29 @@ class SimulatorBlock:
         return payload, frame
 
     def take_frame(self) -> None:
-        """Publish the frame of the latest state: the camera's calibration, transforms and image, or with
-        --true-tag the tag's true pose (the wire hands them to their readers)."""
+        """Publish the frame of the latest state: the camera's calibration, transforms and image (rendered by the
+        frame worker, due frame_delay cycles on), or with --true-tag the tag's true pose; the wire hands them to
+        their readers."""
         start = time.perf_counter()
         snapshot = self.robot.snapshot()
-        if self.camera is not None:
-            self.camera.submit(snapshot)
+        if self.frames is not None:
+            self.frames.submit(snapshot, self.robot.seq + self.frame_delay)
         if self.true_tag is not None:
             msg = self.true_tag.detection(snapshot)
             self._put(topics.TRUE_TAG, msg, msg.header.seq, snapshot.stamp)
         self.time_s["frame"] += time.perf_counter() - start
 
+    def frames_due(self, seq: int) -> None:
+        """Wait for the frames whose detections the controller applies at the state `seq`."""
+        if self.frames is not None:
+            start = time.perf_counter()
+            self.frames.wait_due(seq)
+            self.time_s["frame_wait"] += time.perf_counter() - start
+
     def close(self) -> None:
-        if self.camera is not None:
-            self.camera.close()
+        """Finish the frames in flight and release the camera."""
+        if self.frames is not None:
+            self.frames.close()
 
     def _put(self, topic: topics.Topic, msg: Message, seq: int, stamp: float) -> None:
         self.wire.put(topic, msg, seq, stamp)
@@ -110,7 +124,7 @@ class SimulatorBlock:
 
     def camera_status(self) -> Status | None:
         """The camera's own status (the camera process's, esb_simulator.camera_process), None without one."""
-        s = self.camera
+        s = self.frames.camera if self.frames is not None else None
         if s is None:
             return None
         counters = dict(
@@ -134,8 +148,9 @@ class SimulatorBlock:
             guard_steps=self.robot.physics.guard_steps,
             sim_time=self.time,
         )
-        if self.camera is not None:
-            counters.update(camera_frames=self.camera.frames, camera_errors=self.camera.errors)
+        camera = self.frames.camera if self.frames is not None else None
+        if camera is not None:
+            counters.update(camera_frames=camera.frames, camera_errors=camera.errors)
         if self.true_tag is not None:
             counters["true_tags"] = self.true_tag.frames
         if self.cycles:

@@ -108,7 +108,7 @@ class InProcessSystem:
             wire.route(topics.CAMERA_IMAGE, self.vision.on_image)
         tag_topic = topics.TRUE_TAG if ctrl_config.tag_source == "simulator" else topics.TAG_DETECTION
         wire.route(tag_topic, self.controller.on_tag)
-        self.simulator = SimulatorBlock(sim_config, wire)  # its renderer before the log: no GL, no file
+        self.simulator = SimulatorBlock(sim_config, wire, ctrl_config.lockstep_tag_delay)  # no GL: no log file
         self.recorder: Recorder | None = None
         if opts.log is not None:
             self.recorder = Recorder(
@@ -173,6 +173,7 @@ class InProcessSystem:
         state, frame = sim.first_state(), False
         try:
             while True:
+                sim.frames_due(sim.robot.seq)  # the detections this state's answer applies are in
                 answer = controller.on_state(state)
                 if frame:
                     sim.take_frame()
@@ -202,6 +203,7 @@ class InProcessSystem:
             return
         self._closed = True
         wire = self.wire
+        self.simulator.close()  # the frames in flight first: they are recorded too
         wire.put_status("simulator", self.simulator.status())
         wire.put_status("controller", self.controller.status())
         camera = self.simulator.camera_status()
@@ -209,7 +211,6 @@ class InProcessSystem:
             wire.put_status("camera", camera)
         if self.vision is not None:
             wire.put_status("vision", self.vision.status())
-        self.simulator.close()
         if self.recorder is not None:
             wire.put_status("recorder", Status("stopped", str(self.opts.log), self.recorder.counters()))
             self.recorder.end()

@@ -11,6 +11,7 @@ sees an object another block still holds.
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 from typing import Protocol
@@ -47,6 +48,7 @@ class Wire:
         self.published = 0  # samples put so far
         self._keys: dict[str, str] = {}  # topic name -> key
         self._readers: dict[str, list[Reader]] = {}  # topic name -> readers
+        self._lock = threading.Lock()  # the frame worker publishes too (esb_inprocess.frames)
 
     def route(self, topic: Topic, reader: Reader) -> None:
         """Hand every payload put on `topic` to `reader`, after it is recorded."""
@@ -83,6 +85,7 @@ class Wire:
         self.put_bytes(key, msg.SerializeToString(), seq, status.stamp, wall_ns)
 
     def put_bytes(self, key: str, payload: bytes, seq: int, stamp: float, wall_ns: int) -> None:
-        self.published += 1
-        if self.sink is not None:
-            self.sink.write(key, payload, topics.attachment(seq, stamp, wall_ns))
+        with self._lock:
+            self.published += 1
+            if self.sink is not None:
+                self.sink.write(key, payload, topics.attachment(seq, stamp, wall_ns))
