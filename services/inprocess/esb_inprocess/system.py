@@ -124,20 +124,32 @@ class InProcessSystem:
             self.recorder.begin()
             wire.sink = self.recorder
         self.rejected: list[scenario.StackChange] = []
-        self._play_requests()  # the tasks' events are the recording's first messages, as in `esb up`
+        try:
+            self._play_requests()  # the tasks' events are the recording's first messages, as in `esb up`
+        except BaseException:
+            self._abandon()
+            raise
         self._cursor = scenario.TimelineCursor(sc.timeline)
         self._closed = False
         self.setup_s = time.perf_counter() - started
+
+    def _abandon(self) -> None:
+        """A run that could not start: the camera released, and no log left behind."""
+        self.simulator.close()
+        if self.recorder is not None and self.opts.log is not None:
+            self.recorder.sink.finish()
+            self.opts.log.unlink(missing_ok=True)
+            self.recorder = None
 
     # --- the scenario player's requests --------------------------------------------------------
     def _request(self, command: str, argument: str = "") -> pb.Reply:
         payload = self.controller.request(pb.Request(command=command, argument=argument).SerializeToString())
         return pb.Reply.FromString(payload)
 
-    def _command(self, command: str, argument: str = "") -> object:
+    def _command(self, command: str, argument: str = "", what: str = "") -> object:
         reply = self._request(command, argument)
         if not reply.ok:
-            raise InProcessError(f"controller rejected {command} {argument[:80]}: {reply.error}")
+            raise InProcessError(f"the controller rejected {what or command}: {reply.error}")
         return json.loads(reply.result) if reply.result else None
 
     def _play_requests(self) -> None:
@@ -146,7 +158,7 @@ class InProcessSystem:
         fixed = set(listing.get("fixed", [])) if isinstance(listing, dict) else set()
         specs = [t for t in self.sc.all_tasks if t["name"] not in fixed]
         for spec in specs:
-            self._command("task.add", json.dumps(spec))
+            self._command("task.add", json.dumps(spec), f"task {spec['name']!r} of {self.sc.path.name}")
         kept = [t["name"] for t in self.sc.all_tasks if t["name"] in fixed]
         self.emit(
             f"added {len(specs)} task(s): {', '.join(t['name'] for t in specs)}"
