@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from e2e_system import in_process_env
@@ -45,3 +46,21 @@ def test_a_short_run_records_every_cycle_and_says_how_fast(tmp_path):
     )
     assert info.returncode == 0, info.stderr
     assert "lost states (seq gaps) 0" in info.stdout and "101/101 states answered" in info.stdout, info.stdout
+
+
+def test_a_task_the_controller_rejects_stops_the_start_and_leaves_no_log(tmp_path):
+    paper = (Path(__file__).parents[1] / "common" / "esb_robots" / "scenarios" / "paper_short.yaml").read_text()
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(paper.replace("frame: ee, target: [0.3, 0.2, 0.8]", "frame: nosuch, target: [0.3, 0.2, 0.8]"))
+    log = tmp_path / "run.mcap"
+    command = [sys.executable, "-m", "esb_supervisor", "up", "--in-process", "--scenario", str(bad)]
+    result = subprocess.run(
+        [*command, "--until", "0.1", "--no-camera", "--log", str(log)],
+        capture_output=True,
+        text=True,
+        env=in_process_env(),
+        timeout=300,
+    )
+    assert result.returncode == 2, result.stderr
+    assert "the controller rejected task 'p1' of bad.yaml: task 'p1': unknown frame 'nosuch'" in result.stderr
+    assert not log.exists()
