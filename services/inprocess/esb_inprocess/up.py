@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import sys
 
 from esb_inprocess.system import InProcessError, InProcessSystem
@@ -14,8 +15,16 @@ def _say(line: str) -> None:
     print(f"esb up: {line}", flush=True)
 
 
+def _interrupt(*_: object) -> None:
+    raise KeyboardInterrupt
+
+
 def up(opts: UpOptions, sc: scenario.Scenario) -> int:
-    """Play `sc` to opts.until in one process, recording to opts.log; CliError for what cannot run."""
+    """Play `sc` to opts.until in one process, recording to opts.log; CliError for what cannot run. Ctrl-C,
+    SIGTERM and SIGHUP end the run with its log closed (summary and index written)."""
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # even when started with SIGINT ignored (a script's &)
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _interrupt)
     try:
         system = InProcessSystem(opts, sc, emit=_say)
     except (InProcessError, OSError, ValueError, RuntimeError) as exc:  # RuntimeError: no GL for the camera, say
