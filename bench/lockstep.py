@@ -1,7 +1,7 @@
 """How fast lockstep runs: the paper's scenario with and without the camera, and where the wall time goes.
 
     python bench/lockstep.py [--scenario paper] [--until 110] [--only with_camera|without_camera]
-                             [--out results/lockstep.json]
+                             [--in-process-only] [--out results/lockstep.json]
 
 Runs `esb up --lockstep` (router, simulator, camera process, vision, controller, recorder as separate
 processes over Zenoh on loopback) and `esb up --lockstep --no-camera` (no camera, no vision: the tag's true
@@ -16,11 +16,18 @@ pose from the simulator), each logged to a temporary MCAP file, and reads the fi
   JointState.command_latency_us, minus the two);
 * the camera's render time per frame and vision's detection time per frame (their status counters), and how
   long the simulator waited for the camera to take a snapshot and the controller for detections, in all.
+
+Then the same two runs by `esb up --in-process` (esb_inprocess: every block in one process, the same cycles in the
+same order), in the rows ``in_process.with_camera`` and ``in_process.without_camera``: the same figures (there is
+no transport: state_transport and command_transport are the in-process hand-over), and cpu_s, the CPU time of
+the `esb up` command (user + system, start-up included), with speed_cpu = sim_s / cpu_s: on a machine other
+work loads, wall time is that work's as much as ours, the CPU time is ours alone.
 """
 
 from __future__ import annotations
 
 import argparse
+import resource
 import subprocess
 import sys
 import tempfile
@@ -104,32 +111,42 @@ def figures(path: Path, robot: str = topics.DEFAULT_ROBOT) -> dict:
     }
 
 
-def run(name: str, scenario: str, until: float, folder: Path) -> dict:
-    log = folder / f"{name}.mcap"
-    command = [
-        sys.executable,
-        "-m",
-        "esb_supervisor",
-        "up",
-        "--lockstep",
-        "--scenario",
-        scenario,
-        "--until",
-        str(until),
-        "--log",
-        str(log),
-        "--on-failure",
-        "stop",
-        "--connect",
-        f"tcp/127.0.0.1:{free_port()}",
-        *RUNS[name],
-    ]
-    start = time.perf_counter()
+def _children_cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def run(name: str, scenario: str, until: float, folder: Path, in_process: bool = False) -> dict:
+    log = folder / f"{name}{'-in-process' if in_process else ''}.mcap"
+    how = ["--in-process"] if in_process else ["--lockstep", "--on-failure", "stop"]
+    command = [sys.executable, "-m", "esb_supervisor", "up", *how, "--scenario", scenario, "--until", str(until)]
+    command += ["--log", str(log), *([] if in_process else ["--connect", f"tcp/127.0.0.1:{free_port()}"])]
+    command += RUNS[name]
+    start, cpu = time.perf_counter(), _children_cpu_s()
     done = subprocess.run(command, capture_output=True, text=True)
-    total = time.perf_counter() - start
+    total, cpu = time.perf_counter() - start, _children_cpu_s() - cpu
     if done.returncode != 0:
         raise SystemExit(f"{name}: esb up failed ({done.returncode}):\n{done.stdout[-2000:]}\n{done.stderr[-2000:]}")
-    return {**figures(log), "total_wall_s": round(total, 3)}
+    out = {**figures(log), "total_wall_s": round(total, 3), "cpu_s": round(cpu, 3)}
+    out["speed_cpu"] = round(out["sim_s"] / cpu, 3) if cpu > 0 else 0.0
+    return out
+
+
+def _print(name: str, r: dict) -> None:
+    print(
+        f"{name:26s} {r['sim_s']:7.1f} s simulated in {r['wall_s']:6.1f} s ({r['speed']:.2f}x; "
+        f"{r['total_wall_s']:.1f} s with start-up; CPU {r['cpu_s']:.1f} s, {r['speed_cpu']:.2f}x), "
+        f"round trip p50 {r['round_trip_us_p50']:.0f} us p99 {r['round_trip_us_p99']:.0f} us",
+        flush=True,
+    )
+    print("   per cycle [us]: " + ", ".join(f"{k} {v:.0f}" for k, v in r["per_cycle_us"].items()))
+    print(
+        f"   camera: {r['camera_frames']} frames, render {r['camera_render_ms_mean']:.2f} ms, detect "
+        f"{r['vision_detect_ms_mean']:.2f} ms; waited for the camera {r['simulator_waited_for_camera_s']:.2f}"
+        f" s, for tags {r['controller_waited_for_tags_s']:.2f} s; late tags {r['late_tags']}, "
+        f"holds {r['holds']}",
+        flush=True,
+    )
 
 
 def main() -> None:
@@ -137,27 +154,19 @@ def main() -> None:
     p.add_argument("--scenario", default="paper")
     p.add_argument("--until", type=float, default=110.0, help="simulation seconds (default: the paper's 110)")
     p.add_argument("--only", choices=sorted(RUNS))
+    p.add_argument("--in-process-only", action="store_true", help="only the in-process rows")
     p.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "results" / "lockstep.json")
     a = p.parse_args()
     result: dict = {"scenario": a.scenario, "until_s": a.until}
+    names = [a.only] if a.only else list(RUNS)
     with tempfile.TemporaryDirectory(prefix="esb-lockstep-") as tmp:
-        for name in [a.only] if a.only else list(RUNS):
-            r = run(name, a.scenario, a.until, Path(tmp))
-            result[name] = r
-            print(
-                f"{name:15s} {r['sim_s']:7.1f} s simulated in {r['wall_s']:6.1f} s ({r['speed']:.2f}x; "
-                f"{r['total_wall_s']:.1f} s with start-up), round trip p50 {r['round_trip_us_p50']:.0f} us "
-                f"p99 {r['round_trip_us_p99']:.0f} us",
-                flush=True,
-            )
-            print("   per cycle [us]: " + ", ".join(f"{k} {v:.0f}" for k, v in r["per_cycle_us"].items()))
-            print(
-                f"   camera: {r['camera_frames']} frames, render {r['camera_render_ms_mean']:.2f} ms, detect "
-                f"{r['vision_detect_ms_mean']:.2f} ms; waited for the camera {r['simulator_waited_for_camera_s']:.2f}"
-                f" s, for tags {r['controller_waited_for_tags_s']:.2f} s; late tags {r['late_tags']}, "
-                f"holds {r['holds']}",
-                flush=True,
-            )
+        for name in [] if a.in_process_only else names:
+            result[name] = run(name, a.scenario, a.until, Path(tmp))
+            _print(name, result[name])
+        result["in_process"] = {}
+        for name in names:
+            result["in_process"][name] = run(name, a.scenario, a.until, Path(tmp), in_process=True)
+            _print(f"in_process.{name}", result["in_process"][name])
     write_results(a.out, result)
     print(f"wrote {a.out}")
 
