@@ -25,7 +25,7 @@ from esb_supervisor import scenario
 from esb_supervisor.logs.read import LogFile
 
 REPO = Path(__file__).resolve().parents[1]
-PAPER_SHORT = REPO / "services" / "supervisor" / "esb_supervisor" / "scenarios" / "paper_short.yaml"
+PAPER_SHORT = REPO / "common" / "esb_robots" / "scenarios" / "paper_short.yaml"
 
 
 def free_port() -> int:
@@ -62,6 +62,11 @@ def lockstep_up(scenario: str | Path, until: float, log: Path, endpoint: str, *e
         "--connect",
         endpoint,
     ]
+
+
+def in_process_env() -> dict[str, str]:
+    """The environment of an `esb up --in-process` child: no Zenoh endpoint to name, headless GL."""
+    return dict(os.environ, PYTHONUNBUFFERED="1", MUJOCO_GL="egl")
 
 
 def in_process_up(scenario: str | Path, until: float, log: Path, *extra: str) -> list[str]:
@@ -157,6 +162,24 @@ class Capture:
         for _, sub, _ in self._subs:
             sub.undeclare()
         self.session.close()
+
+
+def capture_from_log(log: Path, robot: str = topics.DEFAULT_ROBOT) -> Capture:
+    """What a Capture of the run would hold, read from its recording (the log time as the arrival time)."""
+    capture = Capture("")
+    sinks = {
+        topics.CONTROLLER_STATUS: capture.statuses,
+        topics.JOINT_STATE: capture.states,
+        topics.JOINT_COMMAND: capture.commands,
+        topics.TAG_DETECTION: capture.tags,
+        topics.CONTROLLER_EVENT: capture.events,
+    }
+    keys = {t.key(robot): sink for t, sink in sinks.items()}
+    with LogFile(log) as mcap:
+        for m in mcap.messages(list(keys)):
+            if m.decoded is not None:
+                keys[m.topic].append((m.log_time, m.decoded))
+    return capture
 
 
 def wait_for(predicate, timeout: float, capture: Capture | None = None, poll: float = 0.05) -> bool:

@@ -1,7 +1,8 @@
 """Every shipped arm runs the whole stack: its default scenario (the paper's experiment in its workspace) played by
-`esb up --model NAME --lockstep --no-camera` (router, simulator, controller and recorder as processes over Zenoh on
-loopback), judged from the recording; and so does a user's own URDF (`--model FILE --ee-frame ...`). The iiwa 7's
-runs are tests/test_e2e_paper.py and its neighbours.
+`esb up --model NAME --in-process --no-camera` (simulator, controller, player and recorder stepped as a lockstep
+run steps them, in one process: the same recording as `esb up --lockstep`'s, tests/test_inprocess_identical.py),
+judged from the recording; and so does a user's own URDF (`--model FILE --ee-frame ...`). The iiwa 7's runs are
+tests/test_e2e_paper.py and its neighbours.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import sys
 
 import numpy as np
 import pytest
-from e2e_system import free_port, hard_switch_jump, lockstep_up, log_info_json, play, recorded, service_env
+from e2e_system import hard_switch_jump, in_process_env, in_process_up, log_info_json, play, recorded
 
 import esb_robots
 from esb_core.models.pinocchio_model import PinocchioModel
@@ -50,15 +51,14 @@ def _own_arm(tmp) -> tuple[list[str], object, str, dict[str, str]]:
 def arm_run(request, tmp_path_factory):
     name = request.param
     tmp = tmp_path_factory.mktemp(name)
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
     log = tmp / f"{name}.mcap"
     if name == OWN:
         flags, arm, scenario_name, extra_env = _own_arm(tmp)
     else:
         flags, arm, scenario_name, extra_env = ["--model", name], load_arm(name), SHIPPED[name].default_scenario, {}
     play(
-        lockstep_up(scenario_name, UNTIL, log, endpoint, *flags, "--no-camera"),
-        {**service_env(endpoint), **extra_env},
+        in_process_up(scenario_name, UNTIL, log, *flags, "--no-camera"),
+        {**in_process_env(), **extra_env},
         tmp / "up",
     )
     messages = recorded(log, arm.robot_key, topics.CONTROLLER_STATUS, topics.JOINT_STATE, topics.TRUE_TAG)
@@ -128,7 +128,7 @@ def test_stack_analyze_reads_the_arm_from_the_log(arm_run):
     """`esb stack analyze --log` builds the arm the log names (its recorder's metadata), not ESB_MODEL's: in the
     conflicting stack p1 < p2 < v, p2 yields to p1. A user's description is not in the catalog: ESB_MODEL names
     it then, as for every esb command."""
-    env = {k: v for k, v in service_env("tcp/127.0.0.1:1").items() if k not in ("ESB_MODEL", "ESB_EE_FRAME")}
+    env = {k: v for k, v in in_process_env().items() if k not in ("ESB_MODEL", "ESB_EE_FRAME")}
     if arm_run["arm"].name not in SHIPPED:
         env.update(ESB_MODEL=str(arm_run["arm"].description), ESB_EE_FRAME="tool0", ESB_CAMERA_FRAME="tool0")
     command = ["stack", "analyze", "--log", str(arm_run["log"]), "--at", "24", "--scenario", arm_run["scenario"]]

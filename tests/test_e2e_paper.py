@@ -1,8 +1,9 @@
-"""The paper's experiment (Section VI-G) end to end: `esb up --lockstep` with paper_short.yaml, read over Zenoh.
+"""The paper's experiment (Section VI-G) end to end: `esb up --in-process` with paper_short.yaml, read from its log.
 
-Router, simulator (lockstep), vision and controller run as separate processes on loopback; the
-supervisor plays the compressed timeline (empty, p1 < v at 1 s, p1 < z3 < v at 9 s, p1 < p2 < v at
-17 s, p2 < p1 < v at 25 s) until 36 s of simulation time.
+Simulator, camera, vision, controller and recorder stepped as a lockstep run steps them, in one process (the same
+recording as `esb up --lockstep`'s processes over Zenoh, tests/test_inprocess_identical.py); the player sets the
+compressed timeline (empty, p1 < v at 1 s, p1 < z3 < v at 9 s, p1 < p2 < v at 17 s, p2 < p1 < v at 25 s) until
+36 s of simulation time.
 """
 
 from __future__ import annotations
@@ -11,15 +12,14 @@ import numpy as np
 import pytest
 from e2e_system import (
     PAPER_SHORT,
-    Capture,
-    Process,
-    free_port,
+    capture_from_log,
     hard_switch_jump,
+    in_process_env,
+    in_process_up,
+    play,
     series,
-    service_env,
     stamps,
     task_h,
-    wait_for,
 )
 
 from esb_core.models.pinocchio_model import PinocchioModel
@@ -35,34 +35,12 @@ SEGMENTS = [(1.0, 9.0, "p1 < v"), (9.0, 17.0, "p1 < z3 < v"), (17.0, 25.0, "p1 <
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    log = tmp_path_factory.mktemp("e2e_paper") / "esb_up.log"
-    up = Process(
-        [
-            "esb",
-            "up",
-            "--lockstep",
-            "--scenario",
-            str(PAPER_SHORT),
-            "--until",
-            str(UNTIL),
-            "--no-log",
-            "--connect",
-            endpoint,
-        ],
-        service_env(endpoint),
-        log,
-    )
-    try:
-        assert wait_for(lambda: "alive: router" in up.output() or up.popen.poll() is not None, 60), up.output()
-        with Capture(endpoint) as capture:
-            finished = wait_for(lambda: up.popen.poll() is not None, 400, capture, poll=0.02)
-        assert finished, f"esb up did not finish:\n{up.output()[-3000:]}"
-        assert up.popen.returncode == 0, up.output()[-3000:]
-    finally:
-        up.stop()
+    tmp = tmp_path_factory.mktemp("e2e_paper")
+    log = tmp / "paper.mcap"
+    play(in_process_up(PAPER_SHORT, UNTIL, log), in_process_env(), tmp / "esb_up.out", timeout=900)
+    capture = capture_from_log(log)
     capture.statuses = [(w, m) for w, m in capture.statuses if any(t.name == "v" for t in m.tasks)]
-    assert capture.statuses, up.output()[-3000:]
+    assert capture.statuses
     return capture
 
 

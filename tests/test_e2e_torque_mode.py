@@ -1,7 +1,8 @@
-"""Torque mode in the live system (Section V over Zenoh at 3 ms): the paper's scenario played by
-`esb up --lockstep --mode torque` (router, simulator, camera, vision, controller and recorder as processes on
-loopback), judged from its recording; and the controller killed in a real-time torque run, where the simulator's
-watchdog holds the arm (a damped joint impedance) and its joint speeds decay.
+"""Torque mode in the live system (Section V at 3 ms): the paper's scenario played by
+`esb up --in-process --mode torque` (simulator, camera, vision, controller and recorder stepped as a lockstep run
+steps them, in one process: the same recording as `esb up --lockstep`'s, tests/test_inprocess_identical.py), judged
+from its recording; and the controller killed in a real-time torque run over Zenoh (processes), where the
+simulator's watchdog holds the arm (a damped joint impedance) and its joint speeds decay.
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ from e2e_system import (
     Capture,
     Process,
     free_port,
-    lockstep_up,
+    in_process_env,
+    in_process_up,
     log_info_json,
     play,
     python_module,
@@ -41,11 +43,8 @@ CYCLE_S = 0.003
 @pytest.fixture(scope="module")
 def lockstep_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("torque")
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
     log = tmp / "torque.mcap"
-    play(
-        lockstep_up("paper_short", UNTIL, log, endpoint, "--mode", "torque"), service_env(endpoint), tmp / "esb_up.out"
-    )
+    play(in_process_up("paper_short", UNTIL, log, "--mode", "torque"), in_process_env(), tmp / "esb_up.out")
     messages = recorded(log, topics.DEFAULT_ROBOT, topics.CONTROLLER_STATUS, topics.JOINT_STATE)
     statuses, states = messages[topics.CONTROLLER_STATUS.name], messages[topics.JOINT_STATE.name]
     return {"info": log_info_json(log), "statuses": statuses, "states": states}
