@@ -27,6 +27,7 @@ PACKAGES = {
     "esb_controller": "services/controller/esb_controller",
     "esb_recorder": "services/recorder/esb_recorder",
     "esb_supervisor": "services/supervisor/esb_supervisor",
+    "esb_inprocess": "services/inprocess/esb_inprocess",  # the one package that composes several services' cycles
 }
 PRODUCT = [name for name in PACKAGES if name != "esb_testing"]
 SERVICES = ["esb_simulator", "esb_vision", "esb_controller", "esb_recorder", "esb_supervisor"]
