@@ -556,8 +556,8 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--in-process",
         action="store_true",
-        help="every service in this one process, stepped as in --lockstep (the same recording, bit for bit, "
-        "and several times faster; no Zenoh: nothing to connect to while it runs; esb_inprocess)",
+        help="every service in this one process, stepped as in --lockstep: the same recording, bit for bit, for "
+        "a fraction of the CPU time; no Zenoh, nothing to connect to while it runs (docs/in-process.md)",
     )
     parser.add_argument("--dry-run", action="store_true", help="print the command lines and exit")
 
