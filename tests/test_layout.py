@@ -5,6 +5,8 @@
 * No product package imports esb_testing (synthetic logs and tag images are test fixtures).
 * esb_core does no I/O: it imports neither the transport and log libraries nor esb_runtime nor a service.
 * No common package imports a service: what the services and the tools share lives in common/.
+* No service imports another, but for one exception: the in-process runner, esb_inprocess, which composes the
+  services' cycles (and esb_supervisor, which starts it for `esb up --in-process` and `esb sweep`).
 """
 
 from __future__ import annotations
@@ -30,10 +32,23 @@ PACKAGES = {
     "esb_recorder": "services/recorder/esb_recorder",
     "esb_supervisor": "services/supervisor/esb_supervisor",
     "esb_franka": "services/franka/esb_franka",
+    "esb_inprocess": "services/inprocess/esb_inprocess",
 }
 PRODUCT = [name for name in PACKAGES if name != "esb_testing"]
 COMMON = [name for name, folder in PACKAGES.items() if folder.startswith("common/")]
-SERVICES = ["esb_simulator", "esb_vision", "esb_controller", "esb_recorder", "esb_supervisor", "esb_franka"]
+SERVICES = [
+    "esb_simulator",
+    "esb_vision",
+    "esb_controller",
+    "esb_recorder",
+    "esb_supervisor",
+    "esb_franka",
+    "esb_inprocess",
+]
+# The one exception to "no service imports another": the in-process runner (esb_inprocess) composes the cycles of
+# the services it runs in one process, and `esb up --in-process` / `esb sweep` (esb_supervisor) start it by import.
+COMPOSED = {"esb_simulator", "esb_vision", "esb_controller", "esb_recorder", "esb_supervisor"}
+EXCEPTIONS = {"esb_inprocess": COMPOSED, "esb_supervisor": {"esb_inprocess"}}
 # What "no I/O" keeps out of esb_core: transport, log and live-view libraries, the runtime, the services.
 NOT_IN_CORE = {
     "zenoh",
@@ -119,7 +134,15 @@ def test_common_imports_no_service(package):
 @pytest.mark.parametrize("package", SERVICES)
 def test_no_service_imports_another_service(package):
     """Each service (and the esb tools) is a shell around common/: what two of them share lives there."""
-    assert _offending(package, set(SERVICES) - {package}) == []
+    assert _offending(package, set(SERVICES) - {package} - EXCEPTIONS.get(package, set())) == []
+
+
+def test_only_the_in_process_runner_composes_services():
+    """The exception is esb_inprocess's alone: it imports the services it runs, and only the esb tools import it."""
+    assert set(EXCEPTIONS) == {"esb_inprocess", "esb_supervisor"} and EXCEPTIONS["esb_supervisor"] == {"esb_inprocess"}
+    assert "esb_franka" not in EXCEPTIONS["esb_inprocess"]
+    for package in set(SERVICES) - set(EXCEPTIONS):
+        assert _offending(package, {"esb_inprocess"}) == [], package
 
 
 def test_the_import_scan_sees_every_form(tmp_path):

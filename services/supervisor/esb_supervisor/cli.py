@@ -15,6 +15,7 @@ COMMAND_MODULES = (
     "esb_supervisor.models_cli",
     "esb_supervisor.config_cli",
     "esb_supervisor.franka_cli",
+    "esb_inprocess.sweep",
 )
 
 

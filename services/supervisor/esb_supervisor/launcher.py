@@ -526,6 +526,12 @@ def register(parser: argparse.ArgumentParser) -> None:
         metavar="IP",
         help="the FR3's address, for --driver franka (robots[0].franka.ip; franka-sim: 127.0.0.1)",
     )
+    parser.add_argument(
+        "--in-process",
+        action="store_true",
+        help="every service in this one process, stepped as in --lockstep: the same recording, bit for bit, for "
+        "a fraction of the CPU time; no Zenoh, nothing to connect to while it runs (docs/in-process.md)",
+    )
     parser.add_argument("--dry-run", action="store_true", help="print the command lines and exit")
 
 
@@ -649,6 +655,8 @@ def options(system: System, run_folder: Path | None = None) -> UpOptions:
 
 
 def run_up(args: argparse.Namespace) -> int:
+    if args.in_process:
+        args.lockstep = True  # stepped as in --lockstep: the same system, hence the same run.json and messages
     system = system_of(args)
     with contextlib.ExitStack() as stack:
         folder = (
@@ -685,6 +693,10 @@ def _run(args: argparse.Namespace, opts: UpOptions) -> int:
             f"from the simulator ({topics.TRUE_TAG.key(opts.robot)})",
             flush=True,
         )
+    if args.in_process:
+        from esb_inprocess.up import up as up_in_process  # the one place that composes the services' cycles
+
+        return up_in_process(opts, sc)
     if not opts.system.network.secure:
         return up(opts, sc)
     with secure.LocalCredentials(opts.router) as credentials:
