@@ -46,7 +46,6 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-
 SERVICES = ("simulator", "vision", "controller", "recorder", "supervisor")
 DOCKER_LISTEN = "tcp/0.0.0.0:7447"
 DOCKER_CONFIG_DIR = "/etc/esb/zenoh"  # where compose mounts each service's folder
