@@ -72,6 +72,13 @@ if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ] || ! "$venv/bin/python" -c 'impo
     echo "$want" > "$stamp"
 fi
 
+# The FR3 side (docs/franka.md): pylibfranka into .venv, franka-sim in a venv of its own; franka-sim's pinned
+# numpy has wheels for Python 3.9 to 3.12 only, so on 3.13 it is left out (the FR3 tests then say so and skip).
+case "$version" in
+    3.11|3.12) bash "$root/scripts/setup-franka-sim.sh" --python "$python" | sed '/: done/d' ;;
+    *) say "Python $version: franka-sim (the simulated FR3) needs 3.9 to 3.12, left out; the rest is complete" ;;
+esac
+
 # 3. `esb` on PATH: a link, so the command runs the venv's Python without anything being activated.
 if [ "$link" = 1 ]; then
     if [ "$(id -u)" -eq 0 ]; then bindir=/usr/local/bin; else bindir="$HOME/.local/bin"; fi

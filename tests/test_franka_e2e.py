@@ -34,10 +34,18 @@ from esb_robots.catalog import load_arm
 from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.session import SessionConfig, open_session
-from esb_supervisor import client, scenario
+from esb_supervisor import client, franka_sim_command, scenario
 from esb_supervisor.logs.read import LogFile
 
-pytestmark = [pytest.mark.integration, pytest.mark.slow]
+pytestmark = [
+    pytest.mark.integration,
+    pytest.mark.slow,
+    pytest.mark.skipif(
+        not franka_sim_command.DEFAULT_PYTHON.exists(),
+        reason="franka-sim is not installed (.venv-franka-sim; it needs Python 3.9 to 3.12): "
+        "bash scripts/setup-franka-sim.sh --python python3.12",
+    ),
+]
 
 ROBOT = "fr3"
 WATCHDOG_CYCLES = 5
