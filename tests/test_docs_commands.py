@@ -30,7 +30,7 @@ README_MAX_LINES = 300
 RUNNABLE = "runnable"  # the info string's word that marks a block: ```sh runnable
 BLOCK_TIMEOUT_S = 300
 # Pages other branches add; README links them before they exist. Only these may be missing.
-PENDING_PAGES = frozenset(ROOT / "docs" / name for name in ("decode-boundary.md",))
+PENDING_PAGES: frozenset[Path] = frozenset()  # every page the README links exists now
 # The one command the pages may show on the system's python3: it needs the standard library only.
 STDLIB_COMMANDS = ("python3 docker/gen_credentials.py",)
 
