@@ -44,7 +44,7 @@ x-esb-service: &esb-service
 
 x-health: &health
   interval: 5s
-  timeout: 5s
+  timeout: 20s  # the check reads the system file (pydantic): seconds on a loaded 2-core host
   retries: 3
   start_period: 60s
 
