@@ -14,12 +14,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import yaml
 import zenoh
 
 from esb_controller.config import ControllerServiceConfig
 from esb_core.controller import ControllerConfig, EsbController
 from esb_core.models.pinocchio_model import PinocchioModel
 from esb_core.tasks import task_from_spec
+from esb_robots import scenario_path
 from esb_runtime import topics
 from esb_runtime.session import SessionConfig, open_session
 from esb_supervisor import scenario
@@ -276,3 +278,20 @@ def recorded(log: Path, robot: str, *wanted: topics.Topic) -> dict[str, list]:
             if m.decoded is not None:
                 messages[keys[m.topic]].append(m.decoded)
     return messages
+
+
+def compressed_paper_short(tmp_path: Path, until: float) -> Path:
+    """paper_short with its stack changes in the first 5 s (empty, p1 < v at 1 s, p1 < z3 < v at 2.5 s,
+    p1 < p2 < v at 4 s), played until `until` [s of simulation]: the scenario two runs are compared on."""
+    paper = yaml.safe_load(scenario_path("paper_short").read_text())
+    paper["name"] = "paper_short_in_5_s"
+    paper["timeline"] = [
+        {"time": 0, "stack": "empty"},
+        {"time": 1, "stack": "p1 < v"},
+        {"time": 2.5, "stack": "p1 < z3 < v"},
+        {"time": 4, "stack": "p1 < p2 < v"},
+    ]
+    paper["until"] = until
+    path = tmp_path / "paper_5s.yaml"
+    path.write_text(yaml.safe_dump(paper))
+    return path

@@ -15,11 +15,9 @@ import subprocess
 from pathlib import Path
 
 import pytest
-import yaml
-from e2e_system import free_port, in_process_up, lockstep_up
+from e2e_system import compressed_paper_short, free_port, in_process_up, lockstep_up
 
 from esb_inprocess.compare import CYCLE_TOPICS, compare
-from esb_robots import scenario_path
 from esb_runtime import topics
 from esb_supervisor.logs.read import LogFile
 
@@ -32,21 +30,6 @@ CASES = {
     "no_camera": ("--no-camera",),
     "torque_no_camera": ("--no-camera", "--mode", "torque"),
 }
-
-
-def compressed_paper_short(tmp_path: Path) -> Path:
-    paper = yaml.safe_load(scenario_path("paper_short").read_text())
-    paper["name"] = "paper_short_in_5_s"
-    paper["timeline"] = [
-        {"time": 0, "stack": "empty"},
-        {"time": 1, "stack": "p1 < v"},
-        {"time": 2.5, "stack": "p1 < z3 < v"},
-        {"time": 4, "stack": "p1 < p2 < v"},
-    ]
-    paper["until"] = UNTIL
-    path = tmp_path / "paper_5s.yaml"
-    path.write_text(yaml.safe_dump(paper))
-    return path
 
 
 def _run(command: list[str]) -> None:
@@ -64,7 +47,7 @@ def _channels(log: Path) -> dict[str, str]:
 @pytest.mark.parametrize("case", list(CASES))
 def test_in_process_records_what_the_lockstep_processes_record(tmp_path, case):
     flags = CASES[case]
-    scenario = compressed_paper_short(tmp_path)
+    scenario = compressed_paper_short(tmp_path, UNTIL)
     distributed, in_process = tmp_path / "lockstep.mcap", tmp_path / "in_process.mcap"
     _run(lockstep_up(scenario, UNTIL, distributed, f"tcp/127.0.0.1:{free_port()}", *flags))
     _run(in_process_up(scenario, UNTIL, in_process, *flags))

@@ -17,10 +17,8 @@ import subprocess
 from pathlib import Path
 
 import pytest
-import yaml
-from e2e_system import free_port, lockstep_up
+from e2e_system import compressed_paper_short, free_port, lockstep_up
 
-from esb_robots import scenario_path
 from esb_runtime import topics
 from esb_supervisor.logs.read import LogFile
 
@@ -33,21 +31,6 @@ WALL_FIELDS = {  # per message type: the fields that hold wall-clock time (esb.p
 }
 STATES = (topics.JOINT_STATE, topics.JOINT_COMMAND, topics.CONTROLLER_STATUS)  # one per cycle
 TAGS = {True: topics.TAG_DETECTION, False: topics.TRUE_TAG}  # one per frame, with and without the camera
-
-
-def _scenario(tmp_path: Path) -> Path:
-    paper = yaml.safe_load(scenario_path("paper_short").read_text())
-    paper["name"] = "paper_short_in_5_s"
-    paper["timeline"] = [
-        {"time": 0, "stack": "empty"},
-        {"time": 1, "stack": "p1 < v"},
-        {"time": 2.5, "stack": "p1 < z3 < v"},
-        {"time": 4, "stack": "p1 < p2 < v"},
-    ]
-    paper["until"] = UNTIL
-    path = tmp_path / "paper_5s.yaml"
-    path.write_text(yaml.safe_dump(paper))
-    return path
 
 
 def _run(scenario: Path, log: Path, camera: bool) -> dict[str, dict[int, bytes]]:
@@ -98,7 +81,7 @@ def _gaps(seqs: list[int]) -> list[tuple[int, int]]:
 @pytest.mark.slow
 @pytest.mark.parametrize("camera", [True, False], ids=["camera_and_vision", "no_camera"])
 def test_two_lockstep_runs_record_the_same_bits(tmp_path, camera):
-    scenario = _scenario(tmp_path)
+    scenario = compressed_paper_short(tmp_path, UNTIL)
     first = _run(scenario, tmp_path / "first.mcap", camera)
     second = _run(scenario, tmp_path / "second.mcap", camera)
     cycles = int((UNTIL - 0.1) / 0.003) + 1  # from cycle 0, the simulator's first state (seq 0 or 1)
