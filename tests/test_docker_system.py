@@ -107,12 +107,14 @@ def test_vision_network_cut_suspends_and_resumes_the_vision_task(stack):
     assert not any(_suspended(s) for s in before), "vision task suspended before the cut"
     assert all(_suspended(s) for s in during), "vision task not suspended while vision was cut off"
     assert not _suspended(after[-1]), "vision task still suspended after the reconnect"
-    # The controller kept its period: its statuses kept coming through the cut. Usually the largest gap is a
-    # few tens of ms; in 1 of 3 runs all traffic through the router stopped once for about the
-    # 1 s lease, while the router gives up on the dead link: one such stall is allowed, not two.
+    # The controller went on through the cut: its statuses kept coming. Usually the largest gap is a few tens
+    # of ms; in 1 of 3 runs all traffic through the router stopped once for about the 1 s lease, while the
+    # router gives up on the dead link: one such stall is allowed, not two. This is a lockstep run, paced by
+    # the machine: on a loaded CI host fourteen 0.1-0.2 s gaps came in the 8 s of the cut, so a stall here
+    # is one of over 0.5 s.
     stamps = np.array([s["t"] for s in statuses if cut < s["t"] < back]) / 1e9
     gaps = np.diff(stamps)
-    assert len(stamps) > 100 and gaps.max() < 1.5 and np.sum(gaps > 0.1) <= 1, np.sort(gaps)[-3:]
+    assert len(stamps) > 100 and gaps.max() < 1.5 and np.sum(gaps > 0.5) <= 1, np.sort(gaps)[-3:]
 
 
 def test_controller_kill_holds_the_robot_and_start_resumes_without_a_jump(stack):

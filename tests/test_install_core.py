@@ -108,8 +108,9 @@ def test_docker_requirements_are_the_core_and_every_extra_once():
 def test_docker_requirements_reject_an_unknown_extra_in_one_line():
     result = _run([sys.executable, "docker/requirements.py", "--extras", "simulator", "pyproject.toml"], ROOT)
     assert result.returncode == 2 and result.stdout == ""
+    extras = ", ".join(tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"])
     assert result.stderr.splitlines() == [
-        "requirements.py: pyproject.toml has no extra 'simulator'; it has: sim, vision, system, video, all, dev"
+        f"requirements.py: pyproject.toml has no extra 'simulator'; it has: {extras}"
     ]
 
 
