@@ -92,10 +92,10 @@ def preflight(image: str, build: bool) -> list[str]:
 
 
 def figures(path: Path) -> dict:
-    """The loop's figures from a recorded log (esb_supervisor.logs.info), and what each service reported."""
+    """The loop's figures from a recorded log (esb_tools.logs.info), and what each service reported."""
     from esb_runtime.service import SCHED_FIFO_COUNTER
-    from esb_supervisor.logs.info import summarize
-    from esb_supervisor.logs.read import LogFile
+    from esb_tools.logs.info import summarize
+    from esb_tools.logs.read import LogFile
 
     with LogFile(path) as log:
         info = summarize(log)

@@ -47,14 +47,14 @@ from esb_core.tasks.trajectory import trajectory_from_spec
 from esb_core.torque import TorqueConfig, rk4_step, torque_controller
 from esb_robots import scenario_path
 from esb_robots.catalog import SHIPPED, load_arm
+from esb_robots.scenario import StackChange, TimelineCursor
+from esb_robots.scenario import load as load_scenario
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.topics import CYCLE_S
 from esb_simulator.robot import SimulatedRobot
 from esb_simulator.service import SimulatorConfig
 from esb_simulator.true_tag import TrueTag
-from esb_supervisor.scenario import StackChange, TimelineCursor
-from esb_supervisor.scenario import load as load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 IIWA = ROOT / "common/esb_robots/model/iiwa7.xml"

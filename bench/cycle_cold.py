@@ -35,9 +35,9 @@ from esb_core.tasks.trajectory import trajectory_from_spec
 from esb_robots.catalog import load_arm
 from esb_robots.iiwa7 import DEFAULT_Q0
 from esb_robots.mujoco_scene import scene_model
+from esb_robots.scenario import SCENARIO_DIR
 from esb_runtime import realtime
 from esb_runtime.msgs import esb_pb2 as pb
-from esb_supervisor.scenario import SCENARIO_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
 DT = 0.003

@@ -55,10 +55,10 @@ from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 
 from esb_robots import iiwa7
-from esb_runtime import topics
+from esb_runtime import client, topics
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.session import SessionConfig, declare_publisher, open_session
-from esb_supervisor import client, secure
+from esb_supervisor import secure
 
 REPO = Path(__file__).resolve().parents[1]
 ROBOT = topics.DEFAULT_ROBOT
@@ -751,7 +751,7 @@ def section_requests(up: Up, mon: Monitor, inj: zenoh.Session, extra: int = 500)
     joint_limits_removable = bool(removed is not None and removed.ok)
     if joint_limits_removable:
         accepted.append("task.remove joint_limits")
-        from esb_supervisor import scenario  # put it back for what follows
+        from esb_robots import scenario  # put it back for what follows
 
         safety = next(t for t in scenario.load("paper_short").all_tasks if t["name"] == "joint_limits")
         client.command(inj, key, "task.add", json.dumps(safety))

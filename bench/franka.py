@@ -39,11 +39,11 @@ import zenoh
 from bench_support import free_port, write_results
 
 import esb_robots
-from esb_runtime import topics
+from esb_robots import scenario
+from esb_runtime import client, topics
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.session import SessionConfig, open_session
-from esb_supervisor import client, scenario
-from esb_supervisor.logs.read import LogFile
+from esb_tools.logs.read import LogFile
 
 ROBOT = "fr3"
 TOP_H_TOL = 1e-2

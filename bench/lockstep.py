@@ -38,7 +38,7 @@ import numpy as np
 from bench_support import free_port, write_results
 
 from esb_runtime import topics
-from esb_supervisor.logs.read import LogFile
+from esb_tools.logs.read import LogFile
 
 RUNS = {"with_camera": [], "without_camera": ["--no-camera"]}
 

@@ -27,8 +27,8 @@ from bench_support import free_port, service_env, write_results
 from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.session import SessionConfig, open_session
-from esb_supervisor.logs.read import open_log
 from esb_testing.synthetic_log import SyntheticRun
+from esb_tools.logs.read import open_log
 
 RAMP_HZ = (1_000, 2_000, 5_000, 10_000, 20_000, 40_000)
 STEP_S = 2.0

@@ -38,12 +38,12 @@ from esb_controller.requests import RequestHandler
 from esb_controller.service import build_controller
 from esb_robots import scenario_path
 from esb_robots.catalog import load_arm
+from esb_robots.scenario import load as load_scenario
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_simulator.robot import SimulatedRobot
 from esb_simulator.service import SimulatorConfig
 from esb_simulator.true_tag import TrueTag
-from esb_supervisor.scenario import load as load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 FIRST = 10  # cycles after a change whose worst is kept

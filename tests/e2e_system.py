@@ -21,11 +21,10 @@ from esb_controller.config import ControllerServiceConfig
 from esb_core.controller import ControllerConfig, EsbController
 from esb_core.models.pinocchio_model import PinocchioModel
 from esb_core.tasks import task_from_spec
-from esb_robots import scenario_path
+from esb_robots import scenario, scenario_path
 from esb_runtime import topics
 from esb_runtime.session import SessionConfig, open_session
-from esb_supervisor import scenario
-from esb_supervisor.logs.read import LogFile
+from esb_tools.logs.read import LogFile
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER_SHORT = REPO / "common" / "esb_robots" / "scenarios" / "paper_short.yaml"

@@ -26,7 +26,8 @@ from esb_runtime.session import SessionConfig, open_session
 def up_options(changes: dict | None = None, log: Path | None = None, robot: str = "r2"):
     """`esb up`'s options for the default system, lockstep on `robot` at tcp/127.0.0.1:17000, `changes` set
     (dotted paths of the system file)."""
-    from esb_supervisor import launcher, scenario
+    from esb_robots import scenario
+    from esb_supervisor import launcher
 
     base = {"robots.0.name": robot, "network.router": "tcp/127.0.0.1:17000", "run.lockstep": True, "run.until": 3.0}
     system = resolve(override(System(), {**base, **(changes or {})}))

@@ -11,8 +11,8 @@ from esb_core.limits import limit_from_spec
 from esb_core.tasks import TAG, Measured, Task, TaskKind, TaskValue, task_from_spec
 from esb_core.tasks.base import scalar
 from esb_robots.iiwa7 import DEFAULT_Q0
+from esb_robots.scenario import SCENARIO_DIR
 from esb_runtime.msgs import esb_pb2 as pb
-from esb_supervisor.scenario import SCENARIO_DIR
 
 DT = 0.003
 

@@ -14,9 +14,9 @@ from esb_core.tasks import TAG, Measured, Task
 from esb_core.tasks.base import scalar
 from esb_robots import iiwa7 as iiwa
 from esb_robots.catalog import load_arm
+from esb_robots.scenario import SCENARIO_DIR
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
-from esb_supervisor.scenario import SCENARIO_DIR
 
 PAPER_SHORT = SCENARIO_DIR / "paper_short.yaml"
 

@@ -20,10 +20,10 @@ from esb_controller.cycle import ControlCycle, MalformedMessageError
 from esb_controller.lockstep_tags import LockstepTags
 from esb_controller.requests import RequestHandler
 from esb_controller.service import build_controller
+from esb_robots.scenario import SCENARIO_DIR
 from esb_runtime import decode, topics
 from esb_runtime.command_check import command_problem
 from esb_runtime.msgs import esb_pb2 as pb
-from esb_supervisor.scenario import SCENARIO_DIR
 from esb_vision.frames import decode_calibration, decode_image, intrinsics_from_calibration
 
 # deadline=None: this machine is shared and noisy; max_examples keeps each property to a second or two

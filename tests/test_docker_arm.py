@@ -12,7 +12,7 @@ from docker_support import Stack, build_image
 
 from esb_robots.catalog import load_arm
 from esb_runtime import topics
-from esb_supervisor.logs.read import LogFile
+from esb_tools.logs.read import LogFile
 
 pytestmark = [pytest.mark.docker, pytest.mark.slow, pytest.mark.timeout(1200)]
 

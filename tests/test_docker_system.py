@@ -22,7 +22,7 @@ from docker_support import Stack, build_image, finish, run
 
 from esb_robots.iiwa7 import POSITION_LIMITS
 from esb_runtime import topics
-from esb_supervisor.logs.read import LogFile
+from esb_tools.logs.read import LogFile
 
 pytestmark = [pytest.mark.docker, pytest.mark.slow, pytest.mark.timeout(1800)]
 

@@ -20,7 +20,7 @@ import yaml
 from e2e_system import Process, free_port, lockstep_up, service_env, wait_for
 
 from esb_robots import scenario_path
-from esb_supervisor.logs.read import LogFile
+from esb_tools.logs.read import LogFile
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 

@@ -18,9 +18,9 @@ import pytest
 from decode_variants import float_variants, length_variants, valid_messages
 from e2e_system import PAPER_SHORT, REPO, Capture, Process, free_port, python_module, service_env, wait_for
 
-from esb_runtime import topics
+from esb_robots import scenario
+from esb_runtime import client, topics
 from esb_runtime.msgs import esb_pb2 as pb
-from esb_supervisor import client, scenario
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 

@@ -28,9 +28,8 @@ from e2e_system import (
 )
 
 from esb_robots import iiwa7 as iiwa
-from esb_robots import scenario_path
-from esb_runtime import topics
-from esb_supervisor import client, scenario
+from esb_robots import scenario, scenario_path
+from esb_runtime import client, topics
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 

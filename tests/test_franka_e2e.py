@@ -29,13 +29,13 @@ import zenoh
 from e2e_system import Process, free_port, log_info_json, play, python_module, recorded, service_env, wait_for
 
 import esb_robots
-from esb_robots import fr3
+from esb_robots import fr3, scenario
 from esb_robots.catalog import load_arm
-from esb_runtime import topics
+from esb_runtime import client, topics
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.session import SessionConfig, open_session
-from esb_supervisor import client, franka_sim_command, scenario
-from esb_supervisor.logs.read import LogFile
+from esb_supervisor import franka_sim_command
+from esb_tools.logs.read import LogFile
 
 pytestmark = [
     pytest.mark.integration,

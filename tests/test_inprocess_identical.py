@@ -19,7 +19,7 @@ from e2e_system import compressed_paper_short, free_port, in_process_up, lockste
 
 from esb_inprocess.compare import CYCLE_TOPICS, compare
 from esb_runtime import topics
-from esb_supervisor.logs.read import LogFile
+from esb_tools.logs.read import LogFile
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 

@@ -109,9 +109,7 @@ def test_docker_requirements_reject_an_unknown_extra_in_one_line():
     result = _run([sys.executable, "docker/requirements.py", "--extras", "simulator", "pyproject.toml"], ROOT)
     assert result.returncode == 2 and result.stdout == ""
     extras = ", ".join(tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"])
-    assert result.stderr.splitlines() == [
-        f"requirements.py: pyproject.toml has no extra 'simulator'; it has: {extras}"
-    ]
+    assert result.stderr.splitlines() == [f"requirements.py: pyproject.toml has no extra 'simulator'; it has: {extras}"]
 
 
 def test_esb_without_zenoh_prints_the_install_hint():

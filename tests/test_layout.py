@@ -5,8 +5,10 @@
 * No product package imports esb_testing (synthetic logs and tag images are test fixtures).
 * esb_core does no I/O: it imports neither the transport and log libraries nor esb_runtime nor a service.
 * No common package imports a service: what the services and the tools share lives in common/.
-* No service imports another, but for one exception: the in-process runner, esb_inprocess, which composes the
-  services' cycles (and esb_supervisor, which starts it for `esb up --in-process` and `esb sweep`).
+* No service imports another, but for two exceptions: the in-process runner, esb_inprocess, which composes the
+  services' cycles (and esb_supervisor, which starts it for `esb up --in-process` and `esb sweep`), and the
+  `esb` command (esb_supervisor.cli), which lists the tools' subcommands (esb_tools); the tools import nothing of
+  the supervisor's: launching a system and looking at one are apart.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ PACKAGES = {
     "esb_controller": "services/controller/esb_controller",
     "esb_recorder": "services/recorder/esb_recorder",
     "esb_supervisor": "services/supervisor/esb_supervisor",
+    "esb_tools": "services/tools/esb_tools",
     "esb_franka": "services/franka/esb_franka",
     "esb_inprocess": "services/inprocess/esb_inprocess",
 }
@@ -42,13 +45,16 @@ SERVICES = [
     "esb_controller",
     "esb_recorder",
     "esb_supervisor",
+    "esb_tools",
     "esb_franka",
     "esb_inprocess",
 ]
 # The one exception to "no service imports another": the in-process runner (esb_inprocess) composes the cycles of
-# the services it runs in one process, and `esb up --in-process` / `esb sweep` (esb_supervisor) start it by import.
-COMPOSED = {"esb_simulator", "esb_vision", "esb_controller", "esb_recorder", "esb_supervisor"}
-EXCEPTIONS = {"esb_inprocess": COMPOSED, "esb_supervisor": {"esb_inprocess"}}
+# the services it runs in one process (and reads their logs with esb_tools, for `esb sweep`'s summary), and
+# `esb up --in-process` / `esb sweep` (esb_supervisor) start it by import.
+COMPOSED = {"esb_simulator", "esb_vision", "esb_controller", "esb_recorder", "esb_supervisor", "esb_tools"}
+# And the `esb` command names the tools' command modules (esb_supervisor.cli.COMMAND_MODULES).
+EXCEPTIONS = {"esb_inprocess": COMPOSED, "esb_supervisor": {"esb_inprocess", "esb_tools"}}
 # What "no I/O" keeps out of esb_core: transport, log and live-view libraries, the runtime, the services.
 NOT_IN_CORE = {
     "zenoh",
@@ -138,8 +144,10 @@ def test_no_service_imports_another_service(package):
 
 
 def test_only_the_in_process_runner_composes_services():
-    """The exception is esb_inprocess's alone: it imports the services it runs, and only the esb tools import it."""
-    assert set(EXCEPTIONS) == {"esb_inprocess", "esb_supervisor"} and EXCEPTIONS["esb_supervisor"] == {"esb_inprocess"}
+    """The exception is esb_inprocess's alone: it imports the services it runs, and only the `esb` command imports
+    it (and lists the tools)."""
+    assert set(EXCEPTIONS) == {"esb_inprocess", "esb_supervisor"}
+    assert EXCEPTIONS["esb_supervisor"] == {"esb_inprocess", "esb_tools"}
     assert "esb_franka" not in EXCEPTIONS["esb_inprocess"]
     for package in set(SERVICES) - set(EXCEPTIONS):
         assert _offending(package, {"esb_inprocess"}) == [], package

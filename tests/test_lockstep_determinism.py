@@ -20,7 +20,7 @@ import pytest
 from e2e_system import compressed_paper_short, free_port, lockstep_up
 
 from esb_runtime import topics
-from esb_supervisor.logs.read import LogFile
+from esb_tools.logs.read import LogFile
 
 UNTIL = 5.0  # [s] simulation time compared (about 1,700 cycles)
 WALL_FIELDS = {  # per message type: the fields that hold wall-clock time (esb.proto)

@@ -12,7 +12,7 @@ import sys
 import pytest
 from e2e_system import free_port, log_info_json, play, up_env
 
-from esb_supervisor.logs.cycles import StateSample, cycle_stats
+from esb_tools.logs.cycles import StateSample, cycle_stats
 
 REASON = "no fresh command for 5 cycles"
 

@@ -12,7 +12,7 @@ import pytest
 from scripted_log import Cycle, write_log
 
 from esb_supervisor.cli import main
-from esb_supervisor.logs.plot import (
+from esb_tools.logs.plot import (
     DPI,
     FIGURES,
     POSITIONS_FIGURE,
@@ -20,7 +20,7 @@ from esb_supervisor.logs.plot import (
     positions_figure_size,
     read_series,
 )
-from esb_supervisor.logs.read import LogFile
+from esb_tools.logs.read import LogFile
 
 DT = 0.003  # [s]
 UR5_JOINTS = [

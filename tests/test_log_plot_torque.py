@@ -15,8 +15,8 @@ import pytest
 from scripted_log import Cycle, write_log
 
 from esb_runtime.modes import Mode
-from esb_supervisor.logs.plot import DPI, FIGURES, TORQUE_FIGURE, _joint_torques, read_series, torque_figure_size
-from esb_supervisor.logs.read import LogFile
+from esb_tools.logs.plot import DPI, FIGURES, TORQUE_FIGURE, _joint_torques, read_series, torque_figure_size
+from esb_tools.logs.read import LogFile
 
 DT = 0.003  # [s]
 

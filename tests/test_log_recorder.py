@@ -23,8 +23,8 @@ from mcap_protobuf.decoder import DecoderFactory
 from esb_recorder.scene_publisher import scene_key
 from esb_runtime import topics
 from esb_runtime.session import SessionConfig, open_session
-from esb_supervisor.logs.plot import DPI, FIGURES
 from esb_testing.synthetic_log import SyntheticRun
+from esb_tools.logs.plot import DPI, FIGURES
 
 pytestmark = pytest.mark.integration
 RUN_S = 3.0

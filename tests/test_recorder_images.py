@@ -100,8 +100,8 @@ def test_recorder_stores_jpeg_frames_that_the_log_commands_read(tmp_path: Path):
     image = json.loads(cat.stdout)
     assert image["schema"] == "foxglove.CompressedImage" and image["message"]["format"] == "jpeg", image
     # Each topic's share of the file: the shares add up to the stored size of the chunks.
-    from esb_supervisor.logs.info import summarize
-    from esb_supervisor.logs.read import LogFile
+    from esb_tools.logs.info import summarize
+    from esb_tools.logs.read import LogFile
 
     with LogFile(path) as log:
         summary = summarize(log)

@@ -1,6 +1,6 @@
 """Which tasks conflict and which give way (esb_core.stack_analysis), the controller's conflict fields
 (esb_controller.conflicts), the live HQP baseline in velocity mode (esb_core.hqp), and the conflict intervals
-of `esb log info` (esb_supervisor.logs.conflicts), on the iiwa model with the paper's tasks."""
+of `esb log info` (esb_tools.logs.conflicts), on the iiwa model with the paper's tasks."""
 
 from __future__ import annotations
 
@@ -23,8 +23,8 @@ from esb_robots import scenario_path
 from esb_robots.iiwa7 import model_path
 from esb_robots.scenario_file import load_scenario_specs
 from esb_runtime.msgs import esb_pb2 as pb
-from esb_supervisor.logs.conflicts import conflicts, format_conflicts
-from esb_supervisor.logs.read import LogFile
+from esb_tools.logs.conflicts import conflicts, format_conflicts
+from esb_tools.logs.read import LogFile
 
 Q0 = np.array([0.0, 0.5, 0.0, -1.2, 0.0, 0.8, 0.0])
 DT = 0.003

@@ -9,9 +9,8 @@ import time
 import pytest
 from supervisor_support import StandInController, free_port, joint_state, peer_session, router_session
 
-from esb_runtime import topics
+from esb_runtime import client, topics
 from esb_runtime.topics import CYCLE_S
-from esb_supervisor import client
 from esb_supervisor.cli import main
 
 NO_CONTROLLER = "esb: error: no controller answered on esb/iiwa/controller/request within 2 s: is `esb up` running?"

@@ -21,7 +21,7 @@ from esb_config.resolve import resolve
 from esb_runtime import topics
 from esb_runtime.session import LOSSLESS_LEASE_MS, LOSSLESS_WAIT_US, SessionConfig
 from esb_supervisor import launcher, router
-from esb_supervisor.logs.read import LogFile
+from esb_tools.logs.read import LogFile
 
 CONFIG = Path("/run/esb/system.json")
 

@@ -7,9 +7,9 @@ from types import SimpleNamespace
 
 import pytest
 
+from esb_robots import scenario
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_supervisor import player as player_mod
-from esb_supervisor import scenario
 from esb_supervisor.player import CYCLE_S, REBASELINE_STATES, ScenarioPlayer, SimClock
 
 FORGED = 1e12

@@ -19,8 +19,8 @@ from supervisor_support import free_port
 
 from esb_runtime import topics
 from esb_runtime.session import SessionConfig, open_session
-from esb_supervisor.logs.read import LogFile
-from esb_supervisor.logs.recover import recover
+from esb_tools.logs.read import LogFile
+from esb_tools.logs.recover import recover
 
 SYSTEM_READY = all(
     importlib.util.find_spec(f"{m}.__main__") for m in ("esb_simulator", "esb_vision", "esb_controller", "esb_recorder")

@@ -10,8 +10,7 @@ import time
 import pytest
 from supervisor_support import free_port, peer_session
 
-from esb_runtime import topics
-from esb_supervisor import client
+from esb_runtime import client, topics
 
 pytestmark = pytest.mark.integration
 

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from esb_supervisor import scenario
-from esb_supervisor.scenario import ScenarioError, StackChange, TimelineCursor
+from esb_robots import scenario
+from esb_robots.scenario import ScenarioError, StackChange, TimelineCursor
 
 TASKS = """
 tasks:

@@ -27,7 +27,7 @@ from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.session import declare_publisher
 from esb_supervisor import launcher, secure
-from esb_supervisor.logs.read import LogFile
+from esb_tools.logs.read import LogFile
 
 OPTS = up_options(robot="iiwa")
 FORGED = "forged by vision's credentials"

@@ -9,9 +9,9 @@ from dataclasses import dataclass
 import pytest
 from supervisor_support import up_options
 
+from esb_robots.scenario import StackChange
 from esb_runtime.backoff import BackoffPolicy
 from esb_supervisor import launcher, supervision
-from esb_supervisor.scenario import StackChange
 
 POLICY = BackoffPolicy(initial_delay_s=0.5, max_delay_s=10.0, stable_after_s=30.0, max_restarts=5, window_s=120.0)
 

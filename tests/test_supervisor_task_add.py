@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from esb_supervisor import scenario
+from esb_robots import scenario
 from esb_supervisor.cli import main
 
 NOWHERE = "tcp/127.0.0.1:1"  # never reached: the specs are refused before a session is opened

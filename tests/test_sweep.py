@@ -11,7 +11,7 @@ import pytest
 from e2e_system import in_process_env
 
 from esb_inprocess.sweep_grid import GridError, grid, parse_setting
-from esb_supervisor import scenario
+from esb_robots import scenario
 
 
 def _sweep(*args: str) -> subprocess.CompletedProcess[str]:

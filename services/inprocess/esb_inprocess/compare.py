@@ -13,7 +13,7 @@ from pathlib import Path
 from google.protobuf.message import Message
 
 from esb_runtime import topics
-from esb_supervisor.logs.read import LogFile
+from esb_tools.logs.read import LogFile
 
 WALL_FIELDS: dict[str, tuple[str, ...]] = {  # per message type: the fields that hold wall-clock time (esb.proto)
     "JointState": ("command_latency_us",),

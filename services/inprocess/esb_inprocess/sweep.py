@@ -23,8 +23,8 @@ from typing import Any
 import yaml
 
 from esb_inprocess.sweep_grid import GridError, RunSpec, grid, parse_setting, scenario_data
-from esb_supervisor import scenario
-from esb_supervisor.cli import CliError
+from esb_robots import scenario
+from esb_runtime.commands import CliError
 
 BAR_WIDTH = 30
 _progress: Any = None  # the worker's queue to the parent: (run index, simulation time reached [s])

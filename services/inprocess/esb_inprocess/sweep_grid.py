@@ -21,8 +21,8 @@ from typing import Any
 import yaml
 
 from esb_core.tasks import TaskSpecError, task_from_spec
+from esb_robots import scenario
 from esb_runtime.modes import MODES
-from esb_supervisor import scenario
 
 WEIGHTS = {"kappa": "--kappa", "l_delta": "--l-delta", "l_v": "--l-v", "transition_time": "--transition-time"}
 CHOICES = {"mode": MODES, "controller": ("esb", "hqp")}

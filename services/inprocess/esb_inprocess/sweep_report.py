@@ -19,8 +19,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from esb_supervisor.logs.read import LogFile
-from esb_supervisor.logs.segments import (
+from esb_tools.logs.read import LogFile
+from esb_tools.logs.segments import (
     CONTROLLER_EVENT,
     CONTROLLER_STATUS,
     JOINT_COMMAND,

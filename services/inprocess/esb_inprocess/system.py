@@ -37,12 +37,12 @@ from esb_inprocess.vision import VisionBlock
 from esb_inprocess.wire import Wire
 from esb_recorder import cli as recorder_cli
 from esb_recorder.recorder import Recorder, RecorderConfig
+from esb_robots import scenario
 from esb_runtime import topics
 from esb_runtime.images import ImageStorage
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.service import Status
 from esb_simulator.service import ConfigError, SimulatorConfig
-from esb_supervisor import scenario
 from esb_supervisor.launcher import UpOptions, service_commands
 from esb_vision.config import VisionConfig
 

@@ -6,8 +6,8 @@ import signal
 import sys
 
 from esb_inprocess.system import InProcessError, InProcessSystem
-from esb_supervisor import scenario
-from esb_supervisor.cli import CliError
+from esb_robots import scenario
+from esb_runtime.commands import CliError
 from esb_supervisor.launcher import UpOptions
 
 

@@ -7,23 +7,25 @@ import importlib
 import os
 import sys
 
+from esb_runtime.commands import CliError
+
 # module -> provides register(subparsers); each sets args.func(args) -> int exit code.
+# The supervisor's (launching and operating a system) and the tools' (logs, reproduce, analysis, topics):
+# the `esb` command is the one place that lists the tools, which import nothing of the supervisor's.
 COMMAND_MODULES = (
-    "esb_supervisor.reproduce.cli",
+    "esb_tools.reproduce.cli",
     "esb_supervisor.system_cli",
-    "esb_supervisor.logs.cli",
-    "esb_supervisor.models_cli",
-    "esb_supervisor.config_cli",
+    "esb_tools.live_cli",
+    "esb_tools.stack_analyze",
+    "esb_tools.logs.cli",
+    "esb_tools.models_cli",
+    "esb_tools.config_cli",
     "esb_supervisor.franka_cli",
     "esb_inprocess.sweep",
 )
 
 
 FULL_INSTALL = 'pip install "esb-stack[all]"'  # the extras `esb` needs beyond the core (docs/install.md)
-
-
-class CliError(Exception):
-    """A user error: printed as one line, exit code 2, no traceback."""
 
 
 def _missing_dependency(exc: ModuleNotFoundError) -> str | None:
@@ -64,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
 def _run(argv: list[str] | None) -> int:
     words = sys.argv[1:] if argv is None else argv
     if words[:1] == ["record"]:  # the recorder's own command line, passed on as it is
-        from esb_supervisor.logs.cli import run_recorder
+        from esb_tools.logs.cli import run_recorder
 
         return run_recorder(words[1:])
     parser = build_parser()

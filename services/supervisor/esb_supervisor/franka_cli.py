@@ -7,10 +7,9 @@ import argparse
 import signal
 import subprocess
 
-from esb_runtime import topics
-from esb_supervisor import client
+from esb_runtime import client, topics
+from esb_runtime.commands import CliError
 from esb_supervisor import franka_sim_command as sim_command
-from esb_supervisor.cli import CliError
 from esb_supervisor.system_cli import common_options, session_for
 
 

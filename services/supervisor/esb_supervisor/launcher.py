@@ -33,15 +33,16 @@ import zenoh
 from esb_config.load import CONFIG_ENV, SystemFileError, load, override, to_json
 from esb_config.models import DEFAULT_RT_PRIORITY, Robot, System
 from esb_config.resolve import resolve
+from esb_robots import scenario
 from esb_robots.arm import Arm
 from esb_robots.catalog import SHIPPED, load_arm, model_names
 from esb_robots.description import DescriptionError
-from esb_runtime import realtime, topics
+from esb_runtime import client, realtime, topics
+from esb_runtime.commands import CliError
 from esb_runtime.modes import MODES
 from esb_runtime.service import ServiceStatusPublisher, Status
 from esb_runtime.session import PARENT_ENV, SessionConfig, open_session, parse_endpoints
-from esb_supervisor import client, scenario, secure, supervision
-from esb_supervisor.cli import CliError
+from esb_supervisor import secure, supervision
 from esb_supervisor.player import ScenarioPlayer
 
 DRIVERS = ("simulator", "franka")  # robots[].driver (esb_config.models.Robot)

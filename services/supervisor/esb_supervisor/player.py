@@ -22,12 +22,11 @@ from typing import Any
 
 import zenoh
 
-from esb_runtime import decode, topics
+from esb_robots.scenario import EMPTY_STACK, Scenario, StackChange, TimelineCursor
+from esb_runtime import client, decode, topics
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.session import latest_value_subscriber
 from esb_runtime.topics import CYCLE_S
-from esb_supervisor import client
-from esb_supervisor.scenario import EMPTY_STACK, Scenario, StackChange, TimelineCursor
 
 STALL_WARNING_S = 5.0
 REBASELINE_STATES = 20  # consistent states that make a new baseline (a restarted simulator)

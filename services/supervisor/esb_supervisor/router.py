@@ -13,10 +13,9 @@ import time
 import zenoh
 
 from esb_config.models import System
+from esb_runtime.commands import CliError, zenoh_reason
 from esb_runtime.service import Service, Status
 from esb_runtime.session import SessionConfig
-from esb_supervisor.cli import CliError
-from esb_supervisor.client import zenoh_reason
 
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
 

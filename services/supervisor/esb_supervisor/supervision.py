@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Generic, NoReturn, Protocol, TypeVar
 
+from esb_robots.scenario import StackChange
 from esb_runtime.backoff import Backoff, BackoffPolicy
-from esb_supervisor.scenario import StackChange
 
 ON_FAILURE = ("restart", "stop")  # `esb up --on-failure`
 

@@ -1,75 +1,30 @@
-"""The system side of `esb`: router, up, stack, task, sim, status, topic and scenario commands."""
+"""The system side of `esb`: router, up, stack, task, sim and scenario commands (the tools: esb_tools)."""
 
 from __future__ import annotations
 
 import argparse
 import contextlib
 import json
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import yaml
-import zenoh
 
-from esb_config.load import SystemFileError
-from esb_config.service import ServiceSettings, add_config_argument, settings_named
 from esb_core.tasks.spec import TaskSpecError, check_spec_text
-from esb_runtime import topics
-from esb_runtime.session import open_session, parse_endpoints, session_config
-from esb_supervisor import client, launcher, router, scenario, stack_analyze, status, topic_tools
-from esb_supervisor.cli import CliError
+from esb_robots import scenario
+from esb_runtime import client, topics
+from esb_runtime.commands import (
+    STACK_GROUP,
+    CliError,
+    add_command,
+    command_group,
+    common_options,
+    session_for,
+    settings,
+)
+from esb_runtime.session import parse_endpoints
+from esb_supervisor import launcher, router
 from esb_supervisor.player import ScenarioPlayer
-
-
-def _settings(path: str | None = None) -> ServiceSettings:
-    """The system the `esb` commands talk to: --config, else $ESB_CONFIG, else the built-in default."""
-    try:
-        return settings_named(path, None)
-    except SystemFileError as exc:
-        raise CliError(f"{len(exc.problems)} problem(s) in the system file:\n{exc}") from None
-
-
-def _default_robot() -> str:
-    """The robot of $ESB_CONFIG's system (else the default's, iiwa); a bad file is reported when used."""
-    try:
-        return str(settings_named(None, None).robot.name)
-    except SystemFileError:
-        return topics.DEFAULT_ROBOT
-
-
-def common_options(robot_default: str | None = "") -> argparse.ArgumentParser:
-    """--config, --robot and --connect; `robot_default` "" is the system file's robot (_default_robot), None
-    leaves it to the command (`esb up` takes its system's)."""
-    parent = argparse.ArgumentParser(add_help=False)
-    if robot_default == "":
-        add_config_argument(parent)
-    parent.add_argument(
-        "--robot",
-        default=_default_robot() if robot_default == "" else robot_default,
-        help="robot name in the keys esb/<robot>/... (default: the system file's robot, %(default)s)",
-    )
-    parent.add_argument(
-        "--connect",
-        action="append",
-        metavar="ENDPOINT",
-        help="endpoint(s) to connect to (default: the system file's network.router, tcp/127.0.0.1:7447)",
-    )
-    return parent
-
-
-@contextlib.contextmanager
-def session_for(args: argparse.Namespace) -> Iterator[zenoh.Session]:
-    """A session of the one connection helper: --connect over the system file's network section."""
-    config = session_config(args, _settings(getattr(args, "config", None)).system.network)
-    try:
-        session = open_session(config)
-    except zenoh.ZError as exc:
-        raise CliError(
-            f"cannot open a Zenoh session (connect {', '.join(config.connect)}): {client.zenoh_reason(exc)}"
-        ) from exc
-    with session:
-        yield session
 
 
 def _show(result: Any) -> None:
@@ -124,38 +79,6 @@ def _task_add(args: argparse.Namespace) -> int:
     return 0
 
 
-def _status(args: argparse.Namespace) -> int:
-    with session_for(args) as session:
-        lines, alive = status.report(session, args.robot)
-    print("\n".join(lines))
-    if not alive:
-        raise CliError(f"no service alive on {topics.liveliness_key('**', args.robot)}: is `esb up` running?")
-    return 0
-
-
-def _topic_list(args: argparse.Namespace) -> int:
-    live = None
-    if not args.no_live:
-        with session_for(args) as session:
-            live = topic_tools.live_keys(session, args.robot, args.wait)
-    print(topic_tools.format_table(topic_tools.table(args.robot, live)))
-    return 0
-
-
-def _topic_echo(args: argparse.Namespace) -> int:
-    topic, key = topic_tools.resolve(args.key, args.robot)
-    with session_for(args) as session, contextlib.suppress(KeyboardInterrupt):
-        topic_tools.echo(session, topic, key, args.n, args.timeout)
-    return 0
-
-
-def _topic_hz(args: argparse.Namespace) -> int:
-    _, key = topic_tools.resolve(args.key, args.robot)
-    with session_for(args) as session, contextlib.suppress(KeyboardInterrupt):
-        topic_tools.hz(session, key, args.window, args.n)
-    return 0
-
-
 def load_scenario(path: str) -> scenario.Scenario:
     try:
         return scenario.load(path)
@@ -175,7 +98,7 @@ def _scenario_check(args: argparse.Namespace) -> int:
 
 
 def _scenario_run(args: argparse.Namespace) -> int:
-    found = _settings(args.config)
+    found = settings(args.config)
     sc = load_scenario(args.file or found.robot.scenario or str(scenario.DEFAULT_SCENARIO))
     with session_for(args) as session:
         player = ScenarioPlayer(session, args.robot, sc, until=args.until)
@@ -191,25 +114,16 @@ def _scenario_run(args: argparse.Namespace) -> int:
 
 
 def _router(args: argparse.Namespace) -> int:
-    system = _settings(args.config).system
+    system = settings(args.config).system
     config = router.router_config(parse_endpoints(args.listen), parse_endpoints(args.connect) or [], system)
     return router.run_router(config, args.robot)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    common = common_options()
-
-    def command(
-        parent: Any, name: str, func: Any, help: str, options: argparse.ArgumentParser | None = None, **kw: Any
-    ) -> argparse.ArgumentParser:
-        parser = parent.add_parser(name, parents=[options or common], help=help, description=help, **kw)
-        parser.set_defaults(func=func)
-        return parser
+    command = add_command
 
     def group(name: str, help: str) -> Any:
-        parser = subparsers.add_parser(name, help=help, description=help)
-        parser.set_defaults(func=lambda _a: parser.print_help() or 2)
-        return parser.add_subparsers(metavar="COMMAND")
+        return command_group(subparsers, name, help)
 
     p = command(subparsers, "router", _router, "run the Zenoh router (a zenoh-python session in router mode)")
     p.add_argument(
@@ -230,7 +144,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         )
     )
 
-    stack = group("stack", "show or set the controller's task stack")
+    stack = group(*STACK_GROUP)
     command(stack, "show", lambda a: _controller(a, "stack.show"), "print the active stack")
     p = command(
         stack,
@@ -239,7 +153,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         'set the stack, e.g. "p1 < z3 < v" (highest priority first) or "empty"',
     )
     p.add_argument("stack")
-    stack_analyze.register(stack, common)
 
     task = group("task", "list, add or remove the controller's tasks")
     command(task, "list", lambda a: _controller(a, "task.list"), "list the defined tasks")
@@ -256,21 +169,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         ("hold", "hold the current position until esb sim rearm"),
     ):
         command(sim, name, _simulator, help).set_defaults(sim_command=name)
-
-    command(subparsers, "status", _status, "services alive, their status and cycle statistics")
-
-    topic = group("topic", "inspect the Zenoh topics")
-    p = command(topic, "list", _topic_list, "the topic table, and which keys are live")
-    p.add_argument("--wait", type=float, default=1.0, metavar="S", help="how long to listen for live keys")
-    p.add_argument("--no-live", action="store_true", help="only print the table, do not listen")
-    p = command(topic, "echo", _topic_echo, "print decoded messages as JSON lines")
-    p.add_argument("key", help="topic name (joint_state), key suffix (status/vision) or full key")
-    p.add_argument("-n", type=int, metavar="N", help="stop after N messages")
-    p.add_argument("--timeout", type=float, metavar="S", help="fail when no message comes for S seconds")
-    p = command(topic, "hz", _topic_hz, "receive rate and period statistics")
-    p.add_argument("key", help="topic name, key suffix or full key")
-    p.add_argument("--window", type=float, default=1.0, metavar="S", help="report every S seconds")
-    p.add_argument("-n", type=int, metavar="N", help="stop after N reports")
 
     sc = group("scenario", "check or play scenario files")
     p = command(sc, "check", _scenario_check, "parse and validate a scenario file")

@@ -12,7 +12,7 @@ from google.protobuf import json_format
 from google.protobuf.descriptor import FieldDescriptor
 from google.protobuf.message import Message
 
-from esb_supervisor.logs.read import LogFile, LoggedMessage, make_output_directory
+from esb_tools.logs.read import LogFile, LoggedMessage, make_output_directory
 
 if TYPE_CHECKING:  # the upb backend's descriptors, which messages carry at run time
     from google._upb._message import FieldDescriptor as UpbFieldDescriptor

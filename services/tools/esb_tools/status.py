@@ -5,10 +5,10 @@ from __future__ import annotations
 import zenoh
 
 from esb_runtime import decode, topics
+from esb_runtime.client import alive_services, latest_samples
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.service import SCHED_FIFO_COUNTER
-from esb_supervisor.client import alive_services, latest_samples
-from esb_supervisor.status_conflicts import conflict_lines
+from esb_tools.status_conflicts import conflict_lines
 
 SAMPLE_WINDOW_S = 1.2  # ServiceStatus comes about twice a second
 

@@ -1,4 +1,4 @@
-"""Query helpers of the supervisor: commands to the controller/simulator, liveliness, latest samples."""
+"""Query helpers of the `esb` commands: commands to the controller/simulator, liveliness, latest samples."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import zenoh
 from google.protobuf.message import DecodeError as ProtobufDecodeError
 
 from esb_runtime import topics
+from esb_runtime.commands import CliError
 from esb_runtime.msgs import esb_pb2 as pb
-from esb_supervisor.cli import CliError
 
 DEFAULT_TIMEOUT_S = 2.0
 RETRY_S = 0.05
@@ -23,14 +23,6 @@ class NoReplyError(CliError):
 
 class RejectedError(CliError):
     """The service answered ok=false: nothing changed; the message carries its reason."""
-
-
-def zenoh_reason(exc: Exception) -> str:
-    """The readable part of a zenoh error (without the Rust source locations and wrappers)."""
-    text = str(exc)
-    if (start := text.find('msg: "')) >= 0:
-        text = text[start + 6 :]
-    return text.split(" at /")[0].rstrip('"')
 
 
 def _service_of(key: str) -> str:

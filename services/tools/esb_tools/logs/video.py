@@ -1,5 +1,5 @@
 """`esb log video FILE -o run.mp4` and `esb log snapshot FILE --at T -o frame.png`: a recorded run replayed in the
-arm's MuJoCo scene (esb_supervisor.logs.render), as H.264 in MP4 (yuv420p, which browsers play) through PyAV, or
+arm's MuJoCo scene (esb_tools.logs.render), as H.264 in MP4 (yuv420p, which browsers play) through PyAV, or
 as one PNG.
 
 Frame k shows simulation time t_k = from + k * speed / fps, for every t_k up to `to` (default: the log's first and
@@ -16,9 +16,9 @@ from collections.abc import Callable
 from fractions import Fraction
 from pathlib import Path
 
-from esb_supervisor.cli import CliError
+from esb_runtime.commands import CliError
 
-VIEWS = ("front", "side", "top", "camera", "orbit")  # esb_supervisor.logs.render draws each
+VIEWS = ("front", "side", "top", "camera", "orbit")  # esb_tools.logs.render draws each
 DEFAULT_SIZE = (1280, 720)
 DEFAULT_FPS = 30.0
 MAX_SIDE = 4096  # [px] of a frame's width or height
@@ -97,9 +97,9 @@ def write_video(
     """Write the replay of `log_path` to `output` (MP4, H.264 yuv420p); the number of frames written."""
     import av
 
-    from esb_supervisor.logs.read import open_log
-    from esb_supervisor.logs.render import FrameRequest, ReplayRenderer
-    from esb_supervisor.logs.replay import read_replay
+    from esb_tools.logs.read import open_log
+    from esb_tools.logs.render import FrameRequest, ReplayRenderer
+    from esb_tools.logs.replay import read_replay
 
     if not (0 < fps <= MAX_FPS):
         raise CliError(f"--fps {fps:g}: give a number of frames per second above 0, at most {MAX_FPS:g}")
@@ -139,9 +139,9 @@ def write_snapshot(
     """One frame of the replay at simulation time `at` [s], as PNG."""
     import cv2
 
-    from esb_supervisor.logs.read import open_log
-    from esb_supervisor.logs.render import FrameRequest, ReplayRenderer
-    from esb_supervisor.logs.replay import read_replay
+    from esb_tools.logs.read import open_log
+    from esb_tools.logs.render import FrameRequest, ReplayRenderer
+    from esb_tools.logs.replay import read_replay
 
     if output.suffix.lower() != ".png":
         raise CliError(f"{output}: the snapshot is PNG: name the file *.png")

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from esb_core.reproduce import CASES, Case, CaseResult, ParamError, merge_params
-from esb_supervisor.cli import CliError
+from esb_runtime.commands import CliError
 
 
 def register(subparsers) -> None:
@@ -152,14 +152,14 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         write_json(result, args.json)
     if args.plot:
-        from esb_supervisor.reproduce.plots import plot_case
+        from esb_tools.reproduce.plots import plot_case
 
         plot_case(args.case, result, args.plot)
     return 0 if ok else 1
 
 
 def _run_all(out: Path) -> int:
-    from esb_supervisor.reproduce.plots import plot_case
+    from esb_tools.reproduce.plots import plot_case
 
     out.mkdir(parents=True, exist_ok=True)
     failed = []

@@ -13,7 +13,7 @@ import yaml
 from esb_config.load import CONFIG_ENV, SystemFileError, load
 from esb_config.models import System
 from esb_config.resolve import resolve
-from esb_supervisor.cli import CliError
+from esb_runtime.commands import CliError
 
 
 def system_from(path: str | None) -> System:

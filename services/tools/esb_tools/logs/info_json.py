@@ -1,8 +1,8 @@
 """`esb log info --json`: the summary of a log as one JSON object, for scripts.
 
-The figures are those of the text summary (esb_supervisor.logs.info: topics, cycles, the stack timeline
+The figures are those of the text summary (esb_tools.logs.info: topics, cycles, the stack timeline
 in log time since the log's first message [s]) plus the stack segments in simulation time
-(esb_supervisor.logs.segments). A value the log cannot give is null; so is every NaN or infinity, so
+(esb_tools.logs.segments). A value the log cannot give is null; so is every NaN or infinity, so
 that the output is strict JSON (``json.loads`` reads it).
 """
 
@@ -13,8 +13,8 @@ import json
 import math
 from typing import Any
 
-from esb_supervisor.logs.info import CONTROLLER_STATUS, LogInfo, recorded_model
-from esb_supervisor.logs.segments import SegmentInputs, StackSegment
+from esb_tools.logs.info import CONTROLLER_STATUS, LogInfo, recorded_model
+from esb_tools.logs.segments import SegmentInputs, StackSegment
 
 
 def _robot(info: LogInfo) -> str | None:

@@ -20,8 +20,8 @@ from esb_robots.arm import Arm
 from esb_robots.catalog import DEFAULT_MODEL, SHIPPED, load_arm
 from esb_robots.description import DescriptionError
 from esb_robots.scene_targets import TaskTargets, scenario_task_specs
-from esb_supervisor.cli import CliError
-from esb_supervisor.logs.read import LogFile
+from esb_runtime.commands import CliError
+from esb_tools.logs.read import LogFile
 
 JOINT_STATE = "esb.JointState"
 CONTROLLER_STATUS = "esb.ControllerStatus"

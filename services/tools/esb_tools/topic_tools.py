@@ -17,8 +17,8 @@ from google.protobuf.descriptor import FieldDescriptor
 from google.protobuf.message import Message
 
 from esb_runtime import topics
-from esb_supervisor.cli import CliError
-from esb_supervisor.client import latest_samples
+from esb_runtime.client import latest_samples
+from esb_runtime.commands import CliError
 
 
 def resolve(name_or_key: str, robot: str) -> tuple[topics.Topic, str]:

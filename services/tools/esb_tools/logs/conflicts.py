@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from esb_supervisor.logs.read import LogFile
+from esb_tools.logs.read import LogFile
 
 CONTROLLER_STATUS = "esb.ControllerStatus"
 MERGE_GAP_S = 0.05  # [s of sim time]: a task that stops yielding for less than this is one conflict, not two

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import NoReturn
 
-from esb_supervisor.cli import CliError
+from esb_runtime.commands import CliError
 
 
 def run_recorder(args: list[str]) -> NoReturn:
@@ -58,7 +58,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     cat.add_argument("--limit", type=int, metavar="N", help="stop after N messages")
     cat.set_defaults(func=_cat)
 
-    from esb_supervisor.logs import video
+    from esb_tools.logs import video
 
     video.add_arguments(sub)
 
@@ -72,14 +72,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _info(args: argparse.Namespace) -> int:
-    from esb_supervisor.logs.conflicts import conflicts, format_conflicts
-    from esb_supervisor.logs.info import format_info, summarize
-    from esb_supervisor.logs.read import open_log
+    from esb_tools.logs.conflicts import conflicts, format_conflicts
+    from esb_tools.logs.info import format_info, summarize
+    from esb_tools.logs.read import open_log
 
     with open_log(args.file) as log:
         if args.json:
-            from esb_supervisor.logs.info_json import dumps, info_object
-            from esb_supervisor.logs.segments import read_segments
+            from esb_tools.logs.info_json import dumps, info_object
+            from esb_tools.logs.segments import read_segments
 
             print(dumps(info_object(summarize(log), *read_segments(log))))
         else:
@@ -89,8 +89,8 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from esb_supervisor.logs.plot import plot_log
-    from esb_supervisor.logs.read import open_log
+    from esb_tools.logs.plot import plot_log
+    from esb_tools.logs.read import open_log
 
     with open_log(args.file) as log:
         written = plot_log(log, args.output)
@@ -100,7 +100,7 @@ def _plot(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from esb_supervisor.logs.compare import compare
+    from esb_tools.logs.compare import compare
 
     written, table = compare(args.a, args.b, args.output)
     print(table)
@@ -110,8 +110,8 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from esb_supervisor.logs.export import export_csv
-    from esb_supervisor.logs.read import open_log
+    from esb_tools.logs.export import export_csv
+    from esb_tools.logs.read import open_log
 
     with open_log(args.file) as log:
         for path, rows in export_csv(log, args.csv):
@@ -120,8 +120,8 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _cat(args: argparse.Namespace) -> int:
-    from esb_supervisor.logs.export import cat_json_lines
-    from esb_supervisor.logs.read import open_log
+    from esb_tools.logs.export import cat_json_lines
+    from esb_tools.logs.read import open_log
 
     if args.limit is not None and args.limit < 0:
         raise CliError("--limit must be zero or positive")
@@ -136,7 +136,7 @@ def _cat(args: argparse.Namespace) -> int:
 
 
 def _recover(args: argparse.Namespace) -> int:
-    from esb_supervisor.logs.recover import recover
+    from esb_tools.logs.recover import recover
 
     output = args.output or args.file.with_suffix(".recovered.mcap")
     report = recover(args.file, output)

@@ -20,9 +20,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from esb_supervisor.cli import CliError
-from esb_supervisor.logs.plot import transition_intervals
-from esb_supervisor.logs.read import LogFile, make_output_directory, open_log
+from esb_runtime.commands import CliError
+from esb_tools.logs.plot import transition_intervals
+from esb_tools.logs.read import LogFile, make_output_directory, open_log
 
 DPI = 100
 STYLES = ("-", "--")  # run A, run B

@@ -20,8 +20,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
 
-from esb_supervisor.cli import CliError
-from esb_supervisor.logs.read import LogFile, make_output_directory
+from esb_runtime.commands import CliError
+from esb_tools.logs.read import LogFile, make_output_directory
 
 DPI = 100
 POSITIONS_FIGURE = "fig12b_joint_positions.png"  # one panel per joint, two columns, as many rows as needed

@@ -19,7 +19,7 @@ import numpy as np
 from esb_robots.arm import Arm
 from esb_robots.catalog import DEFAULT_MODEL, load_arm, model_names
 from esb_robots.description import DescriptionError
-from esb_supervisor.cli import CliError
+from esb_runtime.commands import CliError
 
 NONE = "-"  # a user's description has no link frame and no default scenario
 

@@ -21,8 +21,8 @@ from mcap.records import Attachment, Channel, McapRecord, Message, Metadata, Sch
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, IndexType, Writer
 
-from esb_supervisor.cli import CliError
-from esb_supervisor.logs.read import MAGIC
+from esb_runtime.commands import CliError
+from esb_tools.logs.read import MAGIC
 
 _RECORD_HEAD = struct.Struct("<BQ")  # opcode, length
 

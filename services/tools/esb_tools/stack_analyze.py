@@ -40,14 +40,13 @@ from esb_core.tasks import TAG, TaskSpecError, load_task_modules, tasks_measurin
 from esb_robots.catalog import SHIPPED, load_arm
 from esb_robots.description import DescriptionError
 from esb_robots.pinocchio_arm import arm_model
+from esb_robots.scenario import DEFAULT_SCENARIO
 from esb_robots.scenario_file import load_scenario_specs
-from esb_runtime import decode, topics
+from esb_runtime import client, decode, topics
+from esb_runtime.commands import STACK_GROUP, CliError, add_command, command_group, session_for
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.topics import CYCLE_S
-from esb_supervisor import client
-from esb_supervisor.cli import CliError
-from esb_supervisor.logs.read import open_log
-from esb_supervisor.scenario import DEFAULT_SCENARIO
+from esb_tools.logs.read import open_log
 
 LIVE_WINDOW_S = 0.5  # how long to listen for the latest state, detection and status
 _CONTROLLER = ControllerSettings()  # the system's controller defaults (esb_config.models)
@@ -131,7 +130,7 @@ def from_log(path: Path, at: float, scenario: str | None) -> Snapshot:
     """--log FILE --at T: the recorded state and status at or before sim time T, and the tag detection the
     controller had then: in lockstep the latest one of a frame at least lockstep_tag_delay cycles older
     (esb_controller.lockstep_tags), in realtime the latest one recorded before the state."""
-    # decoded with the schema the log carries (esb_supervisor.logs.read): the classes are not esb_pb2's
+    # decoded with the schema the log carries (esb_tools.logs.read): the classes are not esb_pb2's
     state: Any = None
     state_ns = 0
     status: Any = None
@@ -199,8 +198,6 @@ def _attached_scenario(path: Path) -> list[dict[str, Any]]:
 
 def from_live(args: argparse.Namespace) -> Snapshot:
     """The running system: the latest state, detection and status, and the controller's task list."""
-    from esb_supervisor.system_cli import session_for
-
     robot = args.robot
     keys = [topics.JOINT_STATE.key(robot), topics.TAG_DETECTION.key(robot), topics.CONTROLLER_STATUS.key(robot)]
     with session_for(args) as session:
@@ -279,10 +276,10 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(stack_group: Any, common: argparse.ArgumentParser) -> None:
-    """`esb stack analyze`, under the `esb stack` group of system_cli."""
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """`esb stack analyze`, in the `esb stack` group the supervisor's `stack show|set` are in."""
     text = "which tasks of a stack conflict and which yield: Table I, Prop. 6, the slacks of its QP solved once"
-    p = stack_group.add_parser("analyze", parents=[common], help=text, description=text)
+    p = add_command(command_group(subparsers, *STACK_GROUP), "analyze", run, text)
     p.add_argument("stack", nargs="?", help='stack, e.g. "p1 < p2 < v" (default: the active one)')
     p.add_argument("--q", metavar="Q1,...", help="joint values [rad] instead of the live robot's (tasks: --scenario)")
     p.add_argument("--log", type=Path, metavar="FILE", help="take the configuration from a recording, at --at T")
@@ -300,4 +297,3 @@ def register(stack_group: Any, common: argparse.ArgumentParser) -> None:
         help="slack above which a task counts as yielding (default %(default)g)",
     )
     p.add_argument("--json", action="store_true", help="the analysis as JSON")
-    p.set_defaults(func=run)

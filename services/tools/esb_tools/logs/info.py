@@ -13,9 +13,9 @@ from mcap.exceptions import EndOfFile, McapError
 from mcap.records import Chunk, MessageIndex
 from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
-from esb_supervisor.logs.cycles import CycleStats, Hold, StateSample, cycle_stats
-from esb_supervisor.logs.read import LogFile
-from esb_supervisor.logs.timeline import Event, StackTimeline, StatusSample, stack_timeline
+from esb_tools.logs.cycles import CycleStats, Hold, StateSample, cycle_stats
+from esb_tools.logs.read import LogFile
+from esb_tools.logs.timeline import Event, StackTimeline, StatusSample, stack_timeline
 
 JOINT_STATE = "esb.JointState"
 JOINT_COMMAND = "esb.JointCommand"

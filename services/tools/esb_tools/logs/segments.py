@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from esb_runtime.modes import Mode
-from esb_supervisor.logs.read import LogFile, LoggedMessage
+from esb_tools.logs.read import LogFile, LoggedMessage
 
 JOINT_STATE = "esb.JointState"
 JOINT_COMMAND = "esb.JointCommand"

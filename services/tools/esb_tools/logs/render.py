@@ -23,11 +23,11 @@ from foxglove_schemas_protobuf.RawImage_pb2 import RawImage  # noqa: E402
 
 from esb_robots.camera import CAMERA_NAME  # noqa: E402
 from esb_robots.mujoco_scene import scene_spec  # noqa: E402
+from esb_runtime.commands import CliError  # noqa: E402
 from esb_runtime.images import ImageError, pixels  # noqa: E402
 from esb_runtime.scene_entities import TARGET_COLORS, TARGET_RADIUS_M  # noqa: E402
-from esb_supervisor.cli import CliError  # noqa: E402
-from esb_supervisor.logs.replay import Replay, Status  # noqa: E402
-from esb_supervisor.logs.video import VIEWS  # noqa: E402
+from esb_tools.logs.replay import Replay, Status  # noqa: E402
+from esb_tools.logs.video import VIEWS  # noqa: E402
 
 LOOKAT = (0.45, 0.0, 0.45)  # [m] between the arm's base and the tag (1 m in front of it, 0.5 m up)
 DISTANCE_M = 2.3

@@ -17,7 +17,7 @@ from mcap.records import Channel, Schema
 from mcap.summary import Summary
 from mcap_protobuf.decoder import DecoderFactory
 
-from esb_supervisor.cli import CliError
+from esb_runtime.commands import CliError
 
 MAGIC = b"\x89MCAP0\r\n"
 
