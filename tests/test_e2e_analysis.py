@@ -1,6 +1,9 @@
-"""Why the robot does what it does, on the real system: paper_short in lockstep under `--controller esb` and
-`--controller hqp` (router, simulator, vision, controller, recorder as processes on loopback), then
-`esb stack analyze` (live, during the ESB run, and from the log), `esb log info`'s conflicts and `esb log compare`.
+"""Why the robot does what it does, on the real system: paper_short in lockstep under `--controller esb` (router,
+simulator, vision, controller, recorder as processes on loopback) and `--controller hqp` (the same system in one
+process: tests/test_inprocess_identical.py shows it records what the processes record), then `esb stack analyze`
+(live, during the ESB run, and from the log), `esb log info`'s conflicts and `esb log compare`. Both without the
+camera (the tag's true pose): what is analysed here is the stack, not the detector, and the camera's rendering
+was most of the 270 s these two runs took on a loaded machine.
 
 One run per controller, shared by every test of the module. The conflicting stack p1 < p2 < v plays 24 s instead
 of paper_short's 8: the live `esb stack analyze` and `esb status` run while it is on, and lockstep plays 8 s of
@@ -17,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from e2e_system import Process, free_port, lockstep_up, service_env, wait_for
+from e2e_system import Process, free_port, in_process_env, in_process_up, lockstep_up, service_env, wait_for
 
 from esb_robots import scenario_path
 from esb_tools.logs.read import LogFile
@@ -47,11 +50,12 @@ def esb(*args: str, env: dict[str, str] | None = None, timeout: float = 120) -> 
 def _run(tmp: Path, controller: str) -> dict:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     log = tmp / f"{controller}.mcap"
-    up = Process(
-        lockstep_up(_scenario(tmp), SEGMENTS[-1][1], log, endpoint, "--controller", controller),
-        service_env(endpoint),
-        tmp / f"{controller}.out",
-    )
+    flags = ("--controller", controller, "--no-camera")
+    if controller == "esb":  # the live calls need the processes and their router
+        command, env = lockstep_up(_scenario(tmp), SEGMENTS[-1][1], log, endpoint, *flags), service_env(endpoint)
+    else:
+        command, env = in_process_up(_scenario(tmp), SEGMENTS[-1][1], log, *flags), in_process_env()
+    up = Process(command, env, tmp / f"{controller}.out")
     live = status = None
     try:
         if controller == "esb":  # the live analysis, once the conflicting stack is on
