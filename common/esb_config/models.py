@@ -186,6 +186,9 @@ class RecorderSettings(Section):
     image_rate: Positive | None = Field(
         default=None, description="most images stored per second [Hz]; None: every frame"
     )
+    camera_video: bool = Field(
+        default=False, description="also store the camera as H.264 video (foxglove.CompressedVideo), needs PyAV"
+    )
 
 
 class NetworkSettings(Section):

@@ -54,6 +54,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "8765; the system file's recorder.foxglove turns it on too)",
     )
     images.add_arguments(parser)
+    parser.add_argument(
+        "--camera-video",
+        action="store_true",
+        default=None,
+        help="also store the camera as H.264 video (foxglove.CompressedVideo on camera/video, beside the images; "
+        "needs PyAV) (default: the system file's recorder.camera_video)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -104,6 +111,14 @@ def recorder_config(args: argparse.Namespace) -> RecorderConfig:
         image_storage = images.from_arguments(args, settings)
     except ValueError as exc:
         raise RecorderError(str(exc)) from exc
+    video = settings.camera_video if args.camera_video is None else args.camera_video
+    if video:
+        from esb_recorder.camera_video import VideoUnavailableError, check_available
+
+        try:
+            check_available()
+        except VideoUnavailableError as exc:
+            raise RecorderError(str(exc)) from None
     foxglove = args.foxglove if args.foxglove is not None else (-1 if settings.foxglove else None)
     return RecorderConfig(
         path=path,
@@ -118,6 +133,7 @@ def recorder_config(args: argparse.Namespace) -> RecorderConfig:
         model=robot.model,
         ee_frame=robot.ee_frame,
         camera_frame=robot.camera_frame,
+        camera_video=video,
     )
 
 

@@ -1,6 +1,6 @@
 """`esb record`: writes every sample under esb/** into an MCAP file, payloads unchanged but for the camera's
 images, stored compressed by default (esb_runtime.images), and beside them the arm's 3D scene on a channel of
-its own (esb_recorder.scene_publisher).
+its own (esb_recorder.scene_publisher) and, when asked, the camera as H.264 video (esb_recorder.camera_video).
 
 Threads: the samples wait in a Zenoh FIFO channel (RECEIVE_CAPACITY), filled by Zenoh's own thread without
 Python; the writer thread drains it into the file (compressing camera images on the way) and flushes it (chunk
@@ -24,9 +24,10 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 import zenoh
+from foxglove_schemas_protobuf.CompressedVideo_pb2 import CompressedVideo
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
-from esb_recorder import scene_publisher
+from esb_recorder import camera_video, scene_publisher
 from esb_recorder.mcap_sink import McapSink, software_version
 from esb_robots.catalog import DEFAULT_MODEL
 from esb_runtime import topics
@@ -57,11 +58,16 @@ class RecorderConfig:
     foxglove_host: str = "127.0.0.1"  # the address the live view binds (0.0.0.0 in a container)
     ee_frame: str | None = None  # the robot's frames in the system file (None: the model's own), for the 3D scene
     camera_frame: str | None = None
+    camera_video: bool = False  # also store the camera as H.264 (esb_recorder.camera_video)
 
 
 class Recorder:
     def __init__(self, config: RecorderConfig) -> None:
         self.config = config
+        self.video: camera_video.CameraVideo | None = None
+        if config.camera_video:
+            camera_video.check_available()  # before the file is made: VideoUnavailableError says how to install PyAV
+            self.video = camera_video.CameraVideo(config.robot)
         self.sink = McapSink(config.path)
         self.start_ns = time.time_ns()
         self._stop_writer = threading.Event()
@@ -104,6 +110,12 @@ class Recorder:
         receive_ns = time.time_ns()
         message = None
         images = self.config.images
+        if self.video is not None and topics.topic_for_key(key) is topics.CAMERA_IMAGE:
+            video = self.video.encode(payload)  # from the published pixels, before they are compressed
+            if video is not None:
+                self.sink.write(self.video.key, video, attachment, receive_ns, CompressedVideo)
+                if self.live is not None:
+                    self.live.log(self.video.key, video, receive_ns, CompressedVideo)
         if images.handles(key):
             stored = images.store(payload)
             if stored is None:  # left out by the image rate
@@ -126,6 +138,7 @@ class Recorder:
             "bytes": float(sum(c.bytes for c in counts)),
             "unknown_keys": float(len(self.sink.unknown_keys)),
             "images_skipped": float(self.config.images.skipped),
+            **({"video_frames": float(self.video.frames)} if self.video is not None else {}),
         }
 
     def _status(self, state: str) -> Status:
@@ -139,6 +152,8 @@ class Recorder:
         """Write the recording's summary and finish the file (after the last sample; run() does it itself)."""
         self._write_summary_metadata()
         self.sink.finish()
+        if self.video is not None:
+            self.video.close()
 
     def _write_run_metadata(self) -> None:
         self.sink.add_metadata(
@@ -152,6 +167,7 @@ class Recorder:
                 "model": self.config.model,
                 "key_expr": self.config.key_expr,
                 "images": self.config.images.describe(),
+                "camera_video": camera_video.describe() if self.video is not None else "off",
             },
         )
         if self.scene is not None:
@@ -199,6 +215,8 @@ class Recorder:
             self._stop_writer.set()
             if self.live is not None:
                 self.live.close()
+            if self.video is not None:
+                self.video.close()
         if self._writer_error is not None:
             raise RuntimeError(f"writing {self.config.path} failed: {self._writer_error}") from self._writer_error
         return self.counters()

@@ -473,6 +473,12 @@ def register(parser: argparse.ArgumentParser) -> None:
     log.add_argument("--no-log", action="store_true", help="do not start the recorder (recorder.enabled false)")
     parser.add_argument("--foxglove", action="store_true", help="serve the live data to Foxglove (recorder.foxglove)")
     parser.add_argument(
+        "--camera-video",
+        action="store_true",
+        help="also record the camera as H.264 video (foxglove.CompressedVideo on camera/video, which Foxglove and "
+        "Rerun play; needs PyAV) (recorder.camera_video)",
+    )
+    parser.add_argument(
         "--no-camera",
         action="store_true",
         help="no camera images and no vision: the look-at task follows the tag's true pose, which the "
@@ -583,6 +589,8 @@ def flag_overrides(args: argparse.Namespace, base: Robot) -> dict[str, object]:
         changes["recorder.log"], changes["recorder.enabled"] = args.log, True
     if args.foxglove:
         changes["recorder.foxglove"] = True
+    if args.camera_video:
+        changes["recorder.camera_video"] = True
     if args.secure:
         changes["network.secure"] = True
     connect = parse_endpoints(args.connect)
