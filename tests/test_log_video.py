@@ -14,10 +14,11 @@ import cv2
 import numpy as np
 import pytest
 import yaml
-from e2e_system import free_port, lockstep_up
+from e2e_system import free_port, in_process_env, in_process_up, lockstep_up, play
 
+import esb_robots
 from esb_recorder.mcap_sink import McapSink
-from esb_robots.catalog import load_arm, model_names
+from esb_robots.catalog import SHIPPED, load_arm, model_names
 from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
 
@@ -112,6 +113,58 @@ def test_snapshots_show_the_arm_moving_and_the_overlay(lockstep_log: Path, tmp_p
     assert white > 100 and coloured == 0  # the time and "stack: empty"; p1 not stacked: a grey bar
     white, coloured = overlay_pixels(shots["2.5"])
     assert white > 100 and coloured > 200  # "stack: p1", its bar (and the transition's) in colour
+
+
+CAMERA_ARMS = [name for name, arm in SHIPPED.items() if name != "fr3"]  # the FR3 has no camera (no look-at task)
+ARM_UNTIL = 1.5  # [s]: its stack p1 < v from 0.2 s on
+
+
+def target_coloured(image: np.ndarray) -> int:
+    """The scene's pixels in the first two targets' colours, blue and pink (esb_runtime.scene_entities.TARGET_COLORS:
+    blue well above green), which no arm has (grey, black, white, the iiwa's orange); the overlay and the inset are
+    left out."""
+    region = scene_region(image)
+    return int(((region[:, 2] - region[:, 1] > 50) & (region[:, 2] > 100)).sum())
+
+
+def inset_box(image: np.ndarray) -> tuple[slice, slice]:
+    """Where the camera inset is (esb_supervisor.logs.render: 30 % of the width, 10 px from the right, 20 from the
+    bottom, the 320x240 camera's aspect)."""
+    h, w = image.shape[:2]
+    width = int(w * 0.3)
+    height = int(240 * width / 320)
+    x0, y0 = w - width - 10, h - height - 20
+    return slice(y0, y0 + height), slice(x0, x0 + width)
+
+
+@pytest.mark.parametrize("model", CAMERA_ARMS)
+def test_a_run_of_every_arm_gives_a_video_of_the_arm_its_targets_and_the_camera(model: str, tmp_path: Path) -> None:
+    """The arm's own paper scenario, its first stack change at 0.2 s, run in-process with camera and vision (the
+    lockstep run's recording, tests/test_inprocess_identical.py), then `esb log video`: the arm moves towards p1,
+    the targets' spheres show, the overlay names the arm and the stack, the camera inset shows the tag circled
+    where vision found it."""
+    paper = yaml.safe_load(esb_robots.scenario_path(SHIPPED[model].default_scenario).read_text())
+    paper["timeline"] = [{"time": 0, "stack": "empty"}, {"time": 0.2, "stack": "p1 < v"}]
+    paper["until"] = ARM_UNTIL
+    scenario = tmp_path / "short.yaml"
+    scenario.write_text(yaml.safe_dump(paper))
+    log = tmp_path / f"{model}.mcap"
+    play(in_process_up(scenario, ARM_UNTIL, log), in_process_env(), tmp_path / "up.txt")
+    out = tmp_path / f"{model}.mp4"
+    result = esb("log", "video", str(log), "-o", str(out), "--fps", "4", "--size", "640x480")
+    assert result.returncode == 0, result.stderr
+    frames, stream = decode(out)
+    assert stream.codec_context.name == "h264" and stream.codec_context.pix_fmt == "yuv420p"
+    assert len(frames) == 7 and frames[0].shape == (480, 640, 3)  # 0 to 1.5 s at 4 fps
+    assert changed(frames[0], frames[-1]) > 0.005, f"{model}: the arm does not move towards p1"
+    assert min(target_coloured(f) for f in frames) > 30, f"{model}: no target sphere in the scene"
+    white, coloured = overlay_pixels(frames[-1])
+    assert white > 100 and coloured > 200  # the time, the arm, "stack: p1 < v" and its bars in colour
+    rows, cols = inset_box(frames[-1])
+    inset = frames[-1][rows, cols].astype(int)
+    assert inset.std() > 20, f"{model}: no camera image in the inset"
+    green = (inset[..., 1] > 150) & (inset[..., 0] < 120) & (inset[..., 2] < 140)
+    assert green.sum() > 20, f"{model}: vision's detection is not circled in the inset"
 
 
 def write_old_log(

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import NoReturn
 
 from esb_supervisor.cli import CliError
+from esb_supervisor.logs import video
 
 
 def run_recorder(args: list[str]) -> NoReturn:
@@ -45,6 +46,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     compare.add_argument("a", type=Path, metavar="A.mcap")
     compare.add_argument("b", type=Path, metavar="B.mcap")
     compare.add_argument("-o", "--output", type=Path, required=True, metavar="DIR")
+    video.add_compare_arguments(compare)
     compare.set_defaults(func=_compare)
 
     export = sub.add_parser("export", help="one CSV per topic with decoded fields flattened")
@@ -57,8 +59,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     cat.add_argument("--topic", action="append", metavar="KEY", help="key or topic name (repeatable)")
     cat.add_argument("--limit", type=int, metavar="N", help="stop after N messages")
     cat.set_defaults(func=_cat)
-
-    from esb_supervisor.logs import video
 
     video.add_arguments(sub)
 
@@ -102,10 +102,14 @@ def _plot(args: argparse.Namespace) -> int:
 def _compare(args: argparse.Namespace) -> int:
     from esb_supervisor.logs.compare import compare
 
-    written, table = compare(args.a, args.b, args.output)
-    print(table)
-    for path in written:
+    sizes = video.compare_video_size(args) if not args.no_video else None  # a bad --video-size before any work
+    done = compare(args.a, args.b, args.output)
+    print(done.table)
+    for path in done.written:
         print(path)
+    made = video.compare_video(args, done.labels, sizes) if sizes is not None else None
+    if made is not None:
+        print(made)
     return 0
 
 

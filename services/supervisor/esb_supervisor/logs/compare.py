@@ -4,7 +4,8 @@ Figures (simulation time on x; shaded: run A's stack transitions): every task's 
 commands, QPs solved per cycle, and the controller's step time per cycle. A table of summary figures
 (summary.md, summary.json, printed): cycles, failures and holds, QPs per cycle and step time settled and in
 transitions, the largest per-cycle command change, and each stack segment's outcome (every stacked task's h
-at the segment's end, the top task's |h|). Read from ControllerStatus only.
+at the segment's end, the top task's |h|). Read from ControllerStatus only. `esb log compare` adds a video of the
+two runs side by side (compare.mp4, esb_supervisor.logs.video.write_side_by_side).
 """
 
 from __future__ import annotations
@@ -241,8 +242,18 @@ def _figures(a: Run, b: Run, directory: Path) -> list[Path]:
     return written
 
 
-def compare(path_a: Path, path_b: Path, directory: Path) -> tuple[list[Path], str]:
-    """Write the figures and summary files into directory; returns their paths and the table."""
+@dataclass(frozen=True)
+class Compared:
+    """What compare() wrote: the files, the summary table, and each run's label (A's, B's)."""
+
+    written: list[Path]
+    table: str
+    labels: tuple[str, str]
+
+
+def compare(path_a: Path, path_b: Path, directory: Path) -> Compared:
+    """Write the figures and summary files into directory (the side-by-side video is esb_supervisor.logs.video's
+    write_side_by_side)."""
     runs = []
     for path in (path_a, path_b):
         with open_log(path) as log:
@@ -258,4 +269,4 @@ def compare(path_a: Path, path_b: Path, directory: Path) -> tuple[list[Path], st
     (directory / "summary.md").write_text(text + "\n")
     (directory / "summary.json").write_text(json.dumps({"a": sa, "b": sb}, indent=2) + "\n")
     written += [directory / "summary.md", directory / "summary.json"]
-    return written, text
+    return Compared(written, text, (a.label, b.label))

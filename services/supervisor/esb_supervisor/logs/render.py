@@ -239,6 +239,13 @@ def _h_scales(replay: Replay) -> dict[str, float]:
     return scales
 
 
+def label(image: np.ndarray, text: str) -> None:
+    """`text` at the bottom left of a frame, above the time line (which run a half of `esb log compare`'s video
+    shows; the overlay is at the top left, the camera inset at the bottom right)."""
+    scale = max(image.shape[0] / 720.0, 0.4)
+    _text(image, text, (10, image.shape[0] - 22), scale, WHITE)
+
+
 def _text(image: np.ndarray, text: str, at: tuple[int, int], scale: float, colour: tuple[int, int, int]) -> None:
     thickness = max(round(2 * scale), 1)
     cv2.putText(image, text, at, FONT, 0.7 * scale, (0, 0, 0), thickness + 2, cv2.LINE_AA)

@@ -12,7 +12,7 @@ import argparse
 import math
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from fractions import Fraction
 from pathlib import Path
 
@@ -24,6 +24,12 @@ DEFAULT_FPS = 30.0
 MAX_SIDE = 4096  # [px] of a frame's width or height
 MAX_FPS = 240.0
 CRF = 20  # libx264's constant rate factor: visually clean at a few MB per minute
+# `esb log compare`'s video: two 640x480 halves, at half the frames of a video and twice its pace, as two
+# renders a frame cost twice the time (some 0.1 s of CPU each at 1280x720: docs/seeing-the-arm.md)
+COMPARE_SIZE = (1280, 480)
+COMPARE_FPS = 15.0
+COMPARE_SPEED = 2.0
+COMPARE_VIDEO = "compare.mp4"
 
 
 def add_arguments(sub: argparse._SubParsersAction) -> None:
@@ -59,7 +65,61 @@ def add_arguments(sub: argparse._SubParsersAction) -> None:
     snapshot.set_defaults(func=_snapshot)
 
 
-def parse_size(text: str) -> tuple[int, int]:
+def add_compare_arguments(compare: argparse.ArgumentParser) -> None:
+    """`esb log compare`'s video options: the two runs side by side in DIR/compare.mp4."""
+    compare.add_argument("--no-video", action="store_true", help=f"no side-by-side video ({COMPARE_VIDEO})")
+    compare.add_argument("--view", choices=VIEWS, default="front", help="the video's view (default front)")
+    compare.add_argument(
+        "--video-size",
+        default=_size_text(COMPARE_SIZE),
+        metavar="WxH",
+        help="the video's frame size, both halves (default %(default)s)",
+    )
+    compare.add_argument(
+        "--video-fps", type=float, default=COMPARE_FPS, help=f"its frames per second (default {COMPARE_FPS:g})"
+    )
+    compare.add_argument(
+        "--video-speed",
+        type=float,
+        default=COMPARE_SPEED,
+        help=f"seconds of simulation per second of video (default {COMPARE_SPEED:g})",
+    )
+
+
+def compare_video_size(args: argparse.Namespace) -> tuple[int, int]:
+    """The --video-size of `esb log compare`; CliError for one that cannot be encoded (before any work)."""
+    return parse_size(args.video_size, "--video-size")
+
+
+def compare_video(args: argparse.Namespace, labels: tuple[str, str], size: tuple[int, int]) -> Path | None:
+    """Write `esb log compare`'s DIR/compare.mp4; None (and a line on stderr saying why) without PyAV."""
+    try:
+        import av  # noqa: F401
+    except ImportError:
+        print(f"esb log compare: no {COMPARE_VIDEO}: the video needs PyAV: pip install 'esb-stack[video]'",
+              file=sys.stderr)  # fmt: skip
+        return None
+    path = args.output / COMPARE_VIDEO
+    path.unlink(missing_ok=True)  # a compare into the same folder again replaces its video, as its figures
+    write_side_by_side(
+        (args.a, args.b),
+        (_lettered("A", labels[0]), _lettered("B", labels[1])),
+        path,
+        view=args.view,
+        fps=args.video_fps,
+        size=size,
+        speed=args.video_speed,
+        progress=ProgressBar(),
+    )
+    return path
+
+
+def _lettered(run: str, label: str) -> str:
+    """ "A: label" (compare's labels start so already when the two files have the same name)."""
+    return label if label.startswith(f"{run}: ") else f"{run}: {label}"
+
+
+def parse_size(text: str, option: str = "--size") -> tuple[int, int]:
     """ "1280x720" -> (1280, 720); CliError unless both are even numbers of pixels, 16 to MAX_SIDE."""
     parts = text.lower().split("x")
     try:
@@ -67,10 +127,11 @@ def parse_size(text: str) -> tuple[int, int]:
     except ValueError:
         width = height = 0
     if not (16 <= width <= MAX_SIDE and 16 <= height <= MAX_SIDE):
-        raise CliError(f"--size {text!r}: give WIDTHxHEIGHT in pixels, e.g. 1280x720 (each 16 to {MAX_SIDE})")
+        raise CliError(f"{option} {text!r}: give WIDTHxHEIGHT in pixels, e.g. 1280x720 (each 16 to {MAX_SIDE})")
     if width % 2 or height % 2:
         raise CliError(
-            f"--size {text!r}: H.264 in yuv420p needs an even width and height, e.g. {width // 2 * 2}x{height // 2 * 2}"
+            f"{option} {text!r}: H.264 in yuv420p needs an even width and height, "
+            f"e.g. {width // 2 * 2}x{height // 2 * 2}"
         )
     return width, height
 
@@ -95,34 +156,102 @@ def write_video(
     progress: Callable[[int, int], None] | None = None,
 ) -> int:
     """Write the replay of `log_path` to `output` (MP4, H.264 yuv420p); the number of frames written."""
-    import av
-
-    from esb_supervisor.logs.read import open_log
     from esb_supervisor.logs.render import FrameRequest, ReplayRenderer
-    from esb_supervisor.logs.replay import read_replay
 
+    _check_rate(fps, speed)
+    replay = _read(log_path)
+    first, last = _interval(replay.start, replay.end, start, end)
+    times = frame_times(first, last, fps, speed)
+    with ReplayRenderer(replay, *size, view) as renderer:
+        frames = (renderer.frame(FrameRequest(t, k / max(len(times) - 1, 1))) for k, t in enumerate(times))
+        _encode(output, size, fps, len(times), frames, progress)
+    return len(times)
+
+
+def write_side_by_side(
+    log_paths: tuple[Path, Path],
+    labels: tuple[str, str],
+    output: Path,
+    *,
+    view: str = "front",
+    fps: float = COMPARE_FPS,
+    size: tuple[int, int] = COMPARE_SIZE,
+    speed: float = COMPARE_SPEED,
+    progress: Callable[[int, int], None] | None = None,
+) -> int:
+    """Two runs side by side in one MP4 (`esb log compare`): run A on the left, run B on the right, each replayed
+    as `esb log video` does at the same simulation time t_k = start + k speed / fps, over the span of both logs
+    (the earliest first and the latest last joint state; a run that has ended stays at its last state). Each half
+    is labelled. The number of frames written."""
+    from esb_supervisor.logs.render import FrameRequest, ReplayRenderer, label
+
+    _check_rate(fps, speed)
+    replays = [_read(path) for path in log_paths]
+    first, last = min(r.start for r in replays), max(r.end for r in replays)
+    times = frame_times(first, last, fps, speed)
+    width, height = size
+    halves = (width // 2, width - width // 2)
+    with (
+        ReplayRenderer(replays[0], halves[0], height, view) as left,
+        ReplayRenderer(replays[1], halves[1], height, view) as right,
+    ):
+
+        def frames():  # -> Iterator[np.ndarray]
+            import numpy as np
+
+            for k, t in enumerate(times):
+                request = FrameRequest(t, k / max(len(times) - 1, 1))
+                pair = []
+                for renderer, text in zip((left, right), labels, strict=True):
+                    image = renderer.frame(request)
+                    label(image, text)
+                    pair.append(image)
+                joined = np.hstack(pair)
+                joined[:, halves[0] - 1 : halves[0] + 1] = 255  # a white line between the runs
+                yield joined
+
+        _encode(output, size, fps, len(times), frames(), progress)
+    return len(times)
+
+
+def _check_rate(fps: float, speed: float) -> None:
     if not (0 < fps <= MAX_FPS):
         raise CliError(f"--fps {fps:g}: give a number of frames per second above 0, at most {MAX_FPS:g}")
     if not (speed > 0 and math.isfinite(speed)):
         raise CliError(f"--speed {speed:g}: give a positive factor (2: twice as fast as the run)")
+
+
+def _read(log_path: Path):  # -> esb_supervisor.logs.replay.Replay
+    from esb_supervisor.logs.read import open_log
+    from esb_supervisor.logs.replay import read_replay
+
     with open_log(log_path) as log:
-        replay = read_replay(log)
-    first, last = _interval(replay.start, replay.end, start, end)
-    times = frame_times(first, last, fps, speed)
+        return read_replay(log)
+
+
+def _encode(
+    output: Path,
+    size: tuple[int, int],
+    fps: float,
+    count: int,
+    frames: Iterable,  # of H x W x 3 uint8 RGB arrays
+    progress: Callable[[int, int], None] | None,
+) -> None:
+    """Encode `count` frames into `output` (MP4, H.264 yuv420p at `fps`); no file is left when it fails."""
+    import av
+
     container = _open_output(output)
     try:
         stream = container.add_stream("libx264", rate=Fraction(fps).limit_denominator(1001))
         stream.width, stream.height = size
         stream.pix_fmt = "yuv420p"
         stream.options = {"crf": str(CRF), "preset": "veryfast"}
-        with ReplayRenderer(replay, *size, view) as renderer:
-            for k, t in enumerate(times):
-                image = renderer.frame(FrameRequest(t, k / max(len(times) - 1, 1)))
-                frame = av.VideoFrame.from_ndarray(image, format="rgb24")
-                for packet in stream.encode(frame):
-                    container.mux(packet)
-                if progress is not None:
-                    progress(k + 1, len(times))
+        for k, image in enumerate(frames):
+            frame = av.VideoFrame.from_ndarray(image, format="rgb24")
+            for packet in stream.encode(frame):
+                container.mux(packet)
+            if progress is not None:
+                progress(k + 1, count)
         for packet in stream.encode():
             container.mux(packet)
     except BaseException:
@@ -130,7 +259,6 @@ def write_video(
         output.unlink(missing_ok=True)  # no half-written video
         raise
     container.close()
-    return len(times)
 
 
 def write_snapshot(
@@ -139,16 +267,13 @@ def write_snapshot(
     """One frame of the replay at simulation time `at` [s], as PNG."""
     import cv2
 
-    from esb_supervisor.logs.read import open_log
     from esb_supervisor.logs.render import FrameRequest, ReplayRenderer
-    from esb_supervisor.logs.replay import read_replay
 
     if output.suffix.lower() != ".png":
         raise CliError(f"{output}: the snapshot is PNG: name the file *.png")
     if not output.parent.is_dir():
         raise CliError(f"cannot write {output}: {output.parent} is not a folder")
-    with open_log(log_path) as log:
-        replay = read_replay(log)
+    replay = _read(log_path)
     if not (replay.start - 1e-9 <= at <= replay.end + 1e-9):
         raise CliError(
             f"--at {at:g} s is outside the log: its joint states run from {replay.start:.3f} to {replay.end:.3f} s"
