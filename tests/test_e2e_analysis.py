@@ -167,7 +167,8 @@ def test_stack_analyze_and_status_live_read_the_running_system(runs):
 
 
 def test_log_compare_draws_and_tabulates_the_two_runs(runs, tmp_path):
-    out = esb("log", "compare", str(runs["esb"]["log"]), str(runs["hqp"]["log"]), "-o", str(tmp_path))
+    # --no-video: the side-by-side video of 49 s would take minutes; tests/test_log_video.py tests it on 2.5 s
+    out = esb("log", "compare", str(runs["esb"]["log"]), str(runs["hqp"]["log"]), "-o", str(tmp_path), "--no-video")
     assert out.returncode == 0, out.stderr
     for name in ("compare_task_values.png", "compare_commands.png", "compare_qps_and_solve_time.png"):
         assert (tmp_path / name).stat().st_size > 10_000

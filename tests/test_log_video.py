@@ -21,6 +21,7 @@ from esb_recorder.mcap_sink import McapSink
 from esb_robots.catalog import SHIPPED, load_arm, model_names
 from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_supervisor.logs.read import LogFile
 
 av = pytest.importorskip("av", reason="esb log video needs the video extra (PyAV)")
 
@@ -33,21 +34,26 @@ def esb(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "esb_supervisor", *args], capture_output=True, text=True, timeout=600)
 
 
-@pytest.fixture(scope="module")
-def lockstep_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    tmp = tmp_path_factory.mktemp("video")
-    scenario = tmp / "short.yaml"
-    scenario.write_text(
+def short_scenario(path: Path, target: tuple[float, float, float] = (0.2, 0.35, 0.6)) -> Path:
+    """p1 at `target`, stacked at 0.5 s, played to UNTIL."""
+    path.write_text(
         yaml.safe_dump(
             {
                 "name": "video_test",
                 "model": "iiwa7",
-                "tasks": [{"name": "p1", "type": "position", "frame": "ee", "target": [0.2, 0.35, 0.6], "k": 5.0}],
+                "tasks": [{"name": "p1", "type": "position", "frame": "ee", "target": list(target), "k": 5.0}],
                 "timeline": [{"time": 0, "stack": "empty"}, {"time": 0.5, "stack": "p1"}],
                 "until": UNTIL,
             }
         )
     )
+    return path
+
+
+@pytest.fixture(scope="module")
+def lockstep_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    tmp = tmp_path_factory.mktemp("video")
+    scenario = short_scenario(tmp / "short.yaml")
     log = tmp / "run.mcap"
     result = subprocess.run(
         lockstep_up(scenario, UNTIL, log, f"tcp/127.0.0.1:{free_port()}"), capture_output=True, text=True, timeout=600
@@ -165,6 +171,67 @@ def test_a_run_of_every_arm_gives_a_video_of_the_arm_its_targets_and_the_camera(
     assert inset.std() > 20, f"{model}: no camera image in the inset"
     green = (inset[..., 1] > 150) & (inset[..., 0] < 120) & (inset[..., 2] < 140)
     assert green.sum() > 20, f"{model}: vision's detection is not circled in the inset"
+
+
+@pytest.fixture(scope="module")
+def other_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The same task with its target on the arm's other side (y mirrored), in-process: the arm moves the other way."""
+    tmp = tmp_path_factory.mktemp("other")
+    log = tmp / "other.mcap"
+    play(in_process_up(short_scenario(tmp / "other.yaml", (0.2, -0.35, 0.6)), UNTIL, log), in_process_env(),
+         tmp / "up.txt")  # fmt: skip
+    return log
+
+
+def first_state(log: Path) -> float:
+    """The simulation time of the log's first joint state [s]."""
+    with LogFile(log) as mcap:
+        return min(m.decoded.header.stamp for m in mcap.messages([topics.JOINT_STATE.key()]) if m.decoded)
+
+
+def halves(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Run A's and run B's half of a side-by-side frame, without the line between them."""
+    w = image.shape[1]
+    return image[:, : w // 2 - 2], image[:, w // 2 + 2 :]
+
+
+def test_compare_adds_a_side_by_side_video_of_the_two_runs(lockstep_log: Path, other_log: Path, tmp_path: Path) -> None:
+    out = tmp_path / "compare"
+    result = esb("log", "compare", str(lockstep_log), str(other_log), "-o", str(out),
+                 "--video-size", "640x240", "--video-fps", "4", "--video-speed", "1")  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    video = out / "compare.mp4"
+    assert str(video) in result.stdout and (out / "summary.md").is_file()
+    frames, stream = decode(video)
+    assert stream.codec_context.name == "h264" and stream.codec_context.pix_fmt == "yuv420p"
+    assert (stream.width, stream.height) == (640, 240) and f"frame {len(frames)}/{len(frames)}" in result.stderr
+    assert len(frames) in (10, 11)  # 0 (or the first state after it) to 2.5 s at 4 fps
+    first_a, first_b = halves(frames[0])
+    last_a, last_b = halves(frames[-1])
+    assert changed(first_a, last_a) > 0.005 and changed(first_b, last_b) > 0.005  # each arm moves
+    # each half is its own run: the last frame's halves are the snapshots of A and of B at that time
+    at = str(min(first_state(lockstep_log), first_state(other_log)) + (len(frames) - 1) * 0.25)
+    shots = []
+    for log in (lockstep_log, other_log):
+        shot = tmp_path / f"{log.stem}.png"
+        result = esb("log", "snapshot", str(log), "--at", at, "-o", str(shot), "--size", "320x240")
+        assert result.returncode == 0, result.stderr
+        shots.append(cv2.imread(str(shot))[..., ::-1])
+    for half, (own, other) in ((last_a, (0, 1)), (last_b, (1, 0))):
+        cut = slice(0, 318) if half is last_a else slice(2, 320)  # halves()'s columns
+        mine, theirs = shots[own][:, cut], shots[other][:, cut]
+        same, crossed = changed(half[:-40], mine[:-40]), changed(half[:-40], theirs[:-40])  # above the label
+        assert same < 0.005 < crossed, (same, crossed)
+        label = (slice(-40, -14), slice(5, 120))  # bottom left, above the time line: in the video, not the snapshot
+        assert np.mean(np.abs(half[label].astype(int) - mine[label]).max(axis=-1) > 40) > 0.05
+    assert frames[0][:, 319:321].min() > 200  # the line between the runs
+
+    result = esb("log", "compare", str(lockstep_log), str(other_log), "-o", str(tmp_path / "plain"), "--no-video")
+    assert result.returncode == 0 and not (tmp_path / "plain" / "compare.mp4").exists()
+    result = esb("log", "compare", str(lockstep_log), str(other_log), "-o", str(tmp_path / "odd"),
+                 "--video-size", "641x240")  # fmt: skip
+    assert result.returncode == 2 and result.stderr.count("\n") == 1 and "--video-size '641x240'" in result.stderr
+    assert not (tmp_path / "odd").exists()  # refused before anything is written
 
 
 def write_old_log(
