@@ -109,7 +109,7 @@ def compare_video(args: argparse.Namespace, labels: tuple[str, str], size: tuple
         fps=args.video_fps,
         size=size,
         speed=args.video_speed,
-        progress=ProgressBar(),
+        progress=ProgressBar(command="esb log compare"),
     )
     return path
 
@@ -321,8 +321,9 @@ def _size_text(size: tuple[int, int]) -> str:
 class ProgressBar:
     """`[#####.....] 50 % frame 120/240` on stderr, redrawn in place on a terminal, every quarter otherwise."""
 
-    def __init__(self, width: int = 30) -> None:
+    def __init__(self, width: int = 30, command: str = "esb log video") -> None:
         self.width, self.tty, self._last, self._quarter = width, sys.stderr.isatty(), 0.0, -1
+        self.command = command  # names the command in the lines written off a terminal
 
     def __call__(self, done: int, total: int) -> None:
         fraction = done / total
@@ -337,7 +338,7 @@ class ProgressBar:
             print(f"\r[{bar}] {100 * fraction:3.0f} % frame {done}/{total}", end=end, file=sys.stderr, flush=True)
         elif int(4 * fraction) > self._quarter:
             self._quarter = int(4 * fraction)
-            print(f"esb log video: {100 * fraction:3.0f} % (frame {done}/{total})", file=sys.stderr, flush=True)
+            print(f"{self.command}: {100 * fraction:3.0f} % (frame {done}/{total})", file=sys.stderr, flush=True)
 
 
 def _video(args: argparse.Namespace) -> int:
