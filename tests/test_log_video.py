@@ -232,6 +232,10 @@ def test_compare_adds_a_side_by_side_video_of_the_two_runs(lockstep_log: Path, o
                  "--video-size", "641x240")  # fmt: skip
     assert result.returncode == 2 and result.stderr.count("\n") == 1 and "--video-size '641x240'" in result.stderr
     assert not (tmp_path / "odd").exists()  # refused before anything is written
+    result = esb("log", "compare", str(lockstep_log), str(other_log), "-o", str(tmp_path / "slow"),
+                 "--video-speed", "0")  # fmt: skip
+    assert result.returncode == 2 and result.stderr.count("\n") == 1 and "--video-speed 0" in result.stderr
+    assert not (tmp_path / "slow").exists()
 
 
 def write_old_log(

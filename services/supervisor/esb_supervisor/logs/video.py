@@ -87,7 +87,9 @@ def add_compare_arguments(compare: argparse.ArgumentParser) -> None:
 
 
 def compare_video_size(args: argparse.Namespace) -> tuple[int, int]:
-    """The --video-size of `esb log compare`; CliError for one that cannot be encoded (before any work)."""
+    """The --video-size of `esb log compare`; CliError for it, --video-fps or --video-speed where they cannot be
+    encoded (before any work)."""
+    _check_rate(args.video_fps, args.video_speed, "--video-fps", "--video-speed")
     return parse_size(args.video_size, "--video-size")
 
 
@@ -214,11 +216,11 @@ def write_side_by_side(
     return len(times)
 
 
-def _check_rate(fps: float, speed: float) -> None:
+def _check_rate(fps: float, speed: float, fps_option: str = "--fps", speed_option: str = "--speed") -> None:
     if not (0 < fps <= MAX_FPS):
-        raise CliError(f"--fps {fps:g}: give a number of frames per second above 0, at most {MAX_FPS:g}")
+        raise CliError(f"{fps_option} {fps:g}: give a number of frames per second above 0, at most {MAX_FPS:g}")
     if not (speed > 0 and math.isfinite(speed)):
-        raise CliError(f"--speed {speed:g}: give a positive factor (2: twice as fast as the run)")
+        raise CliError(f"{speed_option} {speed:g}: give a positive factor (2: twice as fast as the run)")
 
 
 def _read(log_path: Path):  # -> esb_supervisor.logs.replay.Replay
