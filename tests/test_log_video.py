@@ -1,6 +1,8 @@
 """`esb log video` and `esb log snapshot`, run as the `esb` command: a short lockstep run of the whole stack gives a
 browser-playable video (H.264, yuv420p, read back with PyAV) with the frames --fps, --from, --to and --speed ask for
-and the size --size asks for; the arm's pixels change where its joints move and stay where they are still; every
+and the size --size asks for; the arm's pixels change where its joints move and stay where they are still; a run
+of every shipped arm with a camera shows the arm moving, its targets, the overlay and the camera inset with vision's
+detection; `esb log compare`'s side-by-side video shows each run in its half; every
 shipped arm replays from a log of an earlier version (no scene metadata: the arm from the recorder's "model"); bad
 input gets one line saying what is wrong."""
 
@@ -121,7 +123,7 @@ def test_snapshots_show_the_arm_moving_and_the_overlay(lockstep_log: Path, tmp_p
     assert white > 100 and coloured > 200  # "stack: p1", its bar (and the transition's) in colour
 
 
-CAMERA_ARMS = [name for name, arm in SHIPPED.items() if name != "fr3"]  # the FR3 has no camera (no look-at task)
+CAMERA_ARMS = [name for name in SHIPPED if name != "fr3"]  # the FR3 has no camera (no look-at task)
 ARM_UNTIL = 1.5  # [s]: its stack p1 < v from 0.2 s on
 
 
