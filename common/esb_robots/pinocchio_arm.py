@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 
 from esb_robots.arm import Arm
-from esb_robots.description import DescriptionError, frame_id, load_pinocchio
+from esb_robots.description import DescriptionError, frame_id, load_pinocchio, urdf_text_with_paths
 from esb_robots.scene import CAMERA_SITE, EE_SITE
 
 
@@ -49,3 +49,21 @@ def _put_frame(model: pin.Model, name: str, parent: str, offset: pin.SE3) -> Non
         raise DescriptionError(
             f"the description has a link {name!r}, which is the name of the stack's own {name} frame: rename it"
         )
+
+
+def arm_geometry(arm: Arm) -> pin.GeometryModel:
+    """The arm's collision bodies on arm_model(arm)'s joints: the description's collision elements (an MJCF's
+    geoms when it marks none for collision, as the iiwa 7's, whose geoms have MuJoCo's contacts off); the bodies
+    of locked joints move with the joint they are fixed to. Empty when the description has no geometry."""
+    full = load_pinocchio(arm.description)
+    if arm.is_urdf:
+        text = urdf_text_with_paths(arm.description)
+        geometry = pin.buildGeomFromUrdfString(full, text, pin.GeometryType.COLLISION)
+    else:
+        geometry = pin.buildGeomFromMJCF(full, str(arm.description), pin.GeometryType.COLLISION)
+        if geometry.ngeoms == 0:
+            geometry = pin.buildGeomFromMJCF(full, str(arm.description), pin.GeometryType.VISUAL)
+    locked = [full.getJointId(name) for name in arm.locked_joints]
+    if locked:
+        _, geometry = pin.buildReducedModel(full, geometry, locked, pin.neutral(full))
+    return geometry

@@ -12,6 +12,7 @@ import numpy as np
 import pinocchio as pin
 
 from esb_core.models.base import DynamicModel, RobotModel, UnknownFrameError
+from esb_core.models.collision import CollisionGeometry
 
 _WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -40,13 +41,17 @@ class PinocchioDynamics(DynamicModel):
 
 class PinocchioModel(RobotModel, PinocchioDynamics):
     """A 3-D robot from a pinocchio model: kinematics at the frames' origins with world-aligned Jacobians
-    (LOCAL_WORLD_ALIGNED), and the eq. (44) dynamics; `friction` is Fv [N m s/rad] (default 0)."""
+    (LOCAL_WORLD_ALIGNED), and the eq. (44) dynamics; `friction` is Fv [N m s/rad] (default 0). `geometry`: the
+    arm's collision bodies on this model's joints (the distance tasks need it; None: the arm has none);
+    `home`: the arm's start [rad], for the default self-collision pairs."""
 
     dim = 3
 
-    def __init__(self, model: pin.Model, friction=None):
+    def __init__(self, model: pin.Model, friction=None, geometry: pin.GeometryModel | None = None, home=None):
         self.model = model
         self.data = model.createData()
+        self.collision = None if geometry is None else CollisionGeometry(model, geometry, home=home)
+        self.stamp = 0  # counts update(q): the collision bodies' placements are computed once per q
         self.nq = model.nq
         self.joint_names = tuple(model.names[1:])
         self.lower = np.array(model.lowerPositionLimit, float)
@@ -81,6 +86,7 @@ class PinocchioModel(RobotModel, PinocchioDynamics):
 
     def update(self, q: np.ndarray) -> None:
         self.q = np.asarray(q, float).copy()
+        self.stamp += 1
         pin.computeJointJacobians(self.model, self.data, self.q)  # also runs forward kinematics
         pin.updateFramePlacements(self.model, self.data)
         self._jac_cache.clear()

@@ -8,7 +8,8 @@ spec is read (from_spec: defaults, checks, errors with the parameter's path) and
 
 A field's type says how its value is read and written: float (a finite number), int (an integer), bool, str
 (a non-empty string), np.ndarray (a flat list of finite numbers), Trajectory (a target: a list, a number, or
-{type: linear|sine, ...}); ``X | None`` is optional: None means not given, and params leaves it out.
+{type: linear|sine, ...}), Names (a list of non-empty strings: frame or link names); ``X | None`` is optional:
+None means not given, and params leaves it out.
 param() adds the checks of one value and alternative keys; checks across fields go in __post_init__
 (after ``super().__post_init__()``, which checks and converts each field). Constructing the class in
 Python runs the same checks as reading a spec. A field declared without param() is a parameter too,
@@ -40,7 +41,9 @@ from esb_core.tasks.spec import (
 from esb_core.tasks.trajectory import Trajectory, trajectory_from_value
 
 _KEY = "esb_param"  # the dataclass field's metadata key of its Param
-KINDS = (float, int, bool, str, np.ndarray, Trajectory)  # the types a parameter may have (or X | None)
+Names = tuple[str, ...]  # a parameter's type for a list of names (a spec's list of strings)
+KINDS = (float, int, bool, str, np.ndarray, Trajectory, Names)  # the types a parameter may have (or X | None)
+MAX_NAMES = 256  # entries of a Names parameter
 
 
 @dataclass(frozen=True)
@@ -89,7 +92,7 @@ class SpecField:
     must give it."""
 
     name: str
-    kind: type
+    kind: Any  # one of KINDS
     optional: bool
     param: Param
     required: bool
@@ -109,6 +112,11 @@ class SpecField:
             return check_integer(value, p.minimum)
         if self.kind is str:
             return check_string(value, p.choices)
+        if self.kind == Names:
+            items = list(value) if isinstance(value, list | tuple) else None
+            if not items or len(items) > MAX_NAMES:
+                raise TaskSpecError(f"must be a list of 1 to {MAX_NAMES} names, got {short(value)}")
+            return tuple(check_string(item, p.choices) for item in items)
         if self.kind is np.ndarray:
             arr = check_vector(value, p.size)
             if p.positive and not np.all((arr > 0) & (arr <= p.maximum)):
@@ -122,8 +130,8 @@ class SpecField:
 
     def dump(self, value: Any) -> Any:
         """The value as a spec holds it (lists and numbers)."""
-        if isinstance(value, np.ndarray):
-            return value.tolist()
+        if isinstance(value, np.ndarray | tuple):
+            return list(value) if isinstance(value, tuple) else value.tolist()
         if isinstance(value, Trajectory):
             return value.to_spec()
         return value
@@ -235,5 +243,5 @@ def _kind(hint: Any, cls: type, name: str) -> tuple[type, bool]:
             return _kind(rest[0], cls, name)[0], True
     if hint in KINDS:
         return hint, False
-    kinds = ", ".join(k.__name__ for k in KINDS)
+    kinds = ", ".join(getattr(k, "__name__", str(k)) for k in KINDS)
     raise TypeError(f"{cls.__name__}.{name}: a parameter's type must be one of {kinds} or `X | None`, got {hint!r}")

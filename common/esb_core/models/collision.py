@@ -1,0 +1,192 @@
+"""The arm's collision geometry (a pinocchio GeometryModel, distances by coal) and the distance between two convex
+bodies with its gradient.
+
+For two bodies 1 and 2 with witness points p1, p2 and the unit normal n from 1 to 2 (coal's), the signed distance
+is d = n^T (p2 - p1) (negative in penetration) and, both points moving with their bodies,
+
+    dd/dq = n^T (J_2(p2) - J_1(p1)),   J_k(p) = J_v,k - [p - o_k]_x J_omega,k
+
+with J_v,k, J_omega,k the world-aligned Jacobian of the joint carrying body k at its origin o_k (zero for a body
+fixed in the world). A body moving in the world at velocity v (an obstacle on a trajectory) adds dd/dt = n^T v_2.
+This is the gradient of the paper's h = d - d_min (eq. 7's dh/dq, dh/dt) away from the points where the witness
+pair jumps (a non-convex body, a switch of the closest pair), where h is continuous and its gradient is not.
+
+Meshes are replaced by their convex hulls (conservative: the hull contains the mesh; coal's GJK on a hull is ~5x
+faster than on the mesh's bounding-volume tree here).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from itertools import combinations
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+SHAPES = ("sphere", "box", "capsule", "cylinder", "plane")
+SHAPE_SIZES = {"sphere": 1, "box": 3, "capsule": 2, "cylinder": 2, "plane": 0}  # entries of `size` per shape
+
+
+def shape_geometry(shape: str, size: np.ndarray) -> coal.CollisionGeometry:
+    """A coal body in its own frame, sizes as MuJoCo's [m]: sphere [radius], box [half x, half y, half z], capsule
+    and cylinder [radius, half length] along z; plane: the half-space z <= 0 (its surface through the origin)."""
+    if shape == "sphere":
+        return coal.Sphere(float(size[0]))
+    if shape == "box":
+        return coal.Box(*(2.0 * np.asarray(size[:3], float)))
+    if shape == "capsule":
+        return coal.Capsule(float(size[0]), 2.0 * float(size[1]))
+    if shape == "cylinder":
+        return coal.Cylinder(float(size[0]), 2.0 * float(size[1]))
+    if shape == "plane":
+        return coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)
+    raise ValueError(f"unknown shape {shape!r}; known: {', '.join(SHAPES)}")
+
+
+@dataclass
+class Closest:
+    """One pair's signed distance d [m], its witness points p1, p2 [m, world] and normal n (from 1 to 2)."""
+
+    d: float
+    p1: np.ndarray
+    p2: np.ndarray
+    n: np.ndarray
+
+
+class CollisionGeometry:
+    """The collision bodies of an arm, attached to its pinocchio model (same joints): each body's name, the link
+    (frame) it belongs to, its convex coal geometry, its placement at the model's current q. `exclude`: pairs of
+    link names whose bodies never count as a self-collision pair; `home`: the arm's start [rad] (self_pairs)."""
+
+    SAMPLES = 64  # random postures (fixed seed) self_pairs tries for pairs that are always touching
+    TOUCHING = 0.5  # the share of them a pair may touch in before it is taken for one that always touches
+
+    def __init__(
+        self,
+        model: pin.Model,
+        geometry: pin.GeometryModel,
+        exclude: Sequence[tuple[str, str]] = (),
+        home: np.ndarray | None = None,
+    ):
+        self.model = model
+        self.geometry = geometry
+        self.data = geometry.createData()
+        self.names = tuple(o.name for o in geometry.geometryObjects)
+        self.links = tuple(model.frames[o.parentFrame].name for o in geometry.geometryObjects)
+        self.joints = tuple(int(o.parentJoint) for o in geometry.geometryObjects)
+        self.shapes = tuple(_convex(o.geometry) for o in geometry.geometryObjects)
+        self.exclude = {frozenset(p) for p in exclude}
+        self.home = pin.neutral(model) if home is None else np.asarray(home, float)
+        self._self_pairs: list[tuple[int, int]] | None = None
+        self._stamp = -1
+        self._request = coal.DistanceRequest()
+        # Nesterov-accelerated GJK, stopped when the duality gap (a bound on its distance's error) is below 1e-9 m:
+        # coal's default GJK stops early on a mesh's hull, ~1e-5 m too far, by a different amount in nearby postures
+        self._request.gjk_variant = coal.GJKVariant.NesterovAcceleration
+        self._request.gjk_convergence_criterion = coal.GJKConvergenceCriterion.DualityGap
+        self._request.gjk_convergence_criterion_type = coal.GJKConvergenceCriterionType.Absolute
+        self._request.gjk_tolerance = 1e-9
+        self._request.gjk_max_iterations = 256
+        self._result = coal.DistanceResult()
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def indices(self, links: Sequence[str] | None = None) -> list[int]:
+        """The bodies on the given links (all: None); ValueError naming the links there are for an unknown one."""
+        if links is None:
+            return list(range(len(self.names)))
+        unknown = [link for link in links if link not in self.links]
+        if unknown:
+            known = ", ".join(dict.fromkeys(self.links))
+            raise ValueError(f"no collision body on {', '.join(unknown)}; the links with one: {known}")
+        return [i for i, link in enumerate(self.links) if link in links]
+
+    def self_pairs(self) -> list[tuple[int, int]]:
+        """The arm's default self-collision pairs: bodies on different, non-adjacent links (the joint of one is
+        not the parent of the other's), not excluded, and not touching at home nor in more than TOUCHING of
+        SAMPLES random postures within the joint limits (the same list every time: the seed is fixed)."""
+        if self._self_pairs is None:
+            parents = self.model.parents
+            candidates = [
+                (i, j)
+                for i, j in combinations(range(len(self.names)), 2)
+                if self.joints[i] != self.joints[j]
+                and parents[self.joints[i]] != self.joints[j]
+                and parents[self.joints[j]] != self.joints[i]
+                and frozenset((self.links[i], self.links[j])) not in self.exclude
+            ]
+            rng = np.random.default_rng(0)
+            lo = np.clip(self.model.lowerPositionLimit, -np.pi, np.pi)
+            hi = np.clip(self.model.upperPositionLimit, -np.pi, np.pi)
+            postures = [self.home, *(rng.uniform(lo, hi) for _ in range(self.SAMPLES))]
+            touching = np.zeros((len(postures), len(candidates)), bool)
+            data, gdata = self.model.createData(), self.geometry.createData()
+            for k, q in enumerate(postures):
+                pin.forwardKinematics(self.model, data, q)
+                pin.updateGeometryPlacements(self.model, data, self.geometry, gdata)
+                for c, (i, j) in enumerate(candidates):
+                    tf = [coal.Transform3s(gdata.oMg[b].rotation, gdata.oMg[b].translation) for b in (i, j)]
+                    touching[k, c] = self.distance(self.shapes[i], tf[0], self.shapes[j], tf[1]).d <= 0.0
+            keep = ~touching[0] & (touching[1:].mean(axis=0) <= self.TOUCHING)
+            self._self_pairs = [pair for pair, ok in zip(candidates, keep, strict=True) if ok]
+        return list(self._self_pairs)
+
+    def placements(self, data: pin.Data, stamp: int) -> None:
+        """The bodies' placements from the model's joint placements (data.oMi), once per stamp (the model's q)."""
+        if stamp != self._stamp:
+            pin.updateGeometryPlacements(self.model, data, self.geometry, self.data)
+            self._stamp = stamp
+
+    def transform(self, i: int) -> coal.Transform3s:
+        """Body i's placement in the world (after placements())."""
+        m = self.data.oMg[i]
+        return coal.Transform3s(m.rotation, m.translation)
+
+    def distance(
+        self,
+        shape1: coal.CollisionGeometry,
+        tf1: coal.Transform3s,
+        shape2: coal.CollisionGeometry,
+        tf2: coal.Transform3s,
+    ) -> Closest:
+        """The signed distance between two placed bodies, with witness points and normal (module docstring)."""
+        res = self._result
+        res.clear()
+        coal.distance(shape1, tf1, shape2, tf2, self._request, res)
+        p1, p2 = np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2())
+        n = np.array(res.normal)
+        norm = float(np.linalg.norm(n))
+        if norm < 1e-12:  # touching exactly: any direction is a subgradient; take the points' own
+            n = p2 - p1
+            norm = float(np.linalg.norm(n)) or 1.0
+        return Closest(float(res.min_distance), p1, p2, n / norm)
+
+    def point_jacobian(self, data: pin.Data, i: int, p: np.ndarray) -> np.ndarray:
+        """J(p) (3, nq): the world velocity of the point p [m] fixed to body i per joint velocity."""
+        joint = self.joints[i]
+        if joint == 0:
+            return np.zeros((3, self.model.nv))
+        J = pin.getJointJacobian(self.model, data, joint, _WORLD_ALIGNED)
+        r = p - data.oMi[joint].translation
+        return J[:3] - _skew(r) @ J[3:]
+
+
+def _convex(shape: coal.CollisionGeometry) -> coal.CollisionGeometry:
+    """A mesh's convex hull; any other shape as it is."""
+    if isinstance(shape, coal.BVHModelBase):
+        shape.buildConvexRepresentation(False)
+        return shape.convex
+    return shape
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def rpy_rotation(rpy: np.ndarray) -> np.ndarray:
+    """R = Rz(yaw) Ry(pitch) Rx(roll) of [roll, pitch, yaw] [rad] (as URDF's rpy)."""
+    return np.asarray(pin.rpy.rpyToMatrix(*np.asarray(rpy, float)))
