@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from esb_core.infeasibility import conflicting_rows
 from esb_core.limits import InputLimit
 from esb_core.models.base import RobotModel, UnknownFrameError
 from esb_core.qp import Prioritization, PrioritizedQP, QPWeights, StackQP
@@ -57,6 +58,7 @@ class ControlStep:
     solve_s: float  # wall time inside the QP solvers this cycle [s]
     h_dot: dict[str, float] = field(default_factory=dict)  # torque mode: hdot of each evaluated task
     h_prime: dict[str, float] = field(default_factory=dict)  # torque mode: h' of eq. (48)
+    conflict: tuple[str, ...] = ()  # a QP failed: the safety rows that together admit no input (esb_core.infeasibility)
 
     def h(self, name: str) -> float:
         """h of a stability task evaluated this cycle, NaN if it was not evaluated."""
@@ -97,6 +99,7 @@ class EsbController:
         self._spares: dict[int, list[StackQP]] = {}  # never-solved QPs by stack size (prepare_step)
         self._reserved: dict[Stack, None] = {}  # stacks to keep a prepared QP for, in order (reserve)
         self.qp_failures = 0
+        self._conflict: tuple[str, ...] | None = None  # of the failure under way (None: no failure, or not found yet)
         for task in tasks:
             self.add_task(task)
 
@@ -223,7 +226,12 @@ class EsbController:
         if failed:
             self.qp_failures += 1
             u = np.zeros(self.model.nq)
+            if self._conflict is None:  # once per failure: the rows change little while the robot holds
+                self._conflict = self.conflicting_rows(safety, safety_a, safety_b)
+            if self._conflict:
+                failed.append(f"the safety rows {', '.join(self._conflict)} admit no input; holding")
         else:
+            self._conflict = None
             u = self.transition.combine(t, {s: sol.u for s, sol in solutions.items()})
         u, command = rows.output(u, not failed, t)
         h_dot, h_prime = rows.auxiliary(values, self.tasks)
@@ -245,7 +253,20 @@ class EsbController:
             solve_s=solve_s,
             h_dot=h_dot,
             h_prime=h_prime,
+            conflict=(self._conflict or ()) if failed else (),
         )
+
+    def conflicting_rows(self, safety: dict[str, TaskValue], a: np.ndarray, b: np.ndarray) -> tuple[str, ...]:
+        """The labels of the safety rows (a u >= b, with the input bounds) that no input meets together: "task" for
+        a one-row task, the task's own row labels (a collision task: "task[body|other]") or "task[i]" otherwise."""
+        labels: list[str] = []
+        for name, value in safety.items():
+            own = getattr(self.safety[name], "row_labels", None)
+            rows = value.h.size
+            named = own() if callable(own) else []
+            labels += named if len(named) == rows else ([name] if rows == 1 else [f"{name}[{i}]" for i in range(rows)])
+        lo, hi = self._input_bounds() if self.rows.velocity_limits_apply else (None, None)
+        return tuple(conflicting_rows(a, b, labels, lo, hi))
 
     def evaluate_rest(self, step: ControlStep, t: float) -> dict[str, TaskValue]:
         """step.values plus every other available task, at the model's current q (call it before the next
