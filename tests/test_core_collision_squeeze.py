@@ -11,6 +11,7 @@ from esb_core.controller import EsbController
 from esb_core.limits import JointVelocityLimit
 from esb_core.models.pinocchio_model import PinocchioModel
 from esb_core.tasks import task_from_spec
+from esb_core.torque import TorqueConfig, torque_controller
 from esb_robots.catalog import load_arm
 from esb_robots.pinocchio_arm import arm_geometry, arm_model
 
@@ -84,3 +85,25 @@ def test_two_walls_squeezing_the_arm_name_the_rows_and_hold(arm):
     assert named == {"wall_left", "wall_right"}, step.conflict
     assert "admit no input; holding" in step.status
     assert ctrl.step(q, (k + 1) * DT).conflict == step.conflict  # reported while it lasts, found once
+
+
+def test_torque_mode_keeps_the_distance(arm):
+    """The same box in torque mode (Section V, the auxiliary CBF of eq. 48 on h = d - d_min): the arm, driven by
+    torques through its dynamics, stops short of the box."""
+    arm, model = arm
+    model.update(arm.q0)
+    target = model.position("ee") + np.array([0.0, 0.3, 0.0])
+    box = task_from_spec({"name": "box", "type": "distance", "shape": "box", "size": [0.1, 0.05, 0.1],
+                          "d_min": D_MIN, "position": target.tolist()})  # fmt: skip
+    reach = task_from_spec({"name": "p", "type": "position", "frame": "ee", "target": target.tolist(), "gain": 5.0})
+    ctrl = torque_controller(model, [box, reach], TorqueConfig(gain2=10.0, damping=5.0))
+    ctrl.set_stack("p", 0.0)
+    q, qd, dt, distances = arm.q0.copy(), np.zeros(model.nq), 0.002, []
+    for k in range(1500):
+        step = ctrl.step(q, k * dt, qd)
+        assert step.ok, step.status
+        distances.append(float(step.safety["box"].h.min()) + D_MIN)
+        qd = qd + dt * model.forward_dynamics(q, qd, step.command)
+        q = q + dt * qd
+    assert min(distances) >= D_MIN - 1e-3
+    assert distances[-1] < distances[0] - 0.1  # it did move toward the box
