@@ -113,7 +113,7 @@ class TaskStatus(_message.Message):
     def __init__(self, name: _Optional[str] = ..., type: _Optional[str] = ..., h: _Optional[float] = ..., delta: _Optional[float] = ..., priority: _Optional[int] = ..., suspended: _Optional[bool] = ..., safety: _Optional[bool] = ...) -> None: ...
 
 class ControllerStatus(_message.Message):
-    __slots__ = ("header", "stack", "previous_stack", "transition_progress", "tasks", "v", "joint_limit_h", "velocity", "position_desired", "ee_position", "solve_us", "qp_status", "qp_count", "qp_failures", "dropped_messages", "holding", "hold_reason", "state_seq", "receive_us", "cycle_us", "yielding", "conflict_tol", "relations", "relations_stamp", "controller", "qp_solve_us", "mode", "torque", "torque_limit", "torque_margin", "torque_bound_active")
+    __slots__ = ("header", "stack", "previous_stack", "transition_progress", "tasks", "v", "joint_limit_h", "velocity", "position_desired", "ee_position", "solve_us", "qp_status", "qp_count", "qp_failures", "dropped_messages", "holding", "hold_reason", "state_seq", "receive_us", "cycle_us", "yielding", "conflict_tol", "relations", "relations_stamp", "controller", "qp_solve_us", "mode", "torque", "torque_limit", "torque_margin", "torque_bound_active", "clearances", "infeasible_rows")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     STACK_FIELD_NUMBER: _ClassVar[int]
     PREVIOUS_STACK_FIELD_NUMBER: _ClassVar[int]
@@ -145,6 +145,8 @@ class ControllerStatus(_message.Message):
     TORQUE_LIMIT_FIELD_NUMBER: _ClassVar[int]
     TORQUE_MARGIN_FIELD_NUMBER: _ClassVar[int]
     TORQUE_BOUND_ACTIVE_FIELD_NUMBER: _ClassVar[int]
+    CLEARANCES_FIELD_NUMBER: _ClassVar[int]
+    INFEASIBLE_ROWS_FIELD_NUMBER: _ClassVar[int]
     header: Header
     stack: str
     previous_stack: str
@@ -176,7 +178,9 @@ class ControllerStatus(_message.Message):
     torque_limit: _containers.RepeatedScalarFieldContainer[float]
     torque_margin: _containers.RepeatedScalarFieldContainer[float]
     torque_bound_active: _containers.RepeatedScalarFieldContainer[bool]
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., stack: _Optional[str] = ..., previous_stack: _Optional[str] = ..., transition_progress: _Optional[float] = ..., tasks: _Optional[_Iterable[_Union[TaskStatus, _Mapping]]] = ..., v: _Optional[_Iterable[float]] = ..., joint_limit_h: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., ee_position: _Optional[_Iterable[float]] = ..., solve_us: _Optional[float] = ..., qp_status: _Optional[str] = ..., qp_count: _Optional[int] = ..., qp_failures: _Optional[int] = ..., dropped_messages: _Optional[int] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., state_seq: _Optional[int] = ..., receive_us: _Optional[float] = ..., cycle_us: _Optional[float] = ..., yielding: _Optional[_Iterable[str]] = ..., conflict_tol: _Optional[float] = ..., relations: _Optional[_Iterable[_Union[TaskRelation, _Mapping]]] = ..., relations_stamp: _Optional[float] = ..., controller: _Optional[str] = ..., qp_solve_us: _Optional[float] = ..., mode: _Optional[str] = ..., torque: _Optional[_Iterable[float]] = ..., torque_limit: _Optional[_Iterable[float]] = ..., torque_margin: _Optional[_Iterable[float]] = ..., torque_bound_active: _Optional[_Iterable[bool]] = ...) -> None: ...
+    clearances: _containers.RepeatedCompositeFieldContainer[Clearance]
+    infeasible_rows: _containers.RepeatedScalarFieldContainer[str]
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., stack: _Optional[str] = ..., previous_stack: _Optional[str] = ..., transition_progress: _Optional[float] = ..., tasks: _Optional[_Iterable[_Union[TaskStatus, _Mapping]]] = ..., v: _Optional[_Iterable[float]] = ..., joint_limit_h: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., ee_position: _Optional[_Iterable[float]] = ..., solve_us: _Optional[float] = ..., qp_status: _Optional[str] = ..., qp_count: _Optional[int] = ..., qp_failures: _Optional[int] = ..., dropped_messages: _Optional[int] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., state_seq: _Optional[int] = ..., receive_us: _Optional[float] = ..., cycle_us: _Optional[float] = ..., yielding: _Optional[_Iterable[str]] = ..., conflict_tol: _Optional[float] = ..., relations: _Optional[_Iterable[_Union[TaskRelation, _Mapping]]] = ..., relations_stamp: _Optional[float] = ..., controller: _Optional[str] = ..., qp_solve_us: _Optional[float] = ..., mode: _Optional[str] = ..., torque: _Optional[_Iterable[float]] = ..., torque_limit: _Optional[_Iterable[float]] = ..., torque_margin: _Optional[_Iterable[float]] = ..., torque_bound_active: _Optional[_Iterable[bool]] = ..., clearances: _Optional[_Iterable[_Union[Clearance, _Mapping]]] = ..., infeasible_rows: _Optional[_Iterable[str]] = ...) -> None: ...
 
 class TaskRelation(_message.Message):
     __slots__ = ("first", "second", "relation", "angle_deg")
@@ -242,3 +246,17 @@ class Reply(_message.Message):
     error: str
     result: str
     def __init__(self, ok: _Optional[bool] = ..., error: _Optional[str] = ..., result: _Optional[str] = ...) -> None: ...
+
+class Clearance(_message.Message):
+    __slots__ = ("task", "distance", "body", "other", "d_min")
+    TASK_FIELD_NUMBER: _ClassVar[int]
+    DISTANCE_FIELD_NUMBER: _ClassVar[int]
+    BODY_FIELD_NUMBER: _ClassVar[int]
+    OTHER_FIELD_NUMBER: _ClassVar[int]
+    D_MIN_FIELD_NUMBER: _ClassVar[int]
+    task: str
+    distance: float
+    body: str
+    other: str
+    d_min: float
+    def __init__(self, task: _Optional[str] = ..., distance: _Optional[float] = ..., body: _Optional[str] = ..., other: _Optional[str] = ..., d_min: _Optional[float] = ...) -> None: ...

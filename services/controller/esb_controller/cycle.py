@@ -35,6 +35,7 @@ from esb_controller.requests import Event
 from esb_core.controller import ControlStep, EsbController
 from esb_core.models.base import DynamicModel
 from esb_core.tasks import TAG, Measured, tasks_measuring
+from esb_core.tasks.collision import PairDistance
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
 
@@ -305,3 +306,9 @@ class ControlCycle:
             if task.joint_limit_margins and not status.joint_limit_h:
                 status.joint_limit_h.extend(value.h.tolist())
         status.ee_position.extend(c.model.position(self.config.ee_frame).tolist())
+        for name, task in (*c.tasks.items(), *c.safety.items()):
+            closest = getattr(task, "closest", None)  # a collision task's, at its last evaluation (this cycle's)
+            if isinstance(closest, PairDistance):
+                status.clearances.add(task=name, distance=closest.d, body=closest.body, other=closest.other,
+                                      d_min=getattr(task, "d_min", 0.0))  # fmt: skip
+        status.infeasible_rows.extend(step.conflict)

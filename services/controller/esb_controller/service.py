@@ -36,7 +36,7 @@ from esb_core.models.pinocchio_model import PinocchioModel
 from esb_core.task_specs import add_from_spec
 from esb_core.tasks import TAG, TaskSpecError, load_task_modules
 from esb_core.torque import TorqueBound, TorqueConfig, torque_controller
-from esb_robots.pinocchio_arm import arm_model
+from esb_robots.pinocchio_arm import arm_geometry, arm_model
 from esb_robots.scenario_file import load_scenario_specs
 from esb_runtime import topics
 from esb_runtime.decode import Drops, Rejected, parse_request, rejected_reply
@@ -56,7 +56,7 @@ def build_controller(config: ControllerServiceConfig) -> EsbController:
     weights, cap on tasks (max_tasks) and start-up tasks and limits (the tasks file), after importing the task
     types of $ESB_TASK_MODULES; raises on bad input."""
     load_task_modules()
-    model = PinocchioModel(arm_model(config.arm))
+    model = PinocchioModel(arm_model(config.arm), geometry=arm_geometry(config.arm), home=config.arm.q0)
     core = ControllerConfig(config.prioritization, config.weights, config.transition_time, config.solver)
     controller: EsbController
     if config.mode is Mode.TORQUE:  # Section V: the same stacks and transitions, rows from h' (eqs. 48-50)
