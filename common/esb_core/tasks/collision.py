@@ -35,6 +35,8 @@ class PairDistance:
 class CollisionTask(Task):
     """h_k = d_k(q, t) - d_min [m] for each pair k (a subclass says which: pair_values)."""
 
+    kind = TaskKind.SAFETY  # as `hard` is by default; an instance with hard false is a stability task
+
     gain: float = param(default=5.0, doc="the class-K gain gamma [1/s]", positive=True, kw_only=False)
     d_min: float = param(default=0.02, doc="the least distance allowed [m]")
     hard: bool = param(default=True, doc="true: safety rows, one per pair; false: one row to put in a stack")

@@ -17,7 +17,7 @@ from esb_config.service import ServiceSettings, add_config_argument, settings_na
 from esb_core.tasks.spec import TaskSpecError, check_spec_text
 from esb_runtime import topics
 from esb_runtime.session import open_session, parse_endpoints, session_config
-from esb_supervisor import client, launcher, router, scenario, stack_analyze, status, topic_tools
+from esb_supervisor import client, launcher, router, scenario, stack_analyze, status, task_types, topic_tools
 from esb_supervisor.cli import CliError
 from esb_supervisor.player import ScenarioPlayer
 
@@ -249,6 +249,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     source.add_argument("--json", help='a task spec, e.g. \'{"name": "p3", "type": "position", ...}\'')
     p = command(task, "remove", lambda a: _controller(a, "task.remove", a.name), "remove a task by name")
     p.add_argument("name")
+    task_types.register(
+        task.add_parser(
+            "types",
+            help="the task and limit types there are, with their parameters",
+            description="the task and limit types there are (with $ESB_TASK_MODULES'), with their parameters",
+        )
+    )
 
     sim = group("sim", "commands to the simulator")
     for name, help in (
