@@ -1,6 +1,6 @@
 """Per-cycle cost of the ESB controller (EsbController.step: kinematics + row assembly + QP solve).
 
-    python bench/controller.py [--cycles 3000] [--only arms]
+    python bench/controller.py [--cycles 3000] [--only arms|collision]
 
 Cases, each over >= 2000 cycles in one process, so the ratios compare like with like:
   * iiwa-sized kinematic problem (7 joints, 3 stability tasks, 14 joint-limit rows), OSQP and DAQP;
@@ -13,6 +13,10 @@ Cases, each over >= 2000 cycles in one process, so the ratios compare like with 
     and driven through its ControlCycle in the paper's stack p1 < z3 < v, closed in-process with the simulator's
     robot of that arm and mode and the simulator's true tag (esb up --no-camera) at the camera rate feeding the
     look-at task.
+  * the collision tasks on each shipped arm (--only collision): the time of one evaluation (distances, witness
+    points, gradients) of a `distance` task (a sphere against every moving body) and of the default
+    `self_collision` pairs, per cycle and per pair, along a joint path; and, on the iiwa, EsbController.step with
+    both as hard rows against the same step without them (DAQP).
 Prints a table and writes results/controller.json: live_velocity_ARM_SOLVER per arm; the iiwa's velocity row
 is also iiwa_live_velocity_SOLVER, next to iiwa_live_torque_SOLVER. `--only arms` runs the per-arm velocity
 rows alone and updates just those in the results file. Targets: iiwa p50 <= 150 us, p99 <= 500 us;
@@ -41,12 +45,15 @@ from esb_core.controller import ControllerConfig, EsbController
 from esb_core.hqp import hqp_torque_controller
 from esb_core.models import PinocchioModel, PlanarArm
 from esb_core.qp import QPWeights
+from esb_core.tasks import task_from_spec
+from esb_core.tasks.collision import CollisionTask
 from esb_core.tasks.joint_limits import JointLimitTask
 from esb_core.tasks.position import CoordinateTask, PositionTask
 from esb_core.tasks.trajectory import trajectory_from_spec
 from esb_core.torque import TorqueConfig, rk4_step, torque_controller
 from esb_robots import scenario_path
 from esb_robots.catalog import SHIPPED, load_arm
+from esb_robots.pinocchio_arm import arm_geometry, arm_model
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.topics import CYCLE_S
@@ -261,20 +268,80 @@ def arm_ratios(results: dict) -> dict[str, float]:
     return ratios
 
 
+def collision(arm_name: str, cycles: int) -> dict:
+    """Per-cycle and per-pair evaluation time of a distance task (a sphere near the hand) and of the arm's default
+    self-collision pairs, along a slow sine through the joints (the witness points move, GJK starts afresh)."""
+    arm = load_arm(arm_name)
+    model = PinocchioModel(arm_model(arm), geometry=arm_geometry(arm), home=arm.q0)
+    model.update(arm.q0)
+    ball = task_from_spec({"name": "ball", "type": "distance", "shape": "sphere", "size": [0.05],
+                           "position": (model.position("ee") + np.array([0.15, 0.0, 0.0])).tolist()})  # fmt: skip
+    own = task_from_spec({"name": "self", "type": "self_collision"})
+    out: dict = {"joints": model.nq, "bodies": len(model.collision or ())}
+    for task in (ball, own):
+        assert isinstance(task, CollisionTask)
+        task.validate(model)
+        times = []
+        for k in range(cycles + 50):
+            model.update(arm.q0 + 0.2 * np.sin(0.01 * k + np.arange(model.nq)))
+            start = time.perf_counter()
+            task.evaluate(model, k * 1e-3)
+            if k >= 50:
+                times.append((time.perf_counter() - start) * 1e6)
+        pairs = len(task.pair_names())
+        out[task.type_name] = {**_stats(times), "pairs": pairs, "per_pair_p50_us": float(np.median(times)) / pairs}
+    return out
+
+
+def collision_step(cycles: int) -> dict:
+    """EsbController.step on the iiwa (the _iiwa case's tasks, DAQP) with and without the distance and
+    self-collision tasks as hard rows: what the collision rows add to a cycle."""
+    out = {}
+    arm = load_arm("iiwa7")
+    for rows in (False, True):
+        template, q, stack = _iiwa("daqp")
+        model = PinocchioModel(arm_model(arm), geometry=arm_geometry(arm), home=arm.q0)
+        ctl = EsbController(model, [*template.tasks.values(), *template.safety.values()], template.config)
+        if rows:
+            model.update(q)
+            ball = {"name": "ball", "type": "distance", "shape": "sphere", "size": [0.05],
+                    "position": (model.position("ee") + np.array([0.15, 0.0, 0.0])).tolist()}  # fmt: skip
+            ctl.add_task(task_from_spec(ball))
+            ctl.add_task(task_from_spec({"name": "self", "type": "self_collision"}))
+        ctl.set_stack(stack, 0.0)
+        times = []
+        for k in range(cycles + 50):
+            start = time.perf_counter()
+            step = ctl.step(q, k * 3e-3)
+            if k >= 50:
+                times.append((time.perf_counter() - start) * 1e6)
+            q = q + 3e-3 * step.u
+        out["with_collision_rows" if rows else "without"] = {**_stats(times), "safety_rows": ctl.n_safety_rows(),
+                                                            "qp_failures": ctl.qp_failures}  # fmt: skip
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cycles", type=int, default=3000, help="timed cycles per case (>= 2000)")
     parser.add_argument(
         "--only",
-        choices=("all", "arms"),
+        choices=("all", "arms", "collision"),
         default="all",
         help="arms: only the live velocity-mode rows of every shipped arm, OSQP and DAQP; the other entries "
-        "of --out are kept as they are (default: %(default)s)",
+        "of --out are kept as they are; collision: only the collision rows, likewise (default: %(default)s)",
     )
     parser.add_argument("--out", type=Path, default=ROOT / "results/controller.json")
     args = parser.parse_args()
     machine = {"cpu": platform.processor() or platform.machine(), "python": platform.python_version()}
     results: dict
+    if args.only == "collision":
+        results = json.loads(args.out.read_text()) if args.out.exists() else {"machine": machine}
+        results["collision"] = collision_results(args.cycles)
+        _print_collision(results["collision"])
+        write_results(args.out, results)
+        print(f"wrote {args.out}")
+        return
     if args.only == "arms":
         results = json.loads(args.out.read_text()) if args.out.exists() else {"machine": machine}
         arms: dict = {}
@@ -310,7 +377,9 @@ def main() -> None:
             ratios[f"iiwa_live_torque_over_velocity_{p}_{solver}"] = torque[f"{p}_us"] / velocity[f"{p}_us"]
     ratios.update(arm_ratios(results))
     results["ratios"] = ratios
+    results["collision"] = collision_results(args.cycles)
     _print(results, ratios)
+    _print_collision(results["collision"])
     write_results(args.out, results)
     print(f"wrote {args.out}")
 
@@ -330,6 +399,23 @@ def _print(results: dict, ratios: dict[str, float]) -> None:
             print(f"{name:32s} p50 {r['p50_us']:7.1f} us  p99 {r['p99_us']:7.1f} us{extra}")
     for name, value in ratios.items():
         print(f"{name:40s} {value:5.2f}")
+
+
+def collision_results(cycles: int) -> dict:
+    """collision(arm) for every shipped arm, and the iiwa's step with and without the collision rows."""
+    return {**{arm: collision(arm, cycles) for arm in ARMS}, "iiwa_step": collision_step(cycles)}
+
+
+def _print_collision(results: dict) -> None:
+    for arm, r in results.items():
+        if arm == "iiwa_step":
+            continue
+        for kind in ("distance", "self_collision"):
+            c = r[kind]
+            print(f"{arm:8s} {kind:15s} {c['pairs']:3d} pairs  p50 {c['p50_us']:8.1f} us  p99 {c['p99_us']:8.1f} us"
+                  f"  per pair {c['per_pair_p50_us']:6.1f} us")  # fmt: skip
+    for name, r in results["iiwa_step"].items():
+        print(f"iiwa step {name:20s} p50 {r['p50_us']:7.1f} us  p99 {r['p99_us']:7.1f} us  {r['safety_rows']} rows")
 
 
 if __name__ == "__main__":

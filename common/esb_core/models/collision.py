@@ -82,6 +82,8 @@ class CollisionGeometry:
         self.home = pin.neutral(model) if home is None else np.asarray(home, float)
         self._self_pairs: list[tuple[int, int]] | None = None
         self._stamp = -1
+        self._transforms: list[coal.Transform3s] = []  # each body's placement at the stamp's q
+        self._jacobians: dict[int, np.ndarray] = {}  # each joint's world-aligned Jacobian at the stamp's q
         self._request = coal.DistanceRequest()
         # Nesterov-accelerated GJK, stopped when the duality gap (a bound on its distance's error) is below 1e-9 m:
         # coal's default GJK stops early on a mesh's hull, ~1e-5 m too far, by a different amount in nearby postures
@@ -139,12 +141,13 @@ class CollisionGeometry:
         """The bodies' placements from the model's joint placements (data.oMi), once per stamp (the model's q)."""
         if stamp != self._stamp:
             pin.updateGeometryPlacements(self.model, data, self.geometry, self.data)
+            self._transforms = [coal.Transform3s(m.rotation, m.translation) for m in self.data.oMg]
+            self._jacobians.clear()
             self._stamp = stamp
 
     def transform(self, i: int) -> coal.Transform3s:
         """Body i's placement in the world (after placements())."""
-        m = self.data.oMg[i]
-        return coal.Transform3s(m.rotation, m.translation)
+        return self._transforms[i]
 
     def distance(
         self,
@@ -165,14 +168,18 @@ class CollisionGeometry:
             norm = float(np.linalg.norm(n)) or 1.0
         return Closest(float(res.min_distance), p1, p2, n / norm)
 
-    def point_jacobian(self, data: pin.Data, i: int, p: np.ndarray) -> np.ndarray:
-        """J(p) (3, nq): the world velocity of the point p [m] fixed to body i per joint velocity."""
+    def point_gradient(self, data: pin.Data, i: int, p: np.ndarray, n: np.ndarray) -> np.ndarray:
+        """n^T J(p) (nq,): the velocity along n of the point p [m] fixed to body i per joint velocity, with
+        J(p) = J_v - [p - o]_x J_omega, so n^T J(p) = n^T J_v + ((p - o) x n)^T J_omega."""
         joint = self.joints[i]
         if joint == 0:
-            return np.zeros((3, self.model.nv))
-        J = pin.getJointJacobian(self.model, data, joint, _WORLD_ALIGNED)
+            return np.zeros(self.model.nv)
+        J = self._jacobians.get(joint)
+        if J is None:
+            J = self._jacobians[joint] = pin.getJointJacobian(self.model, data, joint, _WORLD_ALIGNED)
         r = p - data.oMi[joint].translation
-        return J[:3] - _skew(r) @ J[3:]
+        rxn = np.array([r[1] * n[2] - r[2] * n[1], r[2] * n[0] - r[0] * n[2], r[0] * n[1] - r[1] * n[0]])
+        return n @ J[:3] + rxn @ J[3:]
 
 
 def _convex(shape: coal.CollisionGeometry) -> coal.CollisionGeometry:
@@ -181,10 +188,6 @@ def _convex(shape: coal.CollisionGeometry) -> coal.CollisionGeometry:
         shape.buildConvexRepresentation(False)
         return shape.convex
     return shape
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 def rpy_rotation(rpy: np.ndarray) -> np.ndarray:

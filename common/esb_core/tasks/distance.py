@@ -66,7 +66,7 @@ class DistanceTask(CollisionTask, type_name="distance"):
         out = []
         for i, name in zip(self._bodies, self._names, strict=True):
             c = geometry.distance(geometry.shapes[i], geometry.transform(i), self._body, obstacle)
-            dd_dq = -c.n @ geometry.point_jacobian(model.data, i, c.p1)
+            dd_dq = -geometry.point_gradient(model.data, i, c.p1, c.n)
             out.append((c, dd_dq, float(c.n @ velocity), name, self.name))
         return out
 

@@ -57,7 +57,9 @@ class SelfCollisionTask(CollisionTask, type_name="self_collision"):
         out = []
         for i, j in self._pairs:
             c = geometry.distance(geometry.shapes[i], geometry.transform(i), geometry.shapes[j], geometry.transform(j))
-            dd_dq = c.n @ (geometry.point_jacobian(model.data, j, c.p2) - geometry.point_jacobian(model.data, i, c.p1))
+            dd_dq = geometry.point_gradient(model.data, j, c.p2, c.n) - geometry.point_gradient(
+                model.data, i, c.p1, c.n
+            )
             out.append((c, dd_dq, 0.0, geometry.names[i], geometry.names[j]))
         return out
 
