@@ -130,19 +130,8 @@ def test_self_collision_gradient_and_default_pairs(name):
     model.update(q)
     value = task.evaluate(model, 0.0)
     assert np.all(value.h > -task.d_min), "a default pair touches at (near) the start posture"
-    # primitives (iiwa 7, FR3): GJK's error ~1e-9 m; the meshes' hulls (Panda, UR5, xArm 7): coal's GJK leaves ~5e-6 m
-    # of noise between nearby postures whatever its settings, so they take a wider step and tolerance
-    # of noise between nearby postures whatever its settings, and two hulls' nearly parallel faces make d non-smooth:
-    # there the entries where differences over two steps agree are compared (most of them)
-    if name in ("iiwa7", "fr3"):
-        np.testing.assert_allclose(value.dh_dq, fd_dq(model, task, q), atol=1e-4)
-        return
-    eps = 1e-3
-    central = fd_dq(model, task, q, eps=eps)
-    half = fd_dq(model, task, q, eps=0.5 * eps)
-    smooth = np.abs(central - half) < 2e-3
-    assert smooth.mean() > 0.9
-    np.testing.assert_allclose(value.dh_dq[smooth], central[smooth], atol=2e-2)
+    # GJK ends within ~1e-9 m of the distance (on the meshes' qhull hulls too): 1e-4 of 0.1-0.5 entries
+    np.testing.assert_allclose(value.dh_dq, fd_dq(model, task, q), atol=1e-4)
 
 
 S = {"shape": "sphere", "size": [1.0], "position": [0, 0, 0]}

@@ -11,8 +11,8 @@ fixed in the world). A body moving in the world at velocity v (an obstacle on a 
 This is the gradient of the paper's h = d - d_min (eq. 7's dh/dq, dh/dt) away from the points where the witness
 pair jumps (a non-convex body, a switch of the closest pair), where h is continuous and its gradient is not.
 
-Meshes are replaced by their convex hulls (conservative: the hull contains the mesh; coal's GJK on a hull is ~5x
-faster than on the mesh's bounding-volume tree here).
+Meshes are replaced by their convex hulls (qhull's, through coal: conservative, the hull contains the mesh; coal's
+GJK on a hull is ~5x faster than on the mesh's bounding-volume tree here).
 """
 
 from __future__ import annotations
@@ -185,7 +185,9 @@ class CollisionGeometry:
 def _convex(shape: coal.CollisionGeometry) -> coal.CollisionGeometry:
     """A mesh's convex hull; any other shape as it is."""
     if isinstance(shape, coal.BVHModelBase):
-        shape.buildConvexRepresentation(False)
+        # qhull's hull (its faces and each vertex's neighbours): GJK's support search walks it; the mesh's bare vertex
+        # set as a "convex" (buildConvexRepresentation) left GJK up to 5 mm short of converging on the UR5's wrist
+        shape.buildConvexHull(True, "Qt")
         return shape.convex
     return shape
 
