@@ -146,6 +146,25 @@ def test_flags_override_the_files_fields(tmp_path):
     assert launcher.system_of(parser.parse_args([])) == resolve(System())  # no file, no flag: today's default
 
 
+def test_a_scenario_name_plays_the_variant_for_the_arm_that_runs(tmp_path):
+    """--scenario obstacle is obstacle.yaml on the iiwa 7 and obstacle_ur5.yaml on the UR5 (given by --model or
+    by the system file), as the default scenario is per arm; a name without a variant, or a path, is as given."""
+    parser = launcher_parser()
+    scenario_of = lambda *argv: launcher.system_of(parser.parse_args(list(argv))).robots[0]  # noqa: E731
+    assert (scenario_of("--scenario", "obstacle").scenario, scenario_of("--scenario", "obstacle").model) == (
+        "obstacle",
+        "iiwa7",
+    )
+    assert scenario_of("--model", "ur5", "--scenario", "obstacle").scenario == "obstacle_ur5"
+    assert scenario_of("--model", "fr3", "--scenario", "obstacle_moving").scenario == "obstacle_moving_fr3"
+    assert scenario_of("--model", "ur5", "--scenario", "paper").scenario == "paper_ur5"
+    path = tmp_path / "system.yaml"
+    path.write_text("robots:\n  - {model: xarm7}\n")
+    robot = scenario_of("-f", str(path), "--scenario", "obstacle")
+    assert (robot.model, robot.scenario) == ("xarm7", "obstacle_xarm7")
+    assert scenario_of("--model", "ur5", "--scenario", "paper_short").scenario == "paper_short"  # no variant
+
+
 def launcher_parser():
     from esb_supervisor.cli import build_parser
 

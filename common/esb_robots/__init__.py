@@ -19,6 +19,17 @@ def scenario_path(path_or_name: str | Path) -> Path | None:
     return None
 
 
+def arm_scenario(name: str, model: str) -> str:
+    """The shipped variant of scenario `name` for the arm `model`: `NAME_MODEL` where it is shipped (obstacle_ur5
+    for obstacle on the ur5, as paper_ur5 is paper's), else `name` itself (a path, a name without a variant: the
+    iiwa 7's are the plain names)."""
+    path = Path(name)
+    if path.exists() or path.suffix:
+        return name
+    variant = f"{name}_{model}"
+    return variant if (SCENARIO_DIR / f"{variant}.yaml").exists() else name
+
+
 def shipped_scenarios() -> list[str]:
     """Names of the shipped scenarios."""
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))

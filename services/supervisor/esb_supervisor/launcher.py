@@ -33,6 +33,7 @@ import zenoh
 from esb_config.load import CONFIG_ENV, SystemFileError, load, override, to_json
 from esb_config.models import DEFAULT_RT_PRIORITY, Robot, System
 from esb_config.resolve import resolve
+from esb_robots import arm_scenario
 from esb_robots.arm import Arm
 from esb_robots.catalog import SHIPPED, load_arm, model_names
 from esb_robots.description import DescriptionError
@@ -563,9 +564,12 @@ def flag_overrides(args: argparse.Namespace, base: Robot) -> dict[str, object]:
         raise CliError("--robot-ip is for --driver franka (the simulator has no address)")
     if args.lockstep and args.rt_priority is None:
         changes["run.rt_priority"] = None  # lockstep needs no deadline: 0 (esb_config.resolve)
-    if args.scenario is not None and args.model is None:
+    played = None if args.scenario is None else arm_scenario(args.scenario, args.model or base.model)
+    if played is not None:  # a shipped scenario's variant for the arm that runs (obstacle: obstacle_ur5)
+        changes[r + "scenario"] = played
+    if played is not None and args.model is None:
         try:
-            named = scenario.load(args.scenario).model
+            named = scenario.load(played).model
         except scenario.ScenarioError as exc:
             raise CliError(str(exc)) from exc
         if named is not None and named != base.model:

@@ -58,6 +58,7 @@ class StatusRow:
     unstacked_h: dict[str, float]  # h of the entries with priority -1 (safety tasks, tasks not stacked)
     torque: tuple[float, ...]  # tau [Nm], gravity included (torque mode)
     torque_margin: tuple[float, ...]  # u_max - |tau| per joint [Nm] (torque mode)
+    clearance: dict[str, float] = field(default_factory=dict)  # each collision task's closest distance [m]
 
 
 @dataclass(frozen=True)
@@ -85,6 +86,7 @@ class StackSegment:
     max_command_step: float | None  # largest max_i |c_i(k) - c_i(k-1)| between consecutive commands in it
     torque_max_abs: list[float] | None  # per joint, max |tau| of the statuses [Nm] (torque mode)
     min_torque_margin: float | None  # smallest u_max - |tau| over joints and statuses [Nm] (torque mode)
+    min_distance: dict[str, float] = field(default_factory=dict)  # per collision task, its smallest distance [m]
 
 
 @dataclass
@@ -113,6 +115,7 @@ class SegmentInputs:
                     {t.name: t.h for t in msg.tasks if t.priority < 0},
                     tuple(msg.torque),
                     tuple(msg.torque_margin),
+                    {c.task: c.distance for c in msg.clearances},
                 )
             )
             self.flagged_safety.update(t.name for t in msg.tasks if t.safety)
@@ -199,7 +202,18 @@ def _segment(rows: list[StatusRow], end: float, commands: list[CommandRow], safe
         max_command_step=_max_step(values),
         torque_max_abs=_max_abs([r.torque for r in rows]) if torque_mode else None,
         min_torque_margin=_nanmin([m for r in rows for m in r.torque_margin]) if torque_mode else None,
+        min_distance=_min_per_key([r.clearance for r in rows]),
     )
+
+
+def _min_per_key(rows: list[dict[str, float]]) -> dict[str, float]:
+    """Per key, the smallest value over the rows that have it (NaN ignored)."""
+    out: dict[str, float] = {}
+    for row in rows:
+        for key, value in row.items():
+            if not math.isnan(value) and value < out.get(key, math.inf):
+                out[key] = value
+    return out
 
 
 def stack_segments(inputs: SegmentInputs) -> list[StackSegment]:
