@@ -76,3 +76,29 @@ def test_task_events_add_and_delete_targets_at_once(arm) -> None:
     assert [(d.type, d.id) for d in update.deletions] == [(SceneEntityDeletion.MATCHING_ID, target_entity_id("p3"))]
     malformed = sample(publisher, 0.7, 0.7, "controller/event", b"\xff\xff")
     assert malformed == []  # a payload that does not parse changes nothing
+
+
+def test_distance_tasks_obstacles_are_drawn_where_they_are_and_deleted_with_their_task(arm) -> None:
+    """A scenario's distance task (its safety section) is drawn as its shape at its position at simulation time;
+    a moving one follows its trajectory; removing the task deletes its obstacle."""
+    from esb_robots.scene_targets import scenario_task_specs
+    from esb_runtime.scene_entities import obstacle_entity_id
+
+    text = (
+        "tasks: []\nsafety:\n"
+        "  - {name: box, type: distance, shape: box, size: [0.04, 0.02, 0.04], position: [0.5, 0.1, 0.6]}\n"
+        f"  - {{name: ball, type: distance, shape: sphere, size: [0.05], position: {json.dumps(SINE)}}}\n"
+    )
+    publisher = ScenePublisher(arm, ROBOT, scenario_task_specs(text))
+    (first,) = sample(publisher, 0.0, 0.0)
+    entities = {e.id: e for e in first.entities}
+    box = entities[obstacle_entity_id("box")].cubes[0]
+    assert (box.size.x, box.size.y, box.size.z) == pytest.approx((0.08, 0.04, 0.08))
+    assert (box.pose.position.x, box.pose.position.y, box.pose.position.z) == pytest.approx((0.5, 0.1, 0.6))
+    (update,) = sample(publisher, TARGET_PERIOD_S, 1.0)  # the sphere moves: it goes out again
+    ball = {e.id: e for e in update.entities}[obstacle_entity_id("ball")].spheres[0]
+    assert ball.pose.position.y == pytest.approx(0.1 * np.sin(2 * np.pi * 0.25 * 1.0))
+    assert ball.size.x == pytest.approx(0.1)
+    removed = pb.ControllerEvent(kind="task_removed", detail="box").SerializeToString()
+    (update,) = sample(publisher, TARGET_PERIOD_S + 0.01, 1.01, "controller/event", removed)
+    assert [(d.type, d.id) for d in update.deletions] == [(SceneEntityDeletion.MATCHING_ID, obstacle_entity_id("box"))]

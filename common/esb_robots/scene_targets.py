@@ -1,5 +1,5 @@
-"""The targets of the position tasks a run holds, where they are at a simulation time: what the scene (live and in the
-log, esb_recorder.scene_publisher) and `esb log video` draw.
+"""The targets of the position tasks a run holds, and the obstacles of its distance tasks, where they are at a
+simulation time: what the scene (live and in the log, esb_recorder.scene_publisher) and `esb log video` draw.
 
 The tasks come from the scenario (its `tasks:` list, from the file the recorder attaches) and from the controller's
 events (task_added: the spec as JSON; task_removed: the name). A position task's target p_d(t) [m, world frame] is
@@ -19,6 +19,7 @@ from esb_core.tasks.spec import TaskSpecError
 from esb_core.tasks.trajectory import Trajectory, trajectory_from_spec
 
 POSITION_TYPE = "position"
+DISTANCE_TYPE = "distance"
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,47 @@ class PositionTarget:
         return np.pad(p, (0, 3 - p.size)) if p.size < 3 else p[:3]
 
 
+@dataclass(frozen=True)
+class ObstacleTarget:
+    """A distance task's obstacle: its task's name, shape and size (as esb_core.tasks.distance reads them, MuJoCo's
+    sizes [m]), orientation [roll, pitch, yaw] [rad] and its centre's trajectory [m, world frame]."""
+
+    name: str
+    shape: str
+    size: np.ndarray
+    rpy: np.ndarray
+    position: Trajectory
+
+    @property
+    def moving(self) -> bool:
+        return self.position.kind != "constant"
+
+    def at(self, t: float) -> np.ndarray:
+        """The centre [m] at simulation time t."""
+        return np.asarray(self.position.value(t), float)
+
+
+def obstacle_target(spec: Any) -> ObstacleTarget | None:
+    """The obstacle of a distance task's spec; None for another type or a spec that does not parse (the controller
+    refuses those)."""
+    if not isinstance(spec, dict) or spec.get("type") != DISTANCE_TYPE or not isinstance(spec.get("name"), str):
+        return None
+    from esb_core.tasks import task_from_spec  # the task type's own reading of the spec and its checks
+
+    try:
+        task = task_from_spec(spec)
+    except TaskSpecError:
+        return None
+    size = getattr(task, "size", None)
+    return ObstacleTarget(
+        task.name,
+        str(getattr(task, "shape", "")),
+        np.zeros(0) if size is None else np.asarray(size, float),
+        np.asarray(getattr(task, "rpy", np.zeros(3)), float),
+        getattr(task, "position"),  # noqa: B009  (a distance task's field; Task does not declare it)
+    )
+
+
 def position_target(spec: Any) -> PositionTarget | None:
     """The target of a task spec ({name, type: position, frame, target}); None for another type or a spec that
     does not parse (the controller refuses those)."""
@@ -54,34 +96,46 @@ def position_target(spec: Any) -> PositionTarget | None:
 
 
 def scenario_task_specs(text: str) -> list[dict]:
-    """The `tasks:` entries of a scenario's YAML text; [] when it is not a scenario."""
+    """The `tasks:` and `safety:` entries of a scenario's YAML text; [] when it is not a scenario."""
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError:
         return []
-    tasks = data.get("tasks") if isinstance(data, dict) else None
-    return [t for t in tasks if isinstance(t, dict)] if isinstance(tasks, list) else []
+    if not isinstance(data, dict):
+        return []
+    specs = []
+    for section in ("tasks", "safety"):
+        entries = data.get(section)
+        specs += [t for t in entries if isinstance(t, dict)] if isinstance(entries, list) else []
+    return specs
 
 
 class TaskTargets:
-    """The position targets held now, in the order they came."""
+    """The position targets and the obstacles held now, in the order they came."""
 
     def __init__(self, specs: list[dict] | None = None) -> None:
         self._targets: dict[str, PositionTarget] = {}
+        self._obstacles: dict[str, ObstacleTarget] = {}
         for spec in specs or []:
             self.add(spec)
 
     def add(self, spec: Any) -> bool:
-        """Take a task spec; True when it is a position task (a task of the same name is replaced)."""
+        """Take a task spec; True when it is a position or a distance task (a task of the same name is replaced)."""
         target = position_target(spec)
-        if target is None:
+        if target is not None:
+            self._targets.pop(target.name, None)
+            self._targets[target.name] = target
+            return True
+        obstacle = obstacle_target(spec)
+        if obstacle is None:
             return False
-        self._targets.pop(target.name, None)
-        self._targets[target.name] = target
+        self._obstacles.pop(obstacle.name, None)
+        self._obstacles[obstacle.name] = obstacle
         return True
 
     def remove(self, name: str) -> bool:
-        return self._targets.pop(name, None) is not None
+        gone = self._obstacles.pop(name, None) is not None
+        return self._targets.pop(name, None) is not None or gone
 
     def apply_event(self, kind: str, detail: str) -> bool:
         """A ControllerEvent's task_added (detail: the spec as JSON) or task_removed (detail: the name); True when
@@ -100,5 +154,9 @@ class TaskTargets:
         return list(self._targets.values())
 
     @property
+    def obstacles(self) -> list[ObstacleTarget]:
+        return list(self._obstacles.values())
+
+    @property
     def moving(self) -> bool:
-        return any(t.moving for t in self._targets.values())
+        return any(t.moving for t in self._targets.values()) or any(o.moving for o in self._obstacles.values())

@@ -24,7 +24,7 @@ from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 
 from esb_robots.scene import CAMERA_SITE, TAG_SITE
 from esb_robots.scene_geometry import WORLD_FRAME, Shape, TagFace
-from esb_robots.scene_targets import PositionTarget
+from esb_robots.scene_targets import ObstacleTarget, PositionTarget
 
 MESH_CELL_M = 0.002  # [m] grid the mesh vertices are merged on: finer detail is lost, which a 3D view hardly shows
 PLANE_SIDE_M = 10.0  # [m] side of an infinite MuJoCo plane (size 0)
@@ -32,6 +32,7 @@ FRUSTUM_DEPTH_M = 0.3  # [m] how far the camera's frustum is drawn
 TARGET_RADIUS_M = 0.025  # [m] the sphere at a position task's target
 TARGET_COLORS = ((0.1, 0.6, 1.0), (1.0, 0.3, 0.6), (0.3, 0.85, 0.3), (0.95, 0.75, 0.1))  # task 1, 2, ... (cycling)
 CAMERA_COLOR = (1.0, 0.9, 0.2, 1.0)
+OBSTACLE_COLOR = (0.85, 0.2, 0.15, 0.6)  # the distance tasks' obstacles, half transparent
 
 
 def link_entity_id(frame: str) -> str:
@@ -105,6 +106,33 @@ def target_entity(target: PositionTarget, index: int, t: float) -> SceneEntity:
         text=f"{target.name} target",
     )  # fmt: skip
     return entity
+
+
+def obstacle_entity_id(task: str) -> str:
+    return f"obstacle/{task}"
+
+
+def obstacle_entity(obstacle: ObstacleTarget, t: float) -> SceneEntity:
+    """A distance task's obstacle at its position at t, in the world frame, with the task's name."""
+    p = obstacle.at(t)
+    entity = SceneEntity(frame_id=WORLD_FRAME, id=obstacle_entity_id(obstacle.name), frame_locked=True)
+    size = np.pad(obstacle.size, (0, 3 - obstacle.size.size))
+    shape = Shape(obstacle.name, WORLD_FRAME, obstacle.shape, p, _rpy_quat(obstacle.rpy), size, OBSTACLE_COLOR)
+    _add_shape(entity, shape)
+    entity.texts.add(
+        pose=_pose(p + np.array([0.0, 0.0, float(np.max(size, initial=0.0)) + 0.03]), (1.0, 0.0, 0.0, 0.0)),
+        billboard=True, font_size=14.0, scale_invariant=True, color=_color((*OBSTACLE_COLOR[:3], 1.0)),
+        text=obstacle.name,
+    )  # fmt: skip
+    return entity
+
+
+def _rpy_quat(rpy: np.ndarray) -> np.ndarray:
+    """(w, x, y, z) of R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    r, p, y = (0.5 * float(v) for v in rpy)
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])  # fmt: skip
 
 
 def stamp(entities: Iterable[SceneEntity], t: float) -> None:

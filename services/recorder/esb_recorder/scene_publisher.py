@@ -46,7 +46,7 @@ class SceneState:
     aspect: float = DEFAULT_ASPECT
     last_full_ns: int | None = None
     last_targets_ns: int = 0
-    removed: list[str] = field(default_factory=list)  # targets to delete in the next update
+    removed: list[str] = field(default_factory=list)  # entity ids (targets, obstacles) to delete in the next update
 
 
 class ScenePublisher:
@@ -106,14 +106,19 @@ class ScenePublisher:
                     self.state.aspect = calibration.width / calibration.height
             elif topic is topics.CONTROLLER_EVENT:
                 event = pb.ControllerEvent.FromString(payload)
-                before = {t.name for t in self.targets.targets}
+                before = self._entity_ids()
                 changed = self.targets.apply_event(event.kind, event.detail)
-                gone = before - {t.name for t in self.targets.targets}
-                self.state.removed.extend(sorted(gone))
+                self.state.removed.extend(sorted(before - self._entity_ids()))
                 return changed
         except DecodeError:
             pass
         return False
+
+    def _entity_ids(self) -> set[str]:
+        """The ids of the targets' and the obstacles' entities held now."""
+        return {scene_entities.target_entity_id(t.name) for t in self.targets.targets} | {
+            scene_entities.obstacle_entity_id(o.name) for o in self.targets.obstacles
+        }
 
     def _update(self, full: bool) -> bytes:
         s = self.state
@@ -122,12 +127,11 @@ class ScenePublisher:
             entities += self._static
             entities.append(scene_entities.frustum_entity(CAMERA_FOVY_DEG, s.aspect))
         entities += [scene_entities.target_entity(t, i, s.t) for i, t in enumerate(self.targets.targets)]
+        entities += [scene_entities.obstacle_entity(o, s.t) for o in self.targets.obstacles]
         scene_entities.stamp(entities, s.t)
         update = SceneUpdate(entities=entities)
-        for name in s.removed:
-            deletion = update.deletions.add(
-                type=SceneEntityDeletion.MATCHING_ID, id=scene_entities.target_entity_id(name)
-            )
+        for entity_id in s.removed:
+            deletion = update.deletions.add(type=SceneEntityDeletion.MATCHING_ID, id=entity_id)
             deletion.timestamp.FromNanoseconds(round(s.t * 1e9))
         s.removed.clear()
         return update.SerializeToString()
