@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import platform
 import time
 from collections import Counter
@@ -402,13 +403,16 @@ def _print(results: dict, ratios: dict[str, float]) -> None:
 
 
 def collision_results(cycles: int) -> dict:
-    """collision(arm) for every shipped arm, and the iiwa's step with and without the collision rows."""
-    return {**{arm: collision(arm, cycles) for arm in ARMS}, "iiwa_step": collision_step(cycles)}
+    """collision(arm) for every shipped arm, and the iiwa's step with and without the collision rows; with the host's
+    1-minute load average before and after (the figures mean little on a loaded host)."""
+    before = os.getloadavg()[0]
+    out = {**{arm: collision(arm, cycles) for arm in ARMS}, "iiwa_step": collision_step(cycles)}
+    return {**out, "load_average_1min": [before, os.getloadavg()[0]]}
 
 
 def _print_collision(results: dict) -> None:
     for arm, r in results.items():
-        if arm == "iiwa_step":
+        if arm in ("iiwa_step", "load_average_1min"):
             continue
         for kind in ("distance", "self_collision"):
             c = r[kind]

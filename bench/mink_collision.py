@@ -19,6 +19,7 @@ hand from the target [m]. Needs mink (the dev extra).
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import time
 from pathlib import Path
@@ -131,6 +132,7 @@ def main() -> None:
         "machine": {"cpu": platform.processor() or platform.machine(), "python": platform.python_version()},
         "d_min_m": D_MIN,
         "steps": args.steps,
+        "load_average_1min": os.getloadavg()[0],  # the times mean little on a loaded host
     }
     for name, run in (("esb", run_esb), ("mink", run_mink)):
         qs, times = run(args.steps)
