@@ -47,7 +47,7 @@ def test_distance_gradient_matches_finite_differences(iiwa, shape):
     model, q0 = iiwa
     model.update(q0)
     ee = model.position("ee")
-    spec = {"name": "obs", "type": "distance", "shape": shape, "rpy": [0.3, -0.2, 0.5]}
+    spec = {"name": "obs", "type": "distance", "shape": shape, "rpy": [0.3, -0.2, 0.5], "detect": 10.0}
     if SHAPES[shape] is None:  # a tilted floor under the arm's hand
         spec["position"] = (ee - [0.0, 0.0, 0.25]).tolist()
     else:
@@ -122,7 +122,7 @@ def test_closest_pair_switch_gradient_is_the_closest_pairs_on_each_side(iiwa):
 def test_self_collision_gradient_and_default_pairs(name):
     arm = load_arm(name)
     model = PinocchioModel(arm_model(arm), geometry=arm_geometry(arm), home=arm.q0)
-    task = task_from_spec({"name": "self", "type": "self_collision"})
+    task = task_from_spec({"name": "self", "type": "self_collision", "detect": 10.0})  # every pair computed
     task.validate(model)
     pairs = task.pair_names()
     assert pairs and len(pairs) == len(set(pairs))
@@ -135,6 +135,27 @@ def test_self_collision_gradient_and_default_pairs(name):
 
 
 S = {"shape": "sphere", "size": [1.0], "position": [0, 0, 0]}
+
+
+def test_pairs_beyond_detect_are_constant_rows_below_their_true_h(iiwa):
+    """A pair whose bounding spheres are farther apart than `detect` gives h = detect - d_min and no gradient: at
+    most its true h (conservative) and a row the QP never meets; the near pairs are as with every pair computed."""
+    model, q0 = iiwa
+    model.update(q0)
+    spec = {"name": "ball", "type": "distance", "shape": "sphere", "size": [0.05], "d_min": 0.02,
+            "position": (model.position("ee") + np.array([0.15, 0.0, 0.0])).tolist()}  # fmt: skip
+    full, cut = task_from_spec({**spec, "detect": 10.0}), task_from_spec({**spec, "detect": 0.1})
+    for task in (full, cut):
+        task.validate(model)
+    every, some = full.evaluate(model, 0.0), cut.evaluate(model, 0.0)
+    far = np.all(some.dh_dq == 0.0, axis=1) & np.isclose(some.h, 0.1 - 0.02)
+    assert far.any() and not far.all()
+    assert np.all(some.h[far] <= every.h[far])
+    np.testing.assert_array_equal(some.h[~far], every.h[~far])
+    np.testing.assert_array_equal(some.dh_dq[~far], every.dh_dq[~far])
+    assert cut.closest == full.closest
+    with pytest.raises(TaskSpecError, match=r"detect \(task 'ball'\): must be more than d_min"):
+        task_from_spec({**spec, "detect": 0.01})
 
 
 @pytest.mark.parametrize(

@@ -30,6 +30,14 @@ SHAPES = ("sphere", "box", "capsule", "cylinder", "plane")
 SHAPE_SIZES = {"sphere": 1, "box": 3, "capsule": 2, "cylinder": 2, "plane": 0}  # entries of `size` per shape
 
 
+def bounding_sphere(shape: coal.CollisionGeometry) -> tuple[np.ndarray, float]:
+    """(centre [m] in the body's frame, radius [m]) of a sphere holding the body (its local AABB's); radius inf for
+    an unbounded one (a plane)."""
+    shape.computeLocalAABB()
+    radius = float(shape.aabb_radius)
+    return (np.zeros(3), np.inf) if not np.isfinite(radius) else (np.array(shape.aabb_center, float), radius)
+
+
 def shape_geometry(shape: str, size: np.ndarray) -> coal.CollisionGeometry:
     """A coal body in its own frame, sizes as MuJoCo's [m]: sphere [radius], box [half x, half y, half z], capsule
     and cylinder [radius, half length] along z; plane: the half-space z <= 0 (its surface through the origin)."""
@@ -78,6 +86,10 @@ class CollisionGeometry:
         self.links = tuple(model.frames[o.parentFrame].name for o in geometry.geometryObjects)
         self.joints = tuple(int(o.parentJoint) for o in geometry.geometryObjects)
         self.shapes = tuple(_convex(o.geometry) for o in geometry.geometryObjects)
+        spheres = [bounding_sphere(shape) for shape in self.shapes]
+        self._local_centres = [c for c, _ in spheres]
+        self.radii = np.array([r for _, r in spheres])  # [m] of each body's bounding sphere
+        self._centres = np.zeros((len(self.shapes), 3))  # [m] world centres of the bounding spheres, at the stamp
         self.exclude = {frozenset(p) for p in exclude}
         self.home = pin.neutral(model) if home is None else np.asarray(home, float)
         self._self_pairs: list[tuple[int, int]] | None = None
@@ -142,8 +154,19 @@ class CollisionGeometry:
         if stamp != self._stamp:
             pin.updateGeometryPlacements(self.model, data, self.geometry, self.data)
             self._transforms = [coal.Transform3s(m.rotation, m.translation) for m in self.data.oMg]
+            for i, (m, c) in enumerate(zip(self.data.oMg, self._local_centres, strict=True)):
+                self._centres[i] = m.rotation @ c + m.translation
             self._jacobians.clear()
             self._stamp = stamp
+
+    def lower_bound(self, i: int, centre: np.ndarray, radius: float) -> float:
+        """A lower bound [m] of the distance between body i and a body in the sphere (centre [m, world], radius):
+        between the two bounding spheres (after placements())."""
+        return float(np.linalg.norm(self._centres[i] - centre)) - self.radii[i] - radius
+
+    def centre(self, i: int) -> np.ndarray:
+        """Body i's bounding sphere's centre [m, world] (after placements())."""
+        return self._centres[i]
 
     def transform(self, i: int) -> coal.Transform3s:
         """Body i's placement in the world (after placements())."""

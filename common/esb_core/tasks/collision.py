@@ -5,7 +5,9 @@ current closest pair for the status.
 As safety (``hard: true``, the default) each pair is a row dh/dq u + dh/dt + gain h >= 0 (eq. 7 without slack): a
 pair far away gives a row the QP never meets, and the rows do not switch when the closest pair does. Inside a
 stack (``hard: false``) the task is one row, h = min over the pairs, whose gradient is the closest pair's (h is
-continuous where the closest pair switches, its gradient jumps there). gamma(h) = gain h keeps h >= 0 forward
+continuous where the closest pair switches, its gradient jumps there). A pair whose bounding spheres are farther
+apart than `detect` is not computed: its h is detect - d_min, constant, below its true h (mink's detection distance
+plays the same part). gamma(h) = gain h keeps h >= 0 forward
 invariant: d never goes below d_min while the rows are feasible.
 """
 
@@ -40,12 +42,21 @@ class CollisionTask(Task):
     gain: float = param(default=5.0, doc="the class-K gain gamma [1/s]", positive=True, kw_only=False)
     d_min: float = param(default=0.02, doc="the least distance allowed [m]")
     hard: bool = param(default=True, doc="true: safety rows, one per pair; false: one row to put in a stack")
+    detect: float = param(
+        default=0.25,
+        doc="[m] a pair whose bounding spheres are farther apart gives h = detect - d_min and no gradient, uncomputed",
+        positive=True,
+    )
 
     def __post_init__(self) -> None:
         """d_min >= 0; the kind follows `hard`."""
         super().__post_init__()
         if self.d_min < 0.0:
             raise TaskSpecError(f"must be at least 0 [m], got {self.d_min:g}", ("d_min",), self.name)
+        if self.detect <= self.d_min:
+            raise TaskSpecError(
+                f"must be more than d_min ({self.d_min:g} m), got {self.detect:g}", ("detect",), self.name
+            )
         # the kind is the class's for every other task type; a collision task is either (`hard`)
         object.__setattr__(self, "kind", TaskKind.SAFETY if self.hard else TaskKind.STABILITY)
         self.closest: PairDistance | None = None  # the last evaluation's closest pair (the status reports it)
@@ -62,8 +73,16 @@ class CollisionTask(Task):
         return cast(CollisionGeometry, collision)
 
     def pair_values(self, model: PinocchioModel, t: float) -> list[tuple[Closest, np.ndarray, float, str, str]]:
-        """Each pair's (closest points, dd/dq (nq,), dd/dt, body, other body) at the model's q and time t."""
+        """Each pair's (closest points, dd/dq (nq,), dd/dt, body, other body) at the model's q and time t; a pair
+        farther apart than `detect` (far) as d = detect with no gradient."""
         raise NotImplementedError
+
+    def far(self, centre: np.ndarray, other: np.ndarray, body: str, name: str, nq: int) -> tuple:
+        """The value of a pair beyond `detect`: d = detect [m], no gradient, no rate (its row never binds: 0 u >=
+        -gain (detect - d_min)). h is then at most the true one: conservative, and constant while the pair is far."""
+        n = other - centre
+        n = n / (np.linalg.norm(n) or 1.0)
+        return (Closest(self.detect, centre, other, n), np.zeros(nq), 0.0, body, name)
 
     def evaluate(self, model: RobotModel, t: float) -> TaskValue:
         """h = d - d_min per pair (hard) or of the closest pair (not hard), dh/dq and dh/dt from the witness

@@ -9,7 +9,7 @@ import coal
 import numpy as np
 
 from esb_core.models.base import RobotModel
-from esb_core.models.collision import SHAPE_SIZES, SHAPES, Closest, rpy_rotation, shape_geometry
+from esb_core.models.collision import SHAPE_SIZES, SHAPES, Closest, bounding_sphere, rpy_rotation, shape_geometry
 from esb_core.models.pinocchio_model import PinocchioModel
 from esb_core.tasks.base import TaskSpecError
 from esb_core.tasks.collision import CollisionTask
@@ -39,6 +39,7 @@ class DistanceTask(CollisionTask, type_name="distance"):
             what = "takes no size" if need == 0 else f"needs a size of {need} entr{'y' if need == 1 else 'ies'} [m]"
             raise TaskSpecError(f"a {self.shape} {what}, got {got}", ("size",), self.name)
         self._body = shape_geometry(self.shape, np.zeros(0) if self.size is None else self.size)
+        self._sphere = bounding_sphere(self._body)
         self._rotation = rpy_rotation(self.rpy)
         self._bodies: list[int] = []
         self._names: list[str] = []
@@ -63,8 +64,12 @@ class DistanceTask(CollisionTask, type_name="distance"):
         geometry = self.geometry(model)
         geometry.placements(model.data, model.stamp)
         obstacle, velocity = self.obstacle_transform(t), self.position.rate(t)
+        centre = self._rotation @ self._sphere[0] + self.position.value(t)
         out = []
         for i, name in zip(self._bodies, self._names, strict=True):
+            if geometry.lower_bound(i, centre, self._sphere[1]) > self.detect:
+                out.append(self.far(geometry.centre(i), centre, name, self.name, model.nq))
+                continue
             c = geometry.distance(geometry.shapes[i], geometry.transform(i), self._body, obstacle)
             dd_dq = -geometry.point_gradient(model.data, i, c.p1, c.n)
             out.append((c, dd_dq, float(c.n @ velocity), name, self.name))

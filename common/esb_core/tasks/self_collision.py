@@ -56,6 +56,11 @@ class SelfCollisionTask(CollisionTask, type_name="self_collision"):
         geometry.placements(model.data, model.stamp)
         out = []
         for i, j in self._pairs:
+            if geometry.lower_bound(i, geometry.centre(j), geometry.radii[j]) > self.detect:
+                out.append(
+                    self.far(geometry.centre(i), geometry.centre(j), geometry.names[i], geometry.names[j], model.nq)
+                )
+                continue
             c = geometry.distance(geometry.shapes[i], geometry.transform(i), geometry.shapes[j], geometry.transform(j))
             dd_dq = geometry.point_gradient(model.data, j, c.p2, c.n) - geometry.point_gradient(
                 model.data, i, c.p1, c.n
