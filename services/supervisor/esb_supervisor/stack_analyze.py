@@ -39,7 +39,7 @@ from esb_core.task_specs import add_from_spec
 from esb_core.tasks import TAG, TaskSpecError, load_task_modules, tasks_measuring
 from esb_robots.catalog import SHIPPED, load_arm
 from esb_robots.description import DescriptionError
-from esb_robots.pinocchio_arm import arm_model
+from esb_robots.pinocchio_arm import arm_geometry, arm_model
 from esb_robots.scenario_file import load_scenario_specs
 from esb_runtime import decode, topics
 from esb_runtime.msgs import esb_pb2 as pb
@@ -85,7 +85,7 @@ def build_controller(snapshot: Snapshot, kind: str, system_file: str | None = No
         raise CliError(str(exc)) from None
     except DescriptionError as exc:
         raise CliError(f"robots[0].model: {exc}") from None
-    model = PinocchioModel(arm_model(arm))
+    model = PinocchioModel(arm_model(arm), geometry=arm_geometry(arm), home=arm.q0)  # as the controller has it
     config = ControllerConfig(weights=_CONTROLLER.weights.to_qp())  # the system's defaults
     controller = hqp_velocity_controller(model, config=config) if kind == "hqp" else EsbController(model, config=config)
     try:
