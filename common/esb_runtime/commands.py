@@ -105,7 +105,9 @@ def add_command(
     return parser
 
 
-STACK_GROUP = ("stack", "show, set or analyze the controller's task stack")  # `esb stack`: supervisor and tools
+# The groups the supervisor and the tools both add to (`esb stack set` / `analyze`, `esb task add` / `types`).
+STACK_GROUP = ("stack", "show, set or analyze the controller's task stack")
+TASK_GROUP = ("task", "list, add or remove the controller's tasks; the task types there are")
 _GROUPS: dict[tuple[int, str], Any] = {}  # (id of the top-level subparsers, group name) -> the group's subparsers
 
 

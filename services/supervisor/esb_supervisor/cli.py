@@ -17,6 +17,7 @@ COMMAND_MODULES = (
     "esb_supervisor.system_cli",
     "esb_tools.live_cli",
     "esb_tools.stack_analyze",
+    "esb_tools.task_types",
     "esb_tools.logs.cli",
     "esb_tools.models_cli",
     "esb_tools.config_cli",

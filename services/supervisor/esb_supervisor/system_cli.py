@@ -15,6 +15,7 @@ from esb_robots import scenario
 from esb_runtime import client, topics
 from esb_runtime.commands import (
     STACK_GROUP,
+    TASK_GROUP,
     CliError,
     add_command,
     command_group,
@@ -154,7 +155,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("stack")
 
-    task = group("task", "list, add or remove the controller's tasks")
+    task = group(*TASK_GROUP)
     command(task, "list", lambda a: _controller(a, "task.list"), "list the defined tasks")
     p = command(task, "add", _task_add, "add task(s) from a YAML/JSON file or --json")
     source = p.add_mutually_exclusive_group(required=True)
