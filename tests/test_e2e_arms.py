@@ -11,6 +11,7 @@ import itertools
 import json
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -51,10 +52,8 @@ def _own_arm(tmp) -> tuple[list[str], object, str, dict[str, str]]:
     return flags, load_arm(urdf, "tool0", "tool0"), str(scenario_file), {}
 
 
-@pytest.fixture(scope="module", params=[*ARMS, OWN])
-def arm_run(request, tmp_path_factory):
-    name = request.param
-    tmp = tmp_path_factory.mktemp(name)
+def _arm_run(tmp, name: str) -> dict:
+    """One arm's in-process run of its default scenario, and what the tests read of its log."""
     log = tmp / f"{name}.mcap"
     if name == OWN:
         flags, arm, scenario_name, extra_env = _own_arm(tmp)
@@ -76,6 +75,24 @@ def arm_run(request, tmp_path_factory):
         "states": messages[topics.JOINT_STATE.name],
         "tags": messages[topics.TRUE_TAG.name],
     }
+
+
+@pytest.fixture(scope="module")
+def arm_runs(tmp_path_factory) -> dict:
+    """Every arm's run, two at a time (one per core: each is a lockstep run in one process, deterministic), or
+    the exception it ended in."""
+    names = [*ARMS, OWN]
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        futures = {name: pool.submit(_arm_run, tmp_path_factory.mktemp(name), name) for name in names}
+    return {name: future.exception() or future.result() for name, future in futures.items()}
+
+
+@pytest.fixture(params=[*ARMS, OWN])
+def arm_run(request, arm_runs) -> dict:
+    run = arm_runs[request.param]
+    if isinstance(run, BaseException):
+        raise run
+    return run
 
 
 def test_the_run_is_the_arm_s_own_under_its_key_namespace(arm_run):
