@@ -17,6 +17,10 @@ image=${ESB_IMAGE:-esb-stack:latest}
 rootfs=${ESB_ROOTFS:-/var/tmp/esb-rootfs-bookworm}
 wheels="$here/wheelhouse"
 force=${FORCE:-0}
+# One build at a time (.ci/run starts one ahead, in the background; the docker tests then wait for it and reuse
+# what it made).
+exec 9>"/var/tmp/esb-offline-base.lock"
+flock 9
 # Python, the Mesa EGL stack MuJoCo renders with (MUJOCO_GL=egl) and OpenMP for pinocchio, all from
 # bookworm's main archive; the Dockerfile's system-package list must be a subset of these.
 packages=python3,python3-venv,libegl1,libegl-mesa0,libgl1-mesa-dri,libgles2,libgomp1,ca-certificates

@@ -15,6 +15,7 @@ import shutil
 import subprocess
 import tarfile
 import uuid
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -80,12 +81,30 @@ def _as_user(container: str, script: str, timeout: float) -> str:
     return run(["docker", "exec", "-u", "esb", "-w", "/home/esb", container, "bash", "-lc", script], timeout=timeout)
 
 
-@pytest.mark.parametrize(("suite", "python"), [("bookworm", "3.11"), ("trixie", "3.13")])
-def test_readme_setup_on_a_fresh_debian(tmp_path: Path, suite: str, python: str) -> None:
-    image = _fresh_image(suite)
-    tar = _source_tar(tmp_path)
+SUITES = {"bookworm": "3.11", "trixie": "3.13"}  # Debian 12 and 13, and the Python each ships
+
+
+@pytest.fixture(scope="module")
+def set_ups(tmp_path_factory) -> dict[str, BaseException | None]:
+    """The README's set-up in each suite's container, both at once (most of each is waiting on downloads and
+    installs): None where every step passed, else what failed."""
+    images = {suite: _fresh_image(suite) for suite in SUITES}  # skips where none can be built
+    tar = _source_tar(tmp_path_factory.mktemp("fresh"))
     PIP_CACHE.mkdir(parents=True, exist_ok=True)
     os.chown(PIP_CACHE, 1000, 1000)
+    with ThreadPoolExecutor(max_workers=len(SUITES)) as pool:
+        futures = {s: pool.submit(_set_up, images[s], tar, s, python) for s, python in SUITES.items()}
+    return {suite: future.exception() for suite, future in futures.items()}
+
+
+@pytest.mark.parametrize("suite", SUITES)
+def test_readme_setup_on_a_fresh_debian(set_ups: dict[str, BaseException | None], suite: str) -> None:
+    if (failure := set_ups[suite]) is not None:
+        raise failure
+
+
+def _set_up(image: str, tar: Path, suite: str, python: str) -> None:
+    """In a new container of `image`, as its user: the README's set-up, twice, then `esb` and the fast tests."""
     mounts, env = _pip_settings()
     name = f"esb-fresh-{suite}-{uuid.uuid4().hex[:8]}"
     cache = ["-v", f"{PIP_CACHE}:/home/esb/.cache/pip"]
