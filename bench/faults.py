@@ -21,9 +21,9 @@ with a plain Zenoh session connected to the system's router:
 * ``unauthorized`` needs `esb up --secure`.
 
 A crash is a service that exited (`esb up` prints "esb up: NAME exited ...; restarting") or, for the camera
-process which nobody restarts, a liveliness token that went away. An operator hold is a JointState whose
-hold_reason is an operator's hold, or a hold still in force 1 s after the faults stopped. Our own puts carry
-the attachment MARK, so the monitor does not take them for the system's messages.
+process which nobody restarts, a liveliness token that went away. An operator hold is a JointState whose hold
+reason (its RobotStatus's) is an operator's hold, or a hold still in force 1 s after the faults stopped. Our own
+puts carry the attachment MARK, so the monitor does not take them for the system's messages.
 """
 
 from __future__ import annotations
@@ -216,6 +216,7 @@ class Monitor:
     arrivals: list[int] = field(default_factory=list)
     tokens: list[tuple[int, str, bool]] = field(default_factory=list)  # (t, service, alive)
     undecodable: int = 0
+    hold_reason: str = ""  # of the latest RobotStatus (robot/status), for the states that follow it
 
     def __enter__(self) -> Monitor:
         self.session = open_session(SessionConfig(connect=[self.endpoint]))
@@ -254,12 +255,20 @@ class Monitor:
                         m.header.stamp,
                         m.header.wall_ns,
                         m.holding,
-                        m.hold_reason,
+                        self.hold_reason if m.holding else "",
                         np.array(m.position),
                         np.array(m.velocity),
                         m.command_state_seq,
                     )
                 )
+            elif suffix == topics.ROBOT_STATUS.suffix:
+                r = pb.RobotStatus.FromString(sample.payload.to_bytes())
+                self.hold_reason = r.hold_reason if r.holding else ""
+                for st in reversed(self.states):  # published just after the state it is about
+                    if st.seq < r.header.seq:
+                        break
+                    if st.holding:
+                        st.reason = r.hold_reason
             elif suffix == topics.CONTROLLER_STATUS.suffix:
                 c = pb.ControllerStatus.FromString(sample.payload.to_bytes())
                 self.ctrl.append((t, c.holding, c.stack))
@@ -1096,7 +1105,7 @@ def unauthorized_part(tmp: Path) -> dict:
                     )
                     state_pub.put(
                         pb.JointState(
-                            header=pb.Header(seq=10**9 + k, stamp=1e12), position=[0.5] * 7, hold_reason=FORGED
+                            header=pb.Header(seq=10**9 + k, stamp=1e12), position=[0.5] * 7, names=[FORGED] * 7
                         ).SerializeToString()
                     )
                     attempts += 2

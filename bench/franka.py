@@ -139,6 +139,7 @@ def kill(tmp: Path) -> dict:
         with open_session(SessionConfig(connect=[endpoint])) as session:
             states = session.declare_subscriber(topics.JOINT_STATE.key(ROBOT), zenoh.handlers.FifoChannel(100_000))
             commands = session.declare_subscriber(topics.JOINT_COMMAND.key(ROBOT), zenoh.handlers.FifoChannel(100_000))
+            robot = session.declare_subscriber(topics.ROBOT_STATUS.key(ROBOT), zenoh.handlers.FifoChannel(1000))
             procs.append(start([*PY, "esb_franka"], env, tmp / "driver"))  # its address: the file's
             controller = start([*PY, "esb_controller", "--tag-source", "simulator"], env, tmp / "controller")
             procs.append(controller)
@@ -152,12 +153,15 @@ def kill(tmp: Path) -> dict:
             client.command(session, key, "stack.set", "p1", timeout=10.0)
             got_states: list[pb.JointState] = []
             got_commands: list[pb.JointCommand] = []
+            got_robot: list[pb.RobotStatus] = []
 
             def drain() -> None:
                 while (s := states.try_recv()) is not None:
                     got_states.append(topics.decode(topics.JOINT_STATE, s.payload.to_bytes()))
                 while (s := commands.try_recv()) is not None:
                     got_commands.append(topics.decode(topics.JOINT_COMMAND, s.payload.to_bytes()))
+                while (s := robot.try_recv()) is not None:
+                    got_robot.append(topics.decode(topics.ROBOT_STATUS, s.payload.to_bytes()))
 
             deadline = time.monotonic() + 60
             while not (got_states and not got_states[-1].holding and len(got_commands) > 300):
@@ -182,7 +186,9 @@ def kill(tmp: Path) -> dict:
         "hold_ms": (first_hold.header.seq - last.state_seq) * round(topics.CYCLE_S * 1e3),
         "hold_robot_clock_ms": round((first_hold.header.stamp - answered.header.stamp) * 1e3, 3),
         "hold_cycles": first_hold.header.seq - last.state_seq,
-        "hold_reason": first_hold.hold_reason,
+        "hold_reason": next(
+            (r.hold_reason for r in got_robot if r.holding and r.header.seq >= first_hold.header.seq), ""
+        ),  # why: the robot's status (robot/status), published at the state it is about
         "speed_after_2_s": float(np.abs(got_states[-1].velocity).max()),
     }
 

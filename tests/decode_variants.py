@@ -51,7 +51,9 @@ def valid_messages() -> dict[str, Message]:
             velocity=[0.0] * JOINTS,
             effort=[0.0] * JOINTS,
             position_desired=q,
-            mode="velocity",
+        ),
+        topics.ROBOT_STATUS.name: pb.RobotStatus(
+            header=header, mode=pb.JOINT_MODE_VELOCITY, holding=True, hold_reason="x", state="holding", camera_every=11
         ),
         topics.JOINT_COMMAND.name: pb.JointCommand(
             header=header, state_seq=5, velocity=[0.0] * JOINTS, position=q, torque=[0.0] * JOINTS

@@ -51,7 +51,7 @@ def watch(seconds: float) -> dict:
                 "q": list(msg.position),
                 "q_d": list(msg.position_desired),
                 "holding": msg.holding,
-                "reason": msg.hold_reason,
+                "reason": "",  # why: the robot's status (robot/status), not the JointState
             }
         )
     for wall, data in statuses:

@@ -154,7 +154,7 @@ def python_module(module: str, *args: str) -> list[str]:
 
 @dataclass
 class Capture:
-    """Every controller status, joint state, command, tag detection and controller event, decoded."""
+    """Every controller status, joint state, robot status, command, tag detection and controller event, decoded."""
 
     endpoint: str
     statuses: list = field(default_factory=list)
@@ -162,6 +162,11 @@ class Capture:
     commands: list = field(default_factory=list)
     tags: list = field(default_factory=list)
     events: list = field(default_factory=list)
+    robot: list = field(default_factory=list)  # RobotStatus: at once on a change, just after its state
+
+    def hold_reason(self, state) -> str:
+        """Why the robot holds at `state` (a JointState captured): its RobotStatus of that state or later."""
+        return next((r.hold_reason for _, r in self.robot if r.holding and r.header.seq >= state.header.seq), "")
 
     def __enter__(self) -> Capture:
         self.session = open_session(SessionConfig(connect=[self.endpoint]))
@@ -172,6 +177,7 @@ class Capture:
             (topics.JOINT_COMMAND, self.commands),
             (topics.TAG_DETECTION, self.tags),
             (topics.CONTROLLER_EVENT, self.events),
+            (topics.ROBOT_STATUS, self.robot),
         ):
             sub = self.session.declare_subscriber(topic.key(), zenoh.handlers.FifoChannel(200_000))
             self._subs.append((topic, sub, sink))
@@ -198,6 +204,7 @@ def capture_from_log(log: Path, robot: str = topics.DEFAULT_ROBOT) -> Capture:
         topics.JOINT_COMMAND: capture.commands,
         topics.TAG_DETECTION: capture.tags,
         topics.CONTROLLER_EVENT: capture.events,
+        topics.ROBOT_STATUS: capture.robot,
     }
     keys = {t.key(robot): sink for t, sink in sinks.items()}
     with LogFile(log) as mcap:

@@ -6,6 +6,11 @@ the test describes each 3 ms cycle (a :class:`Cycle`) and :func:`write_log` turn
 the simulator and the controller would publish (JointState, JointCommand, ControllerStatus and a
 ControllerEvent at each stack change), written with the recorder's own writer (esb_recorder's McapSink),
 so channels, schemas and metadata are those of a recording. Velocity and torque mode alike.
+
+The robot's RobotStatus is written at the first cycle and at each change of its hold. ``contract="earlier"``
+writes the log a recorder of the contract before the narrow one wrote instead: no RobotStatus, and each
+JointState with its hold_reason, lockstep, camera_frame, mode and wrong_mode_commands, under that schema
+(:func:`earlier_contract`: esb.proto's JointState with those fields put back, in a descriptor pool of its own).
 """
 
 from __future__ import annotations
@@ -14,6 +19,10 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
+
+from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+from google.protobuf.message import Message
 
 from esb_recorder.mcap_sink import McapSink
 from esb_runtime import topics
@@ -61,12 +70,53 @@ def joint_names(n: int) -> list[str]:
     return [f"joint_{i}" for i in range(1, n + 1)]
 
 
-def state_message(seq: int, c: Cycle, joints: list[str]) -> pb.JointState:
-    msg = pb.JointState(names=joints, position=[0.0] * len(joints), velocity=[0.0] * len(joints))
+# the fields JointState had before the narrow contract: (name, number, type)
+_EARLIER_STATE_FIELDS = (
+    ("hold_reason", 8, descriptor_pb2.FieldDescriptorProto.TYPE_STRING),
+    ("lockstep", 10, descriptor_pb2.FieldDescriptorProto.TYPE_BOOL),
+    ("camera_frame", 13, descriptor_pb2.FieldDescriptorProto.TYPE_BOOL),
+    ("mode", 14, descriptor_pb2.FieldDescriptorProto.TYPE_STRING),
+    ("wrong_mode_commands", 15, descriptor_pb2.FieldDescriptorProto.TYPE_UINT64),
+)
+
+
+def earlier_contract() -> dict[str, type[Message]]:
+    """The earlier contract's message classes by name (JointState; the others as today), built from esb.proto's
+    descriptor with the removed fields put back, in a pool of their own (so the names do not clash)."""
+    file = descriptor_pb2.FileDescriptorProto()
+    pb.DESCRIPTOR.CopyToProto(file)
+    state = next(m for m in file.message_type if m.name == "JointState")
+    del state.reserved_range[:]
+    del state.reserved_name[:]
+    for name, number, kind in _EARLIER_STATE_FIELDS:
+        state.field.add(name=name, number=number, type=kind, label=descriptor_pb2.FieldDescriptorProto.LABEL_OPTIONAL)
+    pool = descriptor_pool.DescriptorPool()
+    pool.Add(file)
+    descriptor = pool.FindFileByName(file.name)
+    return {name: message_factory.GetMessageClass(d) for name, d in descriptor.message_types_by_name.items()}
+
+
+def state_message(seq: int, c: Cycle, joints: list[str], earlier: dict[str, type[Message]] | None = None) -> Message:
+    """The cycle's JointState; of the earlier contract (with its hold_reason, mode, ...) when `earlier` is given."""
+    msg: Any = (earlier["JointState"] if earlier else pb.JointState)(
+        names=joints, position=[0.0] * len(joints), velocity=[0.0] * len(joints)
+    )
     msg.header.seq, msg.header.stamp = seq, c.t
-    msg.holding, msg.hold_reason = c.holding, HOLD_REASON if c.holding else ""
+    msg.holding = c.holding
     msg.command_state_seq = max(seq - 1, 0)  # the previous state's answer, applied in this cycle
     msg.command_latency_us = ANSWER_NS / 1e3 if seq > 1 else 0.0
+    if earlier:
+        msg.hold_reason = HOLD_REASON if c.holding else ""
+        msg.lockstep, msg.camera_frame, msg.mode = True, seq % 11 == 0, c.mode.value
+    return msg
+
+
+def robot_status_message(seq: int, c: Cycle) -> pb.RobotStatus:
+    """The robot's status at the cycle (written when its hold changes)."""
+    mode = pb.JOINT_MODE_TORQUE if c.mode is Mode.TORQUE else pb.JOINT_MODE_VELOCITY
+    msg = pb.RobotStatus(mode=mode, lockstep=True, holding=c.holding, camera_every=11)
+    msg.hold_reason, msg.state = (HOLD_REASON, "holding") if c.holding else ("", "running")
+    msg.header.seq, msg.header.stamp = seq, c.t
     return msg
 
 
@@ -112,11 +162,13 @@ def write_log(
     model: str | None = None,
     n_joints: int | None = None,
     joints: Sequence[str] | None = None,
+    contract: str = "narrow",
 ) -> int:
     """Write the cycles to a new MCAP file at ``path``, with the recorder's metadata (its ``robot``, and
     ``model`` when given) and end-of-recording summary; returns the number of cycles written. The joints
     are named ``joints`` if given, else joint_1..joint_n, n the length of the first command unless
-    ``n_joints`` is given."""
+    ``n_joints`` is given. contract: "narrow" (today's) or "earlier" (a log of the contract before it)."""
+    earlier = earlier_contract() if contract == "earlier" else None
     sink = McapSink(path)
     start = datetime.fromtimestamp(START_NS / 1e9, UTC).isoformat()
     metadata: dict[str, object] = {"robot": robot, "software_version": "scripted", "start_time": start}
@@ -129,13 +181,25 @@ def write_log(
     if names is None and n_joints is not None:
         names = joint_names(n_joints)
     last_stack = EMPTY
+    held: bool | None = None
     seq = 0
     for c in cycles:
         seq += 1
         names = names or joint_names(len(c.command))
         wall_ns = START_NS + round(c.t * 1e9)
+        state = state_message(seq, c, names, earlier)
+        sink.write(
+            keys[topics.JOINT_STATE],
+            state.SerializeToString(),
+            topics.attachment(seq, c.t, wall_ns),
+            wall_ns,
+            type(state) if earlier else None,
+        )
+        if earlier is None and c.holding != held:  # the robot's status at once on a change
+            held = c.holding
+            key, ns = topics.ROBOT_STATUS.key(robot), wall_ns + 1
+            sink.write(key, robot_status_message(seq, c).SerializeToString(), topics.attachment(seq, c.t, ns), ns)
         for topic, msg, ns in (
-            (topics.JOINT_STATE, state_message(seq, c, names), wall_ns),
             (topics.JOINT_COMMAND, command_message(seq, c), wall_ns + ANSWER_NS),
             (topics.CONTROLLER_STATUS, status_message(seq, c), wall_ns + ANSWER_NS),
         ):

@@ -24,13 +24,8 @@ def setup():
     return ControlCycle(controller, config), RequestHandler(controller, config.vision_max_age)
 
 
-def state(seq, q, holding=False, qdot=None, reason="operator asked to hold"):
-    msg = pb.JointState(
-        position=list(q),
-        velocity=list(np.zeros(7) if qdot is None else qdot),
-        holding=holding,
-        hold_reason=reason if holding else "",
-    )
+def state(seq, q, holding=False, qdot=None):
+    msg = pb.JointState(position=list(q), velocity=list(np.zeros(7) if qdot is None else qdot), holding=holding)
     msg.header.seq, msg.header.stamp = seq, seq * DT
     return msg
 
@@ -163,7 +158,7 @@ def test_a_watchdog_hold_is_answered_with_good_commands_from_the_held_q(setup):
     cycle, handler = setup
     handler.handle(pb.Request(command="stack.set", argument="p1"), 0.0)
     _, q = run(cycle, DEFAULT_Q0, 100)
-    late = cycle.on_state(state(101, q, holding=True, reason="no fresh command for 5 cycles"))
+    late = cycle.on_state(state(101, q, holding=True))
     assert np.allclose(late.command.position, q) and not late.command.hold
     assert np.isfinite(late.command.velocity).all()
 

@@ -12,8 +12,11 @@ from esb_runtime.msgs import esb_pb2 as pb
 DELAY = 3
 
 
-def _state(seq: int, frame: bool) -> pb.JointState:
-    msg = pb.JointState(camera_frame=frame)
+EVERY = 5  # a frame of every 5th state (esb_runtime.frames: the schedule both sides read from the system file)
+
+
+def _state(seq: int) -> pb.JointState:
+    msg = pb.JointState()
     msg.header.seq, msg.header.stamp = seq, 0.003 * seq
     return msg
 
@@ -32,7 +35,7 @@ def _run(tags: LockstepTags, arrivals: dict[int, list[int]], cycles: int, wanted
     applied = {}
     for n in range(1, cycles + 1):
         inbox.extend(_detection(f) for f in arrivals.get(n, []))
-        tags.on_state(_state(n, n % 5 == 0))
+        tags.on_state(_state(n))
         got = tags.due(n, lambda: inbox.popleft() if inbox else None, wanted)
         if got:
             applied[n] = [round(m.header.stamp / 0.003) for m in got]
@@ -45,11 +48,12 @@ def test_each_detection_is_applied_delay_cycles_after_its_frame_however_early_or
     early = {5: [5], 10: [10], 15: [15]}  # at once
     late = {8: [5], 13: [10], 18: [15]}  # just in time: while the due state is being answered
     for arrivals in (early, late):
-        assert _run(LockstepTags(DELAY, timeout_s=1.0), arrivals, 20) == {8: [5], 13: [10], 18: [15]}
+        tags = LockstepTags(DELAY, timeout_s=1.0, camera_every=EVERY)
+        assert _run(tags, arrivals, 20) == {8: [5], 13: [10], 18: [15]}
 
 
 def test_a_missing_detection_is_given_up_after_the_timeout_and_not_waited_for_again_until_one_arrives():
-    tags = LockstepTags(DELAY, timeout_s=0.05)
+    tags = LockstepTags(DELAY, timeout_s=0.05, camera_every=EVERY)
     start = time.perf_counter()
     applied = _run(tags, {17: [15]}, 20)  # frames 5 and 10 never come; 15 comes while its state is answered
     assert applied == {18: [15]}
@@ -60,7 +64,7 @@ def test_a_missing_detection_is_given_up_after_the_timeout_and_not_waited_for_ag
 
 
 def test_without_a_task_using_the_tag_nothing_waits():
-    tags = LockstepTags(DELAY, timeout_s=5.0)
+    tags = LockstepTags(DELAY, timeout_s=5.0, camera_every=EVERY)
     start = time.perf_counter()
     assert _run(tags, {}, 20, wanted=False) == {}
     assert time.perf_counter() - start < 1.0 and tags.late == 0
@@ -68,4 +72,4 @@ def test_without_a_task_using_the_tag_nothing_waits():
 
 def test_a_delay_below_one_cycle_is_refused():
     with pytest.raises(ValueError, match="at least 1 cycle"):
-        LockstepTags(0, timeout_s=1.0)
+        LockstepTags(0, timeout_s=1.0, camera_every=EVERY)

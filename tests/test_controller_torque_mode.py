@@ -81,7 +81,7 @@ def test_a_hold_restarts_the_dynamic_extension_from_the_next_qp_torque(setup):
     rows = cycle.controller.rows
     assert rows.tau is not None
     held = robot.joint_state()
-    held.holding, held.hold_reason = True, "no fresh command for 5 cycles"
+    held.holding = True
     out = cycle.on_state(held)
     assert [e.kind for e in out.events] == ["resync"]
     np.testing.assert_allclose(out.status.torque, rows.tau)  # restarted from this cycle's QP torque

@@ -57,7 +57,7 @@ def controller():
     cycle = ControlCycle(built, config)
     requests = RequestHandler(built, config.vision_max_age)
     requests.handle(pb.Request(command="stack.set", argument="p1 < v"), 0.0)
-    return cycle, requests, LockstepTags(delay_cycles=2, timeout_s=0.0)
+    return cycle, requests, LockstepTags(delay_cycles=2, timeout_s=0.0, camera_every=11)
 
 
 def _consume(controller, name: str, msg) -> None:

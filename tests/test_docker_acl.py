@@ -45,6 +45,7 @@ REQUESTS = (topics.controller_request_key(ROBOT), topics.simulator_request_key(R
 # Who may write what, spelled out (not derived from secure.GRANTS, so that the test checks the rules).
 WRITERS = {
     topics.JOINT_STATE.key(ROBOT): "simulator",
+    topics.ROBOT_STATUS.key(ROBOT): "simulator",
     topics.CAMERA_IMAGE.key(ROBOT): "simulator",
     topics.CAMERA_CALIBRATION.key(ROBOT): "simulator",
     topics.TRANSFORMS.key(ROBOT): "simulator",

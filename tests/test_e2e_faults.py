@@ -110,7 +110,7 @@ def test_controller_killed_the_simulator_holds_then_a_restart_resumes_without_a_
     first_hold = next(m for _, m in cap.states if m.holding and m.header.seq > last_cmd.state_seq)
     held_after = (first_hold.header.seq - last_cmd.state_seq) * CYCLE_S
     assert held_after <= (WATCHDOG_CYCLES + 1) * CYCLE_S, f"held {held_after * 1e3:.0f} ms after the last command"
-    assert "fresh command" in first_hold.hold_reason
+    assert "fresh command" in cap.hold_reason(first_hold)
     q_held = np.array(_latest(cap, "states").position)
 
     n_events, n_cmd = len(cap.events), len(cap.commands)

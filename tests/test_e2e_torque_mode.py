@@ -30,6 +30,7 @@ from e2e_system import (
 from esb_robots import iiwa7 as iiwa
 from esb_robots import scenario_path
 from esb_runtime import topics
+from esb_runtime.msgs import esb_pb2 as pb
 from esb_supervisor import client, scenario
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
@@ -45,15 +46,17 @@ def lockstep_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("torque")
     log = tmp / "torque.mcap"
     play(in_process_up("paper_short", UNTIL, log, "--mode", "torque"), in_process_env(), tmp / "esb_up.out")
-    messages = recorded(log, topics.DEFAULT_ROBOT, topics.CONTROLLER_STATUS, topics.JOINT_STATE)
+    messages = recorded(log, topics.DEFAULT_ROBOT, topics.CONTROLLER_STATUS, topics.JOINT_STATE, topics.ROBOT_STATUS)
     statuses, states = messages[topics.CONTROLLER_STATUS.name], messages[topics.JOINT_STATE.name]
-    return {"info": log_info_json(log), "statuses": statuses, "states": states}
+    robot = messages[topics.ROBOT_STATUS.name]
+    return {"info": log_info_json(log), "statuses": statuses, "states": states, "robot": robot}
 
 
 def test_the_run_was_in_torque_mode_without_a_hold(lockstep_run):
     info, statuses, states = lockstep_run["info"], lockstep_run["statuses"], lockstep_run["states"]
     assert info["mode"] == "torque" and {s.mode for s in statuses} == {"torque"}
-    assert {s.mode for s in states} == {"torque"} and max(s.wrong_mode_commands for s in states) == 0
+    robot = lockstep_run["robot"]
+    assert {r.mode for r in robot} == {pb.JOINT_MODE_TORQUE} and max(r.wrong_mode_commands for r in robot) == 0
     assert info["cycles"]["holds"] == [] and not any(s.holding for s in states)
     assert [s["stack"] for s in info["segments"]] == ["empty", "p1 < v", "p1 < z3 < v", "p1 < p2 < v", "p2 < p1 < v"]
 
@@ -134,7 +137,7 @@ def test_killing_the_controller_in_a_torque_run_holds_the_arm_and_its_speeds_dec
     first_hold = next(m for _, m in capture.states if m.holding and m.header.seq > last_cmd.state_seq)
     held_after = (first_hold.header.seq - last_cmd.state_seq) * CYCLE_S
     assert held_after <= (WATCHDOG_CYCLES + 1) * CYCLE_S, f"held {held_after * 1e3:.0f} ms after the last command"
-    assert "fresh command" in first_hold.hold_reason
+    assert "fresh command" in capture.hold_reason(first_hold)
     speed_at_hold = np.abs(first_hold.velocity).max()
     wait_for(lambda: False, 1.0, capture)  # one second of the hold
     later = [m for _, m in capture.states if m.header.seq > first_hold.header.seq]

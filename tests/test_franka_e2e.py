@@ -87,8 +87,9 @@ def nominal(tmp_path_factory):
         sim.stop()
     with LogFile(log) as mcap:
         driver = [m.decoded for m in mcap.messages([topics.service_status_key("franka", ROBOT)]) if m.decoded]
-    states = recorded(log, ROBOT, topics.JOINT_STATE)["joint_state"]
-    return {"info": log_info_json(log), "states": states, "statuses": driver}
+    messages = recorded(log, ROBOT, topics.JOINT_STATE, topics.ROBOT_STATUS)
+    states, robot = messages["joint_state"], messages["robot_status"]
+    return {"info": log_info_json(log), "states": states, "statuses": driver, "robot": robot}
 
 
 def test_the_default_scenario_s_top_tasks_are_reached(nominal):
@@ -108,7 +109,7 @@ def test_no_joint_beyond_the_fr3_s_limits_and_no_reflex(nominal):
     assert all(s["min_safety_h"] > 0 for s in nominal["info"]["segments"])
     driver = nominal["statuses"]
     assert driver and driver[-1].counters["reflexes"] == 0 and not any(s.state == "fault" for s in driver)
-    assert not any("robot fault" in s.hold_reason for s in nominal["states"])
+    assert nominal["robot"] and not any("robot fault" in r.hold_reason for r in nominal["robot"])
 
 
 @dataclass

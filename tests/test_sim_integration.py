@@ -34,6 +34,8 @@ class Client:
         self.session = session
         self.states = session.declare_subscriber(topics.JOINT_STATE.key(), zenoh.handlers.FifoChannel(1024))
         self.status = session.declare_subscriber(topics.service_status_key("simulator"), zenoh.handlers.RingChannel(1))
+        self.robot = session.declare_subscriber(topics.ROBOT_STATUS.key(), zenoh.handlers.FifoChannel(1024))
+        self.last_robot: pb.RobotStatus | None = None
         self.pub = declare_publisher(session, topics.JOINT_COMMAND, topics.JOINT_COMMAND.key())
         self.seq = 0
         self.last: pb.JointState | None = None
@@ -48,6 +50,19 @@ class Client:
             if time.monotonic() >= deadline:
                 return None
             time.sleep(0.0005)
+
+    def robot_status(self, timeout: float = 0.2) -> pb.RobotStatus | None:
+        """The robot's latest RobotStatus (robot/status: at once on a change, published just after its state)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline or self.last_robot is None:
+            sample = self.robot.try_recv()
+            if sample is not None:
+                self.last_robot = topics.decode(topics.ROBOT_STATUS, sample.payload.to_bytes())
+            elif time.monotonic() >= deadline + 5.0:
+                break
+            else:
+                time.sleep(0.001)
+        return self.last_robot
 
     def latest_state(self) -> pb.JointState:
         """The newest state received so far, without waiting for another one."""
@@ -152,7 +167,6 @@ def test_lockstep_watchdog_rejection_and_rearm(client):
     c = client
     # (a) a state is followed by the next one only once answered (or after the lockstep timeout)
     state = c.latest_state()
-    assert state.lockstep
     assert c.next_state(timeout=TIMEOUT_S / 2) is None
     c.answer(state, 0.1)
     nxt = c.next_state(timeout=TIMEOUT_S / 2)
@@ -165,12 +179,15 @@ def test_lockstep_watchdog_rejection_and_rearm(client):
     assert all(s.command_state_seq == s.header.seq - 1 for s in states)
     assert all(0 < s.command_latency_us < TIMEOUT_S * 1e6 for s in states)
     assert states[-1].position[3] - states[0].position[3] > 0.03 and not states[-1].holding
+    robot = c.robot_status(timeout=0.0)  # the first, and those since (lockstep; a camera frame every 33)
+    assert robot is not None and robot.lockstep and robot.mode == pb.JOINT_MODE_VELOCITY and robot.camera_every == 33
 
     # (b) no more commands: it holds within the watchdog time and q stays put
     for _ in range(WATCHDOG + 2):
         state = c.next_state(timeout=TIMEOUT_S * 3)
         assert state is not None
-    assert state.holding and "no fresh command" in state.hold_reason
+    robot = c.robot_status()  # a hold is published at once, just after the state that holds first
+    assert state.holding and robot is not None and robot.holding and "no fresh command" in robot.hold_reason
     held = np.array(state.position)
     for _ in range(3):
         state = c.next_state(timeout=TIMEOUT_S * 3)
@@ -184,7 +201,8 @@ def test_lockstep_watchdog_rejection_and_rearm(client):
     reply = c.request("hold")
     assert reply.ok, reply.error
     later = drive(c, 80, 0.5)
-    assert all(s.holding and "operator hold" in s.hold_reason for s in later)
+    robot = c.robot_status()
+    assert all(s.holding for s in later) and robot is not None and "operator hold" in robot.hold_reason
     assert all(s.position_desired == later[0].position_desired for s in later)
     # it brakes from 0.3 rad/s onto the held q_d; u = 0.5 rad/s would have moved every joint by 0.12 rad
     np.testing.assert_allclose(later[-1].position, later[0].position, atol=0.01)
@@ -248,7 +266,10 @@ def test_the_testers_commands_are_rejected_and_never_move_the_robot_past_its_lim
         seen.append(state)
     beyond, speed = limits_seen(seen)
     assert beyond == 0 and speed <= 1.0
-    assert seen[-1].holding and "q_d beyond the robot's limit: joint2 2.600 rad" in seen[-1].hold_reason
+    robot = c.robot_status()
+    assert (
+        seen[-1].holding and robot is not None and "q_d beyond the robot's limit: joint2 2.600 rad" in robot.hold_reason
+    )
     counters = c.fresh_counters()
     assert counters["rejected_commands"] >= rejected_before + 200
     assert counters["guard_steps"] == before["guard_steps"]  # refused, so never even near a limit
@@ -278,7 +299,8 @@ def test_a_single_bad_command_never_needs_an_operator(client, kind):
     after = c.next_state()  # lockstep: at once when it answers this state, else after the lockstep timeout
     assert after is not None and after.holding == (kind == "hold")
     if kind == "hold":
-        assert "controller asked to hold: test" in after.hold_reason
+        robot = c.robot_status()
+        assert robot is not None and "controller asked to hold: test" in robot.hold_reason
     states = drive(c, 10)
     assert not any(s.holding for s in states)
     assert c.fresh_counters()["rejected_commands"] == rejected_before + (kind != "hold")

@@ -147,8 +147,9 @@ def test_forged_full_torque_commands_never_move_a_joint_past_its_limits_or_speed
     assert worst_v <= IIWA7_GUARD.speed_fraction + 0.02, f"a joint reached {worst_v:.3f} of its speed limit"
 
 
-def test_the_joint_state_says_the_mode_and_counts_wrong_mode_commands():
+def test_the_robot_status_says_the_mode_and_counts_wrong_mode_commands():
     robot = SimulatedRobot(np.array(iiwa.DEFAULT_Q0), mode=Mode.TORQUE)
     robot.cycle(velocity_command(robot.seq))
-    state = robot.joint_state()
-    assert state.mode == "torque" and state.wrong_mode_commands == 1 and state.holding
+    state, status = robot.joint_state(), robot.robot_status(camera_every=11)
+    assert state.holding and status.holding and status.header.seq == state.header.seq
+    assert status.mode == pb.JOINT_MODE_TORQUE and status.wrong_mode_commands == 1 and status.camera_every == 11

@@ -162,11 +162,17 @@ def test_killed_controller_is_restarted_the_robot_held_meanwhile_and_resumed(tmp
 
     def on_state(sample: zenoh.Sample) -> None:
         msg = topics.decode(topics.JOINT_STATE, sample.payload.to_bytes())
-        states.append((time.monotonic(), msg.holding, msg.hold_reason))
+        states.append((time.monotonic(), msg.holding, ""))  # why: on robot/status (the print below)
 
     def on_status(sample: zenoh.Sample) -> None:
         msg = topics.decode(topics.SERVICE_STATUS, sample.payload.to_bytes())
         controller.append((time.monotonic(), msg.state, msg.message))
+
+    robot: list[tuple[float, str]] = []  # the robot's RobotStatus: (arrival, hold reason)
+
+    def on_robot(sample: zenoh.Sample) -> None:
+        msg = topics.decode(topics.ROBOT_STATUS, sample.payload.to_bytes())
+        robot.append((time.monotonic(), msg.hold_reason))
 
     try:
         up.wait_line(r"stack 'p1 < v': applied")
@@ -174,6 +180,7 @@ def test_killed_controller_is_restarted_the_robot_held_meanwhile_and_resumed(tmp
             subs = [
                 session.declare_subscriber(topics.JOINT_STATE.key(), on_state),
                 session.declare_subscriber(topics.service_status_key("controller"), on_status),
+                session.declare_subscriber(topics.ROBOT_STATUS.key(), on_robot),
             ]
             time.sleep(1.0)
             killed = up.kill("controller")
@@ -192,13 +199,14 @@ def test_killed_controller_is_restarted_the_robot_held_meanwhile_and_resumed(tmp
     assert "esb up: controller exited (signal 9, SIGKILL); restarting in 0.5 s (restart 1)" in out, out[-6000:]
     assert resumed is not None, "the robot did not resume after the controller's restart (or never held)"
     held = [reason for at, holding, reason in states if killed < at < resumed and holding]
+    reasons = [r for at, r in robot if killed < at < resumed and r]
     assert held, "the simulator did not hold while the controller was away"
     later = [state for at, state, _ in controller if at > resumed + 0.6]
     assert later and later[-1] == "running", controller[-5:]
     assert out.count("esb up: added 4 task(s)") == 2  # the scenario's tasks again (joint_limits stays: fixed)
     print(
         f"\nkill -> controller back: {back - killed:.2f} s; kill -> robot resumed: {resumed - killed:.2f} s; "
-        f"held by: {held[0]!r}"
+        f"held by: {reasons[0] if reasons else '?'!r}"
     )
 
 

@@ -120,7 +120,7 @@ def _forge(folder: Path, endpoint: str) -> dict:
             command_pub.put(pb.JointCommand(velocity=[0.0] * 7, hold=True, reason=FORGED).SerializeToString())
             state_pub.put(
                 pb.JointState(
-                    header=pb.Header(seq=10**9 + seq), position=[0.5] * 7, holding=True, hold_reason=FORGED
+                    header=pb.Header(seq=10**9 + seq), position=[0.5] * 7, holding=True, names=[FORGED] * 7
                 ).SerializeToString()
             )
             time.sleep(0.03)
@@ -179,7 +179,7 @@ def test_secure_up_runs_the_short_scenario_and_refuses_the_others(tmp_path):
                 topic = topics.JOINT_COMMAND if kind == "commands" else topics.JOINT_STATE
                 msg = topics.decode(topic, sample.payload.to_bytes())
                 seen[kind] += 1
-                seen["forged"] += FORGED in (msg.reason if kind == "commands" else msg.hold_reason)
+                seen["forged"] += FORGED in (msg.reason if kind == "commands" else "".join(msg.names))
 
             return on_sample
 

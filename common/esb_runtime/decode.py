@@ -113,7 +113,13 @@ def _joint_state(msg: pb.JointState, joints: int | None) -> None:
     _length(name, "names", msg.names, (0, n))
     _finite_fields(name, msg, ("position", "velocity", "effort", "position_desired"), MAX_JOINT_VALUE)
     _finite(name, "command_latency_us", (msg.command_latency_us,))
-    _known(name, "mode", msg.mode, ("", *MODES))
+
+
+def _robot_status(msg: pb.RobotStatus, joints: int | None) -> None:
+    name = topics.ROBOT_STATUS.name
+    _header(name, msg.header)
+    if msg.mode not in pb.JointMode.values():
+        raise _reject(name, "unknown_value", f"mode is {msg.mode}, expected one of {list(pb.JointMode.keys())}")
 
 
 def _joint_command(msg: pb.JointCommand, joints: int | None) -> None:
@@ -185,6 +191,7 @@ def _service_status(msg: pb.ServiceStatus, joints: int | None) -> None:
 
 VALIDATORS: Mapping[str, Validator] = {
     topics.JOINT_STATE.name: _joint_state,
+    topics.ROBOT_STATUS.name: _robot_status,
     topics.JOINT_COMMAND.name: _joint_command,
     topics.CONTROLLER_STATUS.name: _controller_status,
     topics.CONTROLLER_EVENT.name: _controller_event,

@@ -61,7 +61,15 @@ JOINT_STATE = Topic(
     pb.JointState,
     Qos.REALTIME,
     333.3,
-    "measured q, qdot, torque, watchdog state (simulator)",
+    "measured q, qdot, torque and the command applied (simulator or driver)",
+)
+ROBOT_STATUS = Topic(
+    "robot_status",
+    "robot/status",
+    pb.RobotStatus,
+    Qos.STATUS,
+    2.0,
+    "mode, lockstep, hold reason, refused commands, camera schedule; and at once on a change (simulator or driver)",
 )
 JOINT_COMMAND = Topic(
     "joint_command",
@@ -119,6 +127,7 @@ SERVICE_STATUS = Topic(
 
 TOPICS: tuple[Topic[Any], ...] = (
     JOINT_STATE,
+    ROBOT_STATUS,
     JOINT_COMMAND,
     CONTROLLER_STATUS,
     CONTROLLER_EVENT,

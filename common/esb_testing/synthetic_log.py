@@ -52,9 +52,7 @@ class SyntheticRun:
             effort=[1.0 + j for j in range(7)],
             position_desired=[x + 1e-3 for x in q],
             holding=holding,
-            hold_reason="command timeout" if holding else "",
             last_command_seq=max(seq - 1, 0),
-            lockstep=True,
             command_state_seq=max(seq - 1, 0),  # the answer to the previous state, applied in this cycle
             command_latency_us=500.0 if seq > 1 else 0.0,
         )

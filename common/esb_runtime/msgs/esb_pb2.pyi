@@ -1,10 +1,20 @@
 from google.protobuf.internal import containers as _containers
+from google.protobuf.internal import enum_type_wrapper as _enum_type_wrapper
 from google.protobuf import descriptor as _descriptor
 from google.protobuf import message as _message
 from collections.abc import Iterable as _Iterable, Mapping as _Mapping
 from typing import ClassVar as _ClassVar, Optional as _Optional, Union as _Union
 
 DESCRIPTOR: _descriptor.FileDescriptor
+
+class JointMode(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
+    __slots__ = ()
+    JOINT_MODE_UNSPECIFIED: _ClassVar[JointMode]
+    JOINT_MODE_VELOCITY: _ClassVar[JointMode]
+    JOINT_MODE_TORQUE: _ClassVar[JointMode]
+JOINT_MODE_UNSPECIFIED: JointMode
+JOINT_MODE_VELOCITY: JointMode
+JOINT_MODE_TORQUE: JointMode
 
 class Header(_message.Message):
     __slots__ = ("seq", "stamp", "wall_ns")
@@ -17,7 +27,7 @@ class Header(_message.Message):
     def __init__(self, seq: _Optional[int] = ..., stamp: _Optional[float] = ..., wall_ns: _Optional[int] = ...) -> None: ...
 
 class JointState(_message.Message):
-    __slots__ = ("header", "names", "position", "velocity", "effort", "position_desired", "holding", "hold_reason", "last_command_seq", "lockstep", "command_state_seq", "command_latency_us", "camera_frame", "mode", "wrong_mode_commands")
+    __slots__ = ("header", "names", "position", "velocity", "effort", "position_desired", "holding", "last_command_seq", "command_state_seq", "command_latency_us")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     NAMES_FIELD_NUMBER: _ClassVar[int]
     POSITION_FIELD_NUMBER: _ClassVar[int]
@@ -25,14 +35,9 @@ class JointState(_message.Message):
     EFFORT_FIELD_NUMBER: _ClassVar[int]
     POSITION_DESIRED_FIELD_NUMBER: _ClassVar[int]
     HOLDING_FIELD_NUMBER: _ClassVar[int]
-    HOLD_REASON_FIELD_NUMBER: _ClassVar[int]
     LAST_COMMAND_SEQ_FIELD_NUMBER: _ClassVar[int]
-    LOCKSTEP_FIELD_NUMBER: _ClassVar[int]
     COMMAND_STATE_SEQ_FIELD_NUMBER: _ClassVar[int]
     COMMAND_LATENCY_US_FIELD_NUMBER: _ClassVar[int]
-    CAMERA_FRAME_FIELD_NUMBER: _ClassVar[int]
-    MODE_FIELD_NUMBER: _ClassVar[int]
-    WRONG_MODE_COMMANDS_FIELD_NUMBER: _ClassVar[int]
     header: Header
     names: _containers.RepeatedScalarFieldContainer[str]
     position: _containers.RepeatedScalarFieldContainer[float]
@@ -40,15 +45,32 @@ class JointState(_message.Message):
     effort: _containers.RepeatedScalarFieldContainer[float]
     position_desired: _containers.RepeatedScalarFieldContainer[float]
     holding: bool
-    hold_reason: str
     last_command_seq: int
-    lockstep: bool
     command_state_seq: int
     command_latency_us: float
-    camera_frame: bool
-    mode: str
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., effort: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., holding: _Optional[bool] = ..., last_command_seq: _Optional[int] = ..., command_state_seq: _Optional[int] = ..., command_latency_us: _Optional[float] = ...) -> None: ...
+
+class RobotStatus(_message.Message):
+    __slots__ = ("header", "mode", "lockstep", "holding", "hold_reason", "state", "wrong_mode_commands", "rejected_commands", "camera_every")
+    HEADER_FIELD_NUMBER: _ClassVar[int]
+    MODE_FIELD_NUMBER: _ClassVar[int]
+    LOCKSTEP_FIELD_NUMBER: _ClassVar[int]
+    HOLDING_FIELD_NUMBER: _ClassVar[int]
+    HOLD_REASON_FIELD_NUMBER: _ClassVar[int]
+    STATE_FIELD_NUMBER: _ClassVar[int]
+    WRONG_MODE_COMMANDS_FIELD_NUMBER: _ClassVar[int]
+    REJECTED_COMMANDS_FIELD_NUMBER: _ClassVar[int]
+    CAMERA_EVERY_FIELD_NUMBER: _ClassVar[int]
+    header: Header
+    mode: JointMode
+    lockstep: bool
+    holding: bool
+    hold_reason: str
+    state: str
     wrong_mode_commands: int
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., effort: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., last_command_seq: _Optional[int] = ..., lockstep: _Optional[bool] = ..., command_state_seq: _Optional[int] = ..., command_latency_us: _Optional[float] = ..., camera_frame: _Optional[bool] = ..., mode: _Optional[str] = ..., wrong_mode_commands: _Optional[int] = ...) -> None: ...
+    rejected_commands: int
+    camera_every: int
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., mode: _Optional[_Union[JointMode, str]] = ..., lockstep: _Optional[bool] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., state: _Optional[str] = ..., wrong_mode_commands: _Optional[int] = ..., rejected_commands: _Optional[int] = ..., camera_every: _Optional[int] = ...) -> None: ...
 
 class JointCommand(_message.Message):
     __slots__ = ("header", "state_seq", "velocity", "position", "hold", "reason", "mode", "torque")

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from esb_config.load import SystemFileError
-from esb_config.models import ControllerSettings
+from esb_config.models import CameraSettings, ControllerSettings
 from esb_config.service import add_config_argument, check_flags, settings_for
 from esb_core.qp import Prioritization, QPWeights
 from esb_core.solvers import SOLVERS
@@ -35,7 +35,7 @@ from esb_robots.arm import Arm
 from esb_robots.catalog import load_arm, model_names
 from esb_robots.description import DescriptionError
 from esb_robots.scene import EE_SITE
-from esb_runtime import realtime
+from esb_runtime import frames, realtime
 from esb_runtime.modes import Mode, parse_mode
 from esb_runtime.service import STATUS_PERIOD_S
 from esb_runtime.session import SessionConfig, add_connection_arguments, session_config
@@ -75,6 +75,9 @@ class ControllerServiceConfig:
     tag_source: str = "vision"  # whose tag detections the look-at tasks take: "vision" or "simulator" (true pose)
     lockstep_tag_delay: int = _D.lockstep_tag_delay  # [cycles] lockstep: from a frame to its detection's use
     lockstep_tag_timeout: float = _D.lockstep_tag_timeout  # [s wall time] lockstep: longest wait for a detection
+    # [cycles] lockstep: a frame is taken of each state whose seq is a multiple (robots[].camera.rate_hz, the
+    # simulator's own schedule: esb_runtime.frames)
+    camera_every: int = frames.camera_every(CameraSettings().rate_hz)
     rt_priority: int = 0  # SCHED_FIFO priority of every thread (esb_runtime.realtime); 0: normal scheduling
     session: SessionConfig = field(default_factory=SessionConfig.from_network)
 
@@ -198,6 +201,7 @@ class ControllerServiceConfig:
             tag_source=settings.tag_source or "vision",
             lockstep_tag_delay=settings.lockstep_tag_delay,
             lockstep_tag_timeout=settings.lockstep_tag_timeout,
+            camera_every=frames.camera_every(robot.camera.rate_hz),
             rt_priority=a.rt_priority,
             max_tasks=settings.max_tasks,
             session=session_config(a, found.system.network, lockstep=a.lockstep),

@@ -38,6 +38,8 @@ from esb_core.tasks import TAG, Measured, tasks_measuring
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
 
+ROBOT_HOLDING = "robot holding (its reason: esb topic echo robot_status)"
+
 
 class MalformedMessageError(ValueError):
     """A message that decoded but does not fit this robot (wrong lengths): dropped and counted."""
@@ -212,7 +214,9 @@ class ControlCycle:
             self._fill_torque(msg, step)
             msg.solve_us = solve_us
             msg.holding = state.holding
-            msg.hold_reason = f"simulator: {state.hold_reason}" if state.holding else ""
+            # why the robot holds is on its robot/status (esb.RobotStatus), at a low rate: not read here, so that a
+            # lockstep run's statuses do not depend on when that message arrives
+            msg.hold_reason = ROBOT_HOLDING if state.holding else ""
             return msg
 
         return CycleOutput(cmd, status, events)

@@ -2,7 +2,8 @@
 
 In realtime a detection is applied when it arrives. In lockstep that would make the run depend on how fast
 vision happens to be: the simulator does not wait for vision, so a detection could land one cycle or
-another. Here the simulator marks each state a frame is taken of (JointState.camera_frame), and the
+another. Here the frames follow a schedule both sides read from the system file (a frame of every state
+whose seq is a multiple of ``camera_every``, esb_runtime.frames), and the
 detection of that frame (the TagDetection whose header.stamp is that state's stamp, to the microsecond: an
 image's stamp went through integer nanoseconds) is applied just
 before the controller answers the state `delay_cycles` later, waiting for it if it has not arrived yet.
@@ -21,6 +22,7 @@ import collections
 import time
 from collections.abc import Callable
 
+from esb_runtime import frames
 from esb_runtime.msgs import esb_pb2 as pb
 
 Poll = Callable[[], pb.TagDetection | None]  # the next detection received (decoded), or None; never blocks
@@ -34,9 +36,10 @@ def _frame(stamp: float) -> int:
 class LockstepTags:
     """The frames whose detections are due, and the detections received for them."""
 
-    def __init__(self, delay_cycles: int, timeout_s: float, poll_interval_s: float = 50e-6) -> None:
+    def __init__(self, delay_cycles: int, timeout_s: float, camera_every: int, poll_interval_s: float = 50e-6) -> None:
         if delay_cycles < 1:
             raise ValueError(f"lockstep tag delay {delay_cycles}: must be at least 1 cycle")
+        self.camera_every = camera_every  # [cycles] a frame of each state whose seq is a multiple; 0: no camera
         self.delay_cycles = delay_cycles
         self.timeout_s = timeout_s
         self.poll_interval_s = poll_interval_s
@@ -49,7 +52,7 @@ class LockstepTags:
 
     def on_state(self, state: pb.JointState) -> None:
         """Note the frame taken of `state`, if any (its detection is due delay_cycles later)."""
-        if state.camera_frame:
+        if frames.is_frame(state.header.seq, self.camera_every):
             self._pending.append((state.header.seq + self.delay_cycles, _frame(state.header.stamp)))
 
     def on_detection(self, msg: pb.TagDetection) -> None:

@@ -106,7 +106,9 @@ class ControllerService:
         tag_key = (topics.TRUE_TAG if config.tag_source == "simulator" else topics.TAG_DETECTION).key(robot)
         self.lockstep_tags: LockstepTags | None = None
         if config.lockstep:  # every detection kept until its frame is due: none may be overwritten
-            self.lockstep_tags = LockstepTags(config.lockstep_tag_delay, config.lockstep_tag_timeout)
+            self.lockstep_tags = LockstepTags(
+                config.lockstep_tag_delay, config.lockstep_tag_timeout, config.camera_every
+            )
             self._tag_sub = session.declare_subscriber(tag_key, zenoh.handlers.RingChannel(64))  # a ring never blocks
         else:
             self._tag_sub = latest_value_subscriber(session, tag_key)

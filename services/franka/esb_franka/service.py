@@ -12,19 +12,20 @@ joint is commanded, as a fraction of its speed limit; 0.1 for first runs on a ro
 overrides its field (esb_franka.config).
 
 It speaks the simulator's contract (esb_simulator.service), so that the controller, the recorder, `esb` and the
-logs work unchanged: a JointState on esb/<robot>/joint_state every 3 ms of the robot's clock (every third
-libfranka cycle; header.stamp is the robot's time [s]), the JointCommands on esb/<robot>/joint_command, taken in
-the millisecond they arrive, through the simulator's command check and watchdog (esb_runtime.watchdog) at the
-FR3's limits, the requests "hold", "rearm" and "recover" on esb/<robot>/simulator/request (so that `esb sim
-hold|rearm` work as they are), its esb.ServiceStatus on esb/<robot>/status/franka and the liveliness token
-esb/<robot>/alive/franka.
+logs work unchanged: a JointState on esb/<robot>/joint_state every 3 ms of the robot's clock (every third libfranka
+cycle; header.stamp is the robot's time [s]), its esb.RobotStatus (mode, hold reason, refused commands) on
+esb/<robot>/robot/status about twice a second and at once on a change, the JointCommands on
+esb/<robot>/joint_command, taken in the millisecond they arrive, through the simulator's command check and watchdog
+(esb_runtime.watchdog) at the FR3's limits, the requests "hold", "rearm" and "recover" on
+esb/<robot>/simulator/request (so that `esb sim hold|rearm` work as they are), its esb.ServiceStatus on
+esb/<robot>/status/franka and the liveliness token esb/<robot>/alive/franka.
 
 Between two JointStates it runs libfranka's 1 kHz loop (readOnce, the motion shaping of esb_franka.motion,
 writeOnce) in this one thread. Faults:
 
 * the controller silent (no fresh command for N cycles): the watchdog holds, and the arm brakes within its
   limits onto the held position (esb_franka.motion);
-* a reflex or a libfranka error (esb_franka.fci.FciError): state "fault", the reason in the JointState's
+* a reflex or a libfranka error (esb_franka.fci.FciError): state "fault", the reason in the RobotStatus's
   hold_reason, in the status and on stderr; the driver keeps publishing the robot's state (holding) and waits for
   "recover" (`esb robot recover`: libfranka's automatic error recovery), then a good command runs it again;
 * a lost connection: state "disconnected" and its reason; it reconnects with a backoff (0.5 s doubling to 5 s),
@@ -57,6 +58,7 @@ from esb_runtime import topics
 from esb_runtime.command_check import CommandLimits
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.robot_status import RobotStatusPublisher, joint_mode
 from esb_runtime.service import Service, Status
 from esb_runtime.session import PolledLatest, declare_publisher
 from esb_runtime.watchdog import Setpoint, Watchdog
@@ -87,6 +89,12 @@ class FrankaDriver:
         session = service.session
         robot = config.robot
         self._state_pub = declare_publisher(session, topics.JOINT_STATE, topics.JOINT_STATE.key(robot))
+        status_pub = declare_publisher(session, topics.ROBOT_STATUS, topics.ROBOT_STATUS.key(robot))
+        self._robot_status = RobotStatusPublisher(
+            lambda m: status_pub.put(
+                m.SerializeToString(), attachment=topics.attachment(m.header.seq, m.header.stamp, m.header.wall_ns)
+            )
+        )
         # polled, no Python callback: libfranka holds the GIL in readOnce and runs this thread at SCHED_FIFO 99
         self._commands = service.register(PolledLatest(session, topics.JOINT_COMMAND.key(robot)))
         self._requests = service.register(
@@ -323,11 +331,7 @@ class FrankaDriver:
             effort=state.tau.tolist(),
             position_desired=np.asarray(wd.setpoint.q_d).tolist(),
             holding=holding,
-            hold_reason=wd.hold_reason if wd.holding else (f"robot fault: {self.fault}" if self.fault else ""),
             last_command_seq=wd.last_command_seq,
-            lockstep=False,
-            mode=self.config.mode.value,
-            wrong_mode_commands=wd.wrong_mode_commands,
         )
         msg.header.seq, msg.header.stamp, msg.header.wall_ns = self.seq, stamp, wall_ns
         if command is not None and self._arrived is not None and self._arrived[0] is command:
@@ -338,6 +342,17 @@ class FrankaDriver:
         self._published[self.seq] = wall_ns
         self._published.pop(self.seq - 64, None)
         self._state_pub.put(msg.SerializeToString(), attachment=topics.attachment(self.seq, stamp, wall_ns))
+        status = pb.RobotStatus(
+            mode=joint_mode(self.config.mode),
+            lockstep=False,
+            holding=holding,
+            hold_reason=wd.hold_reason if wd.holding else (f"robot fault: {self.fault}" if self.fault else ""),
+            state=self._state(),
+            wrong_mode_commands=wd.wrong_mode_commands,
+            rejected_commands=wd.rejected_commands,
+        )
+        status.header.seq, status.header.stamp, status.header.wall_ns = self.seq, stamp, wall_ns
+        self._robot_status.offer(status)
 
     def _serve_requests(self) -> None:
         while (query := self._requests.try_recv()) is not None:

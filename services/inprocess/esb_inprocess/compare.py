@@ -21,6 +21,7 @@ WALL_FIELDS: dict[str, tuple[str, ...]] = {  # per message type: the fields that
     "ControllerStatus": ("solve_us", "receive_us", "cycle_us", "qp_solve_us"),
     "TagDetection": ("latency_ms",),
     "ControllerEvent": (),
+    "RobotStatus": (),
 }
 CYCLE_TOPICS = (topics.JOINT_STATE, topics.JOINT_COMMAND, topics.CONTROLLER_STATUS)
 

@@ -39,7 +39,7 @@ class ControllerBlock:
         self.controller = build_controller(config)  # raises on bad input (a task file, a model's frame)
         self.cycle = ControlCycle(self.controller, config)
         self.requests = RequestHandler(self.controller, config.vision_max_age, self.summary)
-        self.tags = LockstepTags(config.lockstep_tag_delay, config.lockstep_tag_timeout)
+        self.tags = LockstepTags(config.lockstep_tag_delay, config.lockstep_tag_timeout, config.camera_every)
         self._tag_inbox: collections.deque[bytes] = collections.deque()  # tag payloads not yet taken
         self.counters = dict.fromkeys(("dropped_messages", "requests", "rejected_requests", "skipped_states"), 0)
         self.drops = Drops()

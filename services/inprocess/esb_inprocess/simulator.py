@@ -1,10 +1,11 @@
 """The simulator service's lockstep cycle without its transport: SimulatedRobot, and its camera or true tag.
 
-The order is esb_simulator.service.SimulatorService.run's in lockstep: the command answering the latest state
-in, one cycle of the robot (watchdog and physics), the new JointState out (``camera_frame`` set on the states a
-frame is taken of, every ``camera_every`` cycles), then the frame: the snapshot rendered by a CameraStream, the
-camera process's own (calibration, transforms and image, with its seq numbers), or with --true-tag the tag's true
-pose on simulator/tag. The first state (seq 1, t = 0) goes out before any command, as the service's does.
+The order is esb_simulator.service.SimulatorService.run's in lockstep: the command answering the latest state in,
+one cycle of the robot (watchdog and physics), the new JointState out (and its RobotStatus when due), then on the
+states a frame is taken of (every ``camera_every`` cycles by seq, esb_runtime.frames) the frame: the snapshot
+rendered by a CameraStream, the camera process's own (calibration, transforms and image, with its seq numbers), or
+with --true-tag the tag's true pose on simulator/tag. The first state (seq 1, t = 0) goes out before any command,
+as the service's does.
 """
 
 from __future__ import annotations
@@ -18,9 +19,10 @@ from google.protobuf.message import Message
 from esb_inprocess.frames import FrameWorker
 from esb_inprocess.wire import Wire, take
 from esb_robots.mujoco_scene import scene_model
-from esb_runtime import topics
+from esb_runtime import frames, topics
 from esb_runtime.decode import Drops
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.robot_status import RobotStatusPublisher
 from esb_runtime.service import Status
 from esb_simulator.camera_stream import CameraStream
 from esb_simulator.robot import SimulatedRobot
@@ -53,6 +55,7 @@ class SimulatorBlock:
         self._wrong_mode_said = 0
         self.drops = Drops()  # the commands dropped at the decode boundary, by reason
         self.dropped_messages = 0
+        self._robot_status = RobotStatusPublisher(self._put_robot_status)
 
     def receive_command(self, payload: bytes) -> pb.JointCommand | None:
         """The command in `payload` through the decode boundary (the service's _poll_command), None if dropped."""
@@ -68,7 +71,7 @@ class SimulatorBlock:
 
     def first_state(self) -> bytes:
         """The JointState published before any command (seq 1, t = 0)."""
-        return self._publish_state(None, False)
+        return self._publish_state(None)
 
     def cycle(self, command: pb.JointCommand | None) -> tuple[bytes, bool]:
         """One cycle with the command answering the latest state: the new state's payload, and whether a frame
@@ -80,8 +83,8 @@ class SimulatorBlock:
         if self.robot.watchdog.wrong_mode_commands > self._wrong_mode_said:
             self._say_wrong_mode()
         t2 = clock()
-        frame = self.every > 0 and self.robot.seq % self.every == 0
-        payload = self._publish_state(command, frame)
+        frame = frames.is_frame(self.robot.seq, self.every)
+        payload = self._publish_state(command)
         self.time_s["physics"] += t2 - t1
         self.time_s["publish"] += clock() - t2
         return payload, frame
@@ -114,16 +117,22 @@ class SimulatorBlock:
     def _put(self, topic: topics.Topic, msg: Message, seq: int, stamp: float) -> None:
         self.wire.put(topic, msg, seq, stamp)
 
-    def _publish_state(self, command: pb.JointCommand | None, frame: bool) -> bytes:
+    def _put_robot_status(self, msg: pb.RobotStatus) -> None:
+        self.wire.put(topics.ROBOT_STATUS, msg, msg.header.seq, msg.header.stamp, msg.header.wall_ns)
+
+    def _publish_state(self, command: pb.JointCommand | None) -> bytes:
         state = self.robot.joint_state(time.time_ns())
-        state.camera_frame = frame  # lockstep: the controller applies this frame's detection a fixed delay later
         if command is not None:
             state.command_state_seq = command.state_seq
             published = self._published_ns.pop(command.state_seq, None)
             if published is not None:
                 state.command_latency_us = (time.time_ns() - published) / 1e3
         self._published_ns[state.header.seq] = state.header.wall_ns
-        return self.wire.put(topics.JOINT_STATE, state, self.robot.seq, self.robot.physics.time, state.header.wall_ns)
+        payload = self.wire.put(
+            topics.JOINT_STATE, state, self.robot.seq, self.robot.physics.time, state.header.wall_ns
+        )
+        self._robot_status.offer(self.robot.robot_status(self.every, state.header.wall_ns))
+        return payload
 
     def _say_wrong_mode(self) -> None:
         wd = self.robot.watchdog

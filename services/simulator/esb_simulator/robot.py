@@ -13,6 +13,7 @@ from esb_robots.catalog import load_arm
 from esb_runtime.command_check import CommandLimits
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.robot_status import joint_mode
 from esb_runtime.watchdog import DEFAULT_TIMEOUT_CYCLES, Watchdog
 from esb_simulator.physics import Simulation, Snapshot
 
@@ -51,15 +52,27 @@ class SimulatedRobot:
             effort=np.asarray(self.physics.effort).tolist(),
             position_desired=np.asarray(wd.setpoint.q_d).tolist(),
             holding=wd.holding,
-            hold_reason=wd.hold_reason,
             last_command_seq=wd.last_command_seq,
-            lockstep=self.lockstep,
-            mode=self.mode.value,
-            wrong_mode_commands=wd.wrong_mode_commands,
         )
         msg.header.seq = self.seq
         msg.header.stamp = self.physics.time
         msg.header.wall_ns = wall_ns
+        return msg
+
+    def robot_status(self, camera_every: int, wall_ns: int = 0) -> pb.RobotStatus:
+        """The low-rate status of the latest state (esb_runtime.robot_status): mode, hold, counts, camera."""
+        wd = self.watchdog
+        msg = pb.RobotStatus(
+            mode=joint_mode(self.mode),
+            lockstep=self.lockstep,
+            holding=wd.holding,
+            hold_reason=wd.hold_reason,
+            state=wd.state.value,
+            wrong_mode_commands=wd.wrong_mode_commands,
+            rejected_commands=wd.rejected_commands,
+            camera_every=camera_every,
+        )
+        msg.header.seq, msg.header.stamp, msg.header.wall_ns = self.seq, self.physics.time, wall_ns
         return msg
 
     def snapshot(self) -> Snapshot:

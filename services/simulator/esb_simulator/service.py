@@ -28,8 +28,10 @@ status/camera and alive/camera, restarted when it dies: esb_simulator.camera_pro
 the tag's true pose on simulator/tag, and status/simulator twice a second (wall time); subscribes
 joint_command; answers esb.Request "rearm" and "hold" on esb/<robot>/simulator/request. Realtime mode runs the
 3 ms cycle on the wall clock; lockstep is deterministic (same commands, same states): each cycle waits for
-the command answering the last state, and no camera frame is skipped (a state says when one is taken of it,
-JointState.camera_frame, so that the controller applies its detection a fixed number of cycles later).
+the command answering the last state, and no camera frame is skipped (one is taken of every state whose seq is
+a multiple of camera_every, esb_runtime.frames: the controller, reading the same system file, applies its
+detection a fixed number of cycles later). The robot's mode, hold reason and refused commands are on
+robot/status (esb.RobotStatus, about 2 Hz of simulation time and at once on a change).
 SIGINT/SIGTERM stop it cleanly.
 """
 
@@ -52,10 +54,11 @@ from esb_config.service import add_config_argument, check_flags, settings_for
 from esb_robots.arm import Arm
 from esb_robots.catalog import load_arm
 from esb_robots.description import DescriptionError
-from esb_runtime import realtime, topics
+from esb_runtime import frames, realtime, topics
 from esb_runtime.decode import Drops, Rejected, parse_request, rejected_reply
 from esb_runtime.modes import Mode, parse_mode
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.robot_status import RobotStatusPublisher
 from esb_runtime.service import Service, Status
 from esb_runtime.session import (
     PolledLatest,
@@ -102,7 +105,7 @@ class SimulatorConfig:
     @property
     def camera_every(self) -> int:
         """Cycles between camera frames (30 Hz -> every 11 cycles = 30.3 Hz); 0: no camera."""
-        return max(1, round(1.0 / (self.camera_hz * CYCLE_S))) if self.camera_hz > 0 else 0
+        return frames.camera_every(self.camera_hz)
 
     @classmethod
     def from_args(cls, argv: list[str] | None = None) -> SimulatorConfig:
@@ -219,6 +222,7 @@ class SimulatorService:
             t.name: declare_publisher(self.session, t, t.key(robot), lossless=config.lockstep)
             for t in (
                 topics.JOINT_STATE,
+                topics.ROBOT_STATUS,
                 topics.CAMERA_IMAGE,
                 topics.CAMERA_CALIBRATION,
                 topics.TRANSFORMS,
@@ -234,10 +238,11 @@ class SimulatorService:
         self._requests = self.session.declare_queryable(
             topics.simulator_request_key(robot), zenoh.handlers.FifoChannel(16)
         )
-        frames = bool(config.camera_every)
-        self.camera = self._start_camera() if frames and not config.true_tag else None
+        has_frames = bool(config.camera_every)
+        self.camera = self._start_camera() if has_frames and not config.true_tag else None
         self.true_tag = None
-        if frames and config.true_tag:
+        self._robot_status = RobotStatusPublisher(self._put_robot_status)
+        if has_frames and config.true_tag:
             self.true_tag = TrueTag(self.robot.physics.model, config.camera_width, config.camera_height)
         # after the camera's start-up (about a second), or the first cycle would count as a miss
         self.pacer = LockstepPacer(config.lockstep_timeout_s) if config.lockstep else RealtimePacer(CYCLE_S)
@@ -265,7 +270,7 @@ class SimulatorService:
         every = cfg.camera_every if (self.camera or self.true_tag) else 0
         spent = self.time_s
         clock = time.perf_counter
-        self._publish_state(None, False)
+        self._publish_state(None)
         self.pacer.start()
         while not stop.is_set():
             t0 = clock()
@@ -278,8 +283,8 @@ class SimulatorService:
             if self.robot.watchdog.wrong_mode_commands > self._wrong_mode_said:
                 self._say_wrong_mode()
             t2 = clock()
-            frame = every > 0 and self.robot.seq % every == 0
-            self._publish_state(wake.command, frame)
+            frame = frames.is_frame(self.robot.seq, every)
+            self._publish_state(wake.command)
             t3 = clock()
             if frame:
                 self._take_frame()
@@ -318,9 +323,11 @@ class SimulatorService:
     def _put(self, topic: topics.Topic, msg: Message, seq: int, stamp: float) -> None:
         self._pubs[topic.name].put(msg.SerializeToString(), attachment=topics.attachment(seq, stamp, time.time_ns()))
 
-    def _publish_state(self, command: pb.JointCommand | None, frame: bool) -> None:
+    def _put_robot_status(self, msg: pb.RobotStatus) -> None:
+        self._put(topics.ROBOT_STATUS, msg, msg.header.seq, msg.header.stamp)
+
+    def _publish_state(self, command: pb.JointCommand | None) -> None:
         state = self.robot.joint_state(time.time_ns())
-        state.camera_frame = frame and self.config.lockstep
         if command is not None and self._arrived is not None and self._arrived[0] is command:
             published = self._published.get(command.state_seq)
             state.command_state_seq = command.state_seq
@@ -329,6 +336,7 @@ class SimulatorService:
         self._published[state.header.seq] = state.header.wall_ns
         self._published.pop(state.header.seq - 64, None)  # 0.2 s of history is plenty
         self._put(topics.JOINT_STATE, state, self.robot.seq, self.robot.physics.time)
+        self._robot_status.offer(self.robot.robot_status(self.config.camera_every, state.header.wall_ns))
 
     def _poll_command(self) -> pb.JointCommand | None:
         got = self._commands.try_recv()

@@ -9,7 +9,7 @@ subjects are those user names. Each key has one writer:
 
     service      puts (esb/<robot>/...)                              serves               queries
     simulator    joint_state, camera/image, camera/calibration, tf,  simulator/request    -
-                 simulator/tag, status/simulator, status/camera
+                 robot/status, simulator/tag, status/simulator, status/camera
     vision       vision/tag, status/vision                           -                    -
     controller   joint_command, controller/status,                   controller/request   -
                  controller/event, status/controller
@@ -75,6 +75,7 @@ GRANTS: dict[str, Grants] = {
     "simulator": Grants(
         puts=(
             "joint_state",
+            "robot/status",
             "camera/image",
             "camera/calibration",
             "tf",

@@ -46,6 +46,7 @@ from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.topics import CYCLE_S
 from esb_supervisor import client
 from esb_supervisor.cli import CliError
+from esb_supervisor.logs.contract import has_field
 from esb_supervisor.logs.read import open_log
 from esb_supervisor.scenario import DEFAULT_SCENARIO
 
@@ -137,6 +138,7 @@ def from_log(path: Path, at: float, scenario: str | None) -> Snapshot:
     status: Any = None
     detections: list[tuple[int, Any]] = []  # (log time [ns], detection)
     history: list[tuple[float, np.ndarray]] = []
+    lockstep = False
     with open_log(path) as log:
         model = log.metadata().get("recorder", {}).get("model")
         wanted = [c.topic for c in log.channels if log.schema_name(c) in _SCHEMAS]
@@ -144,6 +146,8 @@ def from_log(path: Path, at: float, scenario: str | None) -> Snapshot:
             msg = m.decoded
             if msg is None or msg.header.stamp > at + 1e-9:
                 continue
+            if m.schema == "esb.RobotStatus" or (m.schema == "esb.JointState" and has_field(msg, "lockstep")):
+                lockstep = lockstep or msg.lockstep  # the robot's status, or an earlier contract's JointState
             if m.schema == "esb.JointState" and len(msg.position):
                 if state is None or msg.header.stamp >= state.header.stamp:
                     state, state_ns = msg, m.log_time
@@ -155,7 +159,7 @@ def from_log(path: Path, at: float, scenario: str | None) -> Snapshot:
                 detections.append((m.log_time, msg))
     if state is None:
         raise CliError(f"{path}: no joint state at or before t = {at:g} s")
-    if state.lockstep:
+    if lockstep:
         newest = state.header.stamp - _CONTROLLER.lockstep_tag_delay * CYCLE_S + 1e-6
         applied = [d for _, d in detections if d.header.stamp <= newest]
     else:
@@ -182,7 +186,7 @@ def from_log(path: Path, at: float, scenario: str | None) -> Snapshot:
     )
 
 
-_SCHEMAS = {"esb.JointState", "esb.ControllerStatus", "esb.TagDetection"}
+_SCHEMAS = {"esb.JointState", "esb.RobotStatus", "esb.ControllerStatus", "esb.TagDetection"}
 
 
 def _attached_scenario(path: Path) -> list[dict[str, Any]]:

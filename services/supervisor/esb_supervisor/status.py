@@ -6,6 +6,7 @@ import zenoh
 
 from esb_runtime import decode, topics
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.robot_status import mode_of
 from esb_runtime.service import SCHED_FIFO_COUNTER
 from esb_supervisor.client import alive_services, latest_samples
 from esb_supervisor.status_conflicts import conflict_lines
@@ -37,7 +38,9 @@ def scheduling(counters) -> str:
 def report(session: zenoh.Session, robot: str) -> tuple[list[str], set[str]]:
     """Lines to print and the set of services alive."""
     state_key, controller_key = topics.JOINT_STATE.key(robot), topics.CONTROLLER_STATUS.key(robot)
-    samples = latest_samples(session, [topics.SERVICE_STATUS.key(robot), state_key, controller_key], SAMPLE_WINDOW_S)
+    robot_key = topics.ROBOT_STATUS.key(robot)
+    keys = [topics.SERVICE_STATUS.key(robot), state_key, robot_key, controller_key]
+    samples = latest_samples(session, keys, SAMPLE_WINDOW_S)
     alive = alive_services(session, robot)  # after the window: a new session needs a moment for routes
     statuses = {}
     for key, sample in samples.items():
@@ -66,13 +69,8 @@ def report(session: zenoh.Session, robot: str) -> tuple[list[str], set[str]]:
         if counts:
             lines.append(f"    {counts}")
     if state := _decode(topics.JOINT_STATE, samples.get(state_key)):
-        hold = f"holding ({state.hold_reason})" if state.holding else "running"
-        lines.append(
-            f"simulator: t={state.header.stamp:.3f} s  seq {state.header.seq}  {hold}  "
-            f"lockstep {'on' if state.lockstep else 'off'}  mode {state.mode or 'velocity'}  "
-            f"last command seq {state.last_command_seq}"
-            + (f"  wrong-mode commands {state.wrong_mode_commands}" if state.wrong_mode_commands else "")
-        )
+        robot_status = _decode(topics.ROBOT_STATUS, samples.get(robot_key))
+        lines.append(robot_line(state, robot_status))
     if ctrl := _decode(topics.CONTROLLER_STATUS, samples.get(controller_key)):
         hold = f"  holding ({ctrl.hold_reason})" if ctrl.holding else ""
         lines.append(
@@ -84,6 +82,22 @@ def report(session: zenoh.Session, robot: str) -> tuple[list[str], set[str]]:
         if line := torque_line(ctrl):
             lines.append(f"  {line}")
     return lines, alive
+
+
+def robot_line(state: pb.JointState, status: pb.RobotStatus | None) -> str:
+    """The robot's line: its latest JointState, with its RobotStatus (mode, lockstep, why it holds) when one
+    arrived within the window (about 2 Hz)."""
+    line = f"robot: t={state.header.stamp:.3f} s  seq {state.header.seq}  "
+    if status is None:
+        hold = "holding" if state.holding else "running"
+        return line + f"{hold}  last command seq {state.last_command_seq}  (no robot status yet)"
+    mode = mode_of(status.mode)
+    hold = f"holding ({status.hold_reason})" if state.holding else "running"
+    return (
+        line + f"{hold}  lockstep {'on' if status.lockstep else 'off'}  mode {mode.value if mode else '?'}  "
+        f"last command seq {state.last_command_seq}"
+        + (f"  wrong-mode commands {status.wrong_mode_commands}" if status.wrong_mode_commands else "")
+    )
 
 
 def torque_line(ctrl: pb.ControllerStatus) -> str:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import io
 from collections import defaultdict
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import zstandard
@@ -13,6 +13,8 @@ from mcap.exceptions import EndOfFile, McapError
 from mcap.records import Chunk, MessageIndex
 from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
+from esb_supervisor.logs.contract import ROBOT_STATUS, HoldReasons
+from esb_supervisor.logs.contract import field as contract_field
 from esb_supervisor.logs.cycles import CycleStats, Hold, StateSample, cycle_stats
 from esb_supervisor.logs.read import LogFile
 from esb_supervisor.logs.timeline import Event, StackTimeline, StatusSample, stack_timeline
@@ -106,6 +108,7 @@ def summarize(log: LogFile) -> LogInfo:
     answers: dict[int, int] = {}
     statuses: list[StatusSample] = []
     events: list[Event] = []
+    reasons = HoldReasons()
     for m in log.messages():
         info = channels[m.topic]
         if info.count:
@@ -130,17 +133,21 @@ def summarize(log: LogFile) -> LogInfo:
                     msg.header.stamp,
                     m.publish_time,
                     msg.holding,
-                    msg.hold_reason,
+                    contract_field(msg, "hold_reason", "") if msg.holding else "",
                     msg.command_state_seq,
                     msg.command_latency_us,
                 )
             )
+        elif m.schema == ROBOT_STATUS:
+            reasons.add(msg)
         elif m.schema == JOINT_COMMAND:
             answers.setdefault(msg.state_seq, m.publish_time)
         elif m.schema == CONTROLLER_STATUS:
             statuses.append(StatusSample(t, msg.stack, msg.previous_stack, msg.transition_progress))
         elif m.schema == CONTROLLER_EVENT:
             events.append(Event(t, msg.kind, msg.stack, msg.previous_stack, msg.detail))
+    # the narrow contract: why the robot held is on its RobotStatus, published at the state it is about
+    states = [replace(s, hold_reason=reasons.at(s.seq)) if s.holding and not s.hold_reason else s for s in states]
     duration = (stats.message_end_time - stats.message_start_time) / 1e9 if stats else 0.0
     shares = chunk_shares(log)
     for channel in log.channels:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import bisect
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from mcap.exceptions import McapError
@@ -21,6 +22,8 @@ from esb_robots.catalog import DEFAULT_MODEL, SHIPPED, load_arm
 from esb_robots.description import DescriptionError
 from esb_robots.scene_targets import TaskTargets, scenario_task_specs
 from esb_supervisor.cli import CliError
+from esb_supervisor.logs.contract import ROBOT_STATUS, HoldReasons, state_hold_reason
+from esb_supervisor.logs.contract import field as contract_field
 from esb_supervisor.logs.read import LogFile
 
 JOINT_STATE = "esb.JointState"
@@ -126,10 +129,12 @@ def recorded_arm(log: LogFile) -> Arm:
 def read_replay(log: LogFile) -> Replay:
     """Everything the video needs from one pass over the log; CliError when it has no joint states."""
     replay = Replay(recorded_arm(log))
-    wanted = {JOINT_STATE, CONTROLLER_STATUS, CONTROLLER_EVENT, TAG_DETECTION, CALIBRATION, *IMAGES}
+    wanted = {JOINT_STATE, ROBOT_STATUS, CONTROLLER_STATUS, CONTROLLER_EVENT, TAG_DETECTION, CALIBRATION, *IMAGES}
     robot_topics = [c.topic for c in log.channels if log.schema_name(c) in wanted]
     wrong_mode = 0
     holding = ""
+    reasons = HoldReasons()
+    held: list[tuple[float, int, Any]] = []  # (stamp, seq, state) of the holding states, their reasons after the pass
     for m in log.messages(robot_topics):
         msg = m.decoded
         if msg is None:
@@ -141,14 +146,11 @@ def read_replay(log: LogFile) -> Replay:
             if tuple(msg.names) != replay.joint_names or not np.isfinite(t):
                 continue
             replay.states.add(t, np.array(msg.position, float))
-            reason = (msg.hold_reason or "hold") if msg.holding else ""
-            if reason and not holding:
-                replay.hold_marks.append(t)
-            holding = reason
-            replay.holds.add(t, reason)
-            if msg.wrong_mode_commands > wrong_mode:
-                replay.refused.append((t, "command of the wrong mode refused"))
-            wrong_mode = max(wrong_mode, msg.wrong_mode_commands)
+            held.append((t, msg.header.seq, msg))
+            wrong_mode = _wrong_mode(replay, t, msg, wrong_mode)
+        elif m.schema == ROBOT_STATUS:
+            reasons.add(msg)
+            wrong_mode = _wrong_mode(replay, msg.header.stamp, msg, wrong_mode)
         elif m.schema == CONTROLLER_STATUS:
             tasks = sorted((t for t in msg.tasks if not t.safety), key=lambda t: (t.priority < 0, t.priority))
             stacked = tuple(t.name for t in tasks if t.priority >= 0)
@@ -172,6 +174,12 @@ def read_replay(log: LogFile) -> Replay:
             replay.images.add(stamp, (m.schema, m.data))
     if not len(replay.states):
         raise CliError(f"{log.path}: no joint states to replay (no esb.JointState messages with positions)")
+    for t, _, msg in held:
+        reason = (state_hold_reason(msg, reasons) or "hold") if msg.holding else ""
+        if reason and not holding:
+            replay.hold_marks.append(t)
+        holding = reason
+        replay.holds.add(t, reason)
     replay.target_changes.sort(key=lambda c: c[0])
     replay.task_specs = _scenario_specs(log)
     return replay
@@ -193,3 +201,12 @@ def _scenario_specs(log: LogFile) -> list[dict]:
             if specs:
                 return specs
     return []
+
+
+def _wrong_mode(replay: Replay, t: float, msg: Any, before: int) -> int:
+    """Mark a refused wrong-mode command when the robot's count of them grew (RobotStatus, or an earlier
+    contract's JointState); the count now."""
+    count = int(contract_field(msg, "wrong_mode_commands", 0))
+    if count > before:
+        replay.refused.append((t, "command of the wrong mode refused"))
+    return max(before, count)

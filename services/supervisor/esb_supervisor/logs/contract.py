@@ -1,0 +1,52 @@
+"""Reading logs of either wire contract: the narrow one (esb.RobotStatus beside a lean esb.JointState) and the
+one before it (hold_reason, lockstep, mode and wrong_mode_commands on every JointState).
+
+The `esb log` commands decode each message with the schema stored in its file (esb_supervisor.logs.read), so a
+log of the earlier contract gives messages that still have those fields; these helpers read a field where the
+message has it, and the hold reasons from wherever the log keeps them.
+"""
+
+from __future__ import annotations
+
+import bisect
+from typing import Any
+
+ROBOT_STATUS = "esb.RobotStatus"
+
+
+def has_field(msg: Any, name: str) -> bool:
+    """Whether the message's schema (the one its log was written with) has the field `name`."""
+    return name in msg.DESCRIPTOR.fields_by_name
+
+
+def field(msg: Any, name: str, default: Any) -> Any:
+    """The field `name` of msg, or `default` where its schema has no such field (another contract's log)."""
+    return getattr(msg, name) if has_field(msg, name) else default
+
+
+class HoldReasons:
+    """The robot's hold reasons by state seq: from its RobotStatus messages, published at the state they are
+    about (and after it), or, in a log of the earlier contract, from each JointState's own hold_reason."""
+
+    def __init__(self) -> None:
+        self._seqs: list[int] = []
+        self._reasons: list[str] = []
+
+    def add(self, msg: Any) -> None:
+        """Note a RobotStatus (or an earlier contract's JointState) of the log."""
+        seq = msg.header.seq
+        i = bisect.bisect_right(self._seqs, seq)
+        self._seqs.insert(i, seq)
+        self._reasons.insert(i, msg.hold_reason)
+
+    def at(self, seq: int) -> str:
+        """The hold reason in force at the state `seq` ("" when none is known)."""
+        i = bisect.bisect_right(self._seqs, seq)
+        return self._reasons[i - 1] if i else ""
+
+
+def state_hold_reason(msg: Any, reasons: HoldReasons) -> str:
+    """Why the robot held at the JointState msg ("" when it did not, or no reason is known)."""
+    if not msg.holding:
+        return ""
+    return field(msg, "hold_reason", "") or reasons.at(msg.header.seq)
