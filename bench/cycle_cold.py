@@ -88,7 +88,7 @@ def measure(cycles: int, rt_priority: int) -> dict:
             elapsed = (time.perf_counter() - t0) * 1e6
             if mode is not None:
                 times[mode].append(elapsed)
-            q = q + np.array(out.command.velocity) * DT
+            q = q + np.array(out.command.velocity.u) * DT
 
     run(2 * int(1.5 / DT), None)  # through the 1.5 s transition into the stack: steady state from here
     while len(times["hot"]) < cycles:

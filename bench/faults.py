@@ -374,7 +374,7 @@ def sample_messages(rng: random.Random) -> dict[str, bytes]:
             position_desired=q,
         ).SerializeToString(),
         "joint_command": pb.JointCommand(
-            header=header, state_seq=header.seq, velocity=[0] * 7, position=q
+            header=header, state_seq=header.seq, velocity=pb.VelocityCommand(u=[0] * 7, q_d=q)
         ).SerializeToString(),
         "vision/tag": pb.TagDetection(
             header=header, visible=True, tag_id=0, position=[0, 0, 0.5], bearing=[0, 0, 1], orientation=[0, 0, 0, 1]
@@ -404,7 +404,8 @@ def absurd_messages(rng: random.Random, suffix: str) -> list[bytes]:
             ).SerializeToString()
         ]
     if suffix == "joint_command":
-        return [pb.JointCommand(header=h, state_seq=h.seq, velocity=vec, position=vec).SerializeToString()]
+        velocity = pb.VelocityCommand(u=vec, q_d=vec)
+        return [pb.JointCommand(header=h, state_seq=h.seq, velocity=velocity).SerializeToString()]
     if suffix == "vision/tag":
         return [
             pb.TagDetection(
@@ -595,23 +596,23 @@ def section_evil(up: Up, mon: Monitor, inj: zenoh.Session, seconds: float = 8.0)
         cmd = pb.JointCommand(
             header=pb.Header(seq=n, stamp=state.header.stamp, wall_ns=now_ns()),
             state_seq=state.header.seq,
-            velocity=u,
-            position=q_far,
+            velocity=pb.VelocityCommand(u=u, q_d=q_far),
             reason="faults bench",
         )
+        v = cmd.velocity
         if kind == "nan_q":
-            cmd.position[0] = nan
-            cmd.velocity[:] = [0.0] * 7
+            v.q_d[0] = nan
+            v.u[:] = [0.0] * 7
         elif kind == "nan_u":
-            cmd.position[:] = q
-            cmd.velocity[:] = [nan] * 7
+            v.q_d[:] = q
+            v.u[:] = [nan] * 7
         elif kind == "short":
-            del cmd.position[6:], cmd.velocity[6:]
+            del v.q_d[6:], v.u[6:]
         elif kind == "long":
-            cmd.position.append(0.0)
-            cmd.velocity.append(0.0)
+            v.q_d.append(0.0)
+            v.u.append(0.0)
         elif kind == "empty":
-            del cmd.position[:], cmd.velocity[:]
+            del v.q_d[:], v.u[:]
         elif kind == "seq_2_63":
             cmd.state_seq = 2**63
         elif kind == "hold":
@@ -1100,7 +1101,7 @@ def unauthorized_part(tmp: Path) -> dict:
                 for k in range(50):
                     cmd_pub.put(
                         pb.JointCommand(
-                            velocity=[3.0] * 7, position=[2.6] * 7, state_seq=2**62, reason=FORGED
+                            velocity=pb.VelocityCommand(u=[3.0] * 7, q_d=[2.6] * 7), state_seq=2**62, reason=FORGED
                         ).SerializeToString()
                     )
                     state_pub.put(

@@ -56,7 +56,7 @@ def valid_messages() -> dict[str, Message]:
             header=header, mode=pb.JOINT_MODE_VELOCITY, holding=True, hold_reason="x", state="holding", camera_every=11
         ),
         topics.JOINT_COMMAND.name: pb.JointCommand(
-            header=header, state_seq=5, velocity=[0.0] * JOINTS, position=q, torque=[0.0] * JOINTS
+            header=header, state_seq=5, velocity=pb.VelocityCommand(u=[0.0] * JOINTS, q_d=q)
         ),
         topics.CONTROLLER_STATUS.name: ctrl,
         topics.CONTROLLER_EVENT.name: pb.ControllerEvent(header=header, kind="stack", stack="p1"),
@@ -109,8 +109,15 @@ def float_variants(msg: Message, values: tuple[float, ...] = BAD_FLOATS) -> Iter
 
 
 def length_variants(msg: Message) -> Iterator[tuple[str, Message]]:
-    """(what, copy of msg) with one repeated scalar field one entry shorter, one longer, and empty."""
+    """(what, copy of msg) with one repeated scalar field one entry shorter, one longer, and empty; nested messages
+    that are set included (JointCommand's velocity.u and velocity.q_d)."""
     for field in msg.DESCRIPTOR.fields:
+        if field.type == FieldDescriptor.TYPE_MESSAGE and not field.is_repeated and msg.HasField(field.name):
+            for what, mutated in length_variants(getattr(msg, field.name)):
+                out = _copy(msg)
+                getattr(out, field.name).CopyFrom(mutated)
+                yield f"{field.name}.{what}", out
+            continue
         if not field.is_repeated or field.type in (FieldDescriptor.TYPE_MESSAGE, FieldDescriptor.TYPE_GROUP):
             continue
         values = list(getattr(msg, field.name))

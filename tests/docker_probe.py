@@ -72,7 +72,7 @@ def trespass() -> dict:
         return {"open": False, "error": str(exc).splitlines()[0]}
     with session:
         publisher = session.declare_publisher(topics.JOINT_COMMAND.key())
-        command = pb.JointCommand(velocity=[0.0] * 7, hold=True, reason=IMPOSTOR)
+        command = pb.JointCommand(velocity=pb.VelocityCommand(u=[0.0] * 7), hold=True, reason=IMPOSTOR)
         for seq in range(1, 31):
             publisher.put(command.SerializeToString(), attachment=topics.attachment(seq, 0.0, time.time_ns()))
             time.sleep(0.05)

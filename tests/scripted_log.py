@@ -8,8 +8,9 @@ ControllerEvent at each stack change), written with the recorder's own writer (e
 so channels, schemas and metadata are those of a recording. Velocity and torque mode alike.
 
 The robot's RobotStatus is written at the first cycle and at each change of its hold. ``contract="earlier"``
-writes the log a recorder of the contract before the narrow one wrote instead: no RobotStatus, and each
-JointState with its hold_reason, lockstep, camera_frame, mode and wrong_mode_commands, under that schema
+writes the log a recorder of the contract before the narrow one wrote instead: no RobotStatus, each JointState
+with its hold_reason, lockstep, camera_frame, mode and wrong_mode_commands, each JointCommand with its string
+mode and repeated velocity, position and torque, under that schema
 (:func:`earlier_contract`: esb.proto's JointState with those fields put back, in a descriptor pool of its own).
 """
 
@@ -78,18 +79,35 @@ _EARLIER_STATE_FIELDS = (
     ("mode", 14, descriptor_pb2.FieldDescriptorProto.TYPE_STRING),
     ("wrong_mode_commands", 15, descriptor_pb2.FieldDescriptorProto.TYPE_UINT64),
 )
+# JointCommand's before its oneof: (name, number, type, repeated)
+_EARLIER_COMMAND_FIELDS = (
+    ("velocity", 3, descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
+    ("position", 4, descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
+    ("mode", 7, descriptor_pb2.FieldDescriptorProto.TYPE_STRING, False),
+    ("torque", 8, descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, True),
+)
 
 
 def earlier_contract() -> dict[str, type[Message]]:
-    """The earlier contract's message classes by name (JointState; the others as today), built from esb.proto's
-    descriptor with the removed fields put back, in a pool of their own (so the names do not clash)."""
+    """The earlier contract's message classes by name (JointState and JointCommand; the others as today), built from
+    esb.proto's descriptor with the removed fields put back, in a pool of their own (so the names do not clash)."""
     file = descriptor_pb2.FileDescriptorProto()
     pb.DESCRIPTOR.CopyToProto(file)
     state = next(m for m in file.message_type if m.name == "JointState")
     del state.reserved_range[:]
     del state.reserved_name[:]
+    optional, repeated = (
+        descriptor_pb2.FieldDescriptorProto.LABEL_OPTIONAL,
+        descriptor_pb2.FieldDescriptorProto.LABEL_REPEATED,
+    )
     for name, number, kind in _EARLIER_STATE_FIELDS:
-        state.field.add(name=name, number=number, type=kind, label=descriptor_pb2.FieldDescriptorProto.LABEL_OPTIONAL)
+        state.field.add(name=name, number=number, type=kind, label=optional)
+    command = next(m for m in file.message_type if m.name == "JointCommand")
+    kept = [f for f in command.field if not f.HasField("oneof_index")]
+    del command.field[:], command.oneof_decl[:], command.reserved_range[:], command.reserved_name[:]
+    command.field.extend(kept)
+    for name, number, kind, is_repeated in _EARLIER_COMMAND_FIELDS:
+        command.field.add(name=name, number=number, type=kind, label=repeated if is_repeated else optional)
     pool = descriptor_pool.DescriptorPool()
     pool.Add(file)
     descriptor = pool.FindFileByName(file.name)
@@ -120,12 +138,15 @@ def robot_status_message(seq: int, c: Cycle) -> pb.RobotStatus:
     return msg
 
 
-def command_message(seq: int, c: Cycle) -> pb.JointCommand:
-    msg = pb.JointCommand(state_seq=seq, mode=c.mode.value)
-    if c.mode is Mode.TORQUE:
-        msg.torque.extend(c.command)
+def command_message(seq: int, c: Cycle, earlier: dict[str, type[Message]] | None = None) -> Message:
+    """The cycle's JointCommand; of the earlier contract (a string mode beside repeated fields) when `earlier`."""
+    msg: Any
+    if earlier:
+        msg = earlier["JointCommand"](state_seq=seq, mode=c.mode.value)
+        (msg.torque if c.mode is Mode.TORQUE else msg.velocity).extend(c.command)
     else:
-        msg.velocity.extend(c.command)
+        msg = pb.JointCommand(state_seq=seq)
+        (msg.torque.tau if c.mode is Mode.TORQUE else msg.velocity.u).extend(c.command)
     msg.header.seq, msg.header.stamp = seq, c.t
     return msg
 
@@ -200,10 +221,11 @@ def write_log(
             key, ns = topics.ROBOT_STATUS.key(robot), wall_ns + 1
             sink.write(key, robot_status_message(seq, c).SerializeToString(), topics.attachment(seq, c.t, ns), ns)
         for topic, msg, ns in (
-            (topics.JOINT_COMMAND, command_message(seq, c), wall_ns + ANSWER_NS),
+            (topics.JOINT_COMMAND, command_message(seq, c, earlier), wall_ns + ANSWER_NS),
             (topics.CONTROLLER_STATUS, status_message(seq, c), wall_ns + ANSWER_NS),
         ):
-            sink.write(keys[topic], msg.SerializeToString(), topics.attachment(seq, c.t, ns), ns)
+            own = type(msg) if earlier and topic is topics.JOINT_COMMAND else None
+            sink.write(keys[topic], msg.SerializeToString(), topics.attachment(seq, c.t, ns), ns, own)
         events = [(kind, c.stack, c.stack, detail) for kind, detail in c.events]
         if c.stack != last_stack:  # the applied change, as the controller reports it
             events.append(("stack", c.stack, last_stack, ""))

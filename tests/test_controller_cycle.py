@@ -37,7 +37,7 @@ def run(cycle, q0, n, start=1, integrate=True):
         out = cycle.on_state(state(k, q))
         outs.append(out)
         if integrate:
-            q = q + np.array(out.command.velocity) * DT
+            q = q + np.array(out.command.velocity.u) * DT
     return outs, q
 
 
@@ -45,7 +45,7 @@ def test_start_up_syncs_q_d_to_the_measured_q(setup):
     cycle, _ = setup
     out = cycle.on_state(state(1, DEFAULT_Q0))
     assert out.command.state_seq == 1 and not out.command.hold
-    assert np.allclose(out.command.position, DEFAULT_Q0)
+    assert np.allclose(out.command.velocity.q_d, DEFAULT_Q0)
     assert [e.kind for e in out.events] == ["resync"]
     assert not cycle.on_state(state(2, DEFAULT_Q0)).events
 
@@ -54,8 +54,8 @@ def test_q_d_integrates_u_over_the_state_stamps(setup):
     cycle, handler = setup
     handler.handle(pb.Request(command="stack.set", argument="p1"), 0.0)
     outs, _ = run(cycle, DEFAULT_Q0, 200)
-    u = np.array([o.command.velocity for o in outs])
-    q_d = np.array([o.command.position for o in outs])
+    u = np.array([o.command.velocity.u for o in outs])
+    q_d = np.array([o.command.velocity.q_d for o in outs])
     assert np.abs(u).max() > 1e-3  # it moves
     assert np.allclose(q_d[1:] - q_d[:-1], u[:-1] * DT, atol=1e-12)
 
@@ -87,18 +87,18 @@ def test_nan_state_holds_with_q_d_frozen_then_resumes_without_a_jump(setup):
     cycle, handler = setup
     handler.handle(pb.Request(command="stack.set", argument="p1"), 0.0)
     outs, q = run(cycle, DEFAULT_Q0, 100)
-    q_d = np.array(outs[-1].command.position)
+    q_d = np.array(outs[-1].command.velocity.q_d)
     bad = q.copy()
     bad[3] = np.nan
     held = [cycle.on_state(state(k, bad)) for k in (101, 102)]
     for out in held:
         assert out.command.hold and "non-finite joint state" in out.command.reason
         assert out.status.holding and "non-finite" in out.status.hold_reason
-        assert np.allclose(out.command.position, q_d) and not np.any(out.command.velocity)
+        assert np.allclose(out.command.velocity.q_d, q_d) and not np.any(out.command.velocity.u)
     assert [e.kind for e in held[0].events] == ["hold"] and not held[1].events
     resumed = cycle.on_state(state(103, q))
-    assert not resumed.command.hold and np.allclose(resumed.command.position, q)
-    assert not any(np.isnan(resumed.command.position))
+    assert not resumed.command.hold and np.allclose(resumed.command.velocity.q_d, q)
+    assert not any(np.isnan(resumed.command.velocity.q_d))
 
 
 def test_non_finite_tag_position_holds_until_a_good_one(setup):
@@ -135,8 +135,8 @@ def test_failed_qp_commands_zero_velocity_and_freezes_q_d(setup):
     first = cycle.on_state(state(1, q))
     outs, _ = run(cycle, q, 3, start=2, integrate=False)
     for out in [first, *outs]:
-        assert not np.any(out.command.velocity) and not out.command.hold
-        assert np.allclose(out.command.position, q)
+        assert not np.any(out.command.velocity.u) and not out.command.hold
+        assert np.allclose(out.command.velocity.q_d, q)
     assert controller.qp_failures == 4 and outs[-1].status.qp_failures == 4
     assert "infeasible" in outs[-1].status.qp_status or "violates" in outs[-1].status.qp_status
 
@@ -147,7 +147,7 @@ def test_simulator_hold_keeps_q_d_on_the_measured_q(setup):
     _, q = run(cycle, DEFAULT_Q0, 100)
     moved = q + 0.01  # the robot held somewhere else than where q_d went
     out = cycle.on_state(state(101, moved, holding=True))
-    assert np.allclose(out.command.position, moved) and out.status.holding
+    assert np.allclose(out.command.velocity.q_d, moved) and out.status.holding
     assert [e.kind for e in out.events] == ["resync"]
     assert not cycle.on_state(state(102, moved, holding=True)).events
 
@@ -159,15 +159,15 @@ def test_a_watchdog_hold_is_answered_with_good_commands_from_the_held_q(setup):
     handler.handle(pb.Request(command="stack.set", argument="p1"), 0.0)
     _, q = run(cycle, DEFAULT_Q0, 100)
     late = cycle.on_state(state(101, q, holding=True))
-    assert np.allclose(late.command.position, q) and not late.command.hold
-    assert np.isfinite(late.command.velocity).all()
+    assert np.allclose(late.command.velocity.q_d, q) and not late.command.hold
+    assert np.isfinite(late.command.velocity.u).all()
 
 
 def test_stamp_jump_resyncs(setup):
     cycle, _ = setup
     run(cycle, DEFAULT_Q0, 10)
     out = cycle.on_state(state(2, DEFAULT_Q0 + 0.02))  # the simulator restarted
-    assert [e.kind for e in out.events] == ["resync"] and np.allclose(out.command.position, DEFAULT_Q0 + 0.02)
+    assert [e.kind for e in out.events] == ["resync"] and np.allclose(out.command.velocity.q_d, DEFAULT_Q0 + 0.02)
 
 
 def test_a_stale_tag_reports_the_vision_task_suspended_while_it_blends_out(setup):

@@ -37,8 +37,8 @@ def test_at_rest_with_no_task_the_command_is_zero_on_top_of_gravity(setup):
     cycle, _, robot = setup
     out = cycle.on_state(robot.joint_state())
     cmd, status = out.command, out.status
-    assert cmd.mode == "torque" and len(cmd.torque) == 7 and not cmd.velocity and not cmd.position
-    np.testing.assert_allclose(cmd.torque, 0.0, atol=1e-6)  # tau = g(q): the robot adds g itself
+    assert cmd.WhichOneof("command") == "torque" and len(cmd.torque.tau) == 7
+    np.testing.assert_allclose(cmd.torque.tau, 0.0, atol=1e-6)  # tau = g(q): the robot adds g itself
     np.testing.assert_allclose(status.torque, robot.physics.gravity(), atol=1e-3)  # pinocchio's g = MuJoCo's
     assert status.mode == "torque"
     np.testing.assert_array_equal(status.torque_limit, iiwa.TORQUE_LIMITS)

@@ -120,13 +120,13 @@ def test_controller_killed_the_simulator_holds_then_a_restart_resumes_without_a_
     ].output()[-2000:]
     first = cap.commands[n_cmd][1]
     state = next(m for _, m in cap.states if m.header.seq == first.state_seq)
-    assert np.allclose(first.position, state.position, atol=1e-9)  # q_d re-synchronised before commanding
+    assert np.allclose(first.velocity.q_d, state.position, atol=1e-9)  # q_d re-synchronised before commanding
     assert np.allclose(state.position, q_held, atol=2e-3)
     # the controller never re-arms the simulator (only an operator may): its good commands cleared the hold
     assert not any(e.kind == "rearm" for _, e in cap.events[n_events:])
     # the tasks were not reinstalled (a new controller starts empty): it holds position, it does not jump
     wait_for(lambda: False, 1.0, cap)
-    q_d = np.array([list(m.position) for _, m in cap.commands[n_cmd:]])
+    q_d = np.array([list(m.velocity.q_d) for _, m in cap.commands[n_cmd:]])
     # q_d follows the measured q while the simulator still holds (the hold creeps by ~1e-7 rad per cycle),
     # then stays put: no jump anywhere (a jump would be the mrad-sized gap between stale q_d and q).
     assert np.abs(np.diff(q_d, axis=0)).max() < 1e-5 and np.abs(q_d[-1] - q_held).max() < 2e-3

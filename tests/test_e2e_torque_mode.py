@@ -133,7 +133,7 @@ def test_killing_the_controller_in_a_torque_run_holds_the_arm_and_its_speeds_dec
     procs["controller"].kill()
     assert wait_for(lambda: capture.states[-1][1].holding, 5, capture), "the simulator did not hold"
     last_cmd = capture.commands[-1][1]
-    assert last_cmd.mode == "torque" and len(last_cmd.torque) == 7
+    assert last_cmd.WhichOneof("command") == "torque" and len(last_cmd.torque.tau) == 7
     first_hold = next(m for _, m in capture.states if m.holding and m.header.seq > last_cmd.state_seq)
     held_after = (first_hold.header.seq - last_cmd.state_seq) * CYCLE_S
     assert held_after <= (WATCHDOG_CYCLES + 1) * CYCLE_S, f"held {held_after * 1e3:.0f} ms after the last command"

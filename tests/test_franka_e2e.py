@@ -222,7 +222,7 @@ def test_controller_killed_the_driver_holds_within_the_watchdog_and_brakes(syste
 def _command(cap: Capture, **fields) -> None:
     """A JointCommand answering the latest state, published as the controller would."""
     seq = cap.states[-1].header.seq
-    msg = pb.JointCommand(state_seq=seq, mode="velocity", **fields)
+    msg = pb.JointCommand(state_seq=seq, **fields)
     msg.header.seq = 10**6 + seq
     cap.session.put(topics.JOINT_COMMAND.key(ROBOT), msg.SerializeToString())
 
@@ -232,10 +232,10 @@ def test_bad_commands_are_refused_and_the_driver_keeps_holding(system):
     wait_for(lambda: False, 0.5, cap)
     rejected = _status(cap).counters["rejected_commands"]
     q = list(cap.states[-1].position)
-    _command(cap, velocity=[float("nan")] * 7, position=q)
+    _command(cap, velocity=pb.VelocityCommand(u=[float("nan")] * 7, q_d=q))
     wait_for(lambda: False, 0.3, cap)
     too_fast = [0.0] * 6 + [float(fr3.VELOCITY_LIMITS[6]) + 1.0]
-    _command(cap, velocity=too_fast, position=q)
+    _command(cap, velocity=pb.VelocityCommand(u=too_fast, q_d=q))
     assert wait_for(lambda: _status(cap).counters["rejected_commands"] >= rejected + 2, 5, cap), _status(cap)
     assert cap.states[-1].holding and system.driver.popen.poll() is None
     assert np.abs(cap.states[-1].velocity).max() < 0.01

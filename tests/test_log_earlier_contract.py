@@ -49,6 +49,8 @@ def test_the_earlier_log_has_the_earlier_schema(logs: dict[str, Path], capsys: p
     first = json.loads(_esb(capsys, "log", "cat", str(logs["earlier"]), "--topic", "joint_state", "--limit", "1"))
     text = json.dumps(first)
     assert '"lockstep": true' in text and '"mode": "velocity"' in text  # the test's premise: the earlier schema
+    command = _esb(capsys, "log", "cat", str(logs["earlier"]), "--topic", "joint_command", "--limit", "1")
+    assert '"mode": "velocity"' in command and '"velocity": [0.01' in command  # a repeated u, not the oneof
     for contract, robot_status in (("earlier", False), ("narrow", True)):
         info = json.loads(_esb(capsys, "log", "info", str(logs[contract]), "--json"))
         assert ("esb/iiwa/robot/status" in info["topics"]) is robot_status
@@ -63,6 +65,8 @@ def test_info_tells_the_hold_and_its_reason(
     holds = info["cycles"]["holds"]
     assert len(holds) == 1 and holds[0]["reason"] == HOLD_REASON and holds[0]["t"] == pytest.approx(0.9, abs=0.01)
     assert HOLD_REASON in _esb(capsys, "log", "info", str(logs[contract]))
+    commands = [(s["commands"], s["command_max_abs"]) for s in info["segments"]]
+    assert commands[-1][0] > 400 and commands[-1][1] == pytest.approx([0.01] * 7)  # u, read from either schema
 
 
 @pytest.mark.parametrize("contract", CONTRACTS)

@@ -14,7 +14,7 @@ CONTROLLER_LIMITS = np.deg2rad([165, 115, 165, 115, 165, 115, 165])  # the paper
 def command(state_seq=10, u=None, q_d=None, hold=False):
     u = np.zeros(7) if u is None else u
     q_d = np.zeros(7) if q_d is None else q_d
-    return pb.JointCommand(state_seq=state_seq, velocity=list(u), position=list(q_d), hold=hold)
+    return pb.JointCommand(state_seq=state_seq, velocity=pb.VelocityCommand(u=list(u), q_d=list(q_d)), hold=hold)
 
 
 def test_the_limits_are_the_robot_description_s():
@@ -96,7 +96,7 @@ def test_fresh_commands_pass(latest, in_force):
 
 
 def test_a_fresh_hold_request_needs_no_valid_motion():
-    msg = pb.JointCommand(state_seq=10, velocity=[float("nan")], hold=True)
+    msg = pb.JointCommand(state_seq=10, velocity=pb.VelocityCommand(u=[float("nan")]), hold=True)
     assert command_problem(msg, 10, 5) is None
 
 
@@ -110,5 +110,5 @@ def test_a_fresh_hold_request_needs_no_valid_motion():
     ],
 )
 def test_malformed_commands_are_refused(u, q_d, reason):
-    msg = pb.JointCommand(state_seq=10, velocity=u, position=q_d)
+    msg = pb.JointCommand(state_seq=10, velocity=pb.VelocityCommand(u=u, q_d=q_d))
     assert reason in command_problem(msg, 10, 5)

@@ -82,7 +82,7 @@ def test_commands_the_controller_sends_move_the_robot_exactly_as_eq_55(monkeypat
         out = []
         for k in range(300):
             q_d = q_d + u * np.cos(k / 50) * CYCLE_S
-            cmd = pb.JointCommand(state_seq=robot.seq, velocity=u * np.cos(k / 50), position=q_d)
+            cmd = pb.JointCommand(state_seq=robot.seq, velocity=pb.VelocityCommand(u=u * np.cos(k / 50), q_d=q_d))
             robot.cycle(cmd)
             out.append(robot.joint_state().SerializeToString())
         assert robot.physics.guard_steps == 0

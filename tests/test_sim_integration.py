@@ -75,7 +75,8 @@ class Client:
         u = np.broadcast_to(np.asarray(u, dtype=float), (7,))
         self.send(
             pb.JointCommand(
-                state_seq=state.header.seq, velocity=u, position=np.array(state.position_desired) + u * 0.003
+                state_seq=state.header.seq,
+                velocity=pb.VelocityCommand(u=u, q_d=np.array(state.position_desired) + u * 0.003),
             ),
             state.header.stamp,
         )
@@ -260,7 +261,7 @@ def test_the_testers_commands_are_rejected_and_never_move_the_robot_past_its_lim
     for _ in range(200):
         q_d = np.array(state.position)
         q_d[[1, 3]] = 2.6
-        c.send(pb.JointCommand(state_seq=state.header.seq, velocity=[3.0] * 7, position=q_d))
+        c.send(pb.JointCommand(state_seq=state.header.seq, velocity=pb.VelocityCommand(u=[3.0] * 7, q_d=q_d)))
         state = c.next_state()
         assert state is not None
         seen.append(state)
@@ -288,11 +289,11 @@ def test_a_single_bad_command_never_needs_an_operator(client, kind):
     state = c.latest_state()
     seq, q_d = state.header.seq, list(state.position_desired)
     bad = {
-        "nan": pb.JointCommand(state_seq=seq, velocity=[float("nan")] * 7, position=q_d),
-        "wrong_length": pb.JointCommand(state_seq=seq, velocity=[0.0] * 6, position=q_d),
-        "future_state": pb.JointCommand(state_seq=2**63, velocity=[0.0] * 7, position=q_d),
-        "stale": pb.JointCommand(state_seq=seq - 2 * WATCHDOG, velocity=[0.0] * 7, position=q_d),
-        "beyond_limit": pb.JointCommand(state_seq=seq, velocity=[0.0] * 7, position=[2.6] * 7),
+        "nan": pb.JointCommand(state_seq=seq, velocity=pb.VelocityCommand(u=[float("nan")] * 7, q_d=q_d)),
+        "wrong_length": pb.JointCommand(state_seq=seq, velocity=pb.VelocityCommand(u=[0.0] * 6, q_d=q_d)),
+        "future_state": pb.JointCommand(state_seq=2**63, velocity=pb.VelocityCommand(u=[0.0] * 7, q_d=q_d)),
+        "stale": pb.JointCommand(state_seq=seq - 2 * WATCHDOG, velocity=pb.VelocityCommand(u=[0.0] * 7, q_d=q_d)),
+        "beyond_limit": pb.JointCommand(state_seq=seq, velocity=pb.VelocityCommand(u=[0.0] * 7, q_d=[2.6] * 7)),
         "hold": pb.JointCommand(state_seq=seq, hold=True, reason="test"),
     }[kind]
     c.send(bad)
@@ -317,7 +318,11 @@ def test_a_setpoint_just_inside_the_limits_at_full_speed_stops_the_robot_short_o
     seen = []
     sign = np.array([1.0, 1.0, -1.0, -1.0, 1.0, 1.0, -1.0])
     for _ in range(700):
-        c.send(pb.JointCommand(state_seq=state.header.seq, velocity=0.999 * V * sign, position=(L - 1e-4) * sign))
+        c.send(
+            pb.JointCommand(
+                state_seq=state.header.seq, velocity=pb.VelocityCommand(u=0.999 * V * sign, q_d=(L - 1e-4) * sign)
+            )
+        )
         state = c.next_state()
         assert state is not None and not state.holding
         seen.append(state)

@@ -28,7 +28,7 @@ def run_velocity_command(robot: SimulatedRobot, u: np.ndarray, cycles: int) -> l
     for _ in range(cycles):
         state = robot.joint_state()
         q_d = q_d + u * CYCLE_S
-        cmd = pb.JointCommand(state_seq=state.header.seq, velocity=u, position=q_d)
+        cmd = pb.JointCommand(state_seq=state.header.seq, velocity=pb.VelocityCommand(u=u, q_d=q_d))
         cmd.header.seq = state.header.seq
         robot.cycle(cmd)
         states.append(robot.joint_state())
@@ -54,7 +54,7 @@ def test_stopping_commands_holds_in_place():
     for _ in range(6):
         robot.cycle(None)
     held = robot.joint_state()
-    assert held.holding and "no fresh command" in held.hold_reason
+    assert held.holding and "no fresh command" in robot.robot_status(camera_every=0).hold_reason
     for _ in range(600):
         robot.cycle(None)
     final = robot.joint_state()
@@ -84,7 +84,7 @@ def test_the_testers_commands_are_refused_and_the_robot_stays_in_its_limits(u_jo
         q_d[[1, 3]] = 2.6
         u = np.zeros(7)
         u[list(u_joints)] = 3.0
-        cmd = pb.JointCommand(state_seq=state.header.seq, velocity=u, position=q_d)
+        cmd = pb.JointCommand(state_seq=state.header.seq, velocity=pb.VelocityCommand(u=u, q_d=q_d))
         cmd.header.seq = state.header.seq
         robot.cycle(cmd)
         s = robot.joint_state()

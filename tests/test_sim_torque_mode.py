@@ -17,14 +17,14 @@ L, V, T = iiwa.POSITION_LIMITS, iiwa.VELOCITY_LIMITS, iiwa.TORQUE_LIMITS
 Q0 = np.linspace(-0.3, 0.3, 7)
 
 
-def torque_command(state_seq: int, tau, seq: int = 1, mode: str = "torque") -> pb.JointCommand:
-    msg = pb.JointCommand(state_seq=state_seq, torque=list(np.broadcast_to(tau, 7)), mode=mode)
+def torque_command(state_seq: int, tau, seq: int = 1) -> pb.JointCommand:
+    msg = pb.JointCommand(state_seq=state_seq, torque=pb.TorqueCommand(tau=list(np.broadcast_to(tau, 7))))
     msg.header.seq = seq
     return msg
 
 
-def velocity_command(state_seq: int, seq: int = 1, mode: str = "") -> pb.JointCommand:
-    msg = pb.JointCommand(state_seq=state_seq, velocity=[0.1] * 7, position=[0.2] * 7, mode=mode)
+def velocity_command(state_seq: int, seq: int = 1) -> pb.JointCommand:
+    msg = pb.JointCommand(state_seq=state_seq, velocity=pb.VelocityCommand(u=[0.1] * 7, q_d=[0.2] * 7))
     msg.header.seq = seq
     return msg
 
@@ -41,13 +41,12 @@ def test_a_torque_command_runs_the_torque_robot_and_carries_its_torque():
     "robot_mode, cmd, carried",
     [
         (Mode.VELOCITY, torque_command(1, 1.0), "torque"),
-        (Mode.TORQUE, velocity_command(1, mode="velocity"), "velocity"),
-        (Mode.TORQUE, velocity_command(1), "velocity"),  # no mode: a command from before torque mode
+        (Mode.TORQUE, velocity_command(1), "velocity"),
     ],
 )
 def test_a_command_of_the_other_mode_is_refused_counted_and_the_robot_holds(robot_mode, cmd, carried):
     wd = Watchdog(Q0, mode=robot_mode)
-    wd.step(1, Q0, pb.JointCommand(state_seq=1, mode=robot_mode.value, **_good(robot_mode)))
+    wd.step(1, Q0, pb.JointCommand(state_seq=1, **_good(robot_mode)))
     assert wd.state is WatchdogState.RUNNING
     cmd.state_seq, cmd.header.seq = 2, 2
     q = Q0 + 0.01
@@ -57,14 +56,14 @@ def test_a_command_of_the_other_mode_is_refused_counted_and_the_robot_holds(robo
     assert f"command in {carried} mode refused: the robot runs in {robot_mode.value} mode" in wd.hold_reason
     assert setpoint.torque is None and np.array_equal(setpoint.q_d, q) and not setpoint.u.any()  # damped hold at q
     # a good command of the robot's mode ends the hold
-    setpoint = wd.step(3, q, pb.JointCommand(state_seq=3, mode=robot_mode.value, **_good(robot_mode)))
+    setpoint = wd.step(3, q, pb.JointCommand(state_seq=3, **_good(robot_mode)))
     assert wd.state is WatchdogState.RUNNING
 
 
 def _good(mode: Mode) -> dict:
     if mode is Mode.TORQUE:
-        return {"torque": [0.0] * 7}
-    return {"velocity": [0.0] * 7, "position": list(Q0)}
+        return {"torque": pb.TorqueCommand(tau=[0.0] * 7)}
+    return {"velocity": pb.VelocityCommand(u=[0.0] * 7, q_d=list(Q0))}
 
 
 @pytest.mark.parametrize(
@@ -79,8 +78,8 @@ def test_bad_torque_commands_are_rejected_and_dropped(tau, reason):
     wd = Watchdog(Q0, mode=Mode.TORQUE)
     wd.step(1, Q0, torque_command(1, 0.5))
     msg = torque_command(2, 0.0, seq=2)
-    del msg.torque[:]
-    msg.torque.extend(tau)
+    del msg.torque.tau[:]
+    msg.torque.tau.extend(tau)
     setpoint = wd.step(2, Q0, msg)
     assert wd.rejected_commands == 1 and wd.wrong_mode_commands == 0 and reason in wd.last_rejection
     np.testing.assert_array_equal(setpoint.torque, np.full(7, 0.5))  # the command in force stays

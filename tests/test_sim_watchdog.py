@@ -11,7 +11,7 @@ Q0 = np.linspace(-0.3, 0.3, 7)
 
 
 def command(state_seq: int, u=0.1, q=0.2, seq: int = 1, hold: bool = False, n: int = 7) -> pb.JointCommand:
-    msg = pb.JointCommand(state_seq=state_seq, velocity=[u] * n, position=[q] * n, hold=hold)
+    msg = pb.JointCommand(state_seq=state_seq, velocity=pb.VelocityCommand(u=[u] * n, q_d=[q] * n), hold=hold)
     msg.header.seq = seq
     return msg
 
@@ -136,7 +136,7 @@ def test_rejected_commands_lead_at_most_to_the_watchdog_hold_which_says_why_and_
     wd.step(1, Q0, command(1))
     for cycle in range(2, 10):  # every state answered, every answer refused
         bad = command(cycle, seq=cycle)
-        bad.position[1] = 2.6
+        bad.velocity.q_d[1] = 2.6
         wd.step(cycle, Q0, bad)
         assert wd.holding == (cycle >= 4)  # the good command answered state 1: in force for cycles 2 and 3
     assert wd.rejected_commands == 8 and wd.holds == 1

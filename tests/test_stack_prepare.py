@@ -79,7 +79,7 @@ def _run(mode: Mode, controller_type: str, prepare: bool, counter: SetUpCounter 
         out = cycle.on_state(state)
         if counter is not None:
             counter.counting = False
-        commands.append([*out.command.velocity, *out.command.torque])
+        commands.append([*out.command.velocity.u, *out.command.torque.tau])
         robot.cycle(out.command)
         for _ in range(STEPS_PER_IDLE if prepare else 0):
             controller.prepare_step()

@@ -117,7 +117,9 @@ def _forge(folder: Path, endpoint: str) -> dict:
         state_pub = declare_publisher(session, topics.JOINT_STATE, topics.JOINT_STATE.key())
         time.sleep(0.5)
         for seq in range(1, 31):
-            command_pub.put(pb.JointCommand(velocity=[0.0] * 7, hold=True, reason=FORGED).SerializeToString())
+            command_pub.put(
+                pb.JointCommand(velocity=pb.VelocityCommand(u=[0.0] * 7), hold=True, reason=FORGED).SerializeToString()
+            )
             state_pub.put(
                 pb.JointState(
                     header=pb.Header(seq=10**9 + seq), position=[0.5] * 7, holding=True, names=[FORGED] * 7

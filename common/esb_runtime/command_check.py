@@ -105,12 +105,10 @@ def command_problem(
     n = len(limits.names)
     if torque:
         return _torque_problem(command, limits)
-    if len(command.velocity) != n or len(command.position) != n:
-        return (
-            f"invalid command: {len(command.velocity)} velocities and {len(command.position)} positions, "
-            f"expected {n} each"
-        )
-    values = np.array([*command.position, *command.velocity], dtype=float)
+    u, q_d = command.velocity.u, command.velocity.q_d
+    if len(u) != n or len(q_d) != n:
+        return f"invalid command: {len(u)} velocities and {len(q_d)} positions, expected {n} each"
+    values = np.array([*q_d, *u], dtype=float)
     values[:n] -= limits.middle
     if (np.abs(values) <= limits.both).all():  # the common case, in four calls: NaN compares False, so it fails
         return None
@@ -123,7 +121,7 @@ def command_problem(
 
 
 def _torque_problem(command: pb.JointCommand, limits: CommandLimits) -> str | None:
-    tau = np.array([*command.torque], dtype=float)
+    tau = np.array([*command.torque.tau], dtype=float)
     n = len(limits.torque)
     if tau.size != n:
         return f"invalid torque command: {tau.size} torques, expected {n}"

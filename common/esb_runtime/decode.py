@@ -14,7 +14,7 @@ with a short ``reason`` (the counter's name) and a one-line ``detail``; nothing 
 What is left to the consumers is domain logic, not decoding: the robot's command check
 (esb_runtime.command_check: NaN or inf in u and q_d, wrong lengths, limits, stale state_seq) refuses a
 command as the robot would and counts it as rejected_commands, so joint_command's validator only checks
-its header and mode here; the camera image's encoding and size against the calibration, and whether the
+its header here; the camera image's encoding and size against the calibration, and whether the
 calibration's K and D make a camera, are vision's (esb_vision.frames, counted as dropped.<topic>.unusable).
 The recorder records every payload's raw bytes; only its image compression (esb_recorder.images) interprets
 one, through receive(), and keeps a rejected image as it was sent.
@@ -29,7 +29,6 @@ from typing import Any, TypeVar
 from google.protobuf.message import Message
 
 from esb_runtime import topics
-from esb_runtime.modes import MODES
 from esb_runtime.msgs import esb_pb2 as pb
 
 MAX_STAMP_S = 1e9  # [s] of simulation time: a stamp beyond (~31 years) is not a simulation's
@@ -123,10 +122,9 @@ def _robot_status(msg: pb.RobotStatus, joints: int | None) -> None:
 
 
 def _joint_command(msg: pb.JointCommand, joints: int | None) -> None:
-    # u, q_d and torque are the robot's command check (esb_runtime.command_check): see the module docstring
-    name = topics.JOINT_COMMAND.name
-    _header(name, msg.header)
-    _known(name, "mode", msg.mode, ("", *MODES))
+    # u, q_d and tau are the robot's command check (esb_runtime.command_check), the mode (which of the oneof's
+    # fields is set, if any) its watchdog's: see the module docstring
+    _header(topics.JOINT_COMMAND.name, msg.header)
 
 
 def _tag(topic: topics.Topic[pb.TagDetection]) -> Validator:

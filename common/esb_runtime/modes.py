@@ -10,9 +10,12 @@ from __future__ import annotations
 
 from enum import StrEnum
 
+from esb_runtime.msgs import esb_pb2 as pb
+
 
 class Mode(StrEnum):
-    """A joint interface mode; the value is what JointState.mode, JointCommand.mode and the CLI carry."""
+    """A joint interface mode; the value is what robots[].mode and the CLI say, and the name of the JointCommand
+    oneof's field that carries a command of this mode."""
 
     VELOCITY = "velocity"
     TORQUE = "torque"
@@ -29,11 +32,8 @@ def parse_mode(value: str) -> Mode:
         raise ValueError(f"unknown mode {value!r}: use one of {', '.join(MODES)}") from None
 
 
-def command_mode(value: str) -> Mode | None:
-    """The mode a JointCommand carries: "" is velocity (commands from before torque mode), None if unknown."""
-    if not value:
-        return Mode.VELOCITY
-    try:
-        return Mode(value)
-    except ValueError:
-        return None
+def command_mode(command: pb.JointCommand) -> Mode | None:
+    """The mode of the command a JointCommand carries (the field set of its oneof, named as the mode); None when
+    it carries none (a hold may)."""
+    kind = command.WhichOneof("command")
+    return Mode(kind) if kind else None

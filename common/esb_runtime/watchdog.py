@@ -152,14 +152,14 @@ class Watchdog:
             self.ignored_commands += 1
             return
         torque = self.mode is Mode.TORQUE
-        carried = command_mode(command.mode)
+        carried = command_mode(command)
         # checked by the rules of the mode it carries: a fresh, well-formed command of the other mode is the
         # configuration error; a stale or malformed one is only rejected
         problem = command_problem(
             command, cycle, self.timeout_cycles, self._last_fresh_cycle, self.limits, carried is Mode.TORQUE
         )
         if carried is None and not command.hold:
-            problem = problem or f"command in unknown mode {command.mode!r}: use velocity or torque"
+            problem = problem or "command carries neither a velocity nor a torque command (only a hold may)"
         elif problem is None and not command.hold and carried is not None and carried is not self.mode:
             self.wrong_mode_commands += 1
             problem = (
@@ -183,11 +183,11 @@ class Watchdog:
         # [*field]: numpy reads a protobuf repeated field through its array protocol, several times slower
         if torque:
             self.setpoint = Setpoint(
-                np.zeros_like(q), np.array(q, dtype=float), np.array([*command.torque], dtype=float)
+                np.zeros_like(q), np.array(q, dtype=float), np.array([*command.torque.tau], dtype=float)
             )
         else:
             self.setpoint = Setpoint(
-                np.array([*command.velocity], dtype=float), np.array([*command.position], dtype=float)
+                np.array([*command.velocity.u], dtype=float), np.array([*command.velocity.q_d], dtype=float)
             )
 
     def _hold(self, q: np.ndarray, state: WatchdogState, reason: str) -> None:

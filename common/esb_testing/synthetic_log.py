@@ -60,11 +60,9 @@ class SyntheticRun:
         return msg
 
     def command(self, seq: int, t: float) -> pb.JointCommand:
-        msg = pb.JointCommand(
-            state_seq=seq,
-            velocity=[0.15 * math.cos(0.5 * t + j) for j in range(7)],
-            position=[0.3 * math.sin(0.5 * t + j) + 1e-3 for j in range(7)],
-        )
+        u = [0.15 * math.cos(0.5 * t + j) for j in range(7)]
+        q_d = [0.3 * math.sin(0.5 * t + j) + 1e-3 for j in range(7)]
+        msg = pb.JointCommand(state_seq=seq, velocity=pb.VelocityCommand(u=u, q_d=q_d))
         msg.header.seq, msg.header.stamp = seq, t
         return msg
 

@@ -72,25 +72,35 @@ class RobotStatus(_message.Message):
     camera_every: int
     def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., mode: _Optional[_Union[JointMode, str]] = ..., lockstep: _Optional[bool] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., state: _Optional[str] = ..., wrong_mode_commands: _Optional[int] = ..., rejected_commands: _Optional[int] = ..., camera_every: _Optional[int] = ...) -> None: ...
 
+class VelocityCommand(_message.Message):
+    __slots__ = ("u", "q_d")
+    U_FIELD_NUMBER: _ClassVar[int]
+    Q_D_FIELD_NUMBER: _ClassVar[int]
+    u: _containers.RepeatedScalarFieldContainer[float]
+    q_d: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, u: _Optional[_Iterable[float]] = ..., q_d: _Optional[_Iterable[float]] = ...) -> None: ...
+
+class TorqueCommand(_message.Message):
+    __slots__ = ("tau",)
+    TAU_FIELD_NUMBER: _ClassVar[int]
+    tau: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, tau: _Optional[_Iterable[float]] = ...) -> None: ...
+
 class JointCommand(_message.Message):
-    __slots__ = ("header", "state_seq", "velocity", "position", "hold", "reason", "mode", "torque")
+    __slots__ = ("header", "state_seq", "hold", "reason", "velocity", "torque")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     STATE_SEQ_FIELD_NUMBER: _ClassVar[int]
-    VELOCITY_FIELD_NUMBER: _ClassVar[int]
-    POSITION_FIELD_NUMBER: _ClassVar[int]
     HOLD_FIELD_NUMBER: _ClassVar[int]
     REASON_FIELD_NUMBER: _ClassVar[int]
-    MODE_FIELD_NUMBER: _ClassVar[int]
+    VELOCITY_FIELD_NUMBER: _ClassVar[int]
     TORQUE_FIELD_NUMBER: _ClassVar[int]
     header: Header
     state_seq: int
-    velocity: _containers.RepeatedScalarFieldContainer[float]
-    position: _containers.RepeatedScalarFieldContainer[float]
     hold: bool
     reason: str
-    mode: str
-    torque: _containers.RepeatedScalarFieldContainer[float]
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., state_seq: _Optional[int] = ..., velocity: _Optional[_Iterable[float]] = ..., position: _Optional[_Iterable[float]] = ..., hold: _Optional[bool] = ..., reason: _Optional[str] = ..., mode: _Optional[str] = ..., torque: _Optional[_Iterable[float]] = ...) -> None: ...
+    velocity: VelocityCommand
+    torque: TorqueCommand
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., state_seq: _Optional[int] = ..., hold: _Optional[bool] = ..., reason: _Optional[str] = ..., velocity: _Optional[_Union[VelocityCommand, _Mapping]] = ..., torque: _Optional[_Union[TorqueCommand, _Mapping]] = ...) -> None: ...
 
 class TagDetection(_message.Message):
     __slots__ = ("header", "visible", "tag_id", "position", "bearing", "orientation", "image_seq", "latency_ms", "reprojection_error_px", "source")

@@ -244,15 +244,15 @@ class ControlCycle:
         """The command answering `state`: u [rad/s] and q_d in velocity mode, torque (tau - g) [Nm] in torque
         mode; a hold carries neither in torque mode."""
         self._seq += 1
-        cmd = pb.JointCommand(state_seq=state.header.seq, hold=hold, reason=reason, mode=self.mode.value)
+        cmd = pb.JointCommand(state_seq=state.header.seq, hold=hold, reason=reason)
         cmd.header.seq = self._seq
         cmd.header.stamp = state.header.stamp
         if torque is not None:
-            cmd.torque.extend(torque.tolist())
+            cmd.torque.tau.extend(torque.tolist())
         if u is not None:
-            cmd.velocity.extend(u.tolist())
+            cmd.velocity.u.extend(u.tolist())
             if self.q_d is not None:
-                cmd.position.extend(self.q_d.tolist())
+                cmd.velocity.q_d.extend(self.q_d.tolist())
         return cmd
 
     def _status_base(self, state: pb.JointState, cmd: pb.JointCommand) -> pb.ControllerStatus:
@@ -267,8 +267,8 @@ class ControlCycle:
         status.header.seq = cmd.header.seq
         status.header.stamp = state.header.stamp
         status.mode = self.mode.value
-        status.velocity.extend(cmd.velocity)
-        status.position_desired.extend(cmd.position)
+        status.velocity.extend(cmd.velocity.u)
+        status.position_desired.extend(cmd.velocity.q_d)
         return status
 
     def _fill_torque(self, status: pb.ControllerStatus, step: ControlStep) -> None:

@@ -1,5 +1,7 @@
-"""Reading logs of either wire contract: the narrow one (esb.RobotStatus beside a lean esb.JointState) and the
-one before it (hold_reason, lockstep, mode and wrong_mode_commands on every JointState).
+"""Reading logs of either wire contract: the narrow one (esb.RobotStatus beside a lean esb.JointState; a
+JointCommand's command a oneof of velocity or torque) and the one before it (hold_reason, lockstep, mode and
+wrong_mode_commands on every JointState; a JointCommand's repeated velocity, position and torque keyed by a string
+mode).
 
 The `esb log` commands decode each message with the schema stored in its file (esb_supervisor.logs.read), so a
 log of the earlier contract gives messages that still have those fields; these helpers read a field where the
@@ -50,3 +52,17 @@ def state_hold_reason(msg: Any, reasons: HoldReasons) -> str:
     if not msg.holding:
         return ""
     return field(msg, "hold_reason", "") or reasons.at(msg.header.seq)
+
+
+def command_values(msg: Any) -> tuple[str, tuple[float, ...]]:
+    """(mode, values) of a JointCommand of either contract: u [rad/s] in velocity mode, tau - g(q) [Nm] in torque
+    mode; ("", ()) for a command that carries none (a hold may)."""
+    if has_field(msg, "mode"):  # the earlier contract: "" was velocity (before torque mode)
+        mode = msg.mode or "velocity"
+        return mode, tuple(msg.torque if mode == "torque" else msg.velocity)
+    kind = msg.WhichOneof("command")
+    if kind == "torque":
+        return kind, tuple(msg.torque.tau)
+    if kind == "velocity":
+        return kind, tuple(msg.velocity.u)
+    return "", ()

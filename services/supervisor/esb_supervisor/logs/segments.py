@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from esb_runtime.modes import Mode
+from esb_supervisor.logs.contract import command_values
 from esb_supervisor.logs.read import LogFile, LoggedMessage
 
 JOINT_STATE = "esb.JointState"
@@ -117,8 +118,7 @@ class SegmentInputs:
             )
             self.flagged_safety.update(t.name for t in msg.tasks if t.safety)
         elif m.schema == JOINT_COMMAND:
-            values = msg.torque if mode_of(msg.mode) == Mode.TORQUE.value else msg.velocity
-            self.commands.append(CommandRow(msg.header.stamp, tuple(values)))
+            self.commands.append(CommandRow(msg.header.stamp, command_values(msg)[1]))
         elif m.schema == CONTROLLER_EVENT and msg.kind in ("task_added", "task_removed"):
             self.requested_tasks.add(_event_task_name(msg.kind, msg.detail))
         elif m.schema == JOINT_STATE and not self.joints:
