@@ -48,7 +48,7 @@ from esb_core.torque import TorqueConfig, rk4_step, torque_controller
 from esb_robots import scenario_path
 from esb_robots.catalog import SHIPPED, load_arm
 from esb_runtime.modes import Mode
-from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import make_request
 from esb_runtime.topics import CYCLE_S
 from esb_simulator.robot import SimulatedRobot
 from esb_simulator.service import SimulatorConfig
@@ -176,7 +176,7 @@ def live(arm_name: str, mode: Mode, solver: str, cycles: int) -> dict:
     failures_at_start = 0
     while len(step_us) < cycles:
         for change in player.due(robot.physics.time):
-            reply, _ = requests.handle(pb.Request(command="stack.set", argument=change.stack), robot.physics.time)
+            reply, _ = requests.handle(make_request("stack.set", change.stack), robot.physics.time)
             if not reply.ok:
                 raise SystemExit(f"stack.set {change.stack}: {reply.error}")
             if change.stack == LIVE_STACK:

@@ -37,6 +37,7 @@ from esb_robots.iiwa7 import DEFAULT_Q0
 from esb_robots.mujoco_scene import scene_model
 from esb_runtime import realtime
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import make_request
 from esb_supervisor.scenario import SCENARIO_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -55,9 +56,7 @@ def _cycle() -> ControlCycle:
     assert isinstance(look_at, LookAtTask), f"paper_short's v is a {type(look_at).__name__}"
     look_at.target = trajectory_from_spec(data.site("tag").xpos.tolist(), "v")  # no vision here
     cycle = ControlCycle(controller, config)
-    RequestHandler(controller, config.vision_max_age).handle(
-        pb.Request(command="stack.set", argument="p1 < z3 < v"), 0.0
-    )
+    RequestHandler(controller, config.vision_max_age).handle(make_request("stack.set", "p1 < z3 < v"), 0.0)
     return cycle
 
 

@@ -57,6 +57,7 @@ from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from esb_robots import iiwa7
 from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import command_name, make_request
 from esb_runtime.session import SessionConfig, declare_publisher, open_session
 from esb_supervisor import client, secure
 
@@ -382,7 +383,7 @@ def sample_messages(rng: random.Random) -> dict[str, bytes]:
         "camera/image": image.SerializeToString(),
         "camera/calibration": calib.SerializeToString(),
         "status": pb.ServiceStatus(header=header, service="x", state="running").SerializeToString(),
-        "request": pb.Request(command="task.list").SerializeToString(),
+        "request": make_request("task.list").SerializeToString(),
     }
 
 
@@ -545,12 +546,12 @@ def _is_meaningful_request(payload: bytes) -> bool:
         r = pb.Request.FromString(payload)
     except Exception:
         return False
-    return r.command in ("stack.set", "task.add", "task.remove", "hold", "rearm")
+    return command_name(r) in ("stack.set", "task.add", "task.remove", "hold", "rearm")
 
 
 def _command_of(payload: bytes) -> str:
     try:
-        return repr(pb.Request.FromString(payload).command)[:40]
+        return repr(command_name(pb.Request.FromString(payload)))[:40]
     except Exception:
         return "(not an esb.Request)"
 
@@ -720,6 +721,32 @@ def invalid_requests() -> list[tuple[str, str, str]]:
     ]
 
 
+def invalid_typed_requests() -> list[tuple[str, pb.Request]]:
+    """(what, request): typed requests the controller must refuse, sent as they are (invalid_requests' arguments
+    are refused by the client's make_request before they are sent, most of them; these reach the controller)."""
+    deep = '{"target": ' + _deep(2000) + "}"
+    return [
+        ("no command", pb.Request()),
+        ("stack.set at NaN", pb.Request(stack_set=pb.StackSet(stack="p1 < v", at=float("nan")))),
+        ("stack.set at 1e300", pb.Request(stack_set=pb.StackSet(stack="p1 < v", at=1e300))),
+        (
+            "task.add params nested 2000",
+            pb.Request(task_add=pb.TaskDescription(type="position", name="d", params=deep)),
+        ),
+        ("task.add params not JSON", pb.Request(task_add=pb.TaskDescription(type="position", name="j", params="{"))),
+        ("task.add params a list", pb.Request(task_add=pb.TaskDescription(type="position", name="l", params="[1]"))),
+        (
+            "task.add name in params",
+            pb.Request(task_add=pb.TaskDescription(type="position", name="a", params='{"name": "b"}')),
+        ),
+        (
+            "task.add 8 MB params",
+            pb.Request(task_add=pb.TaskDescription(type="position", name="x", params="x" * (8 << 20))),
+        ),
+        ("rearm (the simulator's)", make_request("rearm")),
+    ]
+
+
 def section_requests(up: Up, mon: Monitor, inj: zenoh.Session, extra: int = 500) -> dict:
     key = topics.controller_request_key(ROBOT)
     t0 = now_ns()
@@ -740,6 +767,15 @@ def section_requests(up: Up, mon: Monitor, inj: zenoh.Session, extra: int = 500)
         if reply is not None and reply.ok:
             accepted.append(what)
         errors[what] = (reply.error if reply is not None else "")[:160]
+    for what, request in invalid_typed_requests():
+        sent += 1
+        typed = None
+        for answer in inj.get(key, payload=request.SerializeToString(), timeout=5.0):
+            if answer.ok is not None:
+                typed = pb.Reply.FromString(answer.ok.payload.to_bytes())
+        if typed is not None and typed.ok:
+            accepted.append(what)
+        errors[what] = (typed.error if typed is not None else "(no reply)")[:160]
 
     listing = client.command(inj, key, "task.list")
     before = len(listing["tasks"])
@@ -1120,7 +1156,7 @@ def unauthorized_part(tmp: Path) -> dict:
                 replies = 0
                 for key, command, argument in requests:
                     attempts += 1
-                    payload = pb.Request(command=command, argument=argument).SerializeToString()
+                    payload = make_request(command, argument).SerializeToString()
                     replies += sum(1 for r in intruder.get(key, payload=payload, timeout=2.0) if r.ok is not None)
                 obeyed["requests_answered"] = replies
             time.sleep(0.5)

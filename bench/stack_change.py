@@ -39,7 +39,7 @@ from esb_controller.service import build_controller
 from esb_robots import scenario_path
 from esb_robots.catalog import load_arm
 from esb_runtime.modes import Mode
-from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import make_request
 from esb_simulator.robot import SimulatedRobot
 from esb_simulator.service import SimulatorConfig
 from esb_simulator.true_tag import TrueTag
@@ -64,7 +64,7 @@ def run(mode: Mode, controller_type: str, prepared: bool, time_scale: float) -> 
     requests = RequestHandler(controller, config.vision_max_age)
     for change in scenario.timeline:
         argument = json.dumps({"stack": change.stack, "at": change.time * time_scale})
-        reply, _ = requests.handle(pb.Request(command="stack.set", argument=argument), 0.0)
+        reply, _ = requests.handle(make_request("stack.set", argument), 0.0)
         assert reply.ok, reply.error
     while prepared and controller.prepare_step():  # the service, before its first state
         pass

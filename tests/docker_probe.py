@@ -17,6 +17,7 @@ import zenoh
 from esb_config.service import settings_named
 from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import make_request
 from esb_runtime.session import SessionConfig, open_session
 
 IMPOSTOR = "docker-test impostor"
@@ -76,7 +77,7 @@ def trespass() -> dict:
         for seq in range(1, 31):
             publisher.put(command.SerializeToString(), attachment=topics.attachment(seq, 0.0, time.time_ns()))
             time.sleep(0.05)
-        request = pb.Request(command="stack.show").SerializeToString()
+        request = make_request("stack.show").SerializeToString()
         replies = [r for r in session.get(topics.controller_request_key(), payload=request, timeout=3.0)]
         return {"open": True, "stack_replies": sum(r.ok is not None for r in replies)}
 

@@ -20,6 +20,7 @@ from esb_core.tasks.base import TaskSpecError
 from esb_core.tasks.registry import task_from_spec
 from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import command_name
 from esb_runtime.session import SessionConfig, open_session
 
 
@@ -106,11 +107,23 @@ class StandInController:
             if query is None:
                 time.sleep(0.002)
                 continue
-            request = pb.Request()
-            request.ParseFromString(query.payload.to_bytes())
-            reply = self._handle(request.command, request.argument)
+            request = pb.Request.FromString(query.payload.to_bytes())
+            reply = self._handle(command_name(request), _argument(request))
             query.reply(self._key, reply.SerializeToString())
             query.drop()
+
+
+def _argument(request: pb.Request) -> str:
+    """A typed request's argument as the command line gives it (esb_runtime.requests.make_request's inverse)."""
+    if request.HasField("stack_set"):
+        s = request.stack_set
+        return json.dumps({"stack": s.stack, "at": s.at}) if s.HasField("at") else s.stack
+    if request.HasField("task_add"):
+        task = request.task_add
+        return json.dumps({"name": task.name, "type": task.type, **json.loads(task.params or "{}")})
+    if request.HasField("task_remove"):
+        return request.task_remove.name
+    return request.hold.reason if request.HasField("hold") else ""
 
 
 def joint_state(seq: int, stamp: float) -> bytes:

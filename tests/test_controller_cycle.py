@@ -12,6 +12,7 @@ from esb_core.tasks import TAG, Measured, Task, TaskKind, TaskValue, task_from_s
 from esb_core.tasks.base import scalar
 from esb_robots.iiwa7 import DEFAULT_Q0
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import make_request
 from esb_supervisor.scenario import SCENARIO_DIR
 
 DT = 0.003
@@ -52,7 +53,7 @@ def test_start_up_syncs_q_d_to_the_measured_q(setup):
 
 def test_q_d_integrates_u_over_the_state_stamps(setup):
     cycle, handler = setup
-    handler.handle(pb.Request(command="stack.set", argument="p1"), 0.0)
+    handler.handle(make_request("stack.set", "p1"), 0.0)
     outs, _ = run(cycle, DEFAULT_Q0, 200)
     u = np.array([o.command.velocity.u for o in outs])
     q_d = np.array([o.command.velocity.q_d for o in outs])
@@ -62,7 +63,7 @@ def test_q_d_integrates_u_over_the_state_stamps(setup):
 
 def test_status_reports_tasks_limits_and_stack(setup):
     cycle, handler = setup
-    handler.handle(pb.Request(command="stack.set", argument="p1 < v"), 0.0)
+    handler.handle(make_request("stack.set", "p1 < v"), 0.0)
     outs, _ = run(cycle, DEFAULT_Q0, 50)
     s = outs[-1].status
     assert s.stack == "p1 < v" and s.previous_stack == "empty" and 0 < s.transition_progress < 1
@@ -85,7 +86,7 @@ def test_status_reports_tasks_limits_and_stack(setup):
 
 def test_nan_state_holds_with_q_d_frozen_then_resumes_without_a_jump(setup):
     cycle, handler = setup
-    handler.handle(pb.Request(command="stack.set", argument="p1"), 0.0)
+    handler.handle(make_request("stack.set", "p1"), 0.0)
     outs, q = run(cycle, DEFAULT_Q0, 100)
     q_d = np.array(outs[-1].command.velocity.q_d)
     bad = q.copy()
@@ -143,7 +144,7 @@ def test_failed_qp_commands_zero_velocity_and_freezes_q_d(setup):
 
 def test_simulator_hold_keeps_q_d_on_the_measured_q(setup):
     cycle, handler = setup
-    handler.handle(pb.Request(command="stack.set", argument="p1"), 0.0)
+    handler.handle(make_request("stack.set", "p1"), 0.0)
     _, q = run(cycle, DEFAULT_Q0, 100)
     moved = q + 0.01  # the robot held somewhere else than where q_d went
     out = cycle.on_state(state(101, moved, holding=True))
@@ -156,7 +157,7 @@ def test_a_watchdog_hold_is_answered_with_good_commands_from_the_held_q(setup):
     """The simulator clears a hold for late commands with the next good command; the controller only has to
     send one from where the robot is (it never re-arms: that is the operator's)."""
     cycle, handler = setup
-    handler.handle(pb.Request(command="stack.set", argument="p1"), 0.0)
+    handler.handle(make_request("stack.set", "p1"), 0.0)
     _, q = run(cycle, DEFAULT_Q0, 100)
     late = cycle.on_state(state(101, q, holding=True))
     assert np.allclose(late.command.velocity.q_d, q) and not late.command.hold
@@ -172,7 +173,7 @@ def test_stamp_jump_resyncs(setup):
 
 def test_a_stale_tag_reports_the_vision_task_suspended_while_it_blends_out(setup):
     cycle, handler = setup
-    handler.handle(pb.Request(command="stack.set", argument="p1 < v"), 0.0)
+    handler.handle(make_request("stack.set", "p1 < v"), 0.0)
     tag = pb.TagDetection(visible=True, position=[0.0, 0.05, 0.5])
     tag.header.stamp = DT
     cycle.on_detection(tag, handler.vision_tasks())

@@ -16,6 +16,7 @@ from esb_robots import iiwa7 as iiwa
 from esb_robots.catalog import load_arm
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import RequestError, make_request
 from esb_supervisor.scenario import SCENARIO_DIR
 
 PAPER_SHORT = SCENARIO_DIR / "paper_short.yaml"
@@ -28,7 +29,13 @@ def handler():
 
 
 def ask(handler, command, argument="", t=0.0):
-    reply, event = handler.handle(pb.Request(command=command, argument=argument), t)
+    """The reply to the command line's words: a bad argument is refused by make_request (before anything is sent,
+    as `esb` does) with the same one-line error a refusing controller gives."""
+    try:
+        request = make_request(command, argument)
+    except RequestError as exc:
+        return pb.Reply(ok=False, error=str(exc)), None, None
+    reply, event = handler.handle(request, t)
     return reply, event, (json.loads(reply.result) if reply.result else None)
 
 
@@ -207,7 +214,7 @@ def test_nothing_a_request_carries_raises_out_of_handle(handler, monkeypatch, ca
     def broken(_arg, _t):
         raise ZeroDivisionError("a bug")
 
-    monkeypatch.setitem(handler._commands, "task.list", broken)
+    monkeypatch.setitem(handler._commands, "task_list", broken)
     reply, event, _ = ask(handler, "task.list")
     assert not reply.ok and event is None
     assert reply.error == "task.list failed: internal error ZeroDivisionError: a bug"

@@ -13,7 +13,7 @@ from esb_core.torque import TorqueRows
 from esb_robots import iiwa7 as iiwa
 from esb_robots import scenario_path
 from esb_runtime.modes import Mode
-from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import make_request
 from esb_simulator.robot import SimulatedRobot
 from esb_simulator.true_tag import TrueTag
 
@@ -49,7 +49,7 @@ def test_at_rest_with_no_task_the_command_is_zero_on_top_of_gravity(setup):
 def test_the_top_task_converges_in_the_closed_loop_within_the_torque_bounds(setup):
     """p1 over z3: as in the paper's stacks, the lower task's slack bounds the top one's (eq. 14)."""
     cycle, handler, robot = setup
-    handler.handle(pb.Request(command="stack.set", argument="p1 < z3"), 0.0)
+    handler.handle(make_request("stack.set", "p1 < z3"), 0.0)
     worst_margin, h = np.inf, []
     for _ in range(3000):  # 9 s: the paper's first segment
         out = cycle.on_state(robot.joint_state())
@@ -91,7 +91,7 @@ def test_a_look_at_task_whose_tag_goes_stale_blends_out_without_a_crash(setup):
     """A stale v is still evaluated while the previous stack blends out: its row needs the drift term too
     (it raised KeyError 'v' in the live torque controller, and the service's restart held the robot 4.5 s)."""
     cycle, handler, robot = setup
-    handler.handle(pb.Request(command="stack.set", argument="p1 < v"), 0.0)
+    handler.handle(make_request("stack.set", "p1 < v"), 0.0)
     tag = TrueTag(robot.physics.model, 320, 240)
     for k in range(300):  # one detection, then none: v goes stale after vision_max_age (0.25 s)
         if k == 0:

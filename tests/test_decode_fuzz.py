@@ -6,6 +6,7 @@ controller's cycle and lockstep tags, the robot's command check, vision's frames
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 
 import numpy as np
@@ -23,6 +24,7 @@ from esb_controller.service import build_controller
 from esb_runtime import decode, topics
 from esb_runtime.command_check import command_problem
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import FIELDS, RequestError, command_name, make_request
 from esb_supervisor.scenario import SCENARIO_DIR
 from esb_vision.frames import decode_calibration, decode_image, intrinsics_from_calibration
 
@@ -56,7 +58,7 @@ def controller():
     built = build_controller(config)
     cycle = ControlCycle(built, config)
     requests = RequestHandler(built, config.vision_max_age)
-    requests.handle(pb.Request(command="stack.set", argument="p1 < v"), 0.0)
+    requests.handle(make_request("stack.set", "p1 < v"), 0.0)
     return cycle, requests, LockstepTags(delay_cycles=2, timeout_s=0.0, camera_every=11)
 
 
@@ -180,21 +182,57 @@ def test_requests_arbitrary_bytes_get_a_request_or_an_error_reply(controller, pa
         reply = decode.rejected_reply(exc)
         assert not reply.ok and "esb.Request" in reply.error
         return
-    if request.command not in ("stack.set", "task.add", "task.remove"):
+    if command_name(request) not in ("stack.set", "task.add", "task.remove"):
         reply, _ = requests.handle(request, 0.0)  # never raises: an answer, ok or not
         assert isinstance(reply, pb.Reply)
 
 
-@given(
-    command=st.sampled_from(["task.list", "status", "stack.show", "task.add", "stack.set", "x"]),
-    argument=st.text(max_size=200),
+_TEXT = st.text(max_size=200)
+_AT = st.one_of(st.none(), st.floats(allow_nan=True, allow_infinity=True))
+TYPED_REQUESTS = st.one_of(
+    st.builds(lambda s, at: pb.Request(stack_set=pb.StackSet(stack=s, at=at)), _TEXT, _AT),
+    st.builds(lambda t, n, p: pb.Request(task_add=pb.TaskDescription(type=t, name=n, params=p)), _TEXT, _TEXT, _TEXT),
+    st.builds(
+        lambda t, n, p: pb.Request(task_add=pb.TaskDescription(type=t, name=n, params=json.dumps(p))),
+        st.sampled_from(["position", "look_at", "joint_limits", "x"]),
+        _TEXT,
+        st.dictionaries(_TEXT, st.one_of(st.floats(), st.lists(st.floats(), max_size=4), _TEXT), max_size=4),
+    ),
+    st.builds(lambda n: pb.Request(task_remove=pb.TaskRemove(name=n)), _TEXT),
+    st.sampled_from([make_request(c) for c in ("task.list", "status", "stack.show", "rearm", "recover")]),
+    st.builds(lambda r: pb.Request(hold=pb.Hold(reason=r)), _TEXT),
 )
-def test_requests_mutated_arguments_get_a_reply(controller, command, argument):
+
+
+@given(request=TYPED_REQUESTS)
+def test_typed_requests_with_any_values_get_a_reply(controller, request):
     _, requests, _ = controller
-    payload = pb.Request(command=command, argument=argument).SerializeToString()
-    reply, _ = requests.handle(decode.parse_request(payload), 0.0)
-    assert isinstance(reply, pb.Reply) and (reply.ok or reply.error)
-    requests.handle(pb.Request(command="stack.set", argument="p1 < v"), 0.0)  # back to the fixture's stack
+    try:
+        parsed = decode.parse_request(request.SerializeToString())
+    except decode.Rejected as exc:  # only a non-finite or absurd time is refused at the boundary
+        assert exc.reason in ("non_finite", "out_of_range") and "stack_set.at" in exc.detail
+        return
+    reply, _ = requests.handle(parsed, 0.0)
+    assert isinstance(reply, pb.Reply) and (reply.ok or reply.error) and "\n" not in reply.error
+    requests.handle(make_request("stack.set", "p1 < v"), 0.0)  # back to the fixture's stack
+
+
+@given(
+    command=st.sampled_from([*FIELDS, "x", ""]),
+    argument=st.one_of(
+        _TEXT,
+        st.recursive(st.none() | st.floats() | _TEXT, lambda c: st.lists(c) | st.dictionaries(_TEXT, c)).map(
+            json.dumps
+        ),
+    ),
+)
+def test_the_command_line_s_words_make_a_typed_request_or_a_one_line_error(command, argument):
+    try:
+        request = make_request(command, argument)
+    except RequestError as exc:
+        assert str(exc) and "\n" not in str(exc)
+        return
+    assert command_name(request) == command
 
 
 @given(image=st.binary(max_size=512), calibration=st.binary(max_size=512))

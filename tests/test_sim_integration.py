@@ -17,6 +17,7 @@ import zenoh
 from esb_robots import iiwa7 as iiwa
 from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import make_request
 from esb_runtime.session import SessionConfig, declare_publisher, open_session
 
 pytestmark = pytest.mark.integration
@@ -88,7 +89,7 @@ class Client:
         self.pub.put(cmd.SerializeToString(), attachment=topics.attachment(self.seq, stamp, 0))
 
     def request(self, command: str) -> pb.Reply:
-        payload = pb.Request(command=command).SerializeToString()
+        payload = make_request(command).SerializeToString()
         for reply in self.session.get(topics.simulator_request_key(), payload=payload, timeout=5.0):
             return pb.Reply.FromString(reply.ok.payload.to_bytes())
         raise AssertionError(f"no reply to {command}")
@@ -221,7 +222,7 @@ def test_lockstep_watchdog_rejection_and_rearm(client):
     c.answer(state, float("nan"))
     state = c.next_state()
     assert not state.holding and state.last_command_seq == c.seq - 1
-    assert not c.request("frobnicate").ok
+    assert not c.request("task.list").ok  # a controller command: not the simulator's
     c.pub.put(b"\xff\x00 not a protobuf")
     time.sleep(0.8)  # status goes out twice a second; meanwhile no commands, so the watchdog holds
     status = c.service_status()

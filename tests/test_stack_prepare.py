@@ -25,6 +25,7 @@ from esb_robots import scenario_path
 from esb_robots.catalog import load_arm
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import make_request
 from esb_simulator.robot import SimulatedRobot
 from esb_simulator.service import SimulatorConfig
 from esb_simulator.true_tag import TrueTag
@@ -60,7 +61,7 @@ def _run(mode: Mode, controller_type: str, prepare: bool, counter: SetUpCounter 
     cycle = ControlCycle(controller, config)
     requests = RequestHandler(controller, config.vision_max_age)
     for at, stack in TIMELINE:
-        reply, _ = requests.handle(pb.Request(command="stack.set", argument=json.dumps({"stack": stack, "at": at})), 0)
+        reply, _ = requests.handle(make_request("stack.set", json.dumps({"stack": stack, "at": at})), 0)
         assert reply.ok, reply.error
     while prepare and controller.prepare_step():  # before the first state, as the service does
         pass
@@ -103,7 +104,7 @@ def test_a_scheduled_stack_is_prepared_ahead():
     config = ControllerServiceConfig(tasks_file=scenario_path("paper"))
     controller = build_controller(config)
     requests = RequestHandler(controller, config.vision_max_age)
-    reply, _ = requests.handle(pb.Request(command="stack.set", argument='{"stack": "p1 < z3 < v", "at": 9}'), 0.0)
+    reply, _ = requests.handle(make_request("stack.set", '{"stack": "p1 < z3 < v", "at": 9}'), 0.0)
     assert reply.ok
     while controller.prepare_step():
         pass
@@ -140,7 +141,7 @@ def test_a_live_stack_set_or_safety_task_leaves_the_next_cycle_nothing_to_set_up
         ]
     ):
         t = 0.003 * (k + 1)
-        reply, _ = requests.handle(pb.Request(command=command, argument=argument), t - 0.003)
+        reply, _ = requests.handle(make_request(command, argument), t - 0.003)
         assert reply.ok, reply.error
         _cycle_after(counter, requests, cycle, t)
         assert counter.in_cycles == 0, f"{command} {argument}: the next cycle set a solver up"

@@ -25,6 +25,7 @@ from supervisor_support import free_port, up_options
 
 from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import make_request
 from esb_runtime.session import declare_publisher
 from esb_supervisor import launcher, secure
 from esb_supervisor.logs.read import LogFile
@@ -126,8 +127,8 @@ def _forge(folder: Path, endpoint: str) -> dict:
                 ).SerializeToString()
             )
             time.sleep(0.03)
-        hold = pb.Request(command="hold", argument=FORGED).SerializeToString()
-        stack = pb.Request(command="stack.set", argument="empty").SerializeToString()
+        hold = make_request("hold", FORGED).SerializeToString()
+        stack = make_request("stack.set", "empty").SerializeToString()
         return {
             "hold": [
                 r for r in session.get(topics.simulator_request_key(), payload=hold, timeout=2.0) if r.ok is not None

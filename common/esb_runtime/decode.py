@@ -231,8 +231,13 @@ def receive(topic: topics.Topic[M], payload: bytes, *, joints: int | None = None
 
 
 def parse_request(payload: bytes | None) -> pb.Request:
-    """The esb.Request of a query's payload (None: no payload, an empty request); Rejected otherwise."""
-    return _parse(REQUEST, pb.Request, payload or b"")
+    """The esb.Request of a query's payload (None: no payload, a request without a command), its command's
+    numbers finite; Rejected otherwise. Which commands a service takes, and what a stack or a task's params
+    mean, are the service's (its reply says)."""
+    request = _parse(REQUEST, pb.Request, payload or b"")
+    if request.HasField("stack_set") and request.stack_set.HasField("at"):
+        _finite(REQUEST, "stack_set.at", (request.stack_set.at,), MAX_STAMP_S)
+    return request
 
 
 def rejected_reply(exc: Rejected) -> pb.Reply:

@@ -258,12 +258,76 @@ class ServiceStatus(_message.Message):
     def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., service: _Optional[str] = ..., state: _Optional[str] = ..., counters: _Optional[_Mapping[str, float]] = ..., message: _Optional[str] = ...) -> None: ...
 
 class Request(_message.Message):
-    __slots__ = ("command", "argument")
-    COMMAND_FIELD_NUMBER: _ClassVar[int]
-    ARGUMENT_FIELD_NUMBER: _ClassVar[int]
-    command: str
-    argument: str
-    def __init__(self, command: _Optional[str] = ..., argument: _Optional[str] = ...) -> None: ...
+    __slots__ = ("stack_set", "stack_show", "task_add", "task_remove", "task_list", "status", "rearm", "hold", "recover")
+    STACK_SET_FIELD_NUMBER: _ClassVar[int]
+    STACK_SHOW_FIELD_NUMBER: _ClassVar[int]
+    TASK_ADD_FIELD_NUMBER: _ClassVar[int]
+    TASK_REMOVE_FIELD_NUMBER: _ClassVar[int]
+    TASK_LIST_FIELD_NUMBER: _ClassVar[int]
+    STATUS_FIELD_NUMBER: _ClassVar[int]
+    REARM_FIELD_NUMBER: _ClassVar[int]
+    HOLD_FIELD_NUMBER: _ClassVar[int]
+    RECOVER_FIELD_NUMBER: _ClassVar[int]
+    stack_set: StackSet
+    stack_show: StackShow
+    task_add: TaskDescription
+    task_remove: TaskRemove
+    task_list: TaskList
+    status: ControllerSummary
+    rearm: Rearm
+    hold: Hold
+    recover: Recover
+    def __init__(self, stack_set: _Optional[_Union[StackSet, _Mapping]] = ..., stack_show: _Optional[_Union[StackShow, _Mapping]] = ..., task_add: _Optional[_Union[TaskDescription, _Mapping]] = ..., task_remove: _Optional[_Union[TaskRemove, _Mapping]] = ..., task_list: _Optional[_Union[TaskList, _Mapping]] = ..., status: _Optional[_Union[ControllerSummary, _Mapping]] = ..., rearm: _Optional[_Union[Rearm, _Mapping]] = ..., hold: _Optional[_Union[Hold, _Mapping]] = ..., recover: _Optional[_Union[Recover, _Mapping]] = ...) -> None: ...
+
+class StackSet(_message.Message):
+    __slots__ = ("stack", "at")
+    STACK_FIELD_NUMBER: _ClassVar[int]
+    AT_FIELD_NUMBER: _ClassVar[int]
+    stack: str
+    at: float
+    def __init__(self, stack: _Optional[str] = ..., at: _Optional[float] = ...) -> None: ...
+
+class StackShow(_message.Message):
+    __slots__ = ()
+    def __init__(self) -> None: ...
+
+class TaskDescription(_message.Message):
+    __slots__ = ("type", "name", "params")
+    TYPE_FIELD_NUMBER: _ClassVar[int]
+    NAME_FIELD_NUMBER: _ClassVar[int]
+    PARAMS_FIELD_NUMBER: _ClassVar[int]
+    type: str
+    name: str
+    params: str
+    def __init__(self, type: _Optional[str] = ..., name: _Optional[str] = ..., params: _Optional[str] = ...) -> None: ...
+
+class TaskRemove(_message.Message):
+    __slots__ = ("name",)
+    NAME_FIELD_NUMBER: _ClassVar[int]
+    name: str
+    def __init__(self, name: _Optional[str] = ...) -> None: ...
+
+class TaskList(_message.Message):
+    __slots__ = ()
+    def __init__(self) -> None: ...
+
+class ControllerSummary(_message.Message):
+    __slots__ = ()
+    def __init__(self) -> None: ...
+
+class Rearm(_message.Message):
+    __slots__ = ()
+    def __init__(self) -> None: ...
+
+class Hold(_message.Message):
+    __slots__ = ("reason",)
+    REASON_FIELD_NUMBER: _ClassVar[int]
+    reason: str
+    def __init__(self, reason: _Optional[str] = ...) -> None: ...
+
+class Recover(_message.Message):
+    __slots__ = ()
+    def __init__(self) -> None: ...
 
 class Reply(_message.Message):
     __slots__ = ("ok", "error", "result")

@@ -1,7 +1,9 @@
 """The controller's request protocol: esb.Request in, esb.Reply out, one ControllerEvent per applied change.
 
-Commands: stack.show, stack.set <"p1 < z3 < v" | "empty" | {"stack": "p1 < v", "at": 5.0}>, task.list,
-task.add <spec JSON>, task.remove <name>, status. A rejected request changes nothing and its `error` says why.
+Commands (the fields of esb.Request's oneof; esb_runtime.requests makes them from the command line's words):
+stack.show, stack.set (StackSet: a stack such as "p1 < z3 < v" or "empty", and optionally the sim time `at`),
+task.list, task.add (TaskDescription: type, name and the type's params as JSON), task.remove (a name), status.
+A rejected request changes nothing and its `error` says why.
 
 A plain stack.set applies at once, between two cycles, at the sim time of the latest state (its reply's
 `applied_at`, the stamp of its event), with the QPs the next cycle needs prepared first (EsbController.set_stack:
@@ -35,6 +37,7 @@ from esb_core.task_specs import add_from_spec, spec_from_json
 from esb_core.tasks import TAG, Measured, TaskSpecError, tasks_measuring
 from esb_core.tasks.spec import MAX_SPEC_BYTES
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import NAMES, command_name
 
 MAX_ARGUMENT_BYTES = MAX_SPEC_BYTES  # a request's argument (a spec, a stack, a name) [UTF-8 bytes]
 MAX_SCHEDULED = 256  # stack changes waiting for their effective time (a guard against runaway requests)
@@ -75,39 +78,40 @@ class RequestHandler:
         self._status = status
         self.scheduled: list[ScheduledStack] = []  # in order of effective time, then of arrival
         self._cycle_t: float | None = None  # stamp of the latest cycle apply_due saw
-        self._commands: dict[str, Callable[[str, float], tuple[Any, Event | None]]] = {
-            "stack.show": self._stack_show,
-            "stack.set": self._stack_set,
-            "task.list": self._task_list,
-            "task.add": self._task_add,
-            "task.remove": self._task_remove,
+        # by the field of esb.Request's oneof: each takes that field's message
+        self._commands: dict[str, Callable[[Any, float], tuple[Any, Event | None]]] = {
+            "stack_show": self._stack_show,
+            "stack_set": self._stack_set,
+            "task_list": self._task_list,
+            "task_add": self._task_add,
+            "task_remove": self._task_remove,
             "status": self._status_cmd,
         }
 
     def handle(self, request: pb.Request, t: float) -> tuple[pb.Reply, Event | None]:
         """Apply one request at sim time t; never raises: anything unexpected is an error reply that names the
         exception (and its traceback goes to stderr), so a request cannot stop the control loop."""
-        command = self._commands.get(request.command)
+        field = request.WhichOneof("command")
+        name = command_name(request)
+        command = self._commands.get(field) if field else None
         if command is None:
-            known = ", ".join(self._commands)
-            return pb.Reply(ok=False, error=f"unknown command {request.command[:64]!r}; known: {known}"), None
-        size = len(request.argument.encode("utf-8", "surrogatepass"))
+            known = ", ".join(NAMES[f] for f in self._commands)
+            what = f"command {name!r}" if name else "request without a command"
+            return pb.Reply(ok=False, error=f"{what} is not the controller's; it knows: {known}"), None
+        size = request.ByteSize()
         if size > MAX_ARGUMENT_BYTES:
             return pb.Reply(
                 ok=False,
-                error=f"{request.command}: the argument is {size} bytes, more than the "
-                f"{MAX_ARGUMENT_BYTES} a request may carry",
+                error=f"{name}: the argument is {size} bytes, more than the {MAX_ARGUMENT_BYTES} a request may carry",
             ), None
         try:
-            result, event = command(request.argument, t)
+            result, event = command(getattr(request, field), t)
             return pb.Reply(ok=True, result=json.dumps(result)), event
         except RequestRejectedError as exc:
             return pb.Reply(ok=False, error=str(exc)), None
         except Exception as exc:  # a bug, or input no check foresaw: an answer, not a dead controller
             traceback.print_exc(file=sys.stderr)
-            return pb.Reply(
-                ok=False, error=f"{request.command} failed: internal error {type(exc).__name__}: {exc}"[:1000]
-            ), None
+            return pb.Reply(ok=False, error=f"{name} failed: internal error {type(exc).__name__}: {exc}"[:1000]), None
 
     def apply_due(self, t: float) -> list[Event]:
         """Apply the scheduled stack changes due at the cycle of state stamp t (those at or before t), in
@@ -136,7 +140,7 @@ class RequestHandler:
         return tasks_measuring(self.controller.tasks.values(), TAG)
 
     # --- commands --------------------------------------------------------------------------
-    def _stack_show(self, _arg: str, t: float) -> tuple[Any, None]:
+    def _stack_show(self, _arg: pb.StackShow, t: float) -> tuple[Any, None]:
         c = self.controller
         previous = c.transition.source
         return {
@@ -146,13 +150,13 @@ class RequestHandler:
             "scheduled": [{"stack": s.stack, "at": s.at} for s in self.scheduled],
         }, None
 
-    def _stack_set(self, arg: str, t: float) -> tuple[Any, Event | None]:
+    def _stack_set(self, request: pb.StackSet, t: float) -> tuple[Any, Event | None]:
         c = self.controller
-        if arg.lstrip().startswith("{"):
-            stack_arg, at = _stack_and_time(arg)
-            if at is not None:
-                return self._schedule(stack_arg, at), None
-            arg = stack_arg
+        arg = request.stack
+        if request.HasField("at"):
+            if not math.isfinite(request.at):
+                raise RequestRejectedError(f"stack.set: at must be a finite number of sim seconds, not {request.at}")
+            return self._schedule(arg, request.at), None
         before = str(c.stack)
         try:
             stack = c.set_stack(arg, t)
@@ -182,24 +186,24 @@ class RequestHandler:
         self.scheduled.insert(index, item)
         return {"stack": str(stack), "at": at, "scheduled": len(self.scheduled), "late": not on_time}
 
-    def _task_list(self, _arg: str, _t: float) -> tuple[Any, None]:
+    def _task_list(self, _arg: pb.TaskList, _t: float) -> tuple[Any, None]:
         c = self.controller
         groups = (("stability", c.tasks), ("safety", c.safety), ("limits", c.limits))
         tasks = [entry.spec() for _, group in groups for entry in group.values()]
         kinds = {name: kind for kind, group in groups for name in group}
         return {"tasks": tasks, "kinds": kinds, "fixed": sorted(self.fixed), "stack": str(c.stack)}, None
 
-    def _task_add(self, arg: str, _t: float) -> tuple[Any, Event]:
+    def _task_add(self, task: pb.TaskDescription, _t: float) -> tuple[Any, Event]:
         c = self.controller
         try:
-            spec = add_from_spec(c, spec_from_json(arg), self.max_ages)
+            spec = add_from_spec(c, _spec(task), self.max_ages)
         except TaskSpecError as exc:
             raise RequestRejectedError(str(exc)) from None
         return {"added": spec}, Event("task_added", str(c.stack), str(c.stack), json.dumps(spec))
 
-    def _task_remove(self, arg: str, _t: float) -> tuple[Any, Event]:
+    def _task_remove(self, request: pb.TaskRemove, _t: float) -> tuple[Any, Event]:
         c = self.controller
-        name = arg.strip()
+        name = request.name.strip()
         if name in self.fixed:
             raise RequestRejectedError(
                 f"{name!r} is one of the robot's hard limits, fixed at start-up (the controller's --safety or --tasks "
@@ -212,23 +216,20 @@ class RequestHandler:
             raise RequestRejectedError(str(exc)) from None
         return {"removed": name}, Event("task_removed", str(c.stack), str(c.stack), name)
 
-    def _status_cmd(self, _arg: str, _t: float) -> tuple[Any, None]:
+    def _status_cmd(self, _arg: pb.ControllerSummary, _t: float) -> tuple[Any, None]:
         return self._status(), None
 
 
-def _stack_and_time(arg: str) -> tuple[str, float | None]:
-    """(stack, at) of a JSON stack.set argument {"stack": "...", "at": seconds}; "at" is optional."""
-    try:
-        value = json.loads(arg)
-    except ValueError as exc:
-        raise RequestRejectedError(f"stack.set: the argument is neither a stack nor valid JSON: {exc}") from None
-    if not isinstance(value, dict) or not isinstance(value.get("stack"), str) or set(value) - {"stack", "at"}:
-        raise RequestRejectedError(
-            'stack.set: a JSON argument is {"stack": "p1 < v", "at": <sim seconds>} ("at" optional)'
-        )
-    at = value.get("at")
-    if at is None:
-        return value["stack"], None
-    if isinstance(at, bool) or not isinstance(at, int | float) or not math.isfinite(at):
-        raise RequestRejectedError(f'stack.set: "at" must be a finite number of sim seconds, not {at!r}')
-    return value["stack"], float(at)
+def _spec(task: pb.TaskDescription) -> dict[str, Any]:
+    """The task spec of a typed description: its name and type, and its params (a JSON object of the type's own
+    fields, size and nesting checked before it is parsed: spec_from_json)."""
+    params = spec_from_json(task.params or "{}")
+    for key in ("name", "type"):
+        if key in params:
+            raise TaskSpecError(f"task.add: {key!r} is a field of the request's task, not of its params")
+    spec: dict[str, Any] = {}
+    if task.name:
+        spec["name"] = task.name
+    if task.type:
+        spec["type"] = task.type
+    return {**spec, **params}

@@ -56,8 +56,10 @@ from esb_franka.motion import STEP_S, TorqueShaper, VelocityShaper, fr3_guard
 from esb_robots import fr3
 from esb_runtime import topics
 from esb_runtime.command_check import CommandLimits
+from esb_runtime.decode import Rejected, parse_request, rejected_reply
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import command_name
 from esb_runtime.robot_status import RobotStatusPublisher, joint_mode
 from esb_runtime.service import Service, Status
 from esb_runtime.session import PolledLatest, declare_publisher
@@ -361,23 +363,24 @@ class FrankaDriver:
             query.drop()
 
     def _handle(self, query: zenoh.Query) -> pb.Reply:
-        request = pb.Request()
         try:
-            request.ParseFromString(query.payload.to_bytes() if query.payload is not None else b"")
-        except Exception:
+            request = parse_request(query.payload.to_bytes() if query.payload is not None else None)
+        except Rejected as exc:
             self.counters["dropped_messages"] += 1
-            return pb.Reply(ok=False, error="request is not an esb.Request")
+            return rejected_reply(exc)
         wd = self.watchdog
-        if request.command == "rearm":
+        kind = request.WhichOneof("command")
+        if kind == "rearm":
             released = wd.rearm()
             return pb.Reply(ok=True, result=json.dumps({"state": self._state(), "released": released}))
-        if request.command == "hold":
+        if kind == "hold":
             q = self.last.q if self.last is not None else wd.setpoint.q_d
-            wd.hold(q, f"operator hold: {request.argument or 'requested'}")
+            wd.hold(q, f"operator hold: {request.hold.reason or 'requested'}")
             return pb.Reply(ok=True, result=json.dumps({"state": self._state()}))
-        if request.command == "recover":
+        if kind == "recover":
             return self._recover()
-        return pb.Reply(ok=False, error=f"unknown command {request.command!r}; the driver knows rearm, hold, recover")
+        name = command_name(request)
+        return pb.Reply(ok=False, error=f"unknown command {name!r}; the driver knows rearm, hold, recover")
 
     def _recover(self) -> pb.Reply:
         if self.link is None:

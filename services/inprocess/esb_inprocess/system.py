@@ -40,6 +40,7 @@ from esb_recorder.recorder import Recorder, RecorderConfig
 from esb_runtime import topics
 from esb_runtime.images import ImageStorage
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import make_request
 from esb_runtime.service import Status
 from esb_simulator.service import ConfigError, SimulatorConfig
 from esb_supervisor import scenario
@@ -157,7 +158,7 @@ class InProcessSystem:
 
     # --- the scenario player's requests --------------------------------------------------------
     def _request(self, command: str, argument: str = "") -> pb.Reply:
-        payload = self.controller.request(pb.Request(command=command, argument=argument).SerializeToString())
+        payload = self.controller.request(make_request(command, argument).SerializeToString())
         return pb.Reply.FromString(payload)
 
     def _command(self, command: str, argument: str = "", what: str = "") -> object:

@@ -58,6 +58,7 @@ from esb_runtime import frames, realtime, topics
 from esb_runtime.decode import Drops, Rejected, parse_request, rejected_reply
 from esb_runtime.modes import Mode, parse_mode
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import command_name
 from esb_runtime.robot_status import RobotStatusPublisher
 from esb_runtime.service import Service, Status
 from esb_runtime.session import (
@@ -372,13 +373,15 @@ class SimulatorService:
             self.counters["dropped_messages"] += 1
             return rejected_reply(exc)
         wd = self.robot.watchdog
-        if request.command == "rearm":  # idempotent: afterwards no hold is in force (esb_runtime.watchdog)
+        kind = request.WhichOneof("command")
+        if kind == "rearm":  # idempotent: afterwards no hold is in force (esb_runtime.watchdog)
             released = wd.rearm()
             return pb.Reply(ok=True, result=json.dumps({"state": wd.state.value, "released": released}))
-        if request.command == "hold":
-            wd.hold(self.robot.physics.q, f"operator hold: {request.argument or 'requested'}")
+        if kind == "hold":
+            wd.hold(self.robot.physics.q, f"operator hold: {request.hold.reason or 'requested'}")
             return pb.Reply(ok=True, result=json.dumps({"state": wd.state.value}))
-        return pb.Reply(ok=False, error=f"unknown command {request.command!r}; the simulator knows rearm, hold")
+        name = command_name(request)
+        return pb.Reply(ok=False, error=f"unknown command {name!r}; the simulator knows rearm, hold")
 
     def _status_report(self) -> Status:
         wd = self.robot.watchdog

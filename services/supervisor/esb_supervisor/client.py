@@ -11,6 +11,7 @@ from google.protobuf.message import DecodeError as ProtobufDecodeError
 
 from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import RequestError, make_request
 from esb_supervisor.cli import CliError
 
 DEFAULT_TIMEOUT_S = 2.0
@@ -41,12 +42,16 @@ def _service_of(key: str) -> str:
 def request(
     session: zenoh.Session, key: str, command: str, argument: str = "", timeout: float = DEFAULT_TIMEOUT_S
 ) -> pb.Reply:
-    """Send esb.Request(command, argument) as a query on key and return the first esb.Reply.
+    """Send the typed esb.Request of command and its text argument (esb_runtime.requests.make_request) as a query
+    on key and return the first esb.Reply; a bad argument is a CliError before anything is sent.
 
     A get that finds no queryable ends at once, also while a freshly opened session has not yet
     learnt the routes to the service; so it is retried until timeout.
     """
-    payload = pb.Request(command=command, argument=argument).SerializeToString()
+    try:
+        payload = make_request(command, argument).SerializeToString()
+    except RequestError as exc:
+        raise CliError(str(exc)) from None
     service = _service_of(key)
     deadline = time.monotonic() + timeout
     while (remaining := deadline - time.monotonic()) > 0:

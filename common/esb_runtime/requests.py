@@ -1,0 +1,116 @@
+"""The typed requests (esb.Request: a oneof of one message per command) and the command line's words for them.
+
+The wire carries typed fields only; the one text form left is a task description's params (JSON of the task
+type's own fields, checked by that type: esb_core.task_specs). :func:`make_request` turns what an operator
+types (``esb stack set "p1 < v"``, ``esb task add --json '{...}'``) into the typed request, raising
+:class:`RequestError` with one line on a bad argument, so that a client finds the mistake before sending;
+:func:`command_name` names a request's command for replies and counters.
+
+    make_request("stack.set", "p1 < v")                          # StackSet(stack="p1 < v")
+    make_request("stack.set", '{"stack": "p1 < v", "at": 2.5}')  # StackSet(stack=..., at=2.5): scheduled
+    make_request("task.add", '{"name": "p3", "type": "position", "frame": "ee", "target": [0.3, 0, 0.6]}')
+    make_request("task.remove", "p3"), make_request("hold", "reason"), make_request("rearm")
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+from esb_core.tasks.spec import TaskSpecError, check_spec_text
+from esb_runtime.msgs import esb_pb2 as pb
+
+# command name (the CLI's and the replies') -> the oneof's field
+FIELDS = {
+    "stack.set": "stack_set",
+    "stack.show": "stack_show",
+    "task.add": "task_add",
+    "task.remove": "task_remove",
+    "task.list": "task_list",
+    "status": "status",
+    "rearm": "rearm",
+    "hold": "hold",
+    "recover": "recover",
+}
+NAMES = {field: name for name, field in FIELDS.items()}
+MAX_TEXT_BYTES = 64 * 1024  # UTF-8 bytes of a request's text (a stack, a name, a reason, a task's params)
+
+
+class RequestError(ValueError):
+    """An argument that makes no request of its command; the message says what was wrong and what to send."""
+
+
+def command_name(request: pb.Request) -> str:
+    """The command a request carries ("stack.set", ...); "" for none."""
+    field = request.WhichOneof("command")
+    return NAMES.get(field, field) if field else ""
+
+
+def task_description(spec: dict[str, Any]) -> pb.TaskDescription:
+    """A task spec (a JSON object's dict: name, type and the type's params) as its typed description."""
+    params = {k: v for k, v in spec.items() if k not in ("name", "type")}
+    name, kind = spec.get("name", ""), spec.get("type", "")
+    if not isinstance(name, str) or not isinstance(kind, str):
+        raise RequestError(f"task.add: name and type must be strings, got {name!r} and {kind!r}")
+    return pb.TaskDescription(name=name, type=kind, params=json.dumps(params))
+
+
+def make_request(command: str, argument: str = "") -> pb.Request:
+    """The typed request of `command` with the command line's text `argument`; RequestError otherwise."""
+    field = FIELDS.get(command)
+    if field is None:
+        raise RequestError(f"unknown command {command[:64]!r}; known: {', '.join(FIELDS)}")
+    size = len(argument.encode("utf-8", "surrogatepass"))
+    if size > MAX_TEXT_BYTES:
+        raise RequestError(
+            f"{command}: the argument is {size} bytes, more than the {MAX_TEXT_BYTES} a request may carry"
+        )
+    request = pb.Request()
+    if command == "stack.set":
+        request.stack_set.CopyFrom(_stack_set(argument))
+    elif command == "task.add":
+        request.task_add.CopyFrom(task_description(_json_object(argument)))
+    elif command == "task.remove":
+        request.task_remove.name = argument.strip()
+    elif command == "hold":
+        request.hold.reason = argument
+    else:  # the commands without an argument
+        getattr(request, field).SetInParent()
+    return request
+
+
+def _stack_set(argument: str) -> pb.StackSet:
+    if not argument.lstrip().startswith("{"):
+        return pb.StackSet(stack=argument)
+    try:
+        value = json.loads(argument)
+    except ValueError as exc:
+        raise RequestError(f"stack.set: the argument is neither a stack nor valid JSON: {exc}") from None
+    if not isinstance(value, dict) or not isinstance(value.get("stack"), str) or set(value) - {"stack", "at"}:
+        raise RequestError('stack.set: a JSON argument is {"stack": "p1 < v", "at": <sim seconds>} ("at" optional)')
+    out = pb.StackSet(stack=value["stack"])
+    at = value.get("at")
+    if at is not None:
+        if isinstance(at, bool) or not isinstance(at, int | float) or not math.isfinite(at):
+            raise RequestError(f'stack.set: "at" must be a finite number of sim seconds, not {at!r}')
+        out.at = float(at)
+    return out
+
+
+def _json_object(text: str) -> dict[str, Any]:
+    try:
+        check_spec_text(text)  # its size and nesting, before json.loads recurses once per level
+    except TaskSpecError as exc:
+        raise RequestError(str(exc)) from None
+    try:
+        value = json.loads(text)
+    except ValueError as exc:  # JSONDecodeError, and an integer of more digits than Python converts
+        where = f" ({exc.msg} at char {exc.pos})" if isinstance(exc, json.JSONDecodeError) else f" ({exc})"
+        raise RequestError(
+            f"the task description is not valid JSON{where}; "
+            'send e.g. {"name": "p3", "type": "position", "frame": "ee", "target": [0.3, 0, 0.6]}'
+        ) from None
+    if not isinstance(value, dict):
+        raise RequestError(f"a task description must be a JSON object, got {type(value).__name__}")
+    return value
