@@ -59,7 +59,7 @@ def valid_messages() -> dict[str, Message]:
             header=header, state_seq=5, velocity=pb.VelocityCommand(u=[0.0] * JOINTS, q_d=q)
         ),
         topics.CONTROLLER_STATUS.name: ctrl,
-        topics.CONTROLLER_EVENT.name: pb.ControllerEvent(header=header, kind="stack", stack="p1"),
+        topics.CONTROLLER_EVENT.name: pb.ControllerEvent(header=header, kind=pb.EVENT_KIND_STACK, stack="p1"),
         topics.CAMERA_IMAGE.name: RawImage(width=4, height=2, encoding="mono8", step=4, data=bytes(8)),
         topics.CAMERA_CALIBRATION.name: CameraCalibration(
             width=320, height=240, K=[300, 0, 160, 0, 300, 120, 0, 0, 1], D=[0.0] * 5, P=[0.0] * 12, R=[0.0] * 9

@@ -27,8 +27,10 @@ from google.protobuf.message import Message
 
 from esb_recorder.mcap_sink import McapSink
 from esb_runtime import topics
+from esb_runtime.kinds import event_kind
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.robot_status import joint_mode
 
 START_NS = 1_700_000_000_000_000_000  # wall clock of the first cycle [ns]: any fixed value
 ANSWER_NS = 500_000  # a command is published this long after the state it answers [ns]: within the 3 ms deadline
@@ -88,9 +90,24 @@ _EARLIER_COMMAND_FIELDS = (
 )
 
 
+def _as_string(file: descriptor_pb2.FileDescriptorProto, message: str, name: str, number: int) -> None:
+    """The field `name` of `message` back to the string it was, under its number then."""
+    m = next(m for m in file.message_type if m.name == message)
+    kept = [f for f in m.field if f.name != name]
+    del m.field[:], m.reserved_range[:]
+    m.field.extend(kept)
+    m.field.add(
+        name=name,
+        number=number,
+        type=descriptor_pb2.FieldDescriptorProto.TYPE_STRING,
+        label=descriptor_pb2.FieldDescriptorProto.LABEL_OPTIONAL,
+    )
+
+
 def earlier_contract() -> dict[str, type[Message]]:
-    """The earlier contract's message classes by name (JointState and JointCommand; the others as today), built from
-    esb.proto's descriptor with the removed fields put back, in a pool of their own (so the names do not clash)."""
+    """The earlier contract's message classes by name (JointState, JointCommand, ControllerStatus and ControllerEvent
+    as they were; the others as today), built from esb.proto's descriptor with the removed fields put back, in a pool
+    of their own (so the names do not clash)."""
     file = descriptor_pb2.FileDescriptorProto()
     pb.DESCRIPTOR.CopyToProto(file)
     state = next(m for m in file.message_type if m.name == "JointState")
@@ -102,6 +119,8 @@ def earlier_contract() -> dict[str, type[Message]]:
     )
     for name, number, kind in _EARLIER_STATE_FIELDS:
         state.field.add(name=name, number=number, type=kind, label=optional)
+    _as_string(file, "ControllerStatus", "mode", 46)
+    _as_string(file, "ControllerEvent", "kind", 2)
     command = next(m for m in file.message_type if m.name == "JointCommand")
     kept = [f for f in command.field if not f.HasField("oneof_index")]
     del command.field[:], command.oneof_decl[:], command.reserved_range[:], command.reserved_name[:]
@@ -151,13 +170,14 @@ def command_message(seq: int, c: Cycle, earlier: dict[str, type[Message]] | None
     return msg
 
 
-def status_message(seq: int, c: Cycle) -> pb.ControllerStatus:
-    """The controller's status as esb_controller.cycle fills it: stability tasks first, then the safety tasks."""
-    msg = pb.ControllerStatus(
+def status_message(seq: int, c: Cycle, earlier: dict[str, type[Message]] | None = None) -> Any:
+    """The controller's status as esb_controller.cycle fills it: stability tasks first, then the safety tasks;
+    of the earlier contract (its mode a string) when `earlier`."""
+    msg: Any = (earlier["ControllerStatus"] if earlier else pb.ControllerStatus)(
         stack=c.stack,
         previous_stack=c.previous_stack,
         transition_progress=c.progress,
-        mode=c.mode.value,
+        mode=c.mode.value if earlier else joint_mode(c.mode),
         state_seq=seq,
     )
     msg.header.seq, msg.header.stamp = seq, c.t
@@ -222,19 +242,22 @@ def write_log(
             sink.write(key, robot_status_message(seq, c).SerializeToString(), topics.attachment(seq, c.t, ns), ns)
         for topic, msg, ns in (
             (topics.JOINT_COMMAND, command_message(seq, c, earlier), wall_ns + ANSWER_NS),
-            (topics.CONTROLLER_STATUS, status_message(seq, c), wall_ns + ANSWER_NS),
+            (topics.CONTROLLER_STATUS, status_message(seq, c, earlier), wall_ns + ANSWER_NS),
         ):
-            own = type(msg) if earlier and topic is topics.JOINT_COMMAND else None
+            own = type(msg) if earlier else None
             sink.write(keys[topic], msg.SerializeToString(), topics.attachment(seq, c.t, ns), ns, own)
         events = [(kind, c.stack, c.stack, detail) for kind, detail in c.events]
         if c.stack != last_stack:  # the applied change, as the controller reports it
             events.append(("stack", c.stack, last_stack, ""))
             last_stack = c.stack
         for kind, stack, previous, detail in events:
-            event = pb.ControllerEvent(kind=kind, stack=stack, previous_stack=previous, detail=detail)
+            event: Any = (earlier["ControllerEvent"] if earlier else pb.ControllerEvent)(
+                kind=kind if earlier else event_kind(kind), stack=stack, previous_stack=previous, detail=detail
+            )
             event.header.seq, event.header.stamp = seq, c.t
             ns = wall_ns + ANSWER_NS
-            sink.write(event_key, event.SerializeToString(), topics.attachment(seq, c.t, ns), ns)
+            own = type(event) if earlier else None
+            sink.write(event_key, event.SerializeToString(), topics.attachment(seq, c.t, ns), ns, own)
     messages = sum(counts.messages for counts in sink.counts.values())
     sink.add_metadata("recording_summary", {"messages": str(messages), "dropped_messages": "0", "unknown_keys": []})
     sink.finish()

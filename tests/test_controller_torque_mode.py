@@ -13,6 +13,7 @@ from esb_core.torque import TorqueRows
 from esb_robots import iiwa7 as iiwa
 from esb_robots import scenario_path
 from esb_runtime.modes import Mode
+from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.requests import make_request
 from esb_simulator.robot import SimulatedRobot
 from esb_simulator.true_tag import TrueTag
@@ -40,7 +41,7 @@ def test_at_rest_with_no_task_the_command_is_zero_on_top_of_gravity(setup):
     assert cmd.WhichOneof("command") == "torque" and len(cmd.torque.tau) == 7
     np.testing.assert_allclose(cmd.torque.tau, 0.0, atol=1e-6)  # tau = g(q): the robot adds g itself
     np.testing.assert_allclose(status.torque, robot.physics.gravity(), atol=1e-3)  # pinocchio's g = MuJoCo's
-    assert status.mode == "torque"
+    assert status.mode == pb.JOINT_MODE_TORQUE
     np.testing.assert_array_equal(status.torque_limit, iiwa.TORQUE_LIMITS)
     np.testing.assert_allclose(status.torque_margin, iiwa.TORQUE_LIMITS - np.abs(status.torque))
     assert list(status.torque_bound_active) == [False] * 7

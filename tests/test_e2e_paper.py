@@ -24,6 +24,7 @@ from e2e_system import (
 
 from esb_core.models.pinocchio_model import PinocchioModel
 from esb_robots.iiwa7 import model_path
+from esb_runtime.msgs import esb_pb2 as pb
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
@@ -49,7 +50,7 @@ def at(run, t: float) -> int:
 
 
 def test_the_timeline_was_applied(run):
-    stacks = [e.stack for _, e in run.events if e.kind == "stack"]
+    stacks = [e.stack for _, e in run.events if e.kind == pb.EVENT_KIND_STACK]
     assert stacks == ["empty"] + [s for _, _, s in SEGMENTS]
     assert not any(m.holding for _, m in run.statuses)
     assert all("solved" in m.qp_status and m.qp_failures == 0 for _, m in run.statuses)

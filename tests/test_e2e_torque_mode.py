@@ -54,7 +54,7 @@ def lockstep_run(tmp_path_factory):
 
 def test_the_run_was_in_torque_mode_without_a_hold(lockstep_run):
     info, statuses, states = lockstep_run["info"], lockstep_run["statuses"], lockstep_run["states"]
-    assert info["mode"] == "torque" and {s.mode for s in statuses} == {"torque"}
+    assert info["mode"] == "torque" and {s.mode for s in statuses} == {pb.JOINT_MODE_TORQUE}
     robot = lockstep_run["robot"]
     assert {r.mode for r in robot} == {pb.JOINT_MODE_TORQUE} and max(r.wrong_mode_commands for r in robot) == 0
     assert info["cycles"]["holds"] == [] and not any(s.holding for s in states)

@@ -65,6 +65,7 @@ def test_info_tells_the_hold_and_its_reason(
     holds = info["cycles"]["holds"]
     assert len(holds) == 1 and holds[0]["reason"] == HOLD_REASON and holds[0]["t"] == pytest.approx(0.9, abs=0.01)
     assert HOLD_REASON in _esb(capsys, "log", "info", str(logs[contract]))
+    assert [e["kind"] for e in info["timeline"]["events"]] == ["stack"]  # the kind's word, either schema
     commands = [(s["commands"], s["command_max_abs"]) for s in info["segments"]]
     assert commands[-1][0] > 400 and commands[-1][1] == pytest.approx([0.01] * 7)  # u, read from either schema
 

@@ -68,10 +68,10 @@ def test_task_events_add_and_delete_targets_at_once(arm) -> None:
     (first,) = sample(publisher, 0.0, 0.0)
     assert not any(i.startswith("target/") for i in ids(first))
     spec = {"name": "p3", "type": "position", "frame": "ee", "target": [0.5, 0.0, 0.5]}
-    added = pb.ControllerEvent(kind="task_added", detail=json.dumps(spec)).SerializeToString()
+    added = pb.ControllerEvent(kind=pb.EVENT_KIND_TASK_ADDED, detail=json.dumps(spec)).SerializeToString()
     (update,) = sample(publisher, 0.5, 0.5, "controller/event", added)
     assert ids(update) == {target_entity_id("p3")}
-    removed = pb.ControllerEvent(kind="task_removed", detail="p3").SerializeToString()
+    removed = pb.ControllerEvent(kind=pb.EVENT_KIND_TASK_REMOVED, detail="p3").SerializeToString()
     (update,) = sample(publisher, 0.6, 0.6, "controller/event", removed)
     assert [(d.type, d.id) for d in update.deletions] == [(SceneEntityDeletion.MATCHING_ID, target_entity_id("p3"))]
     malformed = sample(publisher, 0.7, 0.7, "controller/event", b"\xff\xff")

@@ -139,7 +139,7 @@ def test_conflict_report_fills_the_status_and_refreshes_relations_every_few_cycl
         step = c.step(q, 6.0 + k * DT)
         report.fill(status, step, c.transition.target, 6.0 + k * DT)
         assert list(status.yielding) == ["p2"] and status.conflict_tol == 1e-3
-        assert [(r.first, r.second, r.relation) for r in status.relations] == [("p1", "p2", DEPENDENT)]
+        assert [(r.first, r.second, r.relation) for r in status.relations] == [("p1", "p2", pb.RELATION_DEPENDENT)]
         stamps.append(status.relations_stamp)
     assert stamps[0] == 6.0 and stamps[-2] == 6.0 and stamps[-1] == pytest.approx(6.0 + RELATIONS_PERIOD * DT)
     c.set_stack("p2 < p1", 7.0, 0.0)  # a new target stack: relations at once, in its order
@@ -155,7 +155,7 @@ def _status(t: float, stack: str, yielding: list[str], delta: float) -> pb.Contr
     names = [n.strip() for n in stack.split("<")]
     for i, name in enumerate(names):
         msg.tasks.add(name=name, h=-0.1, delta=delta if name in yielding else 0.0, priority=i)
-    msg.relations.add(first=names[0], second=names[-1], relation=DEPENDENT, angle_deg=180.0)
+    msg.relations.add(first=names[0], second=names[-1], relation=pb.RELATION_DEPENDENT, angle_deg=180.0)
     return msg
 
 

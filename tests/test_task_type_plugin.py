@@ -21,6 +21,7 @@ from e2e_system import Capture, Process, free_port, service_env, task_h, wait_fo
 
 from esb_core.models.base import RobotModel
 from esb_core.tasks import Task, TaskSpecError, TaskValue, param, scalar
+from esb_runtime.msgs import esb_pb2 as pb
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
@@ -145,9 +146,9 @@ def test_the_new_type_is_added_over_esb_task_add_and_listed(run):
     assert W2 in listing["tasks"] and {**W1, "gain": 1.0} in listing["tasks"]
     # the safety section (joint limits, the velocity limit) is the controller's start-up configuration, fixed
     assert sorted(listing["fixed"]) == ["arm_velocity_limits", "joint_limits", "slow"]
-    added = [json.loads(e.detail)["name"] for _, e in run.capture.events if e.kind == "task_added"]
+    added = [json.loads(e.detail)["name"] for _, e in run.capture.events if e.kind == pb.EVENT_KIND_TASK_ADDED]
     assert added == ["w1", "w2"]
-    assert [e.stack for _, e in run.capture.events if e.kind == "stack"] == ["empty", "w1", "w1 < w2"]
+    assert [e.stack for _, e in run.capture.events if e.kind == pb.EVENT_KIND_STACK] == ["empty", "w1", "w1 < w2"]
 
 
 def test_the_controller_drives_both_joints_to_their_targets_within_the_velocity_limit(run):

@@ -177,7 +177,9 @@ class SyntheticRun:
                 t,
             )
             if status.stack != last_stack:
-                event = pb.ControllerEvent(kind="stack", stack=status.stack, previous_stack=last_stack or "empty")
+                event = pb.ControllerEvent(
+                    kind=pb.EVENT_KIND_STACK, stack=status.stack, previous_stack=last_stack or "empty"
+                )
                 event.header.seq, event.header.stamp = seq, t
                 put(
                     "controller_event",

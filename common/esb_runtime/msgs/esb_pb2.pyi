@@ -12,9 +12,39 @@ class JointMode(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     JOINT_MODE_UNSPECIFIED: _ClassVar[JointMode]
     JOINT_MODE_VELOCITY: _ClassVar[JointMode]
     JOINT_MODE_TORQUE: _ClassVar[JointMode]
+
+class Relation(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
+    __slots__ = ()
+    RELATION_UNSPECIFIED: _ClassVar[Relation]
+    RELATION_ORTHOGONAL: _ClassVar[Relation]
+    RELATION_INDEPENDENT: _ClassVar[Relation]
+    RELATION_DEPENDENT: _ClassVar[Relation]
+    RELATION_UNDEFINED: _ClassVar[Relation]
+
+class EventKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
+    __slots__ = ()
+    EVENT_KIND_UNSPECIFIED: _ClassVar[EventKind]
+    EVENT_KIND_STACK: _ClassVar[EventKind]
+    EVENT_KIND_STACK_REJECTED: _ClassVar[EventKind]
+    EVENT_KIND_TASK_ADDED: _ClassVar[EventKind]
+    EVENT_KIND_TASK_REMOVED: _ClassVar[EventKind]
+    EVENT_KIND_RESYNC: _ClassVar[EventKind]
+    EVENT_KIND_HOLD: _ClassVar[EventKind]
 JOINT_MODE_UNSPECIFIED: JointMode
 JOINT_MODE_VELOCITY: JointMode
 JOINT_MODE_TORQUE: JointMode
+RELATION_UNSPECIFIED: Relation
+RELATION_ORTHOGONAL: Relation
+RELATION_INDEPENDENT: Relation
+RELATION_DEPENDENT: Relation
+RELATION_UNDEFINED: Relation
+EVENT_KIND_UNSPECIFIED: EventKind
+EVENT_KIND_STACK: EventKind
+EVENT_KIND_STACK_REJECTED: EventKind
+EVENT_KIND_TASK_ADDED: EventKind
+EVENT_KIND_TASK_REMOVED: EventKind
+EVENT_KIND_RESYNC: EventKind
+EVENT_KIND_HOLD: EventKind
 
 class Header(_message.Message):
     __slots__ = ("seq", "stamp", "wall_ns")
@@ -203,12 +233,12 @@ class ControllerStatus(_message.Message):
     relations_stamp: float
     controller: str
     qp_solve_us: float
-    mode: str
+    mode: JointMode
     torque: _containers.RepeatedScalarFieldContainer[float]
     torque_limit: _containers.RepeatedScalarFieldContainer[float]
     torque_margin: _containers.RepeatedScalarFieldContainer[float]
     torque_bound_active: _containers.RepeatedScalarFieldContainer[bool]
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., stack: _Optional[str] = ..., previous_stack: _Optional[str] = ..., transition_progress: _Optional[float] = ..., tasks: _Optional[_Iterable[_Union[TaskStatus, _Mapping]]] = ..., v: _Optional[_Iterable[float]] = ..., joint_limit_h: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., ee_position: _Optional[_Iterable[float]] = ..., solve_us: _Optional[float] = ..., qp_status: _Optional[str] = ..., qp_count: _Optional[int] = ..., qp_failures: _Optional[int] = ..., dropped_messages: _Optional[int] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., state_seq: _Optional[int] = ..., receive_us: _Optional[float] = ..., cycle_us: _Optional[float] = ..., yielding: _Optional[_Iterable[str]] = ..., conflict_tol: _Optional[float] = ..., relations: _Optional[_Iterable[_Union[TaskRelation, _Mapping]]] = ..., relations_stamp: _Optional[float] = ..., controller: _Optional[str] = ..., qp_solve_us: _Optional[float] = ..., mode: _Optional[str] = ..., torque: _Optional[_Iterable[float]] = ..., torque_limit: _Optional[_Iterable[float]] = ..., torque_margin: _Optional[_Iterable[float]] = ..., torque_bound_active: _Optional[_Iterable[bool]] = ...) -> None: ...
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., stack: _Optional[str] = ..., previous_stack: _Optional[str] = ..., transition_progress: _Optional[float] = ..., tasks: _Optional[_Iterable[_Union[TaskStatus, _Mapping]]] = ..., v: _Optional[_Iterable[float]] = ..., joint_limit_h: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., ee_position: _Optional[_Iterable[float]] = ..., solve_us: _Optional[float] = ..., qp_status: _Optional[str] = ..., qp_count: _Optional[int] = ..., qp_failures: _Optional[int] = ..., dropped_messages: _Optional[int] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., state_seq: _Optional[int] = ..., receive_us: _Optional[float] = ..., cycle_us: _Optional[float] = ..., yielding: _Optional[_Iterable[str]] = ..., conflict_tol: _Optional[float] = ..., relations: _Optional[_Iterable[_Union[TaskRelation, _Mapping]]] = ..., relations_stamp: _Optional[float] = ..., controller: _Optional[str] = ..., qp_solve_us: _Optional[float] = ..., mode: _Optional[_Union[JointMode, str]] = ..., torque: _Optional[_Iterable[float]] = ..., torque_limit: _Optional[_Iterable[float]] = ..., torque_margin: _Optional[_Iterable[float]] = ..., torque_bound_active: _Optional[_Iterable[bool]] = ...) -> None: ...
 
 class TaskRelation(_message.Message):
     __slots__ = ("first", "second", "relation", "angle_deg")
@@ -218,9 +248,9 @@ class TaskRelation(_message.Message):
     ANGLE_DEG_FIELD_NUMBER: _ClassVar[int]
     first: str
     second: str
-    relation: str
+    relation: Relation
     angle_deg: float
-    def __init__(self, first: _Optional[str] = ..., second: _Optional[str] = ..., relation: _Optional[str] = ..., angle_deg: _Optional[float] = ...) -> None: ...
+    def __init__(self, first: _Optional[str] = ..., second: _Optional[str] = ..., relation: _Optional[_Union[Relation, str]] = ..., angle_deg: _Optional[float] = ...) -> None: ...
 
 class ControllerEvent(_message.Message):
     __slots__ = ("header", "kind", "stack", "previous_stack", "detail")
@@ -230,11 +260,11 @@ class ControllerEvent(_message.Message):
     PREVIOUS_STACK_FIELD_NUMBER: _ClassVar[int]
     DETAIL_FIELD_NUMBER: _ClassVar[int]
     header: Header
-    kind: str
+    kind: EventKind
     stack: str
     previous_stack: str
     detail: str
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., kind: _Optional[str] = ..., stack: _Optional[str] = ..., previous_stack: _Optional[str] = ..., detail: _Optional[str] = ...) -> None: ...
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., kind: _Optional[_Union[EventKind, str]] = ..., stack: _Optional[str] = ..., previous_stack: _Optional[str] = ..., detail: _Optional[str] = ...) -> None: ...
 
 class ServiceStatus(_message.Message):
     __slots__ = ("header", "service", "state", "counters", "message")

@@ -12,6 +12,7 @@ from __future__ import annotations
 from esb_core.controller import ControlStep
 from esb_core.stack import Stack
 from esb_core.stack_analysis import PairRelation, pair_relations, yielding
+from esb_runtime import kinds
 from esb_runtime.msgs import esb_pb2 as pb
 
 RELATIONS_PERIOD = 100  # cycles between two Table I evaluations (0.3 s at 3 ms)
@@ -36,5 +37,10 @@ class ConflictReport:
             gradients = {n: step.values[n].dh_dq[0] for n in target.tasks if n in step.values}
             self._relations, self._stamp, self._stack, self._age = pair_relations(gradients), t, target, 0
         for r in self._relations:
-            status.relations.add(first=r.first, second=r.second, relation=r.relation, angle_deg=r.angle_deg)
+            status.relations.add(
+                first=r.first,
+                second=r.second,
+                relation=kinds.relation(r.relation),
+                angle_deg=r.angle_deg,
+            )
         status.relations_stamp = self._stamp

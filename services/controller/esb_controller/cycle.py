@@ -37,6 +37,7 @@ from esb_core.models.base import DynamicModel
 from esb_core.tasks import TAG, Measured, tasks_measuring
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.robot_status import joint_mode
 
 ROBOT_HOLDING = "robot holding (its reason: esb topic echo robot_status)"
 
@@ -266,7 +267,7 @@ class ControlCycle:
         )
         status.header.seq = cmd.header.seq
         status.header.stamp = state.header.stamp
-        status.mode = self.mode.value
+        status.mode = joint_mode(self.mode)
         status.velocity.extend(cmd.velocity.u)
         status.position_desired.extend(cmd.velocity.q_d)
         return status

@@ -38,7 +38,7 @@ from esb_core.tasks import TAG, TaskSpecError, load_task_modules
 from esb_core.torque import TorqueBound, TorqueConfig, torque_controller
 from esb_robots.pinocchio_arm import arm_model
 from esb_robots.scenario_file import load_scenario_specs
-from esb_runtime import topics
+from esb_runtime import kinds, topics
 from esb_runtime.decode import Drops, Rejected, parse_request, rejected_reply
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
@@ -256,7 +256,10 @@ class ControllerService:
     def _publish_event(self, event: Event) -> None:
         self._event_seq += 1
         msg = pb.ControllerEvent(
-            kind=event.kind, stack=event.stack, previous_stack=event.previous_stack, detail=event.detail
+            kind=kinds.event_kind(event.kind),
+            stack=event.stack,
+            previous_stack=event.previous_stack,
+            detail=event.detail,
         )
         msg.header.seq = self._event_seq
         msg.header.stamp = self.cycle.t or 0.0

@@ -24,7 +24,7 @@ from esb_controller.requests import Event, RequestHandler
 from esb_controller.service import build_controller
 from esb_controller.warm_up import warm_up
 from esb_inprocess.wire import Wire, take
-from esb_runtime import topics
+from esb_runtime import kinds, topics
 from esb_runtime.decode import Drops, Rejected, parse_request, rejected_reply
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.service import Status
@@ -147,7 +147,10 @@ class ControllerBlock:
     def _publish_event(self, event: Event) -> None:
         self._event_seq += 1
         msg = pb.ControllerEvent(
-            kind=event.kind, stack=event.stack, previous_stack=event.previous_stack, detail=event.detail
+            kind=kinds.event_kind(event.kind),
+            stack=event.stack,
+            previous_stack=event.previous_stack,
+            detail=event.detail,
         )
         msg.header.seq = self._event_seq
         msg.header.stamp = self.cycle.t or 0.0

@@ -24,7 +24,7 @@ from google.protobuf.message import DecodeError
 from esb_robots.arm import Arm
 from esb_robots.camera import CAMERA_FOVY_DEG
 from esb_robots.scene_targets import TaskTargets, scenario_task_specs
-from esb_runtime import scene_entities, topics
+from esb_runtime import kinds, scene_entities, topics
 from esb_runtime.msgs import esb_pb2 as pb
 
 SCENE_SUFFIX = "scene"  # the channel esb/<robot>/scene
@@ -107,7 +107,7 @@ class ScenePublisher:
             elif topic is topics.CONTROLLER_EVENT:
                 event = pb.ControllerEvent.FromString(payload)
                 before = {t.name for t in self.targets.targets}
-                changed = self.targets.apply_event(event.kind, event.detail)
+                changed = self.targets.apply_event(kinds.word(pb.EventKind.DESCRIPTOR, event.kind), event.detail)
                 gone = before - {t.name for t in self.targets.targets}
                 self.state.removed.extend(sorted(gone))
                 return changed

@@ -102,7 +102,7 @@ def robot_line(state: pb.JointState, status: pb.RobotStatus | None) -> str:
 
 def torque_line(ctrl: pb.ControllerStatus) -> str:
     """Torque mode: tau per joint [Nm], the smallest margin to its bound and which bounds act; "" otherwise."""
-    if ctrl.mode != "torque" or not ctrl.torque:
+    if ctrl.mode != pb.JOINT_MODE_TORQUE or not ctrl.torque:
         return ""
     tau = " ".join(f"{t:.1f}" for t in ctrl.torque)
     line = f"torque [Nm]: {tau}"

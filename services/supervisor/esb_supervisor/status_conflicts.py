@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from esb_supervisor.logs.contract import word
+
 
 def conflict_lines(status: Any) -> list[str]:
     """Lines for a ControllerStatus: the yielding tasks with their slack, then the relations (when recorded)."""
@@ -16,6 +18,6 @@ def conflict_lines(status: Any) -> list[str]:
     else:
         lines = [f"conflicts: none (every task of {status.stack!r} has δ <= {status.conflict_tol:g})"]
     if status.relations:
-        pairs = ", ".join(f"{r.first}-{r.second} {r.relation} ({r.angle_deg:.0f}°)" for r in status.relations)
+        pairs = ", ".join(f"{r.first}-{r.second} {word(r, 'relation')} ({r.angle_deg:.0f}°)" for r in status.relations)
         lines.append(f"Table I at t={status.relations_stamp:.3f} s: {pairs}")
     return lines

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from esb_supervisor.logs.contract import word
 from esb_supervisor.logs.read import LogFile
 
 CONTROLLER_STATUS = "esb.ControllerStatus"
@@ -69,7 +70,7 @@ def conflicts(log: LogFile) -> list[Conflict]:
 def _above(msg, name: str) -> list[str]:
     stack = [s.strip() for s in msg.stack.split("<")]
     higher = stack[: stack.index(name)] if name in stack else []
-    relation = {(r.first, r.second): r.relation for r in msg.relations}
+    relation = {(r.first, r.second): word(r, "relation") for r in msg.relations}
     return [f"{h} ({relation[(h, name)]})" if (h, name) in relation else h for h in higher]
 
 

@@ -13,6 +13,8 @@ from __future__ import annotations
 import bisect
 from typing import Any
 
+from esb_runtime import kinds
+
 ROBOT_STATUS = "esb.RobotStatus"
 
 
@@ -66,3 +68,14 @@ def command_values(msg: Any) -> tuple[str, tuple[float, ...]]:
     if kind == "velocity":
         return kind, tuple(msg.velocity.u)
     return "", ()
+
+
+def word(msg: Any, name: str) -> str:
+    """A kind's word ("task_added", "dependent", "torque") of either contract: the enum's word in a narrow log, the
+    string itself in an earlier one."""
+    field = msg.DESCRIPTOR.fields_by_name.get(name)
+    if field is None:
+        return ""
+    if field.enum_type is not None:
+        return kinds.word(field.enum_type, getattr(msg, name))
+    return str(getattr(msg, name))

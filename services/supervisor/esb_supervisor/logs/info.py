@@ -15,6 +15,7 @@ from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
 from esb_supervisor.logs.contract import ROBOT_STATUS, HoldReasons
 from esb_supervisor.logs.contract import field as contract_field
+from esb_supervisor.logs.contract import word as contract_word
 from esb_supervisor.logs.cycles import CycleStats, Hold, StateSample, cycle_stats
 from esb_supervisor.logs.read import LogFile
 from esb_supervisor.logs.timeline import Event, StackTimeline, StatusSample, stack_timeline
@@ -145,7 +146,7 @@ def summarize(log: LogFile) -> LogInfo:
         elif m.schema == CONTROLLER_STATUS:
             statuses.append(StatusSample(t, msg.stack, msg.previous_stack, msg.transition_progress))
         elif m.schema == CONTROLLER_EVENT:
-            events.append(Event(t, msg.kind, msg.stack, msg.previous_stack, msg.detail))
+            events.append(Event(t, contract_word(msg, "kind"), msg.stack, msg.previous_stack, msg.detail))
     # the narrow contract: why the robot held is on its RobotStatus, published at the state it is about
     states = [replace(s, hold_reason=reasons.at(s.seq)) if s.holding and not s.hold_reason else s for s in states]
     duration = (stats.message_end_time - stats.message_start_time) / 1e9 if stats else 0.0

@@ -21,6 +21,7 @@ import numpy as np
 from matplotlib.axes import Axes
 
 from esb_supervisor.cli import CliError
+from esb_supervisor.logs.contract import word
 from esb_supervisor.logs.read import LogFile, make_output_directory
 
 DPI = 100
@@ -86,7 +87,7 @@ def read_series(log: LogFile) -> Series:
             s.q_desired.append(list(msg.position_desired))
             s.progress.append(msg.transition_progress)
             s.v.append(list(msg.v))
-            s.torque_mode = s.torque_mode or msg.mode == "torque"
+            s.torque_mode = s.torque_mode or word(msg, "mode") == "torque"
             s.torque.append(list(msg.torque))
             s.torque_limit.append(list(msg.torque_limit))
             for task in msg.tasks:

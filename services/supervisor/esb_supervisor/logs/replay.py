@@ -24,6 +24,7 @@ from esb_robots.scene_targets import TaskTargets, scenario_task_specs
 from esb_supervisor.cli import CliError
 from esb_supervisor.logs.contract import ROBOT_STATUS, HoldReasons, state_hold_reason
 from esb_supervisor.logs.contract import field as contract_field
+from esb_supervisor.logs.contract import word as contract_word
 from esb_supervisor.logs.read import LogFile
 
 JOINT_STATE = "esb.JointState"
@@ -159,10 +160,11 @@ def read_replay(log: LogFile) -> Replay:
             )
             replay.statuses.add(msg.header.stamp, status)
         elif m.schema == CONTROLLER_EVENT:
-            if msg.kind in ("task_added", "task_removed"):
-                replay.target_changes.append((msg.header.stamp, msg.kind, msg.detail))
-            elif msg.kind in REFUSED_EVENTS:
-                replay.refused.append((msg.header.stamp, msg.detail or msg.kind))
+            kind = contract_word(msg, "kind")
+            if kind in ("task_added", "task_removed"):
+                replay.target_changes.append((msg.header.stamp, kind, msg.detail))
+            elif kind in REFUSED_EVENTS:
+                replay.refused.append((msg.header.stamp, msg.detail or kind))
         elif m.schema == TAG_DETECTION:
             position = tuple(msg.position) if msg.visible and len(msg.position) == 3 else None
             replay.detections.add(msg.header.stamp, Detection(msg.visible, position))

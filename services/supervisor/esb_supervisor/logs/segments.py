@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from esb_runtime.modes import Mode
-from esb_supervisor.logs.contract import command_values
+from esb_supervisor.logs.contract import command_values, word
 from esb_supervisor.logs.read import LogFile, LoggedMessage
 
 JOINT_STATE = "esb.JointState"
@@ -109,7 +109,7 @@ class SegmentInputs:
                     msg.header.stamp,
                     msg.stack,
                     msg.previous_stack,
-                    mode_of(msg.mode),
+                    mode_of(word(msg, "mode")),
                     {t.name: t.h for t in msg.tasks if t.priority >= 0},
                     {t.name: t.h for t in msg.tasks if t.priority < 0},
                     tuple(msg.torque),
@@ -119,8 +119,8 @@ class SegmentInputs:
             self.flagged_safety.update(t.name for t in msg.tasks if t.safety)
         elif m.schema == JOINT_COMMAND:
             self.commands.append(CommandRow(msg.header.stamp, command_values(msg)[1]))
-        elif m.schema == CONTROLLER_EVENT and msg.kind in ("task_added", "task_removed"):
-            self.requested_tasks.add(_event_task_name(msg.kind, msg.detail))
+        elif m.schema == CONTROLLER_EVENT and word(msg, "kind") in ("task_added", "task_removed"):
+            self.requested_tasks.add(_event_task_name(word(msg, "kind"), msg.detail))
         elif m.schema == JOINT_STATE and not self.joints:
             self.joints = list(msg.names)
 
