@@ -120,6 +120,7 @@ class Capture:
     states: list = field(default_factory=list)
     commands: list = field(default_factory=list)
     statuses: list = field(default_factory=list)
+    robot: list = field(default_factory=list)  # the driver's RobotStatus (robot/status)
 
     def __enter__(self) -> Capture:
         self.session = open_session(SessionConfig(connect=[self.endpoint]))
@@ -129,6 +130,7 @@ class Capture:
                 (topics.JOINT_STATE, topics.JOINT_STATE.key(ROBOT), self.states),
                 (topics.JOINT_COMMAND, topics.JOINT_COMMAND.key(ROBOT), self.commands),
                 (topics.SERVICE_STATUS, topics.service_status_key("franka", ROBOT), self.statuses),
+                (topics.ROBOT_STATUS, topics.ROBOT_STATUS.key(ROBOT), self.robot),
             )
         ]
         return self
@@ -213,7 +215,8 @@ def test_controller_killed_the_driver_holds_within_the_watchdog_and_brakes(syste
     first_hold = next(m for m in cap.states if m.holding and m.header.seq > last.state_seq)
     held_after_ms = (first_hold.header.seq - last.state_seq) * topics.CYCLE_S * 1e3
     assert held_after_ms <= (WATCHDOG_CYCLES + 1) * topics.CYCLE_S * 1e3, f"held {held_after_ms:.0f} ms after"
-    assert "fresh command" in first_hold.hold_reason
+    reason = next((r.hold_reason for r in cap.robot if r.holding and r.header.seq >= first_hold.header.seq), "")
+    assert "fresh command" in reason
     wait_for(lambda: False, 2.0, cap)
     assert np.abs(cap.states[-1].velocity).max() < 0.01  # at rest
     assert system.driver.popen.poll() is None and _status(cap).state == "holding"
@@ -252,7 +255,9 @@ def test_a_reflex_holds_with_its_reason_and_recover_runs_the_robot_again(system)
     assert wait_for(lambda: _status(cap).state == "fault", 20, cap), system.driver.output()[-2000:]
     assert _status(cap).counters["reflexes"] == reflexes + 1
     assert "communication_constraints_violation" in _status(cap).message, _status(cap).message
-    assert wait_for(lambda: cap.states[-1].holding and "robot fault" in cap.states[-1].hold_reason, 5, cap)
+    faulted = lambda: cap.states[-1].holding and cap.robot and "robot fault" in cap.robot[-1].hold_reason  # noqa: E731
+    assert wait_for(faulted, 5, cap)
+    assert cap.robot[-1].state == "fault"
     assert system.driver.popen.poll() is None
     recover = subprocess.run(
         [sys.executable, "-m", "esb_supervisor", "robot", "recover", "--robot", ROBOT, "--connect", system.endpoint],
