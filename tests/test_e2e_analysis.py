@@ -20,6 +20,7 @@ import yaml
 from e2e_system import Process, free_port, lockstep_up, service_env, wait_for
 
 from esb_robots import scenario_path
+from esb_runtime.msgs import esb_pb2 as pb
 from esb_supervisor.logs.read import LogFile
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
@@ -116,7 +117,7 @@ def test_the_status_names_the_yielding_task_and_its_table_one_relation(runs, con
     settled = _in(runs[controller]["statuses"], 20.0, 41.0)  # p1 < p2 < v, near its steady state
     assert settled and all("p2" in s.yielding and "p1" not in s.yielding for s in settled)
     relation = {(r.first, r.second): r.relation for r in settled[-1].relations}
-    assert relation[("p1", "p2")] == "dependent"
+    assert relation[("p1", "p2")] == pb.RELATION_DEPENDENT
     stamps = sorted({s.relations_stamp for s in settled})
     assert 10 < len(stamps) < len(settled) / 50  # refreshed every few cycles, not every cycle
 
