@@ -58,7 +58,7 @@ from esb_robots.pinocchio_arm import arm_geometry, arm_model
 from esb_robots.scenario import StackChange, TimelineCursor
 from esb_robots.scenario import load as load_scenario
 from esb_runtime.modes import Mode
-from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import make_request
 from esb_runtime.topics import CYCLE_S
 from esb_simulator.robot import SimulatedRobot
 from esb_simulator.service import SimulatorConfig
@@ -184,7 +184,7 @@ def live(arm_name: str, mode: Mode, solver: str, cycles: int) -> dict:
     failures_at_start = 0
     while len(step_us) < cycles:
         for change in player.due(robot.physics.time):
-            reply, _ = requests.handle(pb.Request(command="stack.set", argument=change.stack), robot.physics.time)
+            reply, _ = requests.handle(make_request("stack.set", change.stack), robot.physics.time)
             if not reply.ok:
                 raise SystemExit(f"stack.set {change.stack}: {reply.error}")
             if change.stack == LIVE_STACK:

@@ -38,6 +38,7 @@ from esb_robots.mujoco_scene import scene_model
 from esb_robots.scenario import SCENARIO_DIR
 from esb_runtime import realtime
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import make_request
 
 ROOT = Path(__file__).resolve().parents[1]
 DT = 0.003
@@ -55,9 +56,7 @@ def _cycle() -> ControlCycle:
     assert isinstance(look_at, LookAtTask), f"paper_short's v is a {type(look_at).__name__}"
     look_at.target = trajectory_from_spec(data.site("tag").xpos.tolist(), "v")  # no vision here
     cycle = ControlCycle(controller, config)
-    RequestHandler(controller, config.vision_max_age).handle(
-        pb.Request(command="stack.set", argument="p1 < z3 < v"), 0.0
-    )
+    RequestHandler(controller, config.vision_max_age).handle(make_request("stack.set", "p1 < z3 < v"), 0.0)
     return cycle
 
 
@@ -88,7 +87,7 @@ def measure(cycles: int, rt_priority: int) -> dict:
             elapsed = (time.perf_counter() - t0) * 1e6
             if mode is not None:
                 times[mode].append(elapsed)
-            q = q + np.array(out.command.velocity) * DT
+            q = q + np.array(out.command.velocity.u) * DT
 
     run(2 * int(1.5 / DT), None)  # through the 1.5 s transition into the stack: steady state from here
     while len(times["hot"]) < cycles:

@@ -21,9 +21,9 @@ with a plain Zenoh session connected to the system's router:
 * ``unauthorized`` needs `esb up --secure`.
 
 A crash is a service that exited (`esb up` prints "esb up: NAME exited ...; restarting") or, for the camera
-process which nobody restarts, a liveliness token that went away. An operator hold is a JointState whose
-hold_reason is an operator's hold, or a hold still in force 1 s after the faults stopped. Our own puts carry
-the attachment MARK, so the monitor does not take them for the system's messages.
+process which nobody restarts, a liveliness token that went away. An operator hold is a JointState whose hold
+reason (its RobotStatus's) is an operator's hold, or a hold still in force 1 s after the faults stopped. Our own
+puts carry the attachment MARK, so the monitor does not take them for the system's messages.
 """
 
 from __future__ import annotations
@@ -57,6 +57,7 @@ from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from esb_robots import iiwa7
 from esb_runtime import client, topics
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import command_name, make_request
 from esb_runtime.session import SessionConfig, declare_publisher, open_session
 from esb_supervisor import secure
 
@@ -216,6 +217,7 @@ class Monitor:
     arrivals: list[int] = field(default_factory=list)
     tokens: list[tuple[int, str, bool]] = field(default_factory=list)  # (t, service, alive)
     undecodable: int = 0
+    hold_reason: str = ""  # of the latest RobotStatus (robot/status), for the states that follow it
 
     def __enter__(self) -> Monitor:
         self.session = open_session(SessionConfig(connect=[self.endpoint]))
@@ -254,12 +256,20 @@ class Monitor:
                         m.header.stamp,
                         m.header.wall_ns,
                         m.holding,
-                        m.hold_reason,
+                        self.hold_reason if m.holding else "",
                         np.array(m.position),
                         np.array(m.velocity),
                         m.command_state_seq,
                     )
                 )
+            elif suffix == topics.ROBOT_STATUS.suffix:
+                r = pb.RobotStatus.FromString(sample.payload.to_bytes())
+                self.hold_reason = r.hold_reason if r.holding else ""
+                for st in reversed(self.states):  # published just after the state it is about
+                    if st.seq < r.header.seq:
+                        break
+                    if st.holding:
+                        st.reason = r.hold_reason
             elif suffix == topics.CONTROLLER_STATUS.suffix:
                 c = pb.ControllerStatus.FromString(sample.payload.to_bytes())
                 self.ctrl.append((t, c.holding, c.stack))
@@ -365,7 +375,7 @@ def sample_messages(rng: random.Random) -> dict[str, bytes]:
             position_desired=q,
         ).SerializeToString(),
         "joint_command": pb.JointCommand(
-            header=header, state_seq=header.seq, velocity=[0] * 7, position=q
+            header=header, state_seq=header.seq, velocity=pb.VelocityCommand(u=[0] * 7, q_d=q)
         ).SerializeToString(),
         "vision/tag": pb.TagDetection(
             header=header, visible=True, tag_id=0, position=[0, 0, 0.5], bearing=[0, 0, 1], orientation=[0, 0, 0, 1]
@@ -373,7 +383,7 @@ def sample_messages(rng: random.Random) -> dict[str, bytes]:
         "camera/image": image.SerializeToString(),
         "camera/calibration": calib.SerializeToString(),
         "status": pb.ServiceStatus(header=header, service="x", state="running").SerializeToString(),
-        "request": pb.Request(command="task.list").SerializeToString(),
+        "request": make_request("task.list").SerializeToString(),
     }
 
 
@@ -395,7 +405,8 @@ def absurd_messages(rng: random.Random, suffix: str) -> list[bytes]:
             ).SerializeToString()
         ]
     if suffix == "joint_command":
-        return [pb.JointCommand(header=h, state_seq=h.seq, velocity=vec, position=vec).SerializeToString()]
+        velocity = pb.VelocityCommand(u=vec, q_d=vec)
+        return [pb.JointCommand(header=h, state_seq=h.seq, velocity=velocity).SerializeToString()]
     if suffix == "vision/tag":
         return [
             pb.TagDetection(
@@ -535,12 +546,12 @@ def _is_meaningful_request(payload: bytes) -> bool:
         r = pb.Request.FromString(payload)
     except Exception:
         return False
-    return r.command in ("stack.set", "task.add", "task.remove", "hold", "rearm")
+    return command_name(r) in ("stack.set", "task.add", "task.remove", "hold", "rearm")
 
 
 def _command_of(payload: bytes) -> str:
     try:
-        return repr(pb.Request.FromString(payload).command)[:40]
+        return repr(command_name(pb.Request.FromString(payload)))[:40]
     except Exception:
         return "(not an esb.Request)"
 
@@ -586,23 +597,23 @@ def section_evil(up: Up, mon: Monitor, inj: zenoh.Session, seconds: float = 8.0)
         cmd = pb.JointCommand(
             header=pb.Header(seq=n, stamp=state.header.stamp, wall_ns=now_ns()),
             state_seq=state.header.seq,
-            velocity=u,
-            position=q_far,
+            velocity=pb.VelocityCommand(u=u, q_d=q_far),
             reason="faults bench",
         )
+        v = cmd.velocity
         if kind == "nan_q":
-            cmd.position[0] = nan
-            cmd.velocity[:] = [0.0] * 7
+            v.q_d[0] = nan
+            v.u[:] = [0.0] * 7
         elif kind == "nan_u":
-            cmd.position[:] = q
-            cmd.velocity[:] = [nan] * 7
+            v.q_d[:] = q
+            v.u[:] = [nan] * 7
         elif kind == "short":
-            del cmd.position[6:], cmd.velocity[6:]
+            del v.q_d[6:], v.u[6:]
         elif kind == "long":
-            cmd.position.append(0.0)
-            cmd.velocity.append(0.0)
+            v.q_d.append(0.0)
+            v.u.append(0.0)
         elif kind == "empty":
-            del cmd.position[:], cmd.velocity[:]
+            del v.q_d[:], v.u[:]
         elif kind == "seq_2_63":
             cmd.state_seq = 2**63
         elif kind == "hold":
@@ -710,6 +721,32 @@ def invalid_requests() -> list[tuple[str, str, str]]:
     ]
 
 
+def invalid_typed_requests() -> list[tuple[str, pb.Request]]:
+    """(what, request): typed requests the controller must refuse, sent as they are (invalid_requests' arguments
+    are refused by the client's make_request before they are sent, most of them; these reach the controller)."""
+    deep = '{"target": ' + _deep(2000) + "}"
+    return [
+        ("no command", pb.Request()),
+        ("stack.set at NaN", pb.Request(stack_set=pb.StackSet(stack="p1 < v", at=float("nan")))),
+        ("stack.set at 1e300", pb.Request(stack_set=pb.StackSet(stack="p1 < v", at=1e300))),
+        (
+            "task.add params nested 2000",
+            pb.Request(task_add=pb.TaskDescription(type="position", name="d", params=deep)),
+        ),
+        ("task.add params not JSON", pb.Request(task_add=pb.TaskDescription(type="position", name="j", params="{"))),
+        ("task.add params a list", pb.Request(task_add=pb.TaskDescription(type="position", name="l", params="[1]"))),
+        (
+            "task.add name in params",
+            pb.Request(task_add=pb.TaskDescription(type="position", name="a", params='{"name": "b"}')),
+        ),
+        (
+            "task.add 8 MB params",
+            pb.Request(task_add=pb.TaskDescription(type="position", name="x", params="x" * (8 << 20))),
+        ),
+        ("rearm (the simulator's)", make_request("rearm")),
+    ]
+
+
 def section_requests(up: Up, mon: Monitor, inj: zenoh.Session, extra: int = 500) -> dict:
     key = topics.controller_request_key(ROBOT)
     t0 = now_ns()
@@ -730,6 +767,15 @@ def section_requests(up: Up, mon: Monitor, inj: zenoh.Session, extra: int = 500)
         if reply is not None and reply.ok:
             accepted.append(what)
         errors[what] = (reply.error if reply is not None else "")[:160]
+    for what, request in invalid_typed_requests():
+        sent += 1
+        typed = None
+        for answer in inj.get(key, payload=request.SerializeToString(), timeout=5.0):
+            if answer.ok is not None:
+                typed = pb.Reply.FromString(answer.ok.payload.to_bytes())
+        if typed is not None and typed.ok:
+            accepted.append(what)
+        errors[what] = (typed.error if typed is not None else "(no reply)")[:160]
 
     listing = client.command(inj, key, "task.list")
     before = len(listing["tasks"])
@@ -1091,12 +1137,12 @@ def unauthorized_part(tmp: Path) -> dict:
                 for k in range(50):
                     cmd_pub.put(
                         pb.JointCommand(
-                            velocity=[3.0] * 7, position=[2.6] * 7, state_seq=2**62, reason=FORGED
+                            velocity=pb.VelocityCommand(u=[3.0] * 7, q_d=[2.6] * 7), state_seq=2**62, reason=FORGED
                         ).SerializeToString()
                     )
                     state_pub.put(
                         pb.JointState(
-                            header=pb.Header(seq=10**9 + k, stamp=1e12), position=[0.5] * 7, hold_reason=FORGED
+                            header=pb.Header(seq=10**9 + k, stamp=1e12), position=[0.5] * 7, names=[FORGED] * 7
                         ).SerializeToString()
                     )
                     attempts += 2
@@ -1110,7 +1156,7 @@ def unauthorized_part(tmp: Path) -> dict:
                 replies = 0
                 for key, command, argument in requests:
                     attempts += 1
-                    payload = pb.Request(command=command, argument=argument).SerializeToString()
+                    payload = make_request(command, argument).SerializeToString()
                     replies += sum(1 for r in intruder.get(key, payload=payload, timeout=2.0) if r.ok is not None)
                 obeyed["requests_answered"] = replies
             time.sleep(0.5)

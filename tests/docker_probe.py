@@ -17,6 +17,7 @@ import zenoh
 from esb_config.service import settings_named
 from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import make_request
 from esb_runtime.session import SessionConfig, open_session
 
 IMPOSTOR = "docker-test impostor"
@@ -51,7 +52,7 @@ def watch(seconds: float) -> dict:
                 "q": list(msg.position),
                 "q_d": list(msg.position_desired),
                 "holding": msg.holding,
-                "reason": msg.hold_reason,
+                "reason": "",  # why: the robot's status (robot/status), not the JointState
             }
         )
     for wall, data in statuses:
@@ -72,11 +73,11 @@ def trespass() -> dict:
         return {"open": False, "error": str(exc).splitlines()[0]}
     with session:
         publisher = session.declare_publisher(topics.JOINT_COMMAND.key())
-        command = pb.JointCommand(velocity=[0.0] * 7, hold=True, reason=IMPOSTOR)
+        command = pb.JointCommand(velocity=pb.VelocityCommand(u=[0.0] * 7), hold=True, reason=IMPOSTOR)
         for seq in range(1, 31):
             publisher.put(command.SerializeToString(), attachment=topics.attachment(seq, 0.0, time.time_ns()))
             time.sleep(0.05)
-        request = pb.Request(command="stack.show").SerializeToString()
+        request = make_request("stack.show").SerializeToString()
         replies = [r for r in session.get(topics.controller_request_key(), payload=request, timeout=3.0)]
         return {"open": True, "stack_replies": sum(r.ok is not None for r in replies)}
 

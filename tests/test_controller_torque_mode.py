@@ -14,6 +14,7 @@ from esb_robots import iiwa7 as iiwa
 from esb_robots import scenario_path
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import make_request
 from esb_simulator.robot import SimulatedRobot
 from esb_simulator.true_tag import TrueTag
 
@@ -37,10 +38,10 @@ def test_at_rest_with_no_task_the_command_is_zero_on_top_of_gravity(setup):
     cycle, _, robot = setup
     out = cycle.on_state(robot.joint_state())
     cmd, status = out.command, out.status
-    assert cmd.mode == "torque" and len(cmd.torque) == 7 and not cmd.velocity and not cmd.position
-    np.testing.assert_allclose(cmd.torque, 0.0, atol=1e-6)  # tau = g(q): the robot adds g itself
+    assert cmd.WhichOneof("command") == "torque" and len(cmd.torque.tau) == 7
+    np.testing.assert_allclose(cmd.torque.tau, 0.0, atol=1e-6)  # tau = g(q): the robot adds g itself
     np.testing.assert_allclose(status.torque, robot.physics.gravity(), atol=1e-3)  # pinocchio's g = MuJoCo's
-    assert status.mode == "torque"
+    assert status.mode == pb.JOINT_MODE_TORQUE
     np.testing.assert_array_equal(status.torque_limit, iiwa.TORQUE_LIMITS)
     np.testing.assert_allclose(status.torque_margin, iiwa.TORQUE_LIMITS - np.abs(status.torque))
     assert list(status.torque_bound_active) == [False] * 7
@@ -49,7 +50,7 @@ def test_at_rest_with_no_task_the_command_is_zero_on_top_of_gravity(setup):
 def test_the_top_task_converges_in_the_closed_loop_within_the_torque_bounds(setup):
     """p1 over z3: as in the paper's stacks, the lower task's slack bounds the top one's (eq. 14)."""
     cycle, handler, robot = setup
-    handler.handle(pb.Request(command="stack.set", argument="p1 < z3"), 0.0)
+    handler.handle(make_request("stack.set", "p1 < z3"), 0.0)
     worst_margin, h = np.inf, []
     for _ in range(3000):  # 9 s: the paper's first segment
         out = cycle.on_state(robot.joint_state())
@@ -81,7 +82,7 @@ def test_a_hold_restarts_the_dynamic_extension_from_the_next_qp_torque(setup):
     rows = cycle.controller.rows
     assert rows.tau is not None
     held = robot.joint_state()
-    held.holding, held.hold_reason = True, "no fresh command for 5 cycles"
+    held.holding = True
     out = cycle.on_state(held)
     assert [e.kind for e in out.events] == ["resync"]
     np.testing.assert_allclose(out.status.torque, rows.tau)  # restarted from this cycle's QP torque
@@ -91,7 +92,7 @@ def test_a_look_at_task_whose_tag_goes_stale_blends_out_without_a_crash(setup):
     """A stale v is still evaluated while the previous stack blends out: its row needs the drift term too
     (it raised KeyError 'v' in the live torque controller, and the service's restart held the robot 4.5 s)."""
     cycle, handler, robot = setup
-    handler.handle(pb.Request(command="stack.set", argument="p1 < v"), 0.0)
+    handler.handle(make_request("stack.set", "p1 < v"), 0.0)
     tag = TrueTag(robot.physics.model, 320, 240)
     for k in range(300):  # one detection, then none: v goes stale after vision_max_age (0.25 s)
         if k == 0:

@@ -87,8 +87,9 @@ def nominal(tmp_path_factory):
         sim.stop()
     with LogFile(log) as mcap:
         driver = [m.decoded for m in mcap.messages([topics.service_status_key("franka", ROBOT)]) if m.decoded]
-    states = recorded(log, ROBOT, topics.JOINT_STATE)["joint_state"]
-    return {"info": log_info_json(log), "states": states, "statuses": driver}
+    messages = recorded(log, ROBOT, topics.JOINT_STATE, topics.ROBOT_STATUS)
+    states, robot = messages["joint_state"], messages["robot_status"]
+    return {"info": log_info_json(log), "states": states, "statuses": driver, "robot": robot}
 
 
 def test_the_default_scenario_s_top_tasks_are_reached(nominal):
@@ -108,7 +109,7 @@ def test_no_joint_beyond_the_fr3_s_limits_and_no_reflex(nominal):
     assert all(s["min_safety_h"] > 0 for s in nominal["info"]["segments"])
     driver = nominal["statuses"]
     assert driver and driver[-1].counters["reflexes"] == 0 and not any(s.state == "fault" for s in driver)
-    assert not any("robot fault" in s.hold_reason for s in nominal["states"])
+    assert nominal["robot"] and not any("robot fault" in r.hold_reason for r in nominal["robot"])
 
 
 @dataclass
@@ -119,6 +120,7 @@ class Capture:
     states: list = field(default_factory=list)
     commands: list = field(default_factory=list)
     statuses: list = field(default_factory=list)
+    robot: list = field(default_factory=list)  # the driver's RobotStatus (robot/status)
 
     def __enter__(self) -> Capture:
         self.session = open_session(SessionConfig(connect=[self.endpoint]))
@@ -128,6 +130,7 @@ class Capture:
                 (topics.JOINT_STATE, topics.JOINT_STATE.key(ROBOT), self.states),
                 (topics.JOINT_COMMAND, topics.JOINT_COMMAND.key(ROBOT), self.commands),
                 (topics.SERVICE_STATUS, topics.service_status_key("franka", ROBOT), self.statuses),
+                (topics.ROBOT_STATUS, topics.ROBOT_STATUS.key(ROBOT), self.robot),
             )
         ]
         return self
@@ -212,7 +215,8 @@ def test_controller_killed_the_driver_holds_within_the_watchdog_and_brakes(syste
     first_hold = next(m for m in cap.states if m.holding and m.header.seq > last.state_seq)
     held_after_ms = (first_hold.header.seq - last.state_seq) * topics.CYCLE_S * 1e3
     assert held_after_ms <= (WATCHDOG_CYCLES + 1) * topics.CYCLE_S * 1e3, f"held {held_after_ms:.0f} ms after"
-    assert "fresh command" in first_hold.hold_reason
+    reason = next((r.hold_reason for r in cap.robot if r.holding and r.header.seq >= first_hold.header.seq), "")
+    assert "fresh command" in reason
     wait_for(lambda: False, 2.0, cap)
     assert np.abs(cap.states[-1].velocity).max() < 0.01  # at rest
     assert system.driver.popen.poll() is None and _status(cap).state == "holding"
@@ -221,7 +225,7 @@ def test_controller_killed_the_driver_holds_within_the_watchdog_and_brakes(syste
 def _command(cap: Capture, **fields) -> None:
     """A JointCommand answering the latest state, published as the controller would."""
     seq = cap.states[-1].header.seq
-    msg = pb.JointCommand(state_seq=seq, mode="velocity", **fields)
+    msg = pb.JointCommand(state_seq=seq, **fields)
     msg.header.seq = 10**6 + seq
     cap.session.put(topics.JOINT_COMMAND.key(ROBOT), msg.SerializeToString())
 
@@ -231,10 +235,10 @@ def test_bad_commands_are_refused_and_the_driver_keeps_holding(system):
     wait_for(lambda: False, 0.5, cap)
     rejected = _status(cap).counters["rejected_commands"]
     q = list(cap.states[-1].position)
-    _command(cap, velocity=[float("nan")] * 7, position=q)
+    _command(cap, velocity=pb.VelocityCommand(u=[float("nan")] * 7, q_d=q))
     wait_for(lambda: False, 0.3, cap)
     too_fast = [0.0] * 6 + [float(fr3.VELOCITY_LIMITS[6]) + 1.0]
-    _command(cap, velocity=too_fast, position=q)
+    _command(cap, velocity=pb.VelocityCommand(u=too_fast, q_d=q))
     assert wait_for(lambda: _status(cap).counters["rejected_commands"] >= rejected + 2, 5, cap), _status(cap)
     assert cap.states[-1].holding and system.driver.popen.poll() is None
     assert np.abs(cap.states[-1].velocity).max() < 0.01
@@ -251,7 +255,9 @@ def test_a_reflex_holds_with_its_reason_and_recover_runs_the_robot_again(system)
     assert wait_for(lambda: _status(cap).state == "fault", 20, cap), system.driver.output()[-2000:]
     assert _status(cap).counters["reflexes"] == reflexes + 1
     assert "communication_constraints_violation" in _status(cap).message, _status(cap).message
-    assert wait_for(lambda: cap.states[-1].holding and "robot fault" in cap.states[-1].hold_reason, 5, cap)
+    faulted = lambda: cap.states[-1].holding and cap.robot and "robot fault" in cap.robot[-1].hold_reason  # noqa: E731
+    assert wait_for(faulted, 5, cap)
+    assert cap.robot[-1].state == "fault"
     assert system.driver.popen.poll() is None
     recover = subprocess.run(
         [sys.executable, "-m", "esb_supervisor", "robot", "recover", "--robot", ROBOT, "--connect", system.endpoint],

@@ -25,6 +25,7 @@ from supervisor_support import free_port, up_options
 
 from esb_runtime import topics
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import make_request
 from esb_runtime.session import declare_publisher
 from esb_supervisor import launcher, secure
 from esb_tools.logs.read import LogFile
@@ -117,15 +118,17 @@ def _forge(folder: Path, endpoint: str) -> dict:
         state_pub = declare_publisher(session, topics.JOINT_STATE, topics.JOINT_STATE.key())
         time.sleep(0.5)
         for seq in range(1, 31):
-            command_pub.put(pb.JointCommand(velocity=[0.0] * 7, hold=True, reason=FORGED).SerializeToString())
+            command_pub.put(
+                pb.JointCommand(velocity=pb.VelocityCommand(u=[0.0] * 7), hold=True, reason=FORGED).SerializeToString()
+            )
             state_pub.put(
                 pb.JointState(
-                    header=pb.Header(seq=10**9 + seq), position=[0.5] * 7, holding=True, hold_reason=FORGED
+                    header=pb.Header(seq=10**9 + seq), position=[0.5] * 7, holding=True, names=[FORGED] * 7
                 ).SerializeToString()
             )
             time.sleep(0.03)
-        hold = pb.Request(command="hold", argument=FORGED).SerializeToString()
-        stack = pb.Request(command="stack.set", argument="empty").SerializeToString()
+        hold = make_request("hold", FORGED).SerializeToString()
+        stack = make_request("stack.set", "empty").SerializeToString()
         return {
             "hold": [
                 r for r in session.get(topics.simulator_request_key(), payload=hold, timeout=2.0) if r.ok is not None
@@ -179,7 +182,7 @@ def test_secure_up_runs_the_short_scenario_and_refuses_the_others(tmp_path):
                 topic = topics.JOINT_COMMAND if kind == "commands" else topics.JOINT_STATE
                 msg = topics.decode(topic, sample.payload.to_bytes())
                 seen[kind] += 1
-                seen["forged"] += FORGED in (msg.reason if kind == "commands" else msg.hold_reason)
+                seen["forged"] += FORGED in (msg.reason if kind == "commands" else "".join(msg.names))
 
             return on_sample
 

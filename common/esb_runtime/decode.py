@@ -14,7 +14,7 @@ with a short ``reason`` (the counter's name) and a one-line ``detail``; nothing 
 What is left to the consumers is domain logic, not decoding: the robot's command check
 (esb_runtime.command_check: NaN or inf in u and q_d, wrong lengths, limits, stale state_seq) refuses a
 command as the robot would and counts it as rejected_commands, so joint_command's validator only checks
-its header and mode here; the camera image's encoding and size against the calibration, and whether the
+its header here; the camera image's encoding and size against the calibration, and whether the
 calibration's K and D make a camera, are vision's (esb_vision.frames, counted as dropped.<topic>.unusable).
 The recorder records every payload's raw bytes; only its image compression (esb_recorder.images) interprets
 one, through receive(), and keeps a rejected image as it was sent.
@@ -29,7 +29,6 @@ from typing import Any, TypeVar
 from google.protobuf.message import Message
 
 from esb_runtime import topics
-from esb_runtime.modes import MODES
 from esb_runtime.msgs import esb_pb2 as pb
 
 MAX_STAMP_S = 1e9  # [s] of simulation time: a stamp beyond (~31 years) is not a simulation's
@@ -113,14 +112,19 @@ def _joint_state(msg: pb.JointState, joints: int | None) -> None:
     _length(name, "names", msg.names, (0, n))
     _finite_fields(name, msg, ("position", "velocity", "effort", "position_desired"), MAX_JOINT_VALUE)
     _finite(name, "command_latency_us", (msg.command_latency_us,))
-    _known(name, "mode", msg.mode, ("", *MODES))
+
+
+def _robot_status(msg: pb.RobotStatus, joints: int | None) -> None:
+    name = topics.ROBOT_STATUS.name
+    _header(name, msg.header)
+    if msg.mode not in pb.JointMode.values():
+        raise _reject(name, "unknown_value", f"mode is {msg.mode}, expected one of {list(pb.JointMode.keys())}")
 
 
 def _joint_command(msg: pb.JointCommand, joints: int | None) -> None:
-    # u, q_d and torque are the robot's command check (esb_runtime.command_check): see the module docstring
-    name = topics.JOINT_COMMAND.name
-    _header(name, msg.header)
-    _known(name, "mode", msg.mode, ("", *MODES))
+    # u, q_d and tau are the robot's command check (esb_runtime.command_check), the mode (which of the oneof's
+    # fields is set, if any) its watchdog's: see the module docstring
+    _header(topics.JOINT_COMMAND.name, msg.header)
 
 
 def _tag(topic: topics.Topic[pb.TagDetection]) -> Validator:
@@ -185,6 +189,7 @@ def _service_status(msg: pb.ServiceStatus, joints: int | None) -> None:
 
 VALIDATORS: Mapping[str, Validator] = {
     topics.JOINT_STATE.name: _joint_state,
+    topics.ROBOT_STATUS.name: _robot_status,
     topics.JOINT_COMMAND.name: _joint_command,
     topics.CONTROLLER_STATUS.name: _controller_status,
     topics.CONTROLLER_EVENT.name: _controller_event,
@@ -226,8 +231,13 @@ def receive(topic: topics.Topic[M], payload: bytes, *, joints: int | None = None
 
 
 def parse_request(payload: bytes | None) -> pb.Request:
-    """The esb.Request of a query's payload (None: no payload, an empty request); Rejected otherwise."""
-    return _parse(REQUEST, pb.Request, payload or b"")
+    """The esb.Request of a query's payload (None: no payload, a request without a command), its command's
+    numbers finite; Rejected otherwise. Which commands a service takes, and what a stack or a task's params
+    mean, are the service's (its reply says)."""
+    request = _parse(REQUEST, pb.Request, payload or b"")
+    if request.HasField("stack_set") and request.stack_set.HasField("at"):
+        _finite(REQUEST, "stack_set.at", (request.stack_set.at,), MAX_STAMP_S)
+    return request
 
 
 def rejected_reply(exc: Rejected) -> pb.Reply:

@@ -52,9 +52,7 @@ class SyntheticRun:
             effort=[1.0 + j for j in range(7)],
             position_desired=[x + 1e-3 for x in q],
             holding=holding,
-            hold_reason="command timeout" if holding else "",
             last_command_seq=max(seq - 1, 0),
-            lockstep=True,
             command_state_seq=max(seq - 1, 0),  # the answer to the previous state, applied in this cycle
             command_latency_us=500.0 if seq > 1 else 0.0,
         )
@@ -62,11 +60,9 @@ class SyntheticRun:
         return msg
 
     def command(self, seq: int, t: float) -> pb.JointCommand:
-        msg = pb.JointCommand(
-            state_seq=seq,
-            velocity=[0.15 * math.cos(0.5 * t + j) for j in range(7)],
-            position=[0.3 * math.sin(0.5 * t + j) + 1e-3 for j in range(7)],
-        )
+        u = [0.15 * math.cos(0.5 * t + j) for j in range(7)]
+        q_d = [0.3 * math.sin(0.5 * t + j) + 1e-3 for j in range(7)]
+        msg = pb.JointCommand(state_seq=seq, velocity=pb.VelocityCommand(u=u, q_d=q_d))
         msg.header.seq, msg.header.stamp = seq, t
         return msg
 
@@ -181,7 +177,9 @@ class SyntheticRun:
                 t,
             )
             if status.stack != last_stack:
-                event = pb.ControllerEvent(kind="stack", stack=status.stack, previous_stack=last_stack or "empty")
+                event = pb.ControllerEvent(
+                    kind=pb.EVENT_KIND_STACK, stack=status.stack, previous_stack=last_stack or "empty"
+                )
                 event.header.seq, event.header.stamp = seq, t
                 put(
                     "controller_event",

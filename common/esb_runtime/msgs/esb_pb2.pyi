@@ -1,10 +1,50 @@
 from google.protobuf.internal import containers as _containers
+from google.protobuf.internal import enum_type_wrapper as _enum_type_wrapper
 from google.protobuf import descriptor as _descriptor
 from google.protobuf import message as _message
 from collections.abc import Iterable as _Iterable, Mapping as _Mapping
 from typing import ClassVar as _ClassVar, Optional as _Optional, Union as _Union
 
 DESCRIPTOR: _descriptor.FileDescriptor
+
+class JointMode(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
+    __slots__ = ()
+    JOINT_MODE_UNSPECIFIED: _ClassVar[JointMode]
+    JOINT_MODE_VELOCITY: _ClassVar[JointMode]
+    JOINT_MODE_TORQUE: _ClassVar[JointMode]
+
+class Relation(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
+    __slots__ = ()
+    RELATION_UNSPECIFIED: _ClassVar[Relation]
+    RELATION_ORTHOGONAL: _ClassVar[Relation]
+    RELATION_INDEPENDENT: _ClassVar[Relation]
+    RELATION_DEPENDENT: _ClassVar[Relation]
+    RELATION_UNDEFINED: _ClassVar[Relation]
+
+class EventKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
+    __slots__ = ()
+    EVENT_KIND_UNSPECIFIED: _ClassVar[EventKind]
+    EVENT_KIND_STACK: _ClassVar[EventKind]
+    EVENT_KIND_STACK_REJECTED: _ClassVar[EventKind]
+    EVENT_KIND_TASK_ADDED: _ClassVar[EventKind]
+    EVENT_KIND_TASK_REMOVED: _ClassVar[EventKind]
+    EVENT_KIND_RESYNC: _ClassVar[EventKind]
+    EVENT_KIND_HOLD: _ClassVar[EventKind]
+JOINT_MODE_UNSPECIFIED: JointMode
+JOINT_MODE_VELOCITY: JointMode
+JOINT_MODE_TORQUE: JointMode
+RELATION_UNSPECIFIED: Relation
+RELATION_ORTHOGONAL: Relation
+RELATION_INDEPENDENT: Relation
+RELATION_DEPENDENT: Relation
+RELATION_UNDEFINED: Relation
+EVENT_KIND_UNSPECIFIED: EventKind
+EVENT_KIND_STACK: EventKind
+EVENT_KIND_STACK_REJECTED: EventKind
+EVENT_KIND_TASK_ADDED: EventKind
+EVENT_KIND_TASK_REMOVED: EventKind
+EVENT_KIND_RESYNC: EventKind
+EVENT_KIND_HOLD: EventKind
 
 class Header(_message.Message):
     __slots__ = ("seq", "stamp", "wall_ns")
@@ -17,7 +57,7 @@ class Header(_message.Message):
     def __init__(self, seq: _Optional[int] = ..., stamp: _Optional[float] = ..., wall_ns: _Optional[int] = ...) -> None: ...
 
 class JointState(_message.Message):
-    __slots__ = ("header", "names", "position", "velocity", "effort", "position_desired", "holding", "hold_reason", "last_command_seq", "lockstep", "command_state_seq", "command_latency_us", "camera_frame", "mode", "wrong_mode_commands")
+    __slots__ = ("header", "names", "position", "velocity", "effort", "position_desired", "holding", "last_command_seq", "command_state_seq", "command_latency_us")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     NAMES_FIELD_NUMBER: _ClassVar[int]
     POSITION_FIELD_NUMBER: _ClassVar[int]
@@ -25,14 +65,9 @@ class JointState(_message.Message):
     EFFORT_FIELD_NUMBER: _ClassVar[int]
     POSITION_DESIRED_FIELD_NUMBER: _ClassVar[int]
     HOLDING_FIELD_NUMBER: _ClassVar[int]
-    HOLD_REASON_FIELD_NUMBER: _ClassVar[int]
     LAST_COMMAND_SEQ_FIELD_NUMBER: _ClassVar[int]
-    LOCKSTEP_FIELD_NUMBER: _ClassVar[int]
     COMMAND_STATE_SEQ_FIELD_NUMBER: _ClassVar[int]
     COMMAND_LATENCY_US_FIELD_NUMBER: _ClassVar[int]
-    CAMERA_FRAME_FIELD_NUMBER: _ClassVar[int]
-    MODE_FIELD_NUMBER: _ClassVar[int]
-    WRONG_MODE_COMMANDS_FIELD_NUMBER: _ClassVar[int]
     header: Header
     names: _containers.RepeatedScalarFieldContainer[str]
     position: _containers.RepeatedScalarFieldContainer[float]
@@ -40,35 +75,62 @@ class JointState(_message.Message):
     effort: _containers.RepeatedScalarFieldContainer[float]
     position_desired: _containers.RepeatedScalarFieldContainer[float]
     holding: bool
-    hold_reason: str
     last_command_seq: int
-    lockstep: bool
     command_state_seq: int
     command_latency_us: float
-    camera_frame: bool
-    mode: str
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., effort: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., holding: _Optional[bool] = ..., last_command_seq: _Optional[int] = ..., command_state_seq: _Optional[int] = ..., command_latency_us: _Optional[float] = ...) -> None: ...
+
+class RobotStatus(_message.Message):
+    __slots__ = ("header", "mode", "lockstep", "holding", "hold_reason", "state", "wrong_mode_commands", "rejected_commands", "camera_every")
+    HEADER_FIELD_NUMBER: _ClassVar[int]
+    MODE_FIELD_NUMBER: _ClassVar[int]
+    LOCKSTEP_FIELD_NUMBER: _ClassVar[int]
+    HOLDING_FIELD_NUMBER: _ClassVar[int]
+    HOLD_REASON_FIELD_NUMBER: _ClassVar[int]
+    STATE_FIELD_NUMBER: _ClassVar[int]
+    WRONG_MODE_COMMANDS_FIELD_NUMBER: _ClassVar[int]
+    REJECTED_COMMANDS_FIELD_NUMBER: _ClassVar[int]
+    CAMERA_EVERY_FIELD_NUMBER: _ClassVar[int]
+    header: Header
+    mode: JointMode
+    lockstep: bool
+    holding: bool
+    hold_reason: str
+    state: str
     wrong_mode_commands: int
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., names: _Optional[_Iterable[str]] = ..., position: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., effort: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., last_command_seq: _Optional[int] = ..., lockstep: _Optional[bool] = ..., command_state_seq: _Optional[int] = ..., command_latency_us: _Optional[float] = ..., camera_frame: _Optional[bool] = ..., mode: _Optional[str] = ..., wrong_mode_commands: _Optional[int] = ...) -> None: ...
+    rejected_commands: int
+    camera_every: int
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., mode: _Optional[_Union[JointMode, str]] = ..., lockstep: _Optional[bool] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., state: _Optional[str] = ..., wrong_mode_commands: _Optional[int] = ..., rejected_commands: _Optional[int] = ..., camera_every: _Optional[int] = ...) -> None: ...
+
+class VelocityCommand(_message.Message):
+    __slots__ = ("u", "q_d")
+    U_FIELD_NUMBER: _ClassVar[int]
+    Q_D_FIELD_NUMBER: _ClassVar[int]
+    u: _containers.RepeatedScalarFieldContainer[float]
+    q_d: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, u: _Optional[_Iterable[float]] = ..., q_d: _Optional[_Iterable[float]] = ...) -> None: ...
+
+class TorqueCommand(_message.Message):
+    __slots__ = ("tau",)
+    TAU_FIELD_NUMBER: _ClassVar[int]
+    tau: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, tau: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class JointCommand(_message.Message):
-    __slots__ = ("header", "state_seq", "velocity", "position", "hold", "reason", "mode", "torque")
+    __slots__ = ("header", "state_seq", "hold", "reason", "velocity", "torque")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     STATE_SEQ_FIELD_NUMBER: _ClassVar[int]
-    VELOCITY_FIELD_NUMBER: _ClassVar[int]
-    POSITION_FIELD_NUMBER: _ClassVar[int]
     HOLD_FIELD_NUMBER: _ClassVar[int]
     REASON_FIELD_NUMBER: _ClassVar[int]
-    MODE_FIELD_NUMBER: _ClassVar[int]
+    VELOCITY_FIELD_NUMBER: _ClassVar[int]
     TORQUE_FIELD_NUMBER: _ClassVar[int]
     header: Header
     state_seq: int
-    velocity: _containers.RepeatedScalarFieldContainer[float]
-    position: _containers.RepeatedScalarFieldContainer[float]
     hold: bool
     reason: str
-    mode: str
-    torque: _containers.RepeatedScalarFieldContainer[float]
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., state_seq: _Optional[int] = ..., velocity: _Optional[_Iterable[float]] = ..., position: _Optional[_Iterable[float]] = ..., hold: _Optional[bool] = ..., reason: _Optional[str] = ..., mode: _Optional[str] = ..., torque: _Optional[_Iterable[float]] = ...) -> None: ...
+    velocity: VelocityCommand
+    torque: TorqueCommand
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., state_seq: _Optional[int] = ..., hold: _Optional[bool] = ..., reason: _Optional[str] = ..., velocity: _Optional[_Union[VelocityCommand, _Mapping]] = ..., torque: _Optional[_Union[TorqueCommand, _Mapping]] = ...) -> None: ...
 
 class TagDetection(_message.Message):
     __slots__ = ("header", "visible", "tag_id", "position", "bearing", "orientation", "image_seq", "latency_ms", "reprojection_error_px", "source")
@@ -173,14 +235,14 @@ class ControllerStatus(_message.Message):
     relations_stamp: float
     controller: str
     qp_solve_us: float
-    mode: str
+    mode: JointMode
     torque: _containers.RepeatedScalarFieldContainer[float]
     torque_limit: _containers.RepeatedScalarFieldContainer[float]
     torque_margin: _containers.RepeatedScalarFieldContainer[float]
     torque_bound_active: _containers.RepeatedScalarFieldContainer[bool]
     clearances: _containers.RepeatedCompositeFieldContainer[Clearance]
     infeasible_rows: _containers.RepeatedScalarFieldContainer[str]
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., stack: _Optional[str] = ..., previous_stack: _Optional[str] = ..., transition_progress: _Optional[float] = ..., tasks: _Optional[_Iterable[_Union[TaskStatus, _Mapping]]] = ..., v: _Optional[_Iterable[float]] = ..., joint_limit_h: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., ee_position: _Optional[_Iterable[float]] = ..., solve_us: _Optional[float] = ..., qp_status: _Optional[str] = ..., qp_count: _Optional[int] = ..., qp_failures: _Optional[int] = ..., dropped_messages: _Optional[int] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., state_seq: _Optional[int] = ..., receive_us: _Optional[float] = ..., cycle_us: _Optional[float] = ..., yielding: _Optional[_Iterable[str]] = ..., conflict_tol: _Optional[float] = ..., relations: _Optional[_Iterable[_Union[TaskRelation, _Mapping]]] = ..., relations_stamp: _Optional[float] = ..., controller: _Optional[str] = ..., qp_solve_us: _Optional[float] = ..., mode: _Optional[str] = ..., torque: _Optional[_Iterable[float]] = ..., torque_limit: _Optional[_Iterable[float]] = ..., torque_margin: _Optional[_Iterable[float]] = ..., torque_bound_active: _Optional[_Iterable[bool]] = ..., clearances: _Optional[_Iterable[_Union[Clearance, _Mapping]]] = ..., infeasible_rows: _Optional[_Iterable[str]] = ...) -> None: ...
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., stack: _Optional[str] = ..., previous_stack: _Optional[str] = ..., transition_progress: _Optional[float] = ..., tasks: _Optional[_Iterable[_Union[TaskStatus, _Mapping]]] = ..., v: _Optional[_Iterable[float]] = ..., joint_limit_h: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., position_desired: _Optional[_Iterable[float]] = ..., ee_position: _Optional[_Iterable[float]] = ..., solve_us: _Optional[float] = ..., qp_status: _Optional[str] = ..., qp_count: _Optional[int] = ..., qp_failures: _Optional[int] = ..., dropped_messages: _Optional[int] = ..., holding: _Optional[bool] = ..., hold_reason: _Optional[str] = ..., state_seq: _Optional[int] = ..., receive_us: _Optional[float] = ..., cycle_us: _Optional[float] = ..., yielding: _Optional[_Iterable[str]] = ..., conflict_tol: _Optional[float] = ..., relations: _Optional[_Iterable[_Union[TaskRelation, _Mapping]]] = ..., relations_stamp: _Optional[float] = ..., controller: _Optional[str] = ..., qp_solve_us: _Optional[float] = ..., mode: _Optional[_Union[JointMode, str]] = ..., torque: _Optional[_Iterable[float]] = ..., torque_limit: _Optional[_Iterable[float]] = ..., torque_margin: _Optional[_Iterable[float]] = ..., torque_bound_active: _Optional[_Iterable[bool]] = ..., clearances: _Optional[_Iterable[_Union[Clearance, _Mapping]]] = ..., infeasible_rows: _Optional[_Iterable[str]] = ...) -> None: ...
 
 class TaskRelation(_message.Message):
     __slots__ = ("first", "second", "relation", "angle_deg")
@@ -190,9 +252,9 @@ class TaskRelation(_message.Message):
     ANGLE_DEG_FIELD_NUMBER: _ClassVar[int]
     first: str
     second: str
-    relation: str
+    relation: Relation
     angle_deg: float
-    def __init__(self, first: _Optional[str] = ..., second: _Optional[str] = ..., relation: _Optional[str] = ..., angle_deg: _Optional[float] = ...) -> None: ...
+    def __init__(self, first: _Optional[str] = ..., second: _Optional[str] = ..., relation: _Optional[_Union[Relation, str]] = ..., angle_deg: _Optional[float] = ...) -> None: ...
 
 class ControllerEvent(_message.Message):
     __slots__ = ("header", "kind", "stack", "previous_stack", "detail")
@@ -202,11 +264,11 @@ class ControllerEvent(_message.Message):
     PREVIOUS_STACK_FIELD_NUMBER: _ClassVar[int]
     DETAIL_FIELD_NUMBER: _ClassVar[int]
     header: Header
-    kind: str
+    kind: EventKind
     stack: str
     previous_stack: str
     detail: str
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., kind: _Optional[str] = ..., stack: _Optional[str] = ..., previous_stack: _Optional[str] = ..., detail: _Optional[str] = ...) -> None: ...
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., kind: _Optional[_Union[EventKind, str]] = ..., stack: _Optional[str] = ..., previous_stack: _Optional[str] = ..., detail: _Optional[str] = ...) -> None: ...
 
 class ServiceStatus(_message.Message):
     __slots__ = ("header", "service", "state", "counters", "message")
@@ -230,12 +292,76 @@ class ServiceStatus(_message.Message):
     def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., service: _Optional[str] = ..., state: _Optional[str] = ..., counters: _Optional[_Mapping[str, float]] = ..., message: _Optional[str] = ...) -> None: ...
 
 class Request(_message.Message):
-    __slots__ = ("command", "argument")
-    COMMAND_FIELD_NUMBER: _ClassVar[int]
-    ARGUMENT_FIELD_NUMBER: _ClassVar[int]
-    command: str
-    argument: str
-    def __init__(self, command: _Optional[str] = ..., argument: _Optional[str] = ...) -> None: ...
+    __slots__ = ("stack_set", "stack_show", "task_add", "task_remove", "task_list", "status", "rearm", "hold", "recover")
+    STACK_SET_FIELD_NUMBER: _ClassVar[int]
+    STACK_SHOW_FIELD_NUMBER: _ClassVar[int]
+    TASK_ADD_FIELD_NUMBER: _ClassVar[int]
+    TASK_REMOVE_FIELD_NUMBER: _ClassVar[int]
+    TASK_LIST_FIELD_NUMBER: _ClassVar[int]
+    STATUS_FIELD_NUMBER: _ClassVar[int]
+    REARM_FIELD_NUMBER: _ClassVar[int]
+    HOLD_FIELD_NUMBER: _ClassVar[int]
+    RECOVER_FIELD_NUMBER: _ClassVar[int]
+    stack_set: StackSet
+    stack_show: StackShow
+    task_add: TaskDescription
+    task_remove: TaskRemove
+    task_list: TaskList
+    status: ControllerSummary
+    rearm: Rearm
+    hold: Hold
+    recover: Recover
+    def __init__(self, stack_set: _Optional[_Union[StackSet, _Mapping]] = ..., stack_show: _Optional[_Union[StackShow, _Mapping]] = ..., task_add: _Optional[_Union[TaskDescription, _Mapping]] = ..., task_remove: _Optional[_Union[TaskRemove, _Mapping]] = ..., task_list: _Optional[_Union[TaskList, _Mapping]] = ..., status: _Optional[_Union[ControllerSummary, _Mapping]] = ..., rearm: _Optional[_Union[Rearm, _Mapping]] = ..., hold: _Optional[_Union[Hold, _Mapping]] = ..., recover: _Optional[_Union[Recover, _Mapping]] = ...) -> None: ...
+
+class StackSet(_message.Message):
+    __slots__ = ("stack", "at")
+    STACK_FIELD_NUMBER: _ClassVar[int]
+    AT_FIELD_NUMBER: _ClassVar[int]
+    stack: str
+    at: float
+    def __init__(self, stack: _Optional[str] = ..., at: _Optional[float] = ...) -> None: ...
+
+class StackShow(_message.Message):
+    __slots__ = ()
+    def __init__(self) -> None: ...
+
+class TaskDescription(_message.Message):
+    __slots__ = ("type", "name", "params")
+    TYPE_FIELD_NUMBER: _ClassVar[int]
+    NAME_FIELD_NUMBER: _ClassVar[int]
+    PARAMS_FIELD_NUMBER: _ClassVar[int]
+    type: str
+    name: str
+    params: str
+    def __init__(self, type: _Optional[str] = ..., name: _Optional[str] = ..., params: _Optional[str] = ...) -> None: ...
+
+class TaskRemove(_message.Message):
+    __slots__ = ("name",)
+    NAME_FIELD_NUMBER: _ClassVar[int]
+    name: str
+    def __init__(self, name: _Optional[str] = ...) -> None: ...
+
+class TaskList(_message.Message):
+    __slots__ = ()
+    def __init__(self) -> None: ...
+
+class ControllerSummary(_message.Message):
+    __slots__ = ()
+    def __init__(self) -> None: ...
+
+class Rearm(_message.Message):
+    __slots__ = ()
+    def __init__(self) -> None: ...
+
+class Hold(_message.Message):
+    __slots__ = ("reason",)
+    REASON_FIELD_NUMBER: _ClassVar[int]
+    reason: str
+    def __init__(self, reason: _Optional[str] = ...) -> None: ...
+
+class Recover(_message.Message):
+    __slots__ = ()
+    def __init__(self) -> None: ...
 
 class Reply(_message.Message):
     __slots__ = ("ok", "error", "result")

@@ -38,6 +38,9 @@ from esb_core.tasks import TAG, Measured, tasks_measuring
 from esb_core.tasks.collision import PairDistance
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.robot_status import joint_mode
+
+ROBOT_HOLDING = "robot holding (its reason: esb topic echo robot_status)"
 
 
 class MalformedMessageError(ValueError):
@@ -213,7 +216,9 @@ class ControlCycle:
             self._fill_torque(msg, step)
             msg.solve_us = solve_us
             msg.holding = state.holding
-            msg.hold_reason = f"simulator: {state.hold_reason}" if state.holding else ""
+            # why the robot holds is on its robot/status (esb.RobotStatus), at a low rate: not read here, so that a
+            # lockstep run's statuses do not depend on when that message arrives
+            msg.hold_reason = ROBOT_HOLDING if state.holding else ""
             return msg
 
         return CycleOutput(cmd, status, events)
@@ -241,15 +246,15 @@ class ControlCycle:
         """The command answering `state`: u [rad/s] and q_d in velocity mode, torque (tau - g) [Nm] in torque
         mode; a hold carries neither in torque mode."""
         self._seq += 1
-        cmd = pb.JointCommand(state_seq=state.header.seq, hold=hold, reason=reason, mode=self.mode.value)
+        cmd = pb.JointCommand(state_seq=state.header.seq, hold=hold, reason=reason)
         cmd.header.seq = self._seq
         cmd.header.stamp = state.header.stamp
         if torque is not None:
-            cmd.torque.extend(torque.tolist())
+            cmd.torque.tau.extend(torque.tolist())
         if u is not None:
-            cmd.velocity.extend(u.tolist())
+            cmd.velocity.u.extend(u.tolist())
             if self.q_d is not None:
-                cmd.position.extend(self.q_d.tolist())
+                cmd.velocity.q_d.extend(self.q_d.tolist())
         return cmd
 
     def _status_base(self, state: pb.JointState, cmd: pb.JointCommand) -> pb.ControllerStatus:
@@ -263,9 +268,9 @@ class ControlCycle:
         )
         status.header.seq = cmd.header.seq
         status.header.stamp = state.header.stamp
-        status.mode = self.mode.value
-        status.velocity.extend(cmd.velocity)
-        status.position_desired.extend(cmd.position)
+        status.mode = joint_mode(self.mode)
+        status.velocity.extend(cmd.velocity.u)
+        status.position_desired.extend(cmd.velocity.q_d)
         return status
 
     def _fill_torque(self, status: pb.ControllerStatus, step: ControlStep) -> None:

@@ -38,7 +38,7 @@ from esb_core.tasks import TAG, TaskSpecError, load_task_modules
 from esb_core.torque import TorqueBound, TorqueConfig, torque_controller
 from esb_robots.pinocchio_arm import arm_geometry, arm_model
 from esb_robots.scenario_file import load_scenario_specs
-from esb_runtime import topics
+from esb_runtime import kinds, topics
 from esb_runtime.decode import Drops, Rejected, parse_request, rejected_reply
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
@@ -106,7 +106,9 @@ class ControllerService:
         tag_key = (topics.TRUE_TAG if config.tag_source == "simulator" else topics.TAG_DETECTION).key(robot)
         self.lockstep_tags: LockstepTags | None = None
         if config.lockstep:  # every detection kept until its frame is due: none may be overwritten
-            self.lockstep_tags = LockstepTags(config.lockstep_tag_delay, config.lockstep_tag_timeout)
+            self.lockstep_tags = LockstepTags(
+                config.lockstep_tag_delay, config.lockstep_tag_timeout, config.camera_every
+            )
             self._tag_sub = session.declare_subscriber(tag_key, zenoh.handlers.RingChannel(64))  # a ring never blocks
         else:
             self._tag_sub = latest_value_subscriber(session, tag_key)
@@ -254,7 +256,10 @@ class ControllerService:
     def _publish_event(self, event: Event) -> None:
         self._event_seq += 1
         msg = pb.ControllerEvent(
-            kind=event.kind, stack=event.stack, previous_stack=event.previous_stack, detail=event.detail
+            kind=kinds.event_kind(event.kind),
+            stack=event.stack,
+            previous_stack=event.previous_stack,
+            detail=event.detail,
         )
         msg.header.seq = self._event_seq
         msg.header.stamp = self.cycle.t or 0.0
