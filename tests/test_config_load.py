@@ -160,8 +160,13 @@ def test_a_bad_value_is_reported_at_its_own_path(path, value):
     try:
         parse(data)
     except SystemFileError as exc:
+        # At its own path; or, where the value is fine alone but not with another setting (camera.enabled false
+        # beside the resolved tag_source 'vision'), at the other setting's path, naming this one.
         assert any(
-            line.startswith(_dotted(path) + ":") or line.startswith(_dotted(path) + "[") for line in exc.problems
+            line.startswith(_dotted(path) + ":")
+            or line.startswith(_dotted(path) + "[")
+            or (len(path) > 1 and f" {_dotted(path[-2:])}" in line)
+            for line in exc.problems
         ), exc.problems
 
 

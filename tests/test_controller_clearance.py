@@ -12,6 +12,7 @@ from esb_controller.service import build_controller
 from esb_robots.iiwa7 import DEFAULT_Q0
 from esb_robots.scenario import SCENARIO_DIR
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.requests import make_request
 
 DT = 0.003
 
@@ -29,7 +30,7 @@ def test_status_carries_each_collision_tasks_distance_and_closest_pair():
     ball = {"name": "ball", "type": "distance", "shape": "sphere", "size": [0.05], "position": [0.5, 0.3, 0.6],
             "d_min": 0.05}  # fmt: skip
     for spec in (ball, {"name": "self", "type": "self_collision"}):
-        reply, _ = handler.handle(pb.Request(command="task.add", argument=json.dumps(spec)), 0.0)
+        reply, _ = handler.handle(make_request("task.add", json.dumps(spec)), 0.0)
         assert reply.ok, reply.error
     status = cycle.on_state(state(1, DEFAULT_Q0)).status
     clearances = {c.task: c for c in status.clearances}

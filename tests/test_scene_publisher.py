@@ -99,6 +99,6 @@ def test_distance_tasks_obstacles_are_drawn_where_they_are_and_deleted_with_thei
     ball = {e.id: e for e in update.entities}[obstacle_entity_id("ball")].spheres[0]
     assert ball.pose.position.y == pytest.approx(0.1 * np.sin(2 * np.pi * 0.25 * 1.0))
     assert ball.size.x == pytest.approx(0.1)
-    removed = pb.ControllerEvent(kind="task_removed", detail="box").SerializeToString()
+    removed = pb.ControllerEvent(kind=pb.EVENT_KIND_TASK_REMOVED, detail="box").SerializeToString()
     (update,) = sample(publisher, TARGET_PERIOD_S + 0.01, 1.01, "controller/event", removed)
     assert [(d.type, d.id) for d in update.deletions] == [(SceneEntityDeletion.MATCHING_ID, obstacle_entity_id("box"))]
