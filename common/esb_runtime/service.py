@@ -126,19 +126,23 @@ class Service:
         *,
         status_period_s: float = STATUS_PERIOD_S,
         handle_stop: bool = True,
+        announce: bool = True,
     ) -> None:
         """Raises zenoh.ZError when the session cannot be opened. `rt_priority` is the SCHED_FIFO priority
         enter_realtime() applies (0: normal scheduling). `handle_stop=False` leaves signals and the parent
         alone, for a child process its parent ends (the camera process): ``stop`` is then only set by
-        the service itself."""
+        the service itself. `announce=False` leaves the liveliness token to announce(), for a service that is
+        not ready when its session is (the recorder, until it subscribes)."""
         self.name = name
         self.robot = robot
         self.rt_priority = rt_priority
         self.stop = stop_on_signals() if handle_stop else threading.Event()
         self.session = open_session(config)
         self._declared: list[Declared] = []
+        self.token: zenoh.LivelinessToken | None = None
         try:
-            self.token = self.session.liveliness().declare_token(topics.liveliness_key(name, robot))
+            if announce:
+                self.announce()
             self.status = ServiceStatusPublisher(self.session, name, robot, status_period_s)
         except BaseException:
             self.session.close()
@@ -154,10 +158,19 @@ class Service:
         *,
         status_period_s: float = STATUS_PERIOD_S,
         handle_stop: bool = True,
+        announce: bool = True,
     ) -> Service | None:
         """The Service, or None after printing why the session cannot be opened (the caller exits with 1)."""
         try:
-            return cls(name, robot, config, rt_priority, status_period_s=status_period_s, handle_stop=handle_stop)
+            return cls(
+                name,
+                robot,
+                config,
+                rt_priority,
+                status_period_s=status_period_s,
+                handle_stop=handle_stop,
+                announce=announce,
+            )
         except zenoh.ZError as exc:
             print(
                 f"esb_{name}: error: cannot open the Zenoh session ({exc}); check --connect, the system file's "
@@ -165,6 +178,12 @@ class Service:
                 file=sys.stderr,
             )
             return None
+
+    def announce(self) -> None:
+        """Declare the liveliness token esb/<robot>/alive/<name>: `esb up` counts the service as started from
+        then on (and plays the scenario once all are), so what the service must not miss is declared before."""
+        if self.token is None:
+            self.token = self.session.liveliness().declare_token(topics.liveliness_key(self.name, self.robot))
 
     def register(self, declared: _D) -> _D:
         """Have `declared` undeclared when the service closes, before its session; returns it.
@@ -186,7 +205,8 @@ class Service:
             while self._declared:
                 self._declared.pop().undeclare()
             self.status.undeclare()
-            self.token.undeclare()
+            if self.token is not None:
+                self.token.undeclare()
         finally:
             self.session.close()
 

@@ -143,7 +143,7 @@ def _record(args: argparse.Namespace) -> int:
 
     config = recorder_config(args)
     path = config.path
-    service = Service.open(SERVICE, config.robot, config.session)
+    service = Service.open(SERVICE, config.robot, config.session, announce=False)  # alive once subscribed (run)
     if service is None:
         return 1
     with service:

@@ -199,6 +199,9 @@ class Recorder:
         subscriber = service.session.declare_subscriber(
             self.config.key_expr, zenoh.handlers.FifoChannel(RECEIVE_CAPACITY)
         )
+        # Alive only now: `esb up` plays the scenario once every service is, and the router has the subscription
+        # before the token (one link, in order), so the controller's first events (task_added) are recorded.
+        service.announce()
         writer = threading.Thread(target=self._write_loop, args=(subscriber,), name="mcap-writer", daemon=True)
         try:
             writer.start()
