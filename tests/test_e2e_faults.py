@@ -238,7 +238,7 @@ def test_the_short_fault_bench_meets_its_targets(tmp_path):
     proc = subprocess.run(bench, env=env, cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert out.exists(), proc.stdout[-3000:] + proc.stderr[-3000:]
     result = json.loads(out.read_text())
-    assert "error" not in result, result.get("console_tail", result["error"])
+    assert "error" not in result, (result["error"], result.get("console_tail"))
     missed = {path: t for path, t in result["targets"].items() if not t["met"]}
     assert not missed, (missed, result.get("malformed", {}).get("crashed"))
     assert proc.returncode == 0, proc.stdout[-3000:]
