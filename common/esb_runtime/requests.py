@@ -18,7 +18,8 @@ import json
 import math
 from typing import Any
 
-from esb_core.tasks.spec import TaskSpecError, check_spec_text
+from esb_core.task_specs import spec_from_json
+from esb_core.tasks.spec import TaskSpecError
 from esb_runtime.msgs import esb_pb2 as pb
 
 # command name (the CLI's and the replies') -> the oneof's field
@@ -99,18 +100,8 @@ def _stack_set(argument: str) -> pb.StackSet:
 
 
 def _json_object(text: str) -> dict[str, Any]:
+    """The task description a command line's JSON text spells (esb_core.task_specs.spec_from_json's checks)."""
     try:
-        check_spec_text(text)  # its size and nesting, before json.loads recurses once per level
+        return spec_from_json(text)
     except TaskSpecError as exc:
         raise RequestError(str(exc)) from None
-    try:
-        value = json.loads(text)
-    except ValueError as exc:  # JSONDecodeError, and an integer of more digits than Python converts
-        where = f" ({exc.msg} at char {exc.pos})" if isinstance(exc, json.JSONDecodeError) else f" ({exc})"
-        raise RequestError(
-            f"the task description is not valid JSON{where}; "
-            'send e.g. {"name": "p3", "type": "position", "frame": "ee", "target": [0.3, 0, 0.6]}'
-        ) from None
-    if not isinstance(value, dict):
-        raise RequestError(f"a task description must be a JSON object, got {type(value).__name__}")
-    return value
