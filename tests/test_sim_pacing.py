@@ -3,7 +3,7 @@
 import time
 
 from esb_runtime.msgs import esb_pb2 as pb
-from esb_simulator.pacing import LockstepPacer, RealtimePacer
+from esb_runtime.pacing import LockstepPacer, RealtimePacer
 
 PERIOD = 0.003
 

@@ -36,6 +36,7 @@ from esb_robots.catalog import load_arm, model_names
 from esb_robots.description import DescriptionError
 from esb_robots.scene import EE_SITE
 from esb_runtime import frames, realtime
+from esb_runtime.clock import Clock, clock_for
 from esb_runtime.modes import Mode, parse_mode
 from esb_runtime.service import STATUS_PERIOD_S
 from esb_runtime.session import SessionConfig, add_connection_arguments, session_config
@@ -80,6 +81,12 @@ class ControllerServiceConfig:
     camera_every: int = frames.camera_every(CameraSettings().rate_hz)
     rt_priority: int = 0  # SCHED_FIFO priority of every thread (esb_runtime.realtime); 0: normal scheduling
     session: SessionConfig = field(default_factory=SessionConfig.from_network)
+
+    @property
+    def clock(self) -> Clock:
+        """The clock the controller runs on (esb_runtime.clock); on ticks it waits up to lockstep_tag_timeout
+        for a frame's detection."""
+        return clock_for(self.lockstep, self.lockstep_tag_timeout)
 
     @classmethod
     def from_args(cls, argv: list[str] | None = None) -> ControllerServiceConfig:

@@ -1,4 +1,6 @@
-"""Tag detections in lockstep, applied at a fixed cycle after their frame, so that a run does not depend on timing.
+"""When the controller applies a tag detection: on arrival (the wall clock, ArrivalTags) or, in lockstep, at a fixed
+cycle after its frame (LockstepTags), so that a run does not depend on timing. The controller's clock
+(esb_runtime.clock) picks one; both have the same interface.
 
 In realtime a detection is applied when it arrives. In lockstep that would make the run depend on how fast
 vision happens to be: the simulator does not wait for vision, so a detection could land one cycle or
@@ -21,11 +23,49 @@ from __future__ import annotations
 import collections
 import time
 from collections.abc import Callable
+from typing import Protocol
 
 from esb_runtime import frames
 from esb_runtime.msgs import esb_pb2 as pb
 
 Poll = Callable[[], pb.TagDetection | None]  # the next detection received (decoded), or None; never blocks
+
+
+class TagGate(Protocol):
+    """When detections are applied: on_state before each state is answered, on_detection as one arrives (the
+    detections to apply at once), due (those to apply before answering state `seq`), a message and counters for
+    the status."""
+
+    message: str
+
+    def on_state(self, state: pb.JointState) -> None: ...
+
+    def on_detection(self, msg: pb.TagDetection) -> list[pb.TagDetection]: ...
+
+    def due(self, seq: int, poll: Poll, wanted: bool) -> list[pb.TagDetection]: ...
+
+    def counters(self) -> dict[str, float]: ...
+
+
+class ArrivalTags:
+    """The wall clock's: each detection applied as it arrives; nothing is ever due later or waited for."""
+
+    message = ""  # nothing to report
+
+    def on_state(self, state: pb.JointState) -> None:
+        """Nothing: no frame is waited for."""
+
+    def on_detection(self, msg: pb.TagDetection) -> list[pb.TagDetection]:
+        """The detections to apply now: this one."""
+        return [msg]
+
+    def due(self, seq: int, poll: Poll, wanted: bool) -> list[pb.TagDetection]:
+        """None: every detection was applied on arrival."""
+        return []
+
+    def counters(self) -> dict[str, float]:
+        """Nothing to count."""
+        return {}
 
 
 def _frame(stamp: float) -> int:
@@ -55,12 +95,17 @@ class LockstepTags:
         if frames.is_frame(state.header.seq, self.camera_every):
             self._pending.append((state.header.seq + self.delay_cycles, _frame(state.header.stamp)))
 
-    def on_detection(self, msg: pb.TagDetection) -> None:
-        """Keep a received detection until its frame is due."""
+    def on_detection(self, msg: pb.TagDetection) -> list[pb.TagDetection]:
+        """Keep a received detection until its frame is due: none to apply now."""
         self._waiting = True
         self._received[_frame(msg.header.stamp)] = msg
         if len(self._received) > 64:  # detections of no pending frame (a restarted simulator): the oldest go
             del self._received[min(self._received)]
+        return []
+
+    def counters(self) -> dict[str, float]:
+        """Detections given up (`late_tags`) and the wall time spent waiting for them [s] (`tag_wait_s`)."""
+        return {"late_tags": self.late, "tag_wait_s": self.waited_s}
 
     def due(self, seq: int, poll: Poll, wanted: bool) -> list[pb.TagDetection]:
         """The detections to apply, oldest first, before answering the state `seq`; waits (polling) for those

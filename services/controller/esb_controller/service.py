@@ -1,11 +1,11 @@
 """The controller service loop: every esb.JointState answered with an esb.JointCommand and a ControllerStatus.
 
 Everything is polled from one thread (latest-value ring channels for joint_state and vision/tag, or
-simulator/tag with --tag-source simulator; in lockstep a FIFO for the tag, whose detections
-esb_controller.lockstep_tags applies a fixed number of cycles after their frame; a FIFO-handled queryable for
-requests); nothing blocks and no Python callback runs. Requests are applied between cycles at the sim time of
-the latest state; a stack.set with an effective time is applied by the first cycle at or after it
-(esb_controller.requests), before that cycle's step.
+simulator/tag with --tag-source simulator; on the ticks of a lockstep run, its clock (esb_runtime.clock), a
+ring keeping every tag detection, which esb_controller.lockstep_tags applies a fixed number of cycles after
+its frame; a FIFO-handled queryable for requests); nothing blocks and no Python callback runs. Requests are
+applied between cycles at the sim time of the latest state; a stack.set with an effective time is applied by
+the first cycle at or after it (esb_controller.requests), before that cycle's step.
 
 Waiting (esb_controller.schedule): the loop spins, yielding the CPU, from just before the next state
 is due and sleeps otherwise: a sleep wakes up later than asked, a spinning loop takes the state as
@@ -25,7 +25,7 @@ import zenoh
 
 from esb_controller.config import SERVICE, ControllerServiceConfig
 from esb_controller.cycle import ControlCycle, CycleOutput, MalformedMessageError
-from esb_controller.lockstep_tags import LockstepTags
+from esb_controller.lockstep_tags import ArrivalTags, LockstepTags, TagGate
 from esb_controller.requests import Event, RequestHandler
 from esb_controller.schedule import StateSchedule
 from esb_controller.warm_up import warm_up
@@ -47,7 +47,7 @@ from esb_runtime.session import declare_publisher, latest_value_subscriber
 
 ARM_VELOCITY_LIMITS = "arm_velocity_limits"  # the input limit build_controller adds from the arm's description
 _SOLVE_WINDOW = 1000  # cycles behind the solve-time figures of the ServiceStatus
-LOCKSTEP_POLL_S = 1e-4  # [s] longest idle sleep of the loop in lockstep
+TAGS_KEPT = 64  # detections queued on ticks, each until its frame is due
 PREPARE_MIN_IDLE_S = 1e-3  # [s] prepare QPs only this long before the next state is due: a piece must fit
 
 
@@ -104,22 +104,22 @@ class ControllerService:
         robot = config.robot
         self._state_sub = latest_value_subscriber(session, topics.JOINT_STATE.key(robot))
         tag_key = (topics.TRUE_TAG if config.tag_source == "simulator" else topics.TAG_DETECTION).key(robot)
-        self.lockstep_tags: LockstepTags | None = None
-        if config.lockstep:  # every detection kept until its frame is due: none may be overwritten
-            self.lockstep_tags = LockstepTags(
-                config.lockstep_tag_delay, config.lockstep_tag_timeout, config.camera_every
-            )
-            self._tag_sub = session.declare_subscriber(tag_key, zenoh.handlers.RingChannel(64))  # a ring never blocks
-        else:
-            self._tag_sub = latest_value_subscriber(session, tag_key)
-        # Lockstep: the next state comes as soon as the simulator has stepped, or later when it waits for its
-        # camera: a long idle sleep would then delay the answer by up to that sleep.
-        self._schedule = StateSchedule(idle_poll_s=LOCKSTEP_POLL_S if config.lockstep else config.poll_s)
+        self.clock = clock = config.clock
+        # On ticks every detection is kept until its frame is due: none may be overwritten.
+        on_arrival: TagGate = ArrivalTags()
+        in_frame_order: TagGate = LockstepTags(
+            config.lockstep_tag_delay, config.lockstep_tag_timeout, config.camera_every
+        )
+        self.tags = clock.pick(wall=on_arrival, ticks=in_frame_order)
+        self._tag_sub = clock.in_order(session, tag_key, TAGS_KEPT)
+        # Ticks: the next state comes as soon as the simulator has stepped, or later when it waits for its
+        # camera: any idle sleep would delay the answer, which is the run's pace; the loop spins, yielding.
+        self._schedule = StateSchedule(idle_poll_s=clock.pick(wall=config.poll_s, ticks=0.0))
         self._queryable = session.declare_queryable(
             topics.controller_request_key(robot), zenoh.handlers.FifoChannel(64)
         )
         self._command_pub, self._status_pub, self._event_pub = (
-            declare_publisher(session, t, t.key(robot), lossless=config.lockstep)
+            declare_publisher(session, t, t.key(robot), lossless=clock.lossless)
             for t in (topics.JOINT_COMMAND, topics.CONTROLLER_STATUS, topics.CONTROLLER_EVENT)
         )
         # Undeclared when the service closes, newest first: what brings data in (the states every 3 ms) before
@@ -152,7 +152,7 @@ class ControllerService:
             if not worked and self._schedule.due_in_s(time.time_ns()) > PREPARE_MIN_IDLE_S:
                 worked = self.controller.prepare_step()  # a piece at a time, in the idle part of the period
             if not worked:
-                delay = 0.0 if self.config.lockstep else self._schedule.sleep_for(time.time_ns())
+                delay = self._schedule.sleep_for(time.time_ns())
                 if delay > 0:
                     time.sleep(delay)
                 else:  # spinning: yield, or a Zenoh thread of equal SCHED_FIFO priority on this CPU waits
@@ -176,10 +176,8 @@ class ControllerService:
         msg = self._receive(self._tag_topic, sample.payload.to_bytes())
         if msg is None:
             return True
-        if self.lockstep_tags is not None:
-            self.lockstep_tags.on_detection(msg)  # applied when its frame is due (_apply_due_tags)
-        else:
-            self._apply_tag(msg)
+        for now in self.tags.on_detection(msg):  # on ticks none: applied when its frame is due (_apply_due_tags)
+            self._apply_tag(now)
         return True
 
     def _next_tag(self) -> pb.TagDetection | None:
@@ -197,9 +195,7 @@ class ControllerService:
 
     def _apply_due_tags(self, state: pb.JointState) -> None:
         """Lockstep: the detections due at this state, in frame order, before it is answered."""
-        gate = self.lockstep_tags
-        if gate is None:
-            return
+        gate = self.tags
         gate.on_state(state)
         for msg in gate.due(state.header.seq, self._next_tag, wanted=bool(self.requests.vision_tasks())):
             self._apply_tag(msg)
@@ -320,8 +316,8 @@ class ControllerService:
             state, message = "holding", s.hold_reason
         else:
             state, message = "running", self._last_drop
-        gate = self.lockstep_tags
-        if gate is not None and gate.message:
+        gate = self.tags
+        if gate.message:
             message = f"{message}; {gate.message}" if message else gate.message
         counters: dict[str, float] = dict(
             self.counters,
@@ -331,8 +327,7 @@ class ControllerService:
             resyncs=self.cycle.resyncs,
         )
         counters.update(self.drops.counters())
-        if gate is not None:
-            counters.update(late_tags=gate.late, tag_wait_s=gate.waited_s)
+        counters.update(gate.counters())
         if self._solve_us:
             values = np.fromiter(self._solve_us, dtype=float)
             counters["solve_us_p50"] = float(np.percentile(values, 50))

@@ -55,16 +55,16 @@ from esb_robots.arm import Arm
 from esb_robots.catalog import load_arm
 from esb_robots.description import DescriptionError
 from esb_runtime import frames, realtime, topics
+from esb_runtime.clock import Clock, clock_for
 from esb_runtime.decode import Drops, Rejected, parse_request, rejected_reply
 from esb_runtime.modes import Mode, parse_mode
 from esb_runtime.msgs import esb_pb2 as pb
+from esb_runtime.pacing import Wake
 from esb_runtime.requests import command_name
 from esb_runtime.robot_status import RobotStatusPublisher
 from esb_runtime.service import Service, Status
 from esb_runtime.session import (
-    PolledLatest,
     SessionConfig,
-    StampedLatest,
     add_connection_arguments,
     declare_publisher,
     session_config,
@@ -72,7 +72,6 @@ from esb_runtime.session import (
 from esb_runtime.topics import CYCLE_S
 from esb_simulator import camera_process
 from esb_simulator.camera_process import CameraProcess
-from esb_simulator.pacing import LockstepPacer, RealtimePacer, Wake
 from esb_simulator.robot import SimulatedRobot
 from esb_simulator.true_tag import TrueTag
 
@@ -102,6 +101,11 @@ class SimulatorConfig:
     until_s: float | None = None
     rt_priority: int = 0  # SCHED_FIFO priority of every thread (esb_runtime.realtime); 0: normal scheduling
     session: SessionConfig = field(default_factory=SessionConfig.from_network)
+
+    @property
+    def clock(self) -> Clock:
+        """The clock this simulator runs on (esb_runtime.clock): the wall clock, or the ticks of a lockstep run."""
+        return clock_for(self.lockstep, self.lockstep_timeout_s)
 
     @property
     def camera_every(self) -> int:
@@ -195,8 +199,9 @@ class SimulatorService:
 
     def __init__(self, config: SimulatorConfig, service: Service) -> None:
         self.config = config
+        self.clock = clock = config.clock
         q0 = np.array(config.q0 if config.q0 is not None else config.arm.q0, float)
-        self.robot = SimulatedRobot(q0, config.watchdog_cycles, config.lockstep, config.mode, arm=config.arm)
+        self.robot = SimulatedRobot(q0, config.watchdog_cycles, clock.lockstep, config.mode, arm=config.arm)
         self._wrong_mode_said = 0  # wrong-mode commands when the last line about them was printed
         self.counters = dict(
             dropped_messages=0,
@@ -220,7 +225,7 @@ class SimulatorService:
         self.session = service.session
         self._status = service.status
         self._pubs = {
-            t.name: declare_publisher(self.session, t, t.key(robot), lossless=config.lockstep)
+            t.name: declare_publisher(self.session, t, t.key(robot), lossless=clock.lossless)
             for t in (
                 topics.JOINT_STATE,
                 topics.ROBOT_STATUS,
@@ -231,9 +236,8 @@ class SimulatorService:
             )
         }
         # Registered: undeclared before the session closes, or its callback thread can keep the process alive.
-        # Lockstep polls without pause for the command: no callback (it would wait for the loop's GIL).
-        latest = PolledLatest if config.lockstep else StampedLatest
-        self._commands = service.register(latest(self.session, topics.JOINT_COMMAND.key(robot)))
+        # On ticks the loop polls without pause for the command: no callback (it would wait for the loop's GIL).
+        self._commands = service.register(clock.newest(self.session, topics.JOINT_COMMAND.key(robot)))
         self._published: dict[int, int] = {}  # state seq -> publication wall_ns, for the command round trip
         self._arrived: tuple[pb.JointCommand, int] | None = None  # newest command and its arrival wall_ns
         self._requests = self.session.declare_queryable(
@@ -246,13 +250,13 @@ class SimulatorService:
         if has_frames and config.true_tag:
             self.true_tag = TrueTag(self.robot.physics.model, config.camera_width, config.camera_height)
         # after the camera's start-up (about a second), or the first cycle would count as a miss
-        self.pacer = LockstepPacer(config.lockstep_timeout_s) if config.lockstep else RealtimePacer(CYCLE_S)
+        self.pacer = clock.pacer(CYCLE_S)
 
     def _start_camera(self) -> CameraProcess:
         """Rendering in a process of its own: no GIL shared with the loop, and in lockstep it overlaps the
         controller's step (the image depends only on the snapshot, so lockstep stays deterministic)."""
         cfg = self.config
-        nice = 0 if cfg.lockstep else camera_process.NICE  # lockstep waits for every frame: no lower share
+        nice = self.clock.pick(wall=camera_process.NICE, ticks=0)  # ticks wait for every frame: no lower share
         model = self.robot.physics.model
         return CameraProcess(
             cfg.robot,
@@ -262,7 +266,7 @@ class SimulatorService:
             model.nq,
             arm=cfg.arm,
             nice=nice,
-            lossless=cfg.lockstep,
+            lossless=self.clock.lossless,
         )
 
     def run(self, stop: threading.Event) -> None:
@@ -309,8 +313,8 @@ class SimulatorService:
 
     def _take_frame(self) -> None:
         snapshot = self.robot.snapshot()
-        if self.camera is not None:  # lockstep: no frame may be skipped, the controller waits for its detection
-            self.camera.submit(snapshot, self.config.lockstep_timeout_s if self.config.lockstep else 0.0)
+        if self.camera is not None:  # ticks: no frame may be skipped, the controller waits for its detection
+            self.camera.submit(snapshot, self.clock.timeout_s)
         if self.true_tag is not None:
             msg = self.true_tag.detection(snapshot)
             self._put(topics.TRUE_TAG, msg, msg.header.seq, snapshot.stamp)
@@ -352,12 +356,12 @@ class SimulatorService:
         return command
 
     def _account(self, wake: Wake) -> None:
+        # On ticks a cycle is late only when the command answering the last state did not come (timeout_s).
         self.counters["deadline_misses"] += int(wake.missed)
-        if not self.config.lockstep:
-            ms = wake.lateness_s * 1e3
-            self._lateness_sum += ms
-            self._lateness_n += 1
-            self.counters["lateness_ms_max"] = max(self.counters["lateness_ms_max"], ms)
+        ms = wake.lateness_s * 1e3
+        self._lateness_sum += ms
+        self._lateness_n += 1
+        self.counters["lateness_ms_max"] = max(self.counters["lateness_ms_max"], ms)
 
     def _serve_requests(self) -> None:
         while (query := self._requests.try_recv()) is not None:
@@ -437,7 +441,7 @@ def main(argv: list[str] | None = None) -> int:
         arm = config.arm
         print(
             f"esb_simulator: robot {config.robot}, model {arm.name} ({arm.nv} joints: {', '.join(arm.joint_names)}), "
-            f"mode {config.mode.value}{', lockstep' if config.lockstep else ''}",
+            f"mode {config.mode.value}{config.clock.pick(wall='', ticks=', lockstep')}",
             flush=True,
         )
         # After start-up (the camera process already runs: it must not inherit SCHED_FIFO).

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from esb_config.load import SystemFileError
 from esb_config.models import VisionSettings
 from esb_config.service import add_config_argument, check_flags, settings_for
+from esb_runtime.clock import Clock, clock_for
 from esb_runtime.service import STATUS_PERIOD_S
 from esb_runtime.session import SessionConfig, add_connection_arguments, session_config
 from esb_runtime.topics import DEFAULT_ROBOT
@@ -28,6 +29,11 @@ class VisionConfig:
     lockstep: bool = False  # every frame processed, in order, however fast they come (no max_rate)
     status_period_s: float = STATUS_PERIOD_S  # [s] between ServiceStatus reports
     session: SessionConfig = field(default_factory=SessionConfig.from_network)
+
+    @property
+    def clock(self) -> Clock:
+        """The clock vision runs on (esb_runtime.clock); it waits for no peer, so no timeout."""
+        return clock_for(self.lockstep, timeout_s=0.0)
 
     @classmethod
     def from_args(cls, argv: list[str] | None = None) -> VisionConfig:

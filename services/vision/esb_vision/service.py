@@ -2,9 +2,10 @@
 
 It polls latest-value subscribers and never blocks on Zenoh. Frames that arrive while one is being
 processed, or faster than ``max_rate_hz``, are overwritten in the subscriber's ring and counted as
-skipped from the gaps in the images' attachment sequence numbers. In lockstep (--lockstep) every frame is
-processed, in order, however fast frames come: images queue in a FIFO and no rate limit applies, because the
-controller waits for the detection of each frame (esb_controller.lockstep_tags). Nothing is published on the
+skipped from the gaps in the images' attachment sequence numbers. On the ticks of a lockstep run (its clock,
+esb_runtime.clock) every frame is processed, in order, however fast frames come: images queue in a ring and
+no rate limit applies, because the controller waits for the detection of each frame
+(esb_controller.lockstep_tags). Nothing is published on the
 tag topic until a camera calibration has arrived.
 """
 
@@ -14,7 +15,6 @@ import collections
 import time
 
 import numpy as np
-import zenoh
 
 from esb_runtime import topics
 from esb_runtime.decode import Drops, Rejected
@@ -25,8 +25,9 @@ from esb_vision.config import SERVICE, VisionConfig
 from esb_vision.detector import Detection, TagDetector
 from esb_vision.frames import Intrinsics, decode_calibration, decode_image, stamp_seconds
 
-_IDLE_S = 0.001
-_LOCKSTEP_IDLE_S = 0.0001  # the lockstep controller may be waiting for the next detection
+_IDLE_S = 0.001  # [s] the loop's sleep with nothing to do
+_TICKS_IDLE_S = 0.0001  # [s] the same on ticks: the lockstep controller may be waiting for the next detection
+_IMAGES_KEPT = 16  # images queued on ticks (a frame every 11 cycles: the controller waits for each one's detection)
 _LATENCY_WINDOW = 300  # frames behind the mean / p99 in the status (10 s at 30 Hz)
 
 
@@ -39,15 +40,14 @@ class VisionService:
         robot, session = config.robot, service.session
         self._service = service
         image_key = topics.CAMERA_IMAGE.key(robot)
-        if config.lockstep:
-            # a ring, not a FIFO: a full FIFO blocks the session's receiving thread, and with it the calibration
-            self._image_sub = session.declare_subscriber(image_key, zenoh.handlers.RingChannel(16))
-        else:
-            self._image_sub = latest_value_subscriber(session, image_key)
-        self._idle_s = _LOCKSTEP_IDLE_S if config.lockstep else _IDLE_S
+        self.clock = clock = config.clock
+        self._image_sub = clock.in_order(session, image_key, _IMAGES_KEPT)
+        self._idle_s = clock.pick(wall=_IDLE_S, ticks=_TICKS_IDLE_S)
+        # on ticks every frame is processed, however fast they come: no rate limit [s between frames]
+        self._min_frame_interval_s = clock.pick(wall=1.0 / config.max_rate_hz, ticks=0.0)
         self._calib_sub = latest_value_subscriber(session, topics.CAMERA_CALIBRATION.key(robot))
         self._tag_pub = declare_publisher(
-            session, topics.TAG_DETECTION, topics.TAG_DETECTION.key(robot), lossless=config.lockstep
+            session, topics.TAG_DETECTION, topics.TAG_DETECTION.key(robot), lossless=clock.lossless
         )
         self.intrinsics: Intrinsics | None = None
         self.counters = dict.fromkeys(("frames", "detections", "not_visible", "dropped_messages", "skipped_frames"), 0)
@@ -93,8 +93,7 @@ class VisionService:
         if sample is None:
             return False
         received_ns = time.time_ns()
-        if not self.config.lockstep:
-            self._next_frame = now + 1.0 / self.config.max_rate_hz
+        self._next_frame = now + self._min_frame_interval_s
         attached = sample.attachment.to_bytes() if sample.attachment is not None else None
         meta = topics.parse_attachment(attached)
         image_seq = meta[0] if meta else 0

@@ -1,4 +1,5 @@
-"""When the next cycle may run: the realtime clock or the lockstep handshake (same loop, two waits).
+"""When a robot's next cycle may run: the realtime clock or the lockstep handshake (same loop, two waits; the
+service's clock, esb_runtime.clock, gives it the one of its run).
 
 wait() returns the newest command received (or None) once the cycle is due, plus whether the
 cycle missed its deadline and how late it started.
@@ -17,6 +18,7 @@ import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 from esb_runtime.msgs import esb_pb2 as pb
 
@@ -28,6 +30,14 @@ class Wake:
     command: pb.JointCommand | None
     missed: bool
     lateness_s: float
+
+
+class Pacer(Protocol):
+    """What a cycle loop waits on: start() once the first state is out, then wait() before each cycle."""
+
+    def start(self) -> None: ...
+
+    def wait(self, poll: Poll, state_seq: int) -> Wake: ...
 
 
 class RealtimePacer:
