@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from esb_core.controller import EsbController
 from esb_core.limits import InputLimit, is_limit_spec, limit_from_spec
 from esb_core.tasks import Measured, Task, TaskSpecError, task_from_spec
 from esb_core.tasks.spec import check_spec_text
+
+if TYPE_CHECKING:  # only a type here: the controller (OSQP, scipy) is not needed to read a scenario's tasks
+    from esb_core.controller import EsbController
 
 SECTIONS = ("safety", "tasks")  # the scenario sections that hold specs: hard tasks and limits, stability tasks
 

@@ -22,7 +22,7 @@ import json
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, get_args
+from typing import Any
 
 import numpy as np
 from mcap.reader import make_reader
@@ -43,7 +43,7 @@ from esb_robots.pinocchio_arm import arm_geometry, arm_model
 from esb_robots.scenario import DEFAULT_SCENARIO
 from esb_robots.scenario_file import load_scenario_specs
 from esb_runtime import client, decode, topics
-from esb_runtime.commands import STACK_GROUP, CliError, add_command, command_group, session_for
+from esb_runtime.commands import CliError, session_for
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.topics import CYCLE_S
 from esb_tools.logs.contract import has_field
@@ -51,7 +51,6 @@ from esb_tools.logs.read import open_log
 
 LIVE_WINDOW_S = 0.5  # how long to listen for the latest state, detection and status
 _CONTROLLER = ControllerSettings()  # the system's controller defaults (esb_config.models)
-CONTROLLERS = get_args(ControllerSettings.model_fields["kind"].annotation)  # esb, hqp
 VISION_MAX_AGE = _CONTROLLER.vision_max_age  # [s]: the controller's default for a look-at without its own max_age
 
 
@@ -256,7 +255,14 @@ def analyze(args: argparse.Namespace) -> tuple[Snapshot, StackAnalysis]:
         stack = parse_stack(args.stack) if args.stack else snapshot.stack
         if stack is None:
             raise CliError("name the stack to analyse, e.g. 'p1 < p2 < v' (with --q there is no active one)")
-        result = analyze_stack(controller, snapshot.q, snapshot.t, stack, snapshot.qd, delta_tol=args.delta_tol)
+        result = analyze_stack(
+            controller,
+            snapshot.q,
+            snapshot.t,
+            stack,
+            snapshot.qd,
+            delta_tol=DELTA_TOL if args.delta_tol is None else args.delta_tol,
+        )
     except StackError as exc:
         raise CliError(str(exc)) from None
     snapshot.controller = kind
@@ -278,26 +284,3 @@ def run(args: argparse.Namespace) -> int:
             angle = "" if np.isnan(r.angle_deg) else f" ({r.angle_deg:.1f}°)"
             print(f"    {r.first} - {r.second}: {r.relation}{angle}")
     return 0
-
-
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """`esb stack analyze`, in the `esb stack` group the supervisor's `stack show|set` are in."""
-    text = "which tasks of a stack conflict and which yield: Table I, Prop. 6, the slacks of its QP solved once"
-    p = add_command(command_group(subparsers, *STACK_GROUP), "analyze", run, text)
-    p.add_argument("stack", nargs="?", help='stack, e.g. "p1 < p2 < v" (default: the active one)')
-    p.add_argument("--q", metavar="Q1,...", help="joint values [rad] instead of the live robot's (tasks: --scenario)")
-    p.add_argument("--log", type=Path, metavar="FILE", help="take the configuration from a recording, at --at T")
-    p.add_argument("--at", type=float, metavar="T", help="simulation time [s] (with --log; with --q the task time)")
-    p.add_argument("--scenario", metavar="FILE", help="the tasks (default: the log's attachment, or paper.yaml)")
-    p.add_argument(
-        "--controller",
-        choices=CONTROLLERS,
-        help="esb or hqp (default: the one that ran, or esb)",
-    )
-    p.add_argument(
-        "--delta-tol",
-        type=float,
-        default=DELTA_TOL,
-        help="slack above which a task counts as yielding (default %(default)g)",
-    )
-    p.add_argument("--json", action="store_true", help="the analysis as JSON")

@@ -13,12 +13,17 @@ import argparse
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from esb_core.reproduce import CASES, Case, CaseResult, ParamError, merge_params
 from esb_runtime.commands import CliError
+
+if TYPE_CHECKING:
+    from esb_core.reproduce import Case, CaseResult
+
+# esb_core.reproduce (its cases load the controller, scipy and OSQP: about a second) is imported by the
+# functions that run a case, not here: every `esb` command builds its parser from this module.
 
 
 def register(subparsers) -> None:
@@ -58,6 +63,8 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
 
 
 def _check_types(case: Case, params: dict[str, Any], overrides: dict[str, Any]) -> None:
+    from esb_core.reproduce import ParamError
+
     for key, value in overrides.items():
         default = case.defaults[key]
         number = (int, float)
@@ -76,6 +83,8 @@ def _check_types(case: Case, params: dict[str, Any], overrides: dict[str, Any]) 
 
 
 def run_case(name: str, overrides: dict[str, Any]) -> CaseResult:
+    from esb_core.reproduce import CASES, ParamError, merge_params
+
     case = CASES.get(name)
     if case is None:
         raise CliError(f"unknown case {name!r}; cases: {', '.join(CASES)} (esb reproduce --list)")
@@ -131,6 +140,8 @@ def report(case: Case, result: CaseResult) -> bool:
 
 
 def run(args: argparse.Namespace) -> int:
+    from esb_core.reproduce import CASES
+
     if args.list:
         width = max(map(len, CASES), default=0)
         for name, case in CASES.items():
@@ -159,6 +170,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_all(out: Path) -> int:
+    from esb_core.reproduce import CASES
     from esb_tools.reproduce.plots import plot_case
 
     out.mkdir(parents=True, exist_ok=True)
