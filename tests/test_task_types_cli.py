@@ -32,7 +32,8 @@ def test_json_lists_the_collision_types_their_parameters_and_a_plugins_type():
     assert {"distance", "self_collision", "position", "joint_limits", "posture"} <= set(tasks)
     assert [t["type"] for t in types["limits"]] == ["joint_velocity_limits"]
     distance = {p["name"]: p for p in tasks["distance"]["parameters"]}
-    assert distance["shape"]["required"] and distance["shape"]["choices"][:2] == ["sphere", "box"]
+    assert distance["obstacle"]["type"] == "string"  # the world's obstacle it names, or one of its own:
+    assert distance["shape"]["default"] is None and distance["shape"]["choices"][:2] == ["sphere", "box"]
     assert distance["d_min"]["default"] == 0.02 and distance["position"]["type"] == "trajectory"
     assert tasks["distance"]["what"] == "task (safety by default)"
     assert tasks["posture"]["module"] == "test_task_type_plugin"
@@ -46,6 +47,6 @@ def test_text_names_each_type_and_parameter_on_a_line():
     lines = out.stdout.splitlines()
     assert "distance: task (safety by default), esb_core.tasks.distance" in lines
     assert any(
-        line.startswith("  shape (string, one of sphere, box, capsule, cylinder, plane, required)") for line in lines
+        line.startswith("  shape (string, one of sphere, box, capsule, cylinder, plane, default null)") for line in lines
     )
     assert any(line.startswith("  lower or lower_deg (list of numbers, required)") for line in lines)

@@ -139,6 +139,38 @@ class VisionSettings(Section):
     backend: Literal["aruco", "pupil"] = Field(default="aruco", description="tag detector (esb_vision.detector)")
 
 
+ObstacleShape = Literal["sphere", "box", "capsule", "cylinder", "plane"]  # esb_core.models.collision.SHAPES
+
+
+class ObstacleSettings(Section):
+    """An obstacle in the robot's world (esb_core.obstacles, which checks it as the controller does): the simulator
+    shows it, the distance tasks that name it keep the arm away from it; `esb obstacle move` moves it at run time."""
+
+    name: Name = Field(description="its name, which distance tasks give as `obstacle`")
+    shape: ObstacleShape = Field(description="sphere, box, capsule, cylinder or plane")
+    size: list[Positive] | None = Field(
+        default=None, description="[m] sphere [r], box [half x, y, z], capsule, cylinder [r, half length]; plane none"
+    )
+    position: list[Annotated[float, Field(allow_inf_nan=False)]] | dict[str, object] = Field(
+        description="its centre [m]: [x, y, z], or a trajectory {type: linear|sine, ...} as a target's"
+    )
+    rpy: list[Annotated[float, Field(allow_inf_nan=False)]] = Field(
+        default_factory=lambda: [0.0, 0.0, 0.0], min_length=3, max_length=3, description="[roll, pitch, yaw] [rad]"
+    )
+
+    @model_validator(mode="after")
+    def _checked(self) -> ObstacleSettings:
+        """What the types do not say (a shape's number of sizes, a trajectory's form): esb_core's checks."""
+        from esb_core.obstacles import obstacle_from_spec  # pinocchio and coal: only when a file has obstacles
+
+        obstacle_from_spec(self.spec())
+        return self
+
+    def spec(self) -> dict[str, object]:
+        """The obstacle's spec (esb_core.obstacles)."""
+        return self.model_dump(exclude_none=True)
+
+
 class Robot(Section):
     """One robot: its arm, its driver and where it runs, its start pose and scenario, and its services' settings."""
 
@@ -161,6 +193,9 @@ class Robot(Section):
         default=None, min_length=1, description="start configuration [rad]; None: the arm's own"
     )
     scenario: str | None = Field(default=None, description="scenario file or shipped name; None: the arm's own")
+    obstacles: list[ObstacleSettings] = Field(
+        default_factory=list, description="the world's obstacles, besides the scenario's (esb_core.obstacles)"
+    )
     mode: Literal["velocity", "torque"] = Field(
         default="velocity", description="the joint interface (esb_runtime.modes)"
     )

@@ -2,6 +2,7 @@
 
 A scenario is YAML (or TOML) with ``tasks`` and ``safety`` (lists of task specs, each a mapping with
 at least ``name`` and ``type``; the rest are parameters passed through to the controller as JSON),
+``obstacles`` (the world's obstacles, esb_core.obstacles: the distance tasks name them),
 a ``timeline`` of ``{time, stack}`` entries in ascending time, ``until`` (the end time) and, for a scenario
 written for one arm (targets in its workspace, one joint limit per joint), ``model``: the shipped arm's name
 (esb_robots.catalog).
@@ -17,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import esb_robots
+from esb_core.obstacles import ObstacleError, scenario_obstacles
 from esb_core.stack import EMPTY, StackError, parse_stack
 from esb_core.task_specs import build_spec
 from esb_core.tasks.spec import TaskSpecError
@@ -48,6 +50,7 @@ class Scenario:
     timeline: tuple[StackChange, ...]
     until: float
     model: str | None = None  # the shipped arm it is written for; None: any arm
+    obstacles: tuple[dict[str, Any], ...] = ()  # the world's obstacles (esb_core.obstacles specs)
 
     @property
     def all_tasks(self) -> tuple[dict[str, Any], ...]:
@@ -124,9 +127,13 @@ def load(path_or_name: str | Path) -> Scenario:
     data = _read(path)
     if not isinstance(data, dict):
         raise ScenarioError(f"{path}: expected a mapping with tasks, timeline and until")
-    unknown = set(data) - {"name", "description", "model", "tasks", "safety", "timeline", "until"}
+    unknown = set(data) - {"name", "description", "model", "obstacles", "tasks", "safety", "timeline", "until"}
     if unknown:
         raise ScenarioError(f"{path}: unknown section(s) {', '.join(sorted(unknown))}")
+    try:
+        obstacles = tuple(o.spec() for o in scenario_obstacles(data))
+    except ObstacleError as exc:
+        raise ScenarioError(f"{path}: {exc}") from exc
     tasks = _task_list(data, "tasks", path)
     safety = _task_list(data, "safety", path)
     names = [t["name"] for t in safety + tasks]
@@ -143,7 +150,7 @@ def load(path_or_name: str | Path) -> Scenario:
     model = data.get("model")
     if model is not None and model not in SHIPPED:
         raise ScenarioError(f"{path}: model {model!r} is not a shipped arm ({', '.join(SHIPPED)})")
-    return Scenario(name, path, tuple(tasks), tuple(safety), tuple(timeline), until, model)
+    return Scenario(name, path, tuple(tasks), tuple(safety), tuple(timeline), until, model, obstacles)
 
 
 def joint_count_problem(sc: Scenario, joints: int) -> str | None:

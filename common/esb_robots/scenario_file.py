@@ -9,6 +9,7 @@ from typing import Any
 
 import yaml
 
+from esb_core.obstacles import Obstacle, ObstacleError, scenario_obstacles
 from esb_core.task_specs import SECTIONS, scenario_specs
 from esb_core.tasks.spec import MAX_SPEC_DEPTH, TaskSpecError, nesting_depth
 from esb_robots import scenario_path
@@ -57,3 +58,15 @@ def load_scenario_specs(path_or_name: str | Path, sections: tuple[str, ...] = SE
         raise TaskSpecError(str(exc)) from None
     except TaskSpecError as exc:
         raise TaskSpecError(f"{path}: {exc}") from None
+
+
+def load_scenario_obstacles(path_or_name: str | Path) -> list[Obstacle]:
+    """The obstacles of a scenario file's (or shipped scenario's) `obstacles:` list, each checked; ObstacleError
+    names the file and the entry: ``obstacle.yaml: obstacle 'box': obstacles[0].size: ...``."""
+    path = scenario_path(path_or_name) or Path(path_or_name)
+    try:
+        return scenario_obstacles(read_scenario(path))
+    except ScenarioFileError as exc:
+        raise ObstacleError(str(exc)) from None
+    except ObstacleError as exc:
+        raise ObstacleError(f"{path}: {exc}") from None

@@ -2,8 +2,11 @@
 simulation time: what the scene (live and in the log, esb_recorder.scene_publisher) and `esb log video` draw.
 
 The tasks come from the scenario (its `tasks:` list, from the file the recorder attaches) and from the controller's
-events (task_added: the spec as JSON; task_removed: the name). A position task's target p_d(t) [m, world frame] is
-a constant or a trajectory of simulation time (esb_core.tasks.trajectory), as the controller evaluates it.
+events (task_added: the spec as JSON; task_removed: the name); the world's obstacles (esb_core.obstacles) from the
+scenario's `obstacles:` list and the events obstacle_added, obstacle_moved (the spec as JSON) and obstacle_removed
+(the name). A distance task that names a world obstacle draws nothing of its own. A position task's target p_d(t)
+[m, world frame] is a constant or a trajectory of simulation time (esb_core.tasks.trajectory), as the controller
+evaluates it.
 """
 
 from __future__ import annotations
@@ -40,9 +43,13 @@ class PositionTarget:
         return np.pad(p, (0, 3 - p.size)) if p.size < 3 else p[:3]
 
 
+OBSTACLE_EVENTS = ("obstacle_added", "obstacle_moved", "obstacle_removed")
+TARGET_EVENTS = ("task_added", "task_removed", *OBSTACLE_EVENTS)  # the events that change what the scene draws
+
+
 @dataclass(frozen=True)
 class ObstacleTarget:
-    """A distance task's obstacle: its task's name, shape and size (as esb_core.tasks.distance reads them, MuJoCo's
+    """An obstacle: the world's (its name) or a distance task's own (the task's name), its shape and size (MuJoCo's
     sizes [m]), orientation [roll, pitch, yaw] [rad] and its centre's trajectory [m, world frame]."""
 
     name: str
@@ -61,23 +68,34 @@ class ObstacleTarget:
 
 
 def obstacle_target(spec: Any) -> ObstacleTarget | None:
-    """The obstacle of a distance task's spec; None for another type or a spec that does not parse (the controller
-    refuses those)."""
-    if not isinstance(spec, dict) or spec.get("type") != DISTANCE_TYPE or not isinstance(spec.get("name"), str):
+    """The obstacle of a world obstacle's spec (esb_core.obstacles: no type) or of a distance task's own; None for
+    another task, a distance task naming a world obstacle or a spec that does not parse (the controller refuses
+    those)."""
+    if not isinstance(spec, dict) or not isinstance(spec.get("name"), str):
         return None
-    from esb_core.tasks import task_from_spec  # the task type's own reading of the spec and its checks
+    from esb_core.obstacles import Obstacle, obstacle_from_spec  # the obstacle's own reading and checks
 
+    obstacle: Obstacle | None
     try:
-        task = task_from_spec(spec)
+        if "type" not in spec:
+            obstacle = obstacle_from_spec(spec)
+        elif spec["type"] == DISTANCE_TYPE:
+            from esb_core.tasks import task_from_spec
+
+            obstacle = getattr(task_from_spec(spec), "_own", None)
+        else:
+            return None
     except TaskSpecError:
         return None
-    size = getattr(task, "size", None)
+    if obstacle is None:
+        return None
+    size = obstacle.size
     return ObstacleTarget(
-        task.name,
-        str(getattr(task, "shape", "")),
+        obstacle.name,
+        obstacle.shape,
         np.zeros(0) if size is None else np.asarray(size, float),
-        np.asarray(getattr(task, "rpy", np.zeros(3)), float),
-        getattr(task, "position"),  # noqa: B009  (a distance task's field; Task does not declare it)
+        np.asarray(obstacle.rpy, float),
+        obstacle.position,
     )
 
 
@@ -96,7 +114,8 @@ def position_target(spec: Any) -> PositionTarget | None:
 
 
 def scenario_task_specs(text: str) -> list[dict]:
-    """The `tasks:` and `safety:` entries of a scenario's YAML text; [] when it is not a scenario."""
+    """The `tasks:`, `safety:` and `obstacles:` entries of a scenario's YAML text (an obstacle's has no type); []
+    when it is not a scenario."""
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError:
@@ -104,7 +123,7 @@ def scenario_task_specs(text: str) -> list[dict]:
     if not isinstance(data, dict):
         return []
     specs = []
-    for section in ("tasks", "safety"):
+    for section in ("tasks", "safety", "obstacles"):
         entries = data.get(section)
         specs += [t for t in entries if isinstance(t, dict)] if isinstance(entries, list) else []
     return specs
@@ -120,7 +139,8 @@ class TaskTargets:
             self.add(spec)
 
     def add(self, spec: Any) -> bool:
-        """Take a task spec; True when it is a position or a distance task (a task of the same name is replaced)."""
+        """Take a task's or a world obstacle's spec; True when it is a position target or an obstacle (one of the
+        same name is replaced)."""
         target = position_target(spec)
         if target is not None:
             self._targets.pop(target.name, None)
@@ -138,11 +158,13 @@ class TaskTargets:
         return self._targets.pop(name, None) is not None or gone
 
     def apply_event(self, kind: str, detail: str) -> bool:
-        """A ControllerEvent's task_added (detail: the spec as JSON) or task_removed (detail: the name); True when
-        the targets changed."""
+        """A ControllerEvent's task_added, obstacle_added or obstacle_moved (detail: the spec as JSON), or
+        task_removed or obstacle_removed (detail: the name); True when the targets changed."""
         if kind == "task_removed":
             return self.remove(detail.strip())
-        if kind == "task_added":
+        if kind == "obstacle_removed":
+            return self._obstacles.pop(detail.strip(), None) is not None
+        if kind in ("task_added", "obstacle_added", "obstacle_moved"):
             try:
                 return self.add(json.loads(detail))
             except ValueError:

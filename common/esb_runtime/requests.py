@@ -10,6 +10,12 @@ types (``esb stack set "p1 < v"``, ``esb task add --json '{...}'``) into the typ
     make_request("stack.set", '{"stack": "p1 < v", "at": 2.5}')  # StackSet(stack=..., at=2.5): scheduled
     make_request("task.add", '{"name": "p3", "type": "position", "frame": "ee", "target": [0.3, 0, 0.6]}')
     make_request("task.remove", "p3"), make_request("hold", "reason"), make_request("rearm")
+    make_request("obstacle.add", '{"name": "box", "shape": "box", "size": [0.1, 0.1, 0.1], "position": [0.5, 0, 0.5]}')
+    make_request("obstacle.move", '{"name": "box", "position": [0.5, 0.1, 0.5]}')  # the fields given replace
+    make_request("obstacle.remove", "box"), make_request("obstacle.list")
+
+An obstacle's spec is checked here as the controller checks it (esb_core.obstacles), so a mistake is found
+before it is sent.
 """
 
 from __future__ import annotations
@@ -18,6 +24,8 @@ import json
 import math
 from typing import Any
 
+from esb_core.obstacles import ObstacleError, check_changes, obstacle_from_spec
+from esb_core.obstacles import spec_from_json as obstacle_json
 from esb_core.task_specs import spec_from_json
 from esb_core.tasks.spec import TaskSpecError
 from esb_runtime.msgs import esb_pb2 as pb
@@ -33,6 +41,10 @@ FIELDS = {
     "rearm": "rearm",
     "hold": "hold",
     "recover": "recover",
+    "obstacle.add": "obstacle_add",
+    "obstacle.move": "obstacle_move",
+    "obstacle.remove": "obstacle_remove",
+    "obstacle.list": "obstacle_list",
 }
 NAMES = {field: name for name, field in FIELDS.items()}
 MAX_TEXT_BYTES = 64 * 1024  # UTF-8 bytes of a request's text (a stack, a name, a reason, a task's params)
@@ -74,6 +86,10 @@ def make_request(command: str, argument: str = "") -> pb.Request:
         request.task_add.CopyFrom(task_description(_json_object(argument)))
     elif command == "task.remove":
         request.task_remove.name = argument.strip()
+    elif command in ("obstacle.add", "obstacle.move"):
+        getattr(request, field).CopyFrom(_obstacle(command, argument))
+    elif command == "obstacle.remove":
+        request.obstacle_remove.name = argument.strip()
     elif command == "hold":
         request.hold.reason = argument
     else:  # the commands without an argument
@@ -97,6 +113,49 @@ def _stack_set(argument: str) -> pb.StackSet:
             raise RequestError(f'stack.set: "at" must be a finite number of sim seconds, not {at!r}')
         out.at = float(at)
     return out
+
+
+def obstacle_description(spec: dict[str, Any]) -> pb.ObstacleDescription:
+    """An obstacle's spec (or a move's: its name and the fields that change) as its typed description."""
+    out = pb.ObstacleDescription(name=spec["name"], shape=spec.get("shape", ""))
+    if spec.get("size") is not None:
+        out.size.extend(float(v) for v in spec["size"])
+    if spec.get("rpy") is not None:
+        out.rpy.extend(float(v) for v in spec["rpy"])
+    if spec.get("position") is not None:
+        out.position = json.dumps(spec["position"])
+    return out
+
+
+def obstacle_spec(description: pb.ObstacleDescription) -> dict[str, Any]:
+    """The spec of a typed description: its name and the fields it gives (an empty one is not given);
+    RequestError when its position is not JSON."""
+    spec: dict[str, Any] = {"name": description.name}
+    if description.shape:
+        spec["shape"] = description.shape
+    if description.size:
+        spec["size"] = list(description.size)
+    if description.rpy:
+        spec["rpy"] = list(description.rpy)
+    if description.position:
+        try:
+            spec["position"] = json.loads(description.position)
+        except ValueError as exc:
+            raise RequestError(f"obstacle {description.name!r}: position: not valid JSON ({exc})") from None
+    return spec
+
+
+def _obstacle(command: str, argument: str) -> pb.ObstacleDescription:
+    """An obstacle.add's whole obstacle or an obstacle.move's changes, checked (esb_core.obstacles)."""
+    try:
+        spec = obstacle_json(argument)
+        if command == "obstacle.add":
+            obstacle_from_spec(spec)
+        else:
+            check_changes(spec.get("name"), {k: v for k, v in spec.items() if k != "name"})
+    except ObstacleError as exc:
+        raise RequestError(f"{command}: {exc}") from None
+    return obstacle_description(spec)
 
 
 def _json_object(text: str) -> dict[str, Any]:

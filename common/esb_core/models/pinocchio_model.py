@@ -43,14 +43,18 @@ class PinocchioModel(RobotModel, PinocchioDynamics):
     """A 3-D robot from a pinocchio model: kinematics at the frames' origins with world-aligned Jacobians
     (LOCAL_WORLD_ALIGNED), and the eq. (44) dynamics; `friction` is Fv [N m s/rad] (default 0). `geometry`: the
     arm's collision bodies on this model's joints (the distance tasks need it; None: the arm has none);
-    `home`: the arm's start [rad], for the default self-collision pairs."""
+    `home`: the arm's start [rad], for the default self-collision pairs. `obstacles`: the world's obstacles by name
+    (esb_core.obstacles), which the distance tasks look up at each evaluation (the controller's to change)."""
 
     dim = 3
 
     def __init__(self, model: pin.Model, friction=None, geometry: pin.GeometryModel | None = None, home=None):
+        from esb_core.obstacles import ObstacleSet  # it imports the tasks' fields, which import this module
+
         self.model = model
         self.data = model.createData()
         self.collision = None if geometry is None else CollisionGeometry(model, geometry, home=home)
+        self.obstacles = ObstacleSet()
         self.stamp = 0  # counts update(q): the collision bodies' placements are computed once per q
         self.nq = model.nq
         self.joint_names = tuple(model.names[1:])

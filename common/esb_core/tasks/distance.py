@@ -1,51 +1,102 @@
 """Clearance from one obstacle: h_i = d_i(q, t) - d_min for each of the arm's collision bodies i (or those on the
 given links) against a sphere, box, capsule, cylinder or plane, possibly moving (the position is a trajectory, as
 a target is). dh/dq = -n^T J_i(p_i), dh/dt = n^T dc/dt with n the normal from the body to the obstacle, p_i the
-body's witness point and c the obstacle's position (esb_core.models.collision)."""
+body's witness point and c the obstacle's position (esb_core.models.collision).
+
+The obstacle is one of the world's, by name (`obstacle: box`, esb_core.obstacles: looked up at each evaluation, so a
+move applies at once), or the task's own, given inline (shape, size, position, rpy: the obstacle's fields, read and
+checked by esb_core.obstacles.Obstacle) and named after the task."""
 
 from __future__ import annotations
 
-import coal
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from esb_core.models.base import RobotModel
-from esb_core.models.collision import SHAPE_SIZES, SHAPES, Closest, bounding_sphere, rpy_rotation, shape_geometry
+from esb_core.models.collision import SHAPES, Closest
 from esb_core.models.pinocchio_model import PinocchioModel
 from esb_core.tasks.base import TaskSpecError
 from esb_core.tasks.collision import CollisionTask
 from esb_core.tasks.fields import Names, param
 from esb_core.tasks.trajectory import Trajectory
 
+if TYPE_CHECKING:
+    from esb_core.obstacles import Obstacle
+
+INLINE = ("shape", "position", "size", "rpy")  # the fields of an obstacle given inline
+
 
 class DistanceTask(CollisionTask, type_name="distance"):
     """h_i = d_i - d_min [m] between the arm's bodies and one obstacle (module docstring); hard rows by default."""
 
-    shape: str = param(doc="the obstacle's shape", choices=SHAPES)
-    position: Trajectory = param(doc="the obstacle's centre [m]: a list, or {type: linear|sine, ...}", size=3)
+    obstacle: str | None = param(default=None, doc="the world's obstacle to keep away from (esb obstacle list)")
+    shape: str | None = param(default=None, doc="an obstacle of the task's own: its shape", choices=SHAPES)
+    position: Trajectory | None = param(
+        default=None, doc="an obstacle of the task's own: its centre [m], a list or {type: linear|sine, ...}", size=3
+    )
     size: np.ndarray | None = param(
         default=None,
-        doc="[m] sphere [r], box [half x, y, z], capsule and cylinder [r, half length]; none for a plane",
+        doc="an obstacle of the task's own: [m] sphere [r], box [half x, y, z], capsule, cylinder [r, half length]",
         positive=True,
     )
-    rpy: np.ndarray = param(default=[0.0, 0.0, 0.0], doc="the obstacle's orientation [roll, pitch, yaw] [rad]", size=3)
+    rpy: np.ndarray | None = param(default=None, doc="an obstacle of the task's own: [roll, pitch, yaw] [rad]", size=3)
     links: Names | None = param(default=None, doc="the links whose bodies count (default: every moving one)")
 
     def __post_init__(self) -> None:
-        """size has the shape's entries; the obstacle's body is made."""
+        """Either `obstacle` or an obstacle of its own (shape and position, its checks esb_core.obstacles')."""
         super().__post_init__()
-        need = SHAPE_SIZES[self.shape]
-        got = 0 if self.size is None else self.size.size
-        if got != need:
-            what = "takes no size" if need == 0 else f"needs a size of {need} entr{'y' if need == 1 else 'ies'} [m]"
-            raise TaskSpecError(f"a {self.shape} {what}, got {got}", ("size",), self.name)
-        self._body = shape_geometry(self.shape, np.zeros(0) if self.size is None else self.size)
-        self._sphere = bounding_sphere(self._body)
-        self._rotation = rpy_rotation(self.rpy)
+        from esb_core.obstacles import Obstacle, ObstacleError  # esb_core.obstacles reads its fields as tasks do
+
+        given = [key for key in INLINE if getattr(self, key) is not None]
+        self._own: Obstacle | None = None
+        if self.obstacle is not None:
+            if given:
+                raise TaskSpecError(
+                    f"give the world's obstacle or one of the task's own ({', '.join(given)}), not both",
+                    (given[0],),
+                    self.name,
+                )
+        elif self.shape is None or self.position is None:
+            missing = "shape" if self.shape is None else "position"
+            raise TaskSpecError(
+                "missing; give `obstacle` (a name from esb obstacle list) or the task's own shape and position",
+                (missing,),
+                self.name,
+            )
+        else:
+            try:
+                self._own = Obstacle(
+                    self.name,
+                    shape=self.shape,
+                    position=self.position,
+                    size=self.size,
+                    rpy=np.zeros(3) if self.rpy is None else self.rpy,
+                )
+            except ObstacleError as exc:
+                raise TaskSpecError(exc.reason, exc.path, self.name) from None
         self._bodies: list[int] = []
         self._names: list[str] = []
 
+    def body(self, model: RobotModel) -> Obstacle:
+        """The obstacle now: the task's own, or the world's of that name (TaskSpecError when it has none)."""
+        if self._own is not None:
+            return self._own
+        obstacles = getattr(model, "obstacles", None)
+        found = None if obstacles is None or self.obstacle not in obstacles else obstacles.get(self.obstacle)
+        if found is None:
+            known = ", ".join(obstacles.names()) if obstacles is not None else ""
+            raise TaskSpecError(
+                f"no obstacle named {self.obstacle!r}; the obstacles: {known or 'none'} (esb obstacle add)",
+                ("obstacle",),
+                self.name,
+            )
+        return found
+
     def validate(self, model: RobotModel) -> None:
-        """The model has collision bodies, on the links named (default: every body a joint moves)."""
+        """The model has collision bodies, on the links named (default: every body a joint moves), and the
+        obstacle named."""
+        self.body(model)
         geometry = self.geometry(model)
         try:
             bodies = geometry.indices(self.links)
@@ -54,26 +105,24 @@ class DistanceTask(CollisionTask, type_name="distance"):
         self._bodies = [i for i in bodies if self.links is not None or geometry.joints[i] != 0]
         self._names = [geometry.names[i] for i in self._bodies]
 
-    def obstacle_transform(self, t: float) -> coal.Transform3s:
-        """The obstacle's placement in the world at time t."""
-        return coal.Transform3s(self._rotation, self.position.value(t))
-
     def pair_values(self, model: PinocchioModel, t: float) -> list[tuple[Closest, np.ndarray, float, str, str]]:
         if not self._bodies:
             self.validate(model)
         geometry = self.geometry(model)
         geometry.placements(model.data, model.stamp)
-        obstacle, velocity = self.obstacle_transform(t), self.position.rate(t)
-        centre = self._rotation @ self._sphere[0] + self.position.value(t)
+        body = self.body(model)  # once per evaluation: a move between cycles is seen whole
+        transform, velocity = body.transform(t), body.position.rate(t)
+        centre = body.sphere_centre(t)
         out = []
         for i, name in zip(self._bodies, self._names, strict=True):
-            if geometry.lower_bound(i, centre, self._sphere[1]) > self.detect:
-                out.append(self.far(geometry.centre(i), centre, name, self.name, model.nq))
+            if geometry.lower_bound(i, centre, body.sphere[1]) > self.detect:
+                out.append(self.far(geometry.centre(i), centre, name, body.name, model.nq))
                 continue
-            c = geometry.distance(geometry.shapes[i], geometry.transform(i), self._body, obstacle)
+            c = geometry.distance(geometry.shapes[i], geometry.transform(i), body.body, transform)
             dd_dq = -geometry.point_gradient(model.data, i, c.p1, c.n)
-            out.append((c, dd_dq, float(c.n @ velocity), name, self.name))
+            out.append((c, dd_dq, float(c.n @ velocity), name, body.name))
         return out
 
     def pair_names(self) -> list[str]:
-        return [f"{name}|{self.name}" for name in self._names]
+        other = self.obstacle or self.name
+        return [f"{name}|{other}" for name in self._names]

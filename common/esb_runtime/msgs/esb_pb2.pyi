@@ -30,6 +30,10 @@ class EventKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     EVENT_KIND_TASK_REMOVED: _ClassVar[EventKind]
     EVENT_KIND_RESYNC: _ClassVar[EventKind]
     EVENT_KIND_HOLD: _ClassVar[EventKind]
+    EVENT_KIND_OBSTACLE_ADDED: _ClassVar[EventKind]
+    EVENT_KIND_OBSTACLE_MOVED: _ClassVar[EventKind]
+    EVENT_KIND_OBSTACLE_REMOVED: _ClassVar[EventKind]
+    EVENT_KIND_INFEASIBLE: _ClassVar[EventKind]
 JOINT_MODE_UNSPECIFIED: JointMode
 JOINT_MODE_VELOCITY: JointMode
 JOINT_MODE_TORQUE: JointMode
@@ -45,6 +49,10 @@ EVENT_KIND_TASK_ADDED: EventKind
 EVENT_KIND_TASK_REMOVED: EventKind
 EVENT_KIND_RESYNC: EventKind
 EVENT_KIND_HOLD: EventKind
+EVENT_KIND_OBSTACLE_ADDED: EventKind
+EVENT_KIND_OBSTACLE_MOVED: EventKind
+EVENT_KIND_OBSTACLE_REMOVED: EventKind
+EVENT_KIND_INFEASIBLE: EventKind
 
 class Header(_message.Message):
     __slots__ = ("seq", "stamp", "wall_ns")
@@ -292,7 +300,7 @@ class ServiceStatus(_message.Message):
     def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., service: _Optional[str] = ..., state: _Optional[str] = ..., counters: _Optional[_Mapping[str, float]] = ..., message: _Optional[str] = ...) -> None: ...
 
 class Request(_message.Message):
-    __slots__ = ("stack_set", "stack_show", "task_add", "task_remove", "task_list", "status", "rearm", "hold", "recover")
+    __slots__ = ("stack_set", "stack_show", "task_add", "task_remove", "task_list", "status", "rearm", "hold", "recover", "obstacle_add", "obstacle_move", "obstacle_remove", "obstacle_list")
     STACK_SET_FIELD_NUMBER: _ClassVar[int]
     STACK_SHOW_FIELD_NUMBER: _ClassVar[int]
     TASK_ADD_FIELD_NUMBER: _ClassVar[int]
@@ -302,6 +310,10 @@ class Request(_message.Message):
     REARM_FIELD_NUMBER: _ClassVar[int]
     HOLD_FIELD_NUMBER: _ClassVar[int]
     RECOVER_FIELD_NUMBER: _ClassVar[int]
+    OBSTACLE_ADD_FIELD_NUMBER: _ClassVar[int]
+    OBSTACLE_MOVE_FIELD_NUMBER: _ClassVar[int]
+    OBSTACLE_REMOVE_FIELD_NUMBER: _ClassVar[int]
+    OBSTACLE_LIST_FIELD_NUMBER: _ClassVar[int]
     stack_set: StackSet
     stack_show: StackShow
     task_add: TaskDescription
@@ -311,7 +323,11 @@ class Request(_message.Message):
     rearm: Rearm
     hold: Hold
     recover: Recover
-    def __init__(self, stack_set: _Optional[_Union[StackSet, _Mapping]] = ..., stack_show: _Optional[_Union[StackShow, _Mapping]] = ..., task_add: _Optional[_Union[TaskDescription, _Mapping]] = ..., task_remove: _Optional[_Union[TaskRemove, _Mapping]] = ..., task_list: _Optional[_Union[TaskList, _Mapping]] = ..., status: _Optional[_Union[ControllerSummary, _Mapping]] = ..., rearm: _Optional[_Union[Rearm, _Mapping]] = ..., hold: _Optional[_Union[Hold, _Mapping]] = ..., recover: _Optional[_Union[Recover, _Mapping]] = ...) -> None: ...
+    obstacle_add: ObstacleDescription
+    obstacle_move: ObstacleDescription
+    obstacle_remove: ObstacleRemove
+    obstacle_list: ObstacleList
+    def __init__(self, stack_set: _Optional[_Union[StackSet, _Mapping]] = ..., stack_show: _Optional[_Union[StackShow, _Mapping]] = ..., task_add: _Optional[_Union[TaskDescription, _Mapping]] = ..., task_remove: _Optional[_Union[TaskRemove, _Mapping]] = ..., task_list: _Optional[_Union[TaskList, _Mapping]] = ..., status: _Optional[_Union[ControllerSummary, _Mapping]] = ..., rearm: _Optional[_Union[Rearm, _Mapping]] = ..., hold: _Optional[_Union[Hold, _Mapping]] = ..., recover: _Optional[_Union[Recover, _Mapping]] = ..., obstacle_add: _Optional[_Union[ObstacleDescription, _Mapping]] = ..., obstacle_move: _Optional[_Union[ObstacleDescription, _Mapping]] = ..., obstacle_remove: _Optional[_Union[ObstacleRemove, _Mapping]] = ..., obstacle_list: _Optional[_Union[ObstacleList, _Mapping]] = ...) -> None: ...
 
 class StackSet(_message.Message):
     __slots__ = ("stack", "at")
@@ -340,6 +356,30 @@ class TaskRemove(_message.Message):
     NAME_FIELD_NUMBER: _ClassVar[int]
     name: str
     def __init__(self, name: _Optional[str] = ...) -> None: ...
+
+class ObstacleDescription(_message.Message):
+    __slots__ = ("name", "shape", "size", "position", "rpy")
+    NAME_FIELD_NUMBER: _ClassVar[int]
+    SHAPE_FIELD_NUMBER: _ClassVar[int]
+    SIZE_FIELD_NUMBER: _ClassVar[int]
+    POSITION_FIELD_NUMBER: _ClassVar[int]
+    RPY_FIELD_NUMBER: _ClassVar[int]
+    name: str
+    shape: str
+    size: _containers.RepeatedScalarFieldContainer[float]
+    position: str
+    rpy: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, name: _Optional[str] = ..., shape: _Optional[str] = ..., size: _Optional[_Iterable[float]] = ..., position: _Optional[str] = ..., rpy: _Optional[_Iterable[float]] = ...) -> None: ...
+
+class ObstacleRemove(_message.Message):
+    __slots__ = ("name",)
+    NAME_FIELD_NUMBER: _ClassVar[int]
+    name: str
+    def __init__(self, name: _Optional[str] = ...) -> None: ...
+
+class ObstacleList(_message.Message):
+    __slots__ = ()
+    def __init__(self) -> None: ...
 
 class TaskList(_message.Message):
     __slots__ = ()

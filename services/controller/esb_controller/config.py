@@ -55,6 +55,7 @@ class ControllerServiceConfig:
     arm: Arm = field(default_factory=load_arm)  # the robot: pinocchio's model is built from its description
     tasks_file: Path | None = None  # a scenario YAML; its tasks and safety sections are loaded at start
     safety_file: Path | None = None  # a scenario YAML; only its safety section (the hard limits) is loaded at start
+    obstacles: tuple[dict, ...] = ()  # the system file's obstacles (esb_core.obstacles specs), loaded at start
     solver: str = _D.solver
     controller: str = _D.kind  # "esb": QP (13) per stack; "hqp": the strict-hierarchy baseline (esb_core.hqp)
     mode: Mode = Mode.VELOCITY  # velocity: u = qdot (eq. 7); torque: Section V's torque QP (esb_core.torque)
@@ -187,6 +188,7 @@ class ControllerServiceConfig:
             arm=arm,
             tasks_file=a.tasks,
             safety_file=a.safety,
+            obstacles=tuple(o.spec() for o in robot.obstacles) if found.from_file else (),
             solver=settings.solver,
             controller=settings.kind,
             mode=mode,

@@ -2,8 +2,13 @@
 
 Commands (the fields of esb.Request's oneof; esb_runtime.requests makes them from the command line's words):
 stack.show, stack.set (StackSet: a stack such as "p1 < z3 < v" or "empty", and optionally the sim time `at`),
-task.list, task.add (TaskDescription: type, name and the type's params as JSON), task.remove (a name), status.
+task.list, task.add (TaskDescription: type, name and the type's params as JSON), task.remove (a name), status,
+obstacle.add, obstacle.move (ObstacleDescription: a whole obstacle, or a move's name and the fields that change),
+obstacle.remove (a name: refused while a distance task names it), obstacle.list.
 A rejected request changes nothing and its `error` says why.
+
+A move replaces the obstacle in the model's ObstacleSet between two cycles, in one assignment: the distance
+tasks naming it see the old obstacle up to one cycle and the new one from the next (esb_core.obstacles).
 
 A plain stack.set applies at once, between two cycles, at the sim time of the latest state (its reply's
 `applied_at`, the stamp of its event), with the QPs the next cycle needs prepared first (EsbController.set_stack:
@@ -29,15 +34,16 @@ import sys
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 from esb_core.controller import EsbController
+from esb_core.obstacles import ObstacleError, ObstacleSet, check_changes, obstacle_from_spec
 from esb_core.stack import StackError, parse_stack
 from esb_core.task_specs import add_from_spec, spec_from_json
 from esb_core.tasks import TAG, Measured, TaskSpecError, tasks_measuring
 from esb_core.tasks.spec import MAX_SPEC_BYTES
 from esb_runtime.msgs import esb_pb2 as pb
-from esb_runtime.requests import NAMES, command_name
+from esb_runtime.requests import NAMES, RequestError, command_name, obstacle_spec
 
 MAX_ARGUMENT_BYTES = MAX_SPEC_BYTES  # a request's argument (a spec, a stack, a name) [UTF-8 bytes]
 MAX_SCHEDULED = 256  # stack changes waiting for their effective time (a guard against runaway requests)
@@ -56,7 +62,7 @@ class ScheduledStack:
 class Event:
     """An applied change, published as an esb.ControllerEvent."""
 
-    kind: str  # "stack", "task_added", "task_removed"
+    kind: str  # "stack", "task_added", "task_removed", "obstacle_added", ... (esb.EventKind's words)
     stack: str
     previous_stack: str
     detail: str
@@ -86,6 +92,10 @@ class RequestHandler:
             "task_add": self._task_add,
             "task_remove": self._task_remove,
             "status": self._status_cmd,
+            "obstacle_add": self._obstacle_add,
+            "obstacle_move": self._obstacle_move,
+            "obstacle_remove": self._obstacle_remove,
+            "obstacle_list": self._obstacle_list,
         }
 
     def handle(self, request: pb.Request, t: float) -> tuple[pb.Reply, Event | None]:
@@ -218,6 +228,64 @@ class RequestHandler:
 
     def _status_cmd(self, _arg: pb.ControllerSummary, _t: float) -> tuple[Any, None]:
         return self._status(), None
+
+    def _obstacles(self) -> ObstacleSet:
+        obstacles = getattr(self.controller.model, "obstacles", None)
+        if obstacles is None:
+            raise RequestRejectedError("this robot model has no world to put obstacles in (a 3-D arm's has)")
+        return cast(ObstacleSet, obstacles)
+
+    def _obstacle_users(self, name: str) -> list[str]:
+        """The tasks that keep the arm away from the obstacle `name`."""
+        c = self.controller
+        return [t.name for group in (c.safety, c.tasks) for t in group.values() if getattr(t, "obstacle", None) == name]
+
+    def _obstacle_add(self, request: pb.ObstacleDescription, _t: float) -> tuple[Any, Event]:
+        obstacles = self._obstacles()
+        try:
+            obstacle = obstacle_from_spec(obstacle_spec(request))
+            obstacles.add(obstacle)
+        except (ObstacleError, RequestError) as exc:
+            raise RequestRejectedError(f"obstacle.add: {exc}") from None
+        spec = obstacle.spec()
+        return {"added": spec}, self._event("obstacle_added", json.dumps(spec))
+
+    def _obstacle_move(self, request: pb.ObstacleDescription, _t: float) -> tuple[Any, Event]:
+        obstacles = self._obstacles()
+        try:
+            changes = obstacle_spec(request)
+            name = changes.pop("name")
+            moved = obstacles.get(name).replaced(check_changes(name, changes))
+            obstacles.replace(moved)
+        except (ObstacleError, RequestError) as exc:
+            raise RequestRejectedError(f"obstacle.move: {exc}") from None
+        spec = moved.spec()
+        return {"moved": spec}, self._event("obstacle_moved", json.dumps(spec))
+
+    def _obstacle_remove(self, request: pb.ObstacleRemove, _t: float) -> tuple[Any, Event]:
+        obstacles = self._obstacles()
+        name = request.name.strip()
+        users = self._obstacle_users(name)
+        if users:
+            raise RequestRejectedError(
+                f"obstacle.remove: {name!r} is kept away from by {', '.join(users)}; remove those tasks first"
+            )
+        try:
+            obstacles.remove(name)
+        except ObstacleError as exc:
+            raise RequestRejectedError(f"obstacle.remove: {exc}") from None
+        return {"removed": name}, self._event("obstacle_removed", name)
+
+    def _obstacle_list(self, _arg: pb.ObstacleList, _t: float) -> tuple[Any, None]:
+        obstacles = self._obstacles()
+        return {
+            "obstacles": [o.spec() for o in obstacles],
+            "used_by": {o.name: self._obstacle_users(o.name) for o in obstacles},
+        }, None
+
+    def _event(self, kind: str, detail: str) -> Event:
+        stack = str(self.controller.stack)
+        return Event(kind, stack, stack, detail)
 
 
 def _spec(task: pb.TaskDescription) -> dict[str, Any]:

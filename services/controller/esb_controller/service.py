@@ -33,11 +33,12 @@ from esb_core.controller import ControllerConfig, EsbController
 from esb_core.hqp import hqp_torque_controller, hqp_velocity_controller
 from esb_core.limits.joint_velocity import JointVelocityLimit
 from esb_core.models.pinocchio_model import PinocchioModel
+from esb_core.obstacles import obstacle_from_spec
 from esb_core.task_specs import add_from_spec
 from esb_core.tasks import TAG, TaskSpecError, load_task_modules
 from esb_core.torque import TorqueBound, TorqueConfig, torque_controller
 from esb_robots.pinocchio_arm import arm_geometry, arm_model
-from esb_robots.scenario_file import load_scenario_specs
+from esb_robots.scenario_file import load_scenario_obstacles, load_scenario_specs
 from esb_runtime import kinds, topics
 from esb_runtime.decode import Drops, Rejected, parse_request, rejected_reply
 from esb_runtime.modes import Mode
@@ -80,6 +81,13 @@ def build_controller(config: ControllerServiceConfig) -> EsbController:
         # Torque mode has no such rows: its input is a torque.
         controller.add_limit(JointVelocityLimit(ARM_VELOCITY_LIMITS, max=config.arm.velocity_limits))
     files = [(config.safety_file, ("safety",)), (config.tasks_file, ("safety", "tasks"))]
+    # the world's obstacles before the tasks that name them: the system file's, then each file's
+    obstacles = [obstacle_from_spec(spec) for spec in config.obstacles]
+    for path, _ in files:
+        obstacles += [] if path is None else load_scenario_obstacles(path)
+    for obstacle in obstacles:
+        if obstacle.name not in model.obstacles:  # both files may be the same scenario
+            model.obstacles.add(obstacle)
     for path, sections in files:
         if path is None:
             continue

@@ -169,6 +169,11 @@ class InProcessSystem:
 
     def _play_requests(self) -> None:
         """What ScenarioPlayer.install_tasks and schedule_timeline send, to a fresh controller."""
+        held = self._command("obstacle.list") if self.sc.obstacles else {}
+        present = {o["name"] for o in held.get("obstacles", [])} if isinstance(held, dict) else set()
+        for obstacle in self.sc.obstacles:  # before the tasks that name them; one held at start-up moved to it
+            command = "obstacle.move" if obstacle["name"] in present else "obstacle.add"
+            self._command(command, json.dumps(obstacle), f"obstacle {obstacle['name']!r} of {self.sc.path.name}")
         listing = self._command("task.list")
         fixed = set(listing.get("fixed", [])) if isinstance(listing, dict) else set()
         specs = [t for t in self.sc.all_tasks if t["name"] not in fixed]

@@ -15,6 +15,7 @@ from esb_runtime.commands import CliError
 COMMAND_MODULES = (
     "esb_tools.reproduce.cli",
     "esb_supervisor.system_cli",
+    "esb_supervisor.obstacle_cli",
     "esb_tools.live_cli",
     "esb_tools.stack_analyze",
     "esb_tools.task_types",

@@ -151,9 +151,23 @@ class ScenarioPlayer:
     def close(self) -> None:
         self._state.undeclare()
 
+    def install_obstacles(self) -> None:
+        """Adds the scenario's obstacles (before its tasks, which name them); one the controller holds already
+        (its start-up world, or an earlier run's) is moved to the scenario's spec."""
+        if not self.scenario.obstacles:
+            return
+        listing = client.command(self._session, self._key, "obstacle.list")
+        present = {o["name"] for o in listing.get("obstacles", [])} if isinstance(listing, dict) else set()
+        for spec in self.scenario.obstacles:
+            command = "obstacle.move" if spec["name"] in present else "obstacle.add"
+            client.command(self._session, self._key, command, json.dumps(spec))
+        self._emit(f"obstacles: {', '.join(o['name'] for o in self.scenario.obstacles)}")
+
     def install_tasks(self) -> None:
-        """Adds the scenario's tasks, replacing same-named ones left by an earlier run. Tasks the controller
-        holds as fixed (its start-up safety configuration, `esb_controller --safety`) are left as they are."""
+        """Adds the scenario's obstacles, then its tasks, replacing same-named ones left by an earlier run. Tasks
+        the controller holds as fixed (its start-up safety configuration, `esb_controller --safety`) are left as
+        they are."""
+        self.install_obstacles()
         listing = client.command(self._session, self._key, "task.list")
         fixed = set(listing.get("fixed", [])) if isinstance(listing, dict) else set()
         present = task_names(listing)

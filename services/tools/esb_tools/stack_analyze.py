@@ -20,7 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, get_args
 
@@ -33,6 +33,7 @@ from esb_config.service import settings_named
 from esb_core.controller import ControllerConfig, EsbController
 from esb_core.hqp import hqp_velocity_controller
 from esb_core.models.pinocchio_model import PinocchioModel
+from esb_core.obstacles import obstacle_from_spec
 from esb_core.stack import Stack, StackError, parse_stack
 from esb_core.stack_analysis import DELTA_TOL, StackAnalysis, analyze_stack
 from esb_core.task_specs import add_from_spec
@@ -41,7 +42,7 @@ from esb_robots.catalog import SHIPPED, load_arm
 from esb_robots.description import DescriptionError
 from esb_robots.pinocchio_arm import arm_geometry, arm_model
 from esb_robots.scenario import DEFAULT_SCENARIO
-from esb_robots.scenario_file import load_scenario_specs
+from esb_robots.scenario_file import load_scenario_obstacles, load_scenario_specs
 from esb_runtime import client, decode, topics
 from esb_runtime.commands import STACK_GROUP, CliError, add_command, command_group, session_for
 from esb_runtime.msgs import esb_pb2 as pb
@@ -69,6 +70,7 @@ class Snapshot:
     source: str = ""
     qd: np.ndarray | None = None  # measured joint velocities [rad/s] (torque-mode rows need them)
     model: str | None = None  # the shipped arm a log names (its recorder's metadata); None: the system file's robot's
+    obstacles: list[dict[str, Any]] = field(default_factory=list)  # the world's (esb_core.obstacles specs)
 
 
 def build_controller(snapshot: Snapshot, kind: str, system_file: str | None = None) -> EsbController:
@@ -89,6 +91,8 @@ def build_controller(snapshot: Snapshot, kind: str, system_file: str | None = No
     config = ControllerConfig(weights=_CONTROLLER.weights.to_qp())  # the system's defaults
     controller = hqp_velocity_controller(model, config=config) if kind == "hqp" else EsbController(model, config=config)
     try:
+        for obstacle in snapshot.obstacles:  # before the distance tasks that name them
+            model.obstacles.add(obstacle_from_spec(obstacle))
         for spec in snapshot.specs:
             add_from_spec(controller, spec, {TAG: VISION_MAX_AGE})
     except TaskSpecError as exc:
@@ -120,11 +124,20 @@ def _scenario_specs(path: str | Path) -> list[dict[str, Any]]:
         raise CliError(str(exc)) from None
 
 
+def _scenario_obstacles(path: str | Path) -> list[dict[str, Any]]:
+    """The world's obstacles a scenario file gives (their specs at its start: a run's moves are not replayed)."""
+    try:
+        return [o.spec() for o in load_scenario_obstacles(Path(path))]
+    except TaskSpecError as exc:
+        raise CliError(str(exc)) from None
+
+
 def from_q(args: argparse.Namespace) -> Snapshot:
     """--q: the given joint values at t = --at (default 0), the scenario's tasks."""
     q = _parse_q(args.q)
     scenario = args.scenario or str(DEFAULT_SCENARIO)
-    return Snapshot(q, args.at or 0.0, _scenario_specs(scenario), None, args.controller or "esb", source=scenario)
+    specs, obstacles = _scenario_specs(scenario), _scenario_obstacles(scenario)
+    return Snapshot(q, args.at or 0.0, specs, None, args.controller or "esb", source=scenario, obstacles=obstacles)
 
 
 def from_log(path: Path, at: float, scenario: str | None) -> Snapshot:
@@ -168,7 +181,10 @@ def from_log(path: Path, at: float, scenario: str | None) -> Snapshot:
     if detection is not None:
         before = [q for t, q in history if t <= detection.header.stamp + 1e-9]
         q_detection = before[-1] if before else None
-    specs = _scenario_specs(scenario) if scenario else _attached_scenario(path)
+    if scenario:
+        specs, obstacles = _scenario_specs(scenario), _scenario_obstacles(scenario)
+    else:
+        specs, obstacles = _attached_scenario(path)
     stack = parse_stack(status.stack) if status is not None and status.stack else None
     kind = status.controller if status is not None and status.controller else "esb"
     return Snapshot(
@@ -182,21 +198,22 @@ def from_log(path: Path, at: float, scenario: str | None) -> Snapshot:
         f"{path} at t = {state.header.stamp:.3f} s",
         np.array(state.velocity, float) if len(state.velocity) == len(state.position) else None,
         model,
+        obstacles,
     )
 
 
 _SCHEMAS = {"esb.JointState", "esb.RobotStatus", "esb.ControllerStatus", "esb.TagDetection"}
 
 
-def _attached_scenario(path: Path) -> list[dict[str, Any]]:
-    """The task specs of the scenario file `esb up` attached to the log."""
+def _attached_scenario(path: Path) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """The task specs and obstacles of the scenario file `esb up` attached to the log."""
     with path.open("rb") as f:
         for attachment in make_reader(f).iter_attachments():
             if attachment.name.endswith((".yaml", ".yml")):
                 with tempfile.NamedTemporaryFile("wb", suffix=".yaml") as tmp:
                     tmp.write(attachment.data)
                     tmp.flush()
-                    return _scenario_specs(tmp.name)
+                    return _scenario_specs(tmp.name), _scenario_obstacles(tmp.name)
     raise CliError(f"{path}: no scenario attached to the log; name its tasks with --scenario FILE")
 
 
@@ -207,6 +224,7 @@ def from_live(args: argparse.Namespace) -> Snapshot:
     with session_for(args) as session:
         samples = client.latest_samples(session, keys, LIVE_WINDOW_S)
         listing = client.command(session, topics.controller_request_key(robot), "task.list")
+        world = client.command(session, topics.controller_request_key(robot), "obstacle.list")
 
     def decoded(topic: topics.Topic[Any], key: str) -> Any:
         if key not in samples:
@@ -233,6 +251,7 @@ def from_live(args: argparse.Namespace) -> Snapshot:
         None,
         f"live robot {robot} at t = {state.header.stamp:.3f} s",
         np.array(state.velocity, float) if len(state.velocity) == len(state.position) else None,
+        obstacles=list(world["obstacles"]) if isinstance(world, dict) else [],
     )
 
 

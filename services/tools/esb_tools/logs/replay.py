@@ -20,7 +20,7 @@ from mcap.reader import make_reader
 from esb_robots.arm import Arm
 from esb_robots.catalog import DEFAULT_MODEL, SHIPPED, load_arm
 from esb_robots.description import DescriptionError
-from esb_robots.scene_targets import TaskTargets, scenario_task_specs
+from esb_robots.scene_targets import TARGET_EVENTS, TaskTargets, scenario_task_specs
 from esb_runtime.commands import CliError
 from esb_tools.logs.contract import ROBOT_STATUS, HoldReasons, state_hold_reason
 from esb_tools.logs.contract import field as contract_field
@@ -161,7 +161,7 @@ def read_replay(log: LogFile) -> Replay:
             replay.statuses.add(msg.header.stamp, status)
         elif m.schema == CONTROLLER_EVENT:
             kind = contract_word(msg, "kind")
-            if kind in ("task_added", "task_removed"):
+            if kind in TARGET_EVENTS:
                 replay.target_changes.append((msg.header.stamp, kind, msg.detail))
             elif kind in REFUSED_EVENTS:
                 replay.refused.append((msg.header.stamp, msg.detail or kind))
