@@ -47,6 +47,7 @@ def test_text_names_each_type_and_parameter_on_a_line():
     lines = out.stdout.splitlines()
     assert "distance: task (safety by default), esb_core.tasks.distance" in lines
     assert any(
-        line.startswith("  shape (string, one of sphere, box, capsule, cylinder, plane, default null)") for line in lines
+        line.startswith("  shape (string, one of sphere, box, capsule, cylinder, plane, default null)")
+        for line in lines
     )
     assert any(line.startswith("  lower or lower_deg (list of numbers, required)") for line in lines)

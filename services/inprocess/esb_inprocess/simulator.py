@@ -19,6 +19,7 @@ from google.protobuf.message import Message
 from esb_inprocess.frames import FrameWorker
 from esb_inprocess.wire import Wire, take
 from esb_robots.mujoco_scene import scene_model
+from esb_robots.scene_targets import TaskTargets
 from esb_runtime import frames, topics
 from esb_runtime.decode import Drops
 from esb_runtime.msgs import esb_pb2 as pb
@@ -28,6 +29,7 @@ from esb_simulator.camera_stream import CameraStream
 from esb_simulator.robot import SimulatedRobot
 from esb_simulator.service import SimulatorConfig
 from esb_simulator.true_tag import TrueTag
+from esb_simulator.world import take_event
 
 
 class SimulatorBlock:
@@ -39,6 +41,7 @@ class SimulatorBlock:
         self.wire = wire
         q0 = np.array(config.q0 if config.q0 is not None else config.arm.q0, float)
         self.robot = SimulatedRobot(q0, config.watchdog_cycles, True, config.mode, arm=config.arm)
+        self.robot.world = TaskTargets(list(config.world))
         self.every = config.camera_every
         self.frame_delay = frame_delay
         self.frames: FrameWorker | None = None
@@ -56,6 +59,10 @@ class SimulatorBlock:
         self.drops = Drops()  # the commands dropped at the decode boundary, by reason
         self.dropped_messages = 0
         self._robot_status = RobotStatusPublisher(self._put_robot_status)
+
+    def on_event(self, payload: bytes, _seq: int) -> None:
+        """A ControllerEvent: the obstacles the camera shows (esb_simulator.world), as the service takes them."""
+        take_event(self.robot.world, self.drops, payload)
 
     def receive_command(self, payload: bytes) -> pb.JointCommand | None:
         """The command in `payload` through the decode boundary (the service's _poll_command), None if dropped."""

@@ -133,6 +133,7 @@ class InProcessSystem:
         tag_topic = topics.TRUE_TAG if ctrl_config.tag_source == "simulator" else topics.TAG_DETECTION
         wire.route(tag_topic, self.controller.on_tag)
         self.simulator = SimulatorBlock(sim_config, wire, ctrl_config.lockstep_tag_delay)  # no GL: no log file
+        wire.route(topics.CONTROLLER_EVENT, self.simulator.on_event)  # the obstacles its camera shows
         self.recorder: Recorder | None = None
         if rec_config is not None:
             self.recorder = Recorder(rec_config)

@@ -14,6 +14,7 @@ from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 
+from esb_robots import obstacle_geoms
 from esb_robots.camera import CAMERA_NAME, CameraIntrinsics
 from esb_robots.gl import gl_backend_in_use
 from esb_robots.scene import CAMERA_SITE, EE_SITE, TAG_SITE
@@ -39,8 +40,10 @@ class CameraRenderer:
         # CPU rendering: shadows and reflections multiply the render time (notes-middleware §4.1)
         self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
         self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+        self._obstacles: np.ndarray | None = None  # the loaded snapshot's
 
     def load(self, snapshot: Snapshot) -> None:
+        self._obstacles = snapshot.obstacles
         self.data.qpos[:] = snapshot.qpos
         self.data.time = snapshot.stamp
         mujoco.mj_kinematics(self.model, self.data)
@@ -49,6 +52,7 @@ class CameraRenderer:
     def render(self) -> np.ndarray:
         """H x W x 3 uint8 RGB of the loaded snapshot, top row first."""
         self._renderer.update_scene(self.data, camera=CAMERA_NAME)
+        obstacle_geoms.draw(self._renderer.scene, self._obstacles)  # visual only: no part of the model
         return self._renderer.render()
 
     def close(self) -> None:

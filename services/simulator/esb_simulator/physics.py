@@ -22,6 +22,7 @@ class Snapshot:
     seq: int
     stamp: float
     qpos: np.ndarray
+    obstacles: np.ndarray | None = None  # the world's obstacles then, as esb_robots.obstacle_geoms rows; None: none
 
 
 class Simulation:

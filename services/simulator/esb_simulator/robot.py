@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from esb_robots import obstacle_geoms
 from esb_robots.arm import Arm
 from esb_robots.catalog import load_arm
+from esb_robots.scene_targets import TaskTargets
 from esb_runtime.command_check import CommandLimits
 from esb_runtime.modes import Mode
 from esb_runtime.msgs import esb_pb2 as pb
@@ -35,6 +37,9 @@ class SimulatedRobot:
         self.lockstep = lockstep
         self.mode = mode
         self.seq = 1  # seq of the latest state; the controller answers it
+        # the world's obstacles the camera shows (visual only: esb_robots.obstacle_geoms), from the start-up
+        # configuration and the controller's events (the service's)
+        self.world = TaskTargets()
 
     def cycle(self, command: pb.JointCommand | None) -> None:
         """Advance one 3 ms cycle with the command received since the last state (None: nothing new)."""
@@ -76,4 +81,9 @@ class SimulatedRobot:
         return msg
 
     def snapshot(self) -> Snapshot:
-        return self.physics.snapshot(self.seq)
+        """The instant a camera frame shows: the arm, and the obstacles where they are at its sim time."""
+        snapshot = self.physics.snapshot(self.seq)
+        obstacles = self.world.obstacles
+        if not obstacles:
+            return snapshot
+        return Snapshot(snapshot.seq, snapshot.stamp, snapshot.qpos, obstacle_geoms.pack(obstacles, snapshot.stamp))

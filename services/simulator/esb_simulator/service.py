@@ -54,6 +54,7 @@ from esb_config.service import add_config_argument, check_flags, settings_for
 from esb_robots.arm import Arm
 from esb_robots.catalog import load_arm
 from esb_robots.description import DescriptionError
+from esb_robots.scene_targets import TaskTargets
 from esb_runtime import frames, realtime, topics
 from esb_runtime.decode import Drops, Rejected, parse_request, rejected_reply
 from esb_runtime.modes import Mode, parse_mode
@@ -75,6 +76,7 @@ from esb_simulator.camera_process import CameraProcess
 from esb_simulator.pacing import LockstepPacer, RealtimePacer, Wake
 from esb_simulator.robot import SimulatedRobot
 from esb_simulator.true_tag import TrueTag
+from esb_simulator.world import start_specs, take_event
 
 SERVICE = "simulator"
 
@@ -101,6 +103,7 @@ class SimulatorConfig:
     q0: tuple[float, ...] | None = None  # None: the arm's own start
     until_s: float | None = None
     rt_priority: int = 0  # SCHED_FIFO priority of every thread (esb_runtime.realtime); 0: normal scheduling
+    world: tuple[dict, ...] = ()  # the obstacle and task specs the camera's world starts with (esb_simulator.world)
     session: SessionConfig = field(default_factory=SessionConfig.from_network)
 
     @property
@@ -186,6 +189,7 @@ class SimulatorConfig:
             q0=q0,
             until_s=a.until,
             rt_priority=a.rt_priority,
+            world=start_specs(robot, found.from_file),
             session=session_config(a, system.network, lockstep=a.lockstep),
         )
 
@@ -239,6 +243,12 @@ class SimulatorService:
         self._requests = self.session.declare_queryable(
             topics.simulator_request_key(robot), zenoh.handlers.FifoChannel(16)
         )
+        # the controller's obstacle changes, for the camera's world (visual only: esb_simulator.world); a FIFO polled
+        # by the loop, as the requests are
+        self.robot.world = TaskTargets(list(config.world))
+        self._events = service.register(
+            self.session.declare_subscriber(topics.CONTROLLER_EVENT.key(robot), zenoh.handlers.FifoChannel(256))
+        )
         has_frames = bool(config.camera_every)
         self.camera = self._start_camera() if has_frames and not config.true_tag else None
         self.true_tag = None
@@ -279,6 +289,7 @@ class SimulatorService:
             t1 = clock()
             self._account(wake)
             self._serve_requests()
+            self._take_events()
             self.robot.cycle(wake.command)
             self.counters["cycles"] += 1
             if self.robot.watchdog.wrong_mode_commands > self._wrong_mode_said:
@@ -358,6 +369,10 @@ class SimulatorService:
             self._lateness_sum += ms
             self._lateness_n += 1
             self.counters["lateness_ms_max"] = max(self.counters["lateness_ms_max"], ms)
+
+    def _take_events(self) -> None:
+        while (sample := self._events.try_recv()) is not None:
+            take_event(self.robot.world, self.drops, sample.payload.to_bytes())
 
     def _serve_requests(self) -> None:
         while (query := self._requests.try_recv()) is not None:

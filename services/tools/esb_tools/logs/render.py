@@ -21,6 +21,7 @@ import numpy as np  # noqa: E402
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage  # noqa: E402
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage  # noqa: E402
 
+from esb_robots import obstacle_geoms  # noqa: E402
 from esb_robots.camera import CAMERA_NAME  # noqa: E402
 from esb_robots.mujoco_scene import scene_spec  # noqa: E402
 from esb_runtime.commands import CliError  # noqa: E402
@@ -118,7 +119,9 @@ class ReplayRenderer:
             self._camera.elevation = elevation
             self._renderer.update_scene(self.data, camera=self._camera)
         scene = self._renderer.scene
-        for i, target in enumerate(self.replay.targets_at(request.t).targets):
+        held = self.replay.targets_at(request.t)
+        obstacle_geoms.draw(scene, obstacle_geoms.pack(held.obstacles, request.t))  # as the camera showed them
+        for i, target in enumerate(held.targets):
             if scene.ngeom >= scene.maxgeom:
                 break
             rgba = np.array([*TARGET_COLORS[i % len(TARGET_COLORS)], 0.85], np.float32)
