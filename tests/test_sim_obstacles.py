@@ -1,7 +1,7 @@
-"""The world's obstacles in the simulator's camera (esb_robots.obstacle_geoms, esb_simulator.world): visual geoms added to
-the rendered scene, from the controller's events; the snapshot carries them to the camera process; end to end in
-process, a scenario's ball in front of the wrist camera appears in the recorded images while its distance task keeps
-d >= d_min."""
+"""The world's obstacles in the simulator's camera (esb_robots.obstacle_geoms, esb_simulator.world): visual geoms
+added to the rendered scene, from the controller's events; the snapshot carries them to the camera process; end to
+end in process, a scenario's ball in front of the wrist camera appears in the recorded images while its distance
+task keeps d >= d_min."""
 
 from __future__ import annotations
 

@@ -10,7 +10,9 @@ No Zenoh here, so the safety rules are testable on their own:
   controller never re-arms the simulator: only an operator does, for the hold an operator asked for.
 * NaN/inf in the state or in a tag measurement: refuse to command motion (hold=True with the
   reason, q_d frozen) until the data are finite again.
-* A failed QP (ControlStep.ok False): u = 0 and q_d frozen for that cycle, counted; the loop goes on.
+* A failed QP (ControlStep.ok False): u = 0 and q_d frozen for that cycle, counted; the loop goes on. The first
+  cycle of each run of failures gives an "infeasible" event (detail: JSON of the conflicting safety rows, the QP's
+  status and the hold), not every cycle.
 * A tag detection goes to every task that declares the TAG measurement, with the robot model at the
   image's stamp (from the recent joint states), so a look-at holds the tag fixed in the world between
   camera frames instead of stepping u.
@@ -22,6 +24,7 @@ No Zenoh here, so the safety rules are testable on their own:
 
 from __future__ import annotations
 
+import json
 import time
 from collections import deque
 from collections.abc import Callable
@@ -87,6 +90,8 @@ class ControlCycle:
         self.hold_reason = ""  # the controller's own hold
         self.cycles = 0
         self.holds = 0  # cycles answered with hold=True
+        self.infeasible_episodes = 0  # runs of cycles whose QP failed (one "infeasible" event each)
+        self._infeasible = False  # the last cycle's QP failed
         self.resyncs = 0
         self._sim_holding = False
         self._bad_measurement: tuple[float, str] | None = None  # (stamp, why) of a non-finite detection
@@ -197,6 +202,12 @@ class ControlCycle:
         # the rest is evaluated for the status; qdot only where the rows need it (torque mode)
         step = self.controller.step(q, t, qd=qdot if torque_mode else None, evaluate_all=False)
         solve_us = (time.perf_counter() - t0) * 1e6
+        if not step.ok and not self._infeasible:  # once per episode: the rows change little while it holds
+            self.infeasible_episodes += 1
+            hold = "the torque rows' output of a failed QP" if torque_mode else "u = 0, q_d kept"
+            detail = {"rows": list(step.conflict), "status": step.status, "hold": hold}
+            events.append(Event("infeasible", str(self.controller.stack), "", json.dumps(detail)))
+        self._infeasible = not step.ok
         if self._dynamics is not None:
             cmd = self._command(state, torque=step.command - self._dynamics.gravity(q))
         else:

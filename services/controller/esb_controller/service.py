@@ -311,6 +311,7 @@ class ControllerService:
             "hold_reason": s.hold_reason if s else "",
             "cycles": self.cycle.cycles,
             "qp_failures": c.qp_failures,
+            "infeasible_episodes": self.cycle.infeasible_episodes,
             "solver": self.config.solver,
             "tasks": {
                 t.name: {"h": t.h, "delta": t.delta, "priority": t.priority, "suspended": t.suspended}
@@ -335,6 +336,7 @@ class ControllerService:
             self.counters,
             cycles=self.cycle.cycles,
             qp_failures=self.controller.qp_failures,
+            infeasible_episodes=self.cycle.infeasible_episodes,
             hold_cycles=self.cycle.holds,
             resyncs=self.cycle.resyncs,
         )

@@ -219,7 +219,15 @@ def _format_timeline(timeline: StackTimeline) -> list[str]:
         lines.append(f"  transition at {tr.start_s:8.3f} s: {tr.previous_stack} -> {tr.stack} ({took})")
     for ev in timeline.events:
         lines.append(f"  event at {ev.t:8.3f} s: {ev.kind} {ev.previous_stack} -> {ev.stack} {ev.detail}".rstrip())
+    infeasible = infeasible_count(timeline)
+    if infeasible:
+        lines.append(f"  infeasible QP  {infeasible} episode(s): the controller held (the events above name the rows)")
     return lines
+
+
+def infeasible_count(timeline: StackTimeline) -> int:
+    """The controller's "infeasible" events: one per run of cycles whose QP failed (esb_controller.cycle)."""
+    return sum(1 for ev in timeline.events if ev.kind == "infeasible")
 
 
 def format_info(info: LogInfo) -> str:

@@ -13,7 +13,7 @@ import json
 import math
 from typing import Any
 
-from esb_tools.logs.info import CONTROLLER_STATUS, LogInfo, recorded_model
+from esb_tools.logs.info import CONTROLLER_STATUS, LogInfo, infeasible_count, recorded_model
 from esb_tools.logs.segments import SegmentInputs, StackSegment
 
 
@@ -74,6 +74,7 @@ def info_object(info: LogInfo, inputs: SegmentInputs, segments: list[StackSegmen
             "transitions": info.timeline.transitions,
             "events": info.timeline.events,
         },
+        "infeasible": infeasible_count(info.timeline),  # episodes of a failed QP (the "infeasible" events)
         "safety_tasks": inputs.safety_tasks(),
         "segments": segments,
     }
