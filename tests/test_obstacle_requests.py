@@ -153,7 +153,8 @@ def test_any_spec_is_a_typed_request_or_one_line_error(spec, command):
         assert "\n" not in str(exc) and str(exc).startswith(f"{command}: ")
         return
     back = obstacle_spec(getattr(request, command.replace(".", "_")))
-    if command == "obstacle.add":  # what was checked is what arrives
+    if command == "obstacle.add" and spec.get("shape") != "mesh":  # what was checked is what arrives (a mesh's
+        # file is read where the controller runs: only its fields are checked before sending)
         assert obstacle_from_spec(back).spec() == obstacle_from_spec(spec).spec()
 
 
@@ -197,3 +198,32 @@ def test_an_inline_obstacle_is_the_tasks_own_and_checked_as_an_obstacle():
     with pytest.raises(TaskSpecError, match="not both"):
         task_from_spec({"name": "own", "type": "distance", "obstacle": "ball", "shape": "sphere", "size": [0.1],
                         "position": [0.5, 0, 0.5]})  # fmt: skip
+
+
+CUBE_OBJ = "\n".join(
+    [*(f"v {x} {y} {z}" for x in (-0.05, 0.05) for y in (-0.05, 0.05) for z in (-0.05, 0.05)),
+     "f 1 2 4 3", "f 5 7 8 6", "f 1 5 6 2", "f 3 4 8 7", "f 1 3 7 5", "f 2 6 8 4"]
+)  # fmt: skip
+
+
+def test_a_mesh_obstacle_is_its_convex_hull_and_a_bad_file_one_line(system, tmp_path):
+    """A 10 cm cube as an OBJ mesh keeps the same distance as the box primitive of its size."""
+    cycle, handler = system
+    cube = tmp_path / "cube.obj"
+    cube.write_text(CUBE_OBJ)
+    where = [0.574, 0.2, 0.737]
+    ok(handler, "obstacle.add", json.dumps({"name": "mesh", "shape": "mesh", "mesh": str(cube), "position": where}))
+    ok(handler, "obstacle.add", json.dumps({"name": "box", "shape": "box", "size": [0.05] * 3, "position": where}))
+    for name in ("mesh", "box"):
+        ok(handler, "task.add", json.dumps({"name": f"clear_{name}", "type": "distance", "obstacle": name}))
+    clearances = {c.task: c.distance for c in cycle.on_state(state(1, DEFAULT_Q0)).status.clearances}
+    assert 0.0 < clearances["clear_box"] < 0.25
+    assert clearances["clear_mesh"] == pytest.approx(clearances["clear_box"], abs=1e-6)
+    for path, says in ((tmp_path / "none.stl", "no such file"), (tmp_path / "cube.txt", "is not a mesh file")):
+        reply, _ = send(handler, "obstacle.add", json.dumps({"name": "m2", "shape": "mesh", "mesh": str(path),
+                                                             "position": where}))  # fmt: skip
+        assert not reply.ok and says in reply.error and "\n" not in reply.error, reply.error
+    (tmp_path / "bad.stl").write_text("not a mesh")
+    bad = {"name": "m2", "shape": "mesh", "mesh": str(tmp_path / "bad.stl"), "position": where}
+    reply, _ = send(handler, "obstacle.add", json.dumps(bad))
+    assert not reply.ok and "cannot read the mesh" in reply.error and "\n" not in reply.error, reply.error

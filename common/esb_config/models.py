@@ -139,7 +139,7 @@ class VisionSettings(Section):
     backend: Literal["aruco", "pupil"] = Field(default="aruco", description="tag detector (esb_vision.detector)")
 
 
-ObstacleShape = Literal["sphere", "box", "capsule", "cylinder", "plane"]  # esb_core.models.collision.SHAPES
+ObstacleShape = Literal["sphere", "box", "capsule", "cylinder", "plane", "mesh"]  # esb_core.models.collision.SHAPES
 
 
 class ObstacleSettings(Section):
@@ -157,6 +157,8 @@ class ObstacleSettings(Section):
     rpy: list[Annotated[float, Field(allow_inf_nan=False)]] = Field(
         default_factory=lambda: [0.0, 0.0, 0.0], min_length=3, max_length=3, description="[roll, pitch, yaw] [rad]"
     )
+    mesh: str | None = Field(default=None, description="shape mesh: the file (STL, OBJ, ...) whose convex hull it is")
+    scale: Positive | None = Field(default=None, description="shape mesh: its vertices' factor (0.001: mm; None: 1)")
 
     @model_validator(mode="after")
     def _checked(self) -> ObstacleSettings:

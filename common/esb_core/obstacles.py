@@ -25,13 +25,13 @@ from typing import Any
 import coal
 import numpy as np
 
-from esb_core.models.collision import SHAPE_SIZES, SHAPES, bounding_sphere, rpy_rotation, shape_geometry
+from esb_core.models.collision import SHAPE_SIZES, SHAPES, bounding_sphere, mesh_geometry, rpy_rotation, shape_geometry
 from esb_core.tasks.fields import Declared, param, spec_fields
 from esb_core.tasks.spec import TaskSpecError, check_spec_text, format_path, short
 from esb_core.tasks.trajectory import Trajectory
 
 MAX_OBSTACLES = 64  # most obstacles a controller holds (a guard against runaway requests)
-FIELDS = ("name", "shape", "size", "position", "rpy")  # the keys of an obstacle's spec
+FIELDS = ("name", "shape", "size", "position", "rpy", "mesh", "scale")  # the keys of an obstacle's spec
 NAME = re.compile(r"[A-Za-z0-9_-]{1,64}")  # an obstacle's name (the system file's Name)
 
 
@@ -57,6 +57,10 @@ class Obstacle(Declared):
         positive=True,
     )
     rpy: np.ndarray = param(default=[0.0, 0.0, 0.0], doc="the obstacle's orientation [roll, pitch, yaw] [rad]", size=3)
+    mesh: str | None = param(default=None, doc="shape mesh: the file (STL, OBJ, ...) whose convex hull it is")
+    scale: float | None = param(
+        default=None, doc="shape mesh: its vertices' factor (0.001: mm to m; none: 1)", positive=True
+    )
 
     def __post_init__(self) -> None:
         """Each field checked, size has the shape's entries; the coal body is made."""
@@ -71,7 +75,18 @@ class Obstacle(Declared):
         if got != need:
             what = "takes no size" if need == 0 else f"needs a size of {need} entr{'y' if need == 1 else 'ies'} [m]"
             raise ObstacleError(f"a {self.shape} {what}, got {got}", ("size",), self.name)
-        self.body = shape_geometry(self.shape, np.zeros(0) if self.size is None else self.size)
+        if self.scale is not None and self.mesh is None:
+            raise ObstacleError("only a mesh takes a scale", ("scale",), self.name)
+        if (self.shape == "mesh") != (self.mesh is not None):
+            what = "a mesh needs `mesh`, its file" if self.mesh is None else f"a {self.shape} takes no `mesh` file"
+            raise ObstacleError(what, ("mesh",), self.name)
+        if self.mesh is not None:
+            try:
+                self.body = mesh_geometry(self.mesh, 1.0 if self.scale is None else self.scale)
+            except ValueError as exc:
+                raise ObstacleError(str(exc), ("mesh",), self.name) from None
+        else:
+            self.body = shape_geometry(self.shape, np.zeros(0) if self.size is None else self.size)
         self.sphere = bounding_sphere(self.body)  # (centre [m] in the body's frame, radius [m])
         self.rotation = rpy_rotation(self.rpy)
 
@@ -82,6 +97,12 @@ class Obstacle(Declared):
     def transform(self, t: float) -> coal.Transform3s:
         """The obstacle's placement in the world at sim time t [s]."""
         return coal.Transform3s(self.rotation, self.position.value(t))
+
+    def local_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """(centre [m] in its own frame, half extents [m]) of its local bounding box (what a view draws of a mesh)."""
+        self.body.computeLocalAABB()
+        lo, hi = np.array(self.body.aabb_local.min_), np.array(self.body.aabb_local.max_)
+        return (lo + hi) / 2, (hi - lo) / 2
 
     def sphere_centre(self, t: float) -> np.ndarray:
         """The centre [m, world] of its bounding sphere at sim time t [s]."""
@@ -99,6 +120,9 @@ class Obstacle(Declared):
         spec = {**self.spec(), **changes}
         if "shape" in changes and "size" not in changes:
             spec.pop("size", None)
+        if changes.get("shape", "mesh") != "mesh":  # a mesh made a primitive
+            spec.pop("mesh", None)
+            spec.pop("scale", None)
         return obstacle_from_spec(spec)
 
 

@@ -57,14 +57,16 @@ class ObstacleTarget:
     size: np.ndarray
     rpy: np.ndarray
     position: Trajectory
+    offset: np.ndarray | None = None  # [m, world-aligned] from the position to the drawn centre (a mesh's box)
 
     @property
     def moving(self) -> bool:
         return self.position.kind != "constant"
 
     def at(self, t: float) -> np.ndarray:
-        """The centre [m] at simulation time t."""
-        return np.asarray(self.position.value(t), float)
+        """The drawn centre [m] at simulation time t."""
+        p = np.asarray(self.position.value(t), float)
+        return p if self.offset is None else p + self.offset
 
 
 def obstacle_target(spec: Any) -> ObstacleTarget | None:
@@ -89,6 +91,10 @@ def obstacle_target(spec: Any) -> ObstacleTarget | None:
         return None
     if obstacle is None:
         return None
+    if obstacle.shape == "mesh":  # drawn as its convex hull's bounding box
+        centre, half = obstacle.local_box()
+        rpy = np.asarray(obstacle.rpy, float)
+        return ObstacleTarget(obstacle.name, "box", half, rpy, obstacle.position, obstacle.rotation @ centre)
     size = obstacle.size
     return ObstacleTarget(
         obstacle.name,

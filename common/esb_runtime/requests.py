@@ -15,7 +15,7 @@ types (``esb stack set "p1 < v"``, ``esb task add --json '{...}'``) into the typ
     make_request("obstacle.remove", "box"), make_request("obstacle.list")
 
 An obstacle's spec is checked here as the controller checks it (esb_core.obstacles), so a mistake is found
-before it is sent.
+before it is sent; but a mesh's file, which is read where the controller runs: here only its fields are.
 """
 
 from __future__ import annotations
@@ -124,6 +124,10 @@ def obstacle_description(spec: dict[str, Any]) -> pb.ObstacleDescription:
         out.rpy.extend(float(v) for v in spec["rpy"])
     if spec.get("position") is not None:
         out.position = json.dumps(spec["position"])
+    if spec.get("mesh") is not None:
+        out.mesh = spec["mesh"]
+    if spec.get("scale") is not None:
+        out.scale = float(spec["scale"])
     return out
 
 
@@ -137,6 +141,10 @@ def obstacle_spec(description: pb.ObstacleDescription) -> dict[str, Any]:
         spec["size"] = list(description.size)
     if description.rpy:
         spec["rpy"] = list(description.rpy)
+    if description.mesh:
+        spec["mesh"] = description.mesh
+    if description.HasField("scale"):
+        spec["scale"] = description.scale
     if description.position:
         try:
             spec["position"] = json.loads(description.position)
@@ -149,7 +157,7 @@ def _obstacle(command: str, argument: str) -> pb.ObstacleDescription:
     """An obstacle.add's whole obstacle or an obstacle.move's changes, checked (esb_core.obstacles)."""
     try:
         spec = obstacle_json(argument)
-        if command == "obstacle.add":
+        if command == "obstacle.add" and spec.get("shape") != "mesh":
             obstacle_from_spec(spec)
         else:
             check_changes(spec.get("name"), {k: v for k, v in spec.items() if k != "name"})

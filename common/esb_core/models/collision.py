@@ -26,8 +26,10 @@ import numpy as np
 import pinocchio as pin
 
 _WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-SHAPES = ("sphere", "box", "capsule", "cylinder", "plane")
-SHAPE_SIZES = {"sphere": 1, "box": 3, "capsule": 2, "cylinder": 2, "plane": 0}  # entries of `size` per shape
+PRIMITIVES = ("sphere", "box", "capsule", "cylinder", "plane")
+SHAPES = (*PRIMITIVES, "mesh")  # a mesh: its file's convex hull (mesh_geometry)
+SHAPE_SIZES = {"sphere": 1, "box": 3, "capsule": 2, "cylinder": 2, "plane": 0, "mesh": 0}  # entries of `size`
+MESH_SUFFIXES = (".stl", ".obj", ".dae", ".ply")  # what coal's loader (assimp) reads
 
 
 def bounding_sphere(shape: coal.CollisionGeometry) -> tuple[np.ndarray, float]:
@@ -52,6 +54,27 @@ def shape_geometry(shape: str, size: np.ndarray) -> coal.CollisionGeometry:
     if shape == "plane":
         return coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)
     raise ValueError(f"unknown shape {shape!r}; known: {', '.join(SHAPES)}")
+
+
+def mesh_geometry(path: str, scale: float = 1.0) -> coal.CollisionGeometry:
+    """The convex hull (qhull's, as an arm's meshes get: _convex) of the mesh in the file at `path` (STL, OBJ, ...),
+    its vertices scaled by `scale`; ValueError in one line for a missing or unreadable file or one with no volume."""
+    from pathlib import Path
+
+    file = Path(path)
+    if file.suffix.lower() not in MESH_SUFFIXES:
+        raise ValueError(f"{path!r} is not a mesh file ({', '.join(MESH_SUFFIXES)})")
+    if not file.is_file():
+        raise ValueError(f"no such file {path!r}")
+    try:
+        mesh = coal.MeshLoader().load(str(file), np.full(3, float(scale)))
+        if mesh.num_vertices < 4:
+            raise ValueError("fewer than 4 vertices")
+        return _convex(mesh)
+    except (ValueError, RuntimeError) as exc:
+        reason = " ".join(str(exc).split())
+        reason = reason.split("message: ", 1)[-1].split(" Hint:")[0][:160]  # coal's message, not its source location
+        raise ValueError(f"cannot read the mesh {path!r}: {reason}") from None
 
 
 @dataclass

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from esb_core.models.base import RobotModel
-from esb_core.models.collision import SHAPES, Closest
+from esb_core.models.collision import PRIMITIVES, Closest
 from esb_core.models.pinocchio_model import PinocchioModel
 from esb_core.tasks.base import TaskSpecError
 from esb_core.tasks.collision import CollisionTask
@@ -31,7 +31,7 @@ class DistanceTask(CollisionTask, type_name="distance"):
     """h_i = d_i - d_min [m] between the arm's bodies and one obstacle (module docstring); hard rows by default."""
 
     obstacle: str | None = param(default=None, doc="the world's obstacle to keep away from (esb obstacle list)")
-    shape: str | None = param(default=None, doc="an obstacle of the task's own: its shape", choices=SHAPES)
+    shape: str | None = param(default=None, doc="an obstacle of the task's own: its shape", choices=PRIMITIVES)
     position: Trajectory | None = param(
         default=None, doc="an obstacle of the task's own: its centre [m], a list or {type: linear|sine, ...}", size=3
     )

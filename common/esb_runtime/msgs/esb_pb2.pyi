@@ -358,18 +358,22 @@ class TaskRemove(_message.Message):
     def __init__(self, name: _Optional[str] = ...) -> None: ...
 
 class ObstacleDescription(_message.Message):
-    __slots__ = ("name", "shape", "size", "position", "rpy")
+    __slots__ = ("name", "shape", "size", "position", "rpy", "mesh", "scale")
     NAME_FIELD_NUMBER: _ClassVar[int]
     SHAPE_FIELD_NUMBER: _ClassVar[int]
     SIZE_FIELD_NUMBER: _ClassVar[int]
     POSITION_FIELD_NUMBER: _ClassVar[int]
     RPY_FIELD_NUMBER: _ClassVar[int]
+    MESH_FIELD_NUMBER: _ClassVar[int]
+    SCALE_FIELD_NUMBER: _ClassVar[int]
     name: str
     shape: str
     size: _containers.RepeatedScalarFieldContainer[float]
     position: str
     rpy: _containers.RepeatedScalarFieldContainer[float]
-    def __init__(self, name: _Optional[str] = ..., shape: _Optional[str] = ..., size: _Optional[_Iterable[float]] = ..., position: _Optional[str] = ..., rpy: _Optional[_Iterable[float]] = ...) -> None: ...
+    mesh: str
+    scale: float
+    def __init__(self, name: _Optional[str] = ..., shape: _Optional[str] = ..., size: _Optional[_Iterable[float]] = ..., position: _Optional[str] = ..., rpy: _Optional[_Iterable[float]] = ..., mesh: _Optional[str] = ..., scale: _Optional[float] = ...) -> None: ...
 
 class ObstacleRemove(_message.Message):
     __slots__ = ("name",)

@@ -46,7 +46,8 @@ def _position(values: list[str] | None) -> Any:
 def _spec(args: argparse.Namespace) -> str:
     """The request's JSON: --json as given, else the name and the flags given."""
     if args.json is not None:
-        if args.name is not None or any(getattr(args, k) is not None for k in ("shape", "size", "position", "rpy")):
+        flags = ("shape", "size", "position", "rpy", "mesh", "scale")
+        if args.name is not None or any(getattr(args, k) is not None for k in flags):
             raise CliError("give --json or a name and flags, not both")
         return str(args.json)
     if args.name is None:
@@ -57,6 +58,8 @@ def _spec(args: argparse.Namespace) -> str:
         "size": _numbers(args.size, "--size"),
         "position": _position(args.position),
         "rpy": _numbers(args.rpy, "--rpy"),
+        "mesh": args.mesh,
+        "scale": args.scale,
     }
     spec.update({k: v for k, v in fields.items() if v is not None})
     return json.dumps(spec)
@@ -87,6 +90,8 @@ def _add_fields(p: argparse.ArgumentParser, move: bool) -> None:
         "--position", nargs="+", metavar="X", help=what + "centre [m]: X Y Z, or JSON of a trajectory {type: sine, ...}"
     )
     p.add_argument("--rpy", nargs=3, metavar="RAD", help=what + "orientation [roll, pitch, yaw] [rad]")
+    p.add_argument("--mesh", metavar="FILE", help=what + "mesh file (STL, OBJ, ...; --shape mesh): its convex hull")
+    p.add_argument("--scale", type=float, metavar="F", help=what + "mesh's scale (0.001: a file in mm)")
     p.add_argument("--json", help="the whole request as JSON" + (" (name and the fields to change)" if move else ""))
 
 
