@@ -117,17 +117,13 @@ class CollisionGeometry:
         self.home = pin.neutral(model) if home is None else np.asarray(home, float)
         self._self_pairs: list[tuple[int, int]] | None = None
         self._stamp = -1
-        self._transforms: list[coal.Transform3s] = []  # each body's placement at the stamp's q
+        self._transforms: list[coal.Transform3s | None] = []  # each body's placement at the stamp's q (made lazily)
         self._jacobians: dict[int, np.ndarray] = {}  # each joint's world-aligned Jacobian at the stamp's q
-        self._request = coal.DistanceRequest()
-        # Nesterov-accelerated GJK, stopped when the duality gap (a bound on its distance's error) is below 1e-9 m:
-        # coal's default GJK stops early on a mesh's hull, ~1e-5 m too far, by a different amount in nearby postures
-        self._request.gjk_variant = coal.GJKVariant.NesterovAcceleration
-        self._request.gjk_convergence_criterion = coal.GJKConvergenceCriterion.DualityGap
-        self._request.gjk_convergence_criterion_type = coal.GJKConvergenceCriterionType.Absolute
-        self._request.gjk_tolerance = 1e-9
-        self._request.gjk_max_iterations = 256
+        self._request = distance_request(coal.DistanceRequest())
         self._result = coal.DistanceResult()
+        self._origins = np.zeros((model.njoints, 3))  # [m, world] each joint's origin at the stamp
+        self._all_jacobians = np.zeros((model.njoints, 6, model.nv))  # each joint's world-aligned J at the stamp
+        self._frames_stamp = -1
 
     def __len__(self) -> int:
         return len(self.names)
@@ -176,7 +172,7 @@ class CollisionGeometry:
         """The bodies' placements from the model's joint placements (data.oMi), once per stamp (the model's q)."""
         if stamp != self._stamp:
             pin.updateGeometryPlacements(self.model, data, self.geometry, self.data)
-            self._transforms = [coal.Transform3s(m.rotation, m.translation) for m in self.data.oMg]
+            self._transforms = [None] * len(self.shapes)  # made when asked for (transform): a self pair needs none
             for i, (m, c) in enumerate(zip(self.data.oMg, self._local_centres, strict=True)):
                 self._centres[i] = m.rotation @ c + m.translation
             self._jacobians.clear()
@@ -193,7 +189,25 @@ class CollisionGeometry:
 
     def transform(self, i: int) -> coal.Transform3s:
         """Body i's placement in the world (after placements())."""
-        return self._transforms[i]
+        tf = self._transforms[i]
+        if tf is None:
+            m = self.data.oMg[i]
+            tf = self._transforms[i] = coal.Transform3s(m.rotation, m.translation)
+        return tf
+
+    def centres(self) -> np.ndarray:
+        """(bodies, 3) [m, world] the bounding spheres' centres (after placements())."""
+        return self._centres
+
+    def joint_frames(self, data: pin.Data, stamp: int) -> tuple[np.ndarray, np.ndarray]:
+        """(origins (njoints, 3) [m, world], world-aligned Jacobians (njoints, 6, nv)) of every joint at the model's
+        q (data after computeJointJacobians), once per stamp; the universe's (joint 0) zero."""
+        if stamp != self._frames_stamp:
+            for joint in range(1, self.model.njoints):
+                self._origins[joint] = data.oMi[joint].translation
+                self._all_jacobians[joint] = pin.getJointJacobian(self.model, data, joint, _WORLD_ALIGNED)
+            self._frames_stamp = stamp
+        return self._origins, self._all_jacobians
 
     def distance(
         self,
@@ -226,6 +240,80 @@ class CollisionGeometry:
         r = p - data.oMi[joint].translation
         rxn = np.array([r[1] * n[2] - r[2] * n[1], r[2] * n[0] - r[0] * n[2], r[0] * n[1] - r[1] * n[0]])
         return n @ J[:3] + rxn @ J[3:]
+
+
+class PairDistances:
+    """The distances of a fixed list of pairs of an arm's bodies (indices into a CollisionGeometry) in one C++ call:
+    pinocchio's computeDistances over a GeometryModel of the bodies' convex shapes holding those pairs, with coal's
+    request as CollisionGeometry.distance makes it (same distances, witness points and normals), and every pair's
+    gradient dd/dq = n^T (J_j(p2) - J_i(p1)) (the module docstring) in a few array operations. The Python path
+    costs 60-200 us per pair; this one a few us (bench/controller.py --only collision)."""
+
+    def __init__(self, geometry: CollisionGeometry, pairs: Sequence[tuple[int, int]]):
+        self.geometry = geometry
+        gm = pin.GeometryModel()
+        for obj, shape in zip(geometry.geometry.geometryObjects, geometry.shapes, strict=True):
+            copy = pin.GeometryObject(obj)
+            copy.geometry = shape  # the convex hull a mesh is replaced by (_convex), as in CollisionGeometry
+            gm.addGeometryObject(copy)
+        for i, j in pairs:
+            gm.addCollisionPair(pin.CollisionPair(int(i), int(j)))
+        self._gm, self._gd = gm, gm.createData()
+        for request in self._gd.distanceRequests:
+            # pinocchio's call places the pair differently (relative to the first body): its GJK stops elsewhere
+            # within the tolerance, so a tighter one keeps d as smooth in q as the Python path's (3e-11 m apart)
+            distance_request(request).gjk_tolerance = 1e-11
+        self.first = np.array([i for i, _ in pairs], int)
+        self.second = np.array([j for _, j in pairs], int)
+        joints = np.array(geometry.joints, int)
+        self._joint1, self._joint2 = joints[self.first], joints[self.second]
+
+    def distances(self, model: pin.Model, data: pin.Data) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(d (P,) [m], p1 (P, 3), p2 (P, 3) [m, world], n (P, 3) unit, from 1 to 2) of every pair at data's q."""
+        pin.updateGeometryPlacements(model, data, self._gm, self._gd)
+        pin.computeDistances(self._gm, self._gd)
+        results = self._gd.distanceResults
+        d = np.array([r.min_distance for r in results])
+        p1 = np.array([r.getNearestPoint1() for r in results])
+        p2 = np.array([r.getNearestPoint2() for r in results])
+        n = np.array([r.normal for r in results])
+        norm = np.linalg.norm(n, axis=1)
+        touching = norm < 1e-12  # any direction is a subgradient: take the points' own (as distance())
+        if touching.any():
+            n[touching] = p2[touching] - p1[touching]
+            norm[touching] = np.linalg.norm(n[touching], axis=1)
+        n /= np.where(norm > 0.0, norm, 1.0)[:, None]
+        return d, p1, p2, n
+
+    def gradients(self, data: pin.Data, stamp: int, p1: np.ndarray, p2: np.ndarray, n: np.ndarray) -> np.ndarray:
+        """(P, nv): each pair's dd/dq = n^T J_2(p2) - n^T J_1(p1), n^T J(p) = [n, (p - o) x n] . J (6, nv)."""
+        origins, jacobians = self.geometry.joint_frames(data, stamp)
+        w1 = np.hstack((n, _cross(p1 - origins[self._joint1], n)))
+        w2 = np.hstack((n, _cross(p2 - origins[self._joint2], n)))
+        return np.einsum("pk,pkv->pv", w2, jacobians[self._joint2]) - np.einsum(
+            "pk,pkv->pv", w1, jacobians[self._joint1]
+        )
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a x b of (P, 3) arrays (np.cross's general path costs more than these six products)."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+def distance_request(request: coal.DistanceRequest) -> coal.DistanceRequest:
+    """The request set as every distance here is computed: Nesterov-accelerated GJK, stopped when the duality gap
+    (a bound on its distance's error) is below 1e-9 m: coal's default GJK stops early on a mesh's hull, ~1e-5 m too
+    far, by a different amount in nearby postures."""
+    request.gjk_variant = coal.GJKVariant.NesterovAcceleration
+    request.gjk_convergence_criterion = coal.GJKConvergenceCriterion.DualityGap
+    request.gjk_convergence_criterion_type = coal.GJKConvergenceCriterionType.Absolute
+    request.gjk_tolerance = 1e-9
+    request.gjk_max_iterations = 256
+    return request
 
 
 def _convex(shape: coal.CollisionGeometry) -> coal.CollisionGeometry:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from esb_core.models.base import RobotModel
-from esb_core.models.collision import Closest
+from esb_core.models.collision import Closest, PairDistances
 from esb_core.models.pinocchio_model import PinocchioModel
 from esb_core.tasks.base import TaskSpecError
 from esb_core.tasks.collision import CollisionTask
@@ -30,6 +30,7 @@ class SelfCollisionTask(CollisionTask, type_name="self_collision"):
                 raise TaskSpecError(f'must be "link_a:link_b" of two links, got {pair!r}', ("pairs", k), self.name)
         self._pairs: list[tuple[int, int]] = []
         self._names: list[str] = []
+        self._distances: PairDistances | None = None  # the pairs' C++ path, made at the first evaluation
 
     def validate(self, model: RobotModel) -> None:
         """The model has collision bodies, on the links the pairs name; at least one pair."""
@@ -47,26 +48,31 @@ class SelfCollisionTask(CollisionTask, type_name="self_collision"):
         if not pairs:
             raise TaskSpecError("no pair of bodies to keep apart", ("pairs",), self.name)
         self._pairs = pairs
+        self._distances = None
         self._names = [f"{geometry.names[i]}|{geometry.names[j]}" for i, j in pairs]
 
     def pair_values(self, model: PinocchioModel, t: float) -> list[tuple[Closest, np.ndarray, float, str, str]]:
+        """Every pair's distance in one C++ call and the gradients as arrays (PairDistances); a pair beyond
+        `detect` by its bounding spheres is the constant far row all the same."""
         if not self._pairs:
             self.validate(model)
         geometry = self.geometry(model)
         geometry.placements(model.data, model.stamp)
-        out = []
-        for i, j in self._pairs:
-            if geometry.lower_bound(i, geometry.centre(j), geometry.radii[j]) > self.detect:
-                out.append(
-                    self.far(geometry.centre(i), geometry.centre(j), geometry.names[i], geometry.names[j], model.nq)
-                )
-                continue
-            c = geometry.distance(geometry.shapes[i], geometry.transform(i), geometry.shapes[j], geometry.transform(j))
-            dd_dq = geometry.point_gradient(model.data, j, c.p2, c.n) - geometry.point_gradient(
-                model.data, i, c.p1, c.n
-            )
-            out.append((c, dd_dq, 0.0, geometry.names[i], geometry.names[j]))
-        return out
+        if self._distances is None or self._distances.geometry is not geometry:
+            self._distances = PairDistances(geometry, self._pairs)
+        pairs = self._distances
+        centres = geometry.centres()
+        gap = np.linalg.norm(centres[pairs.first] - centres[pairs.second], axis=1)
+        far = gap - geometry.radii[pairs.first] - geometry.radii[pairs.second] > self.detect
+        d, p1, p2, n = pairs.distances(model.model, model.data)
+        grads = pairs.gradients(model.data, model.stamp, p1, p2, n)
+        d = np.where(far, self.detect, d)  # a far pair: CollisionTask.far's row, d = detect and no gradient
+        grads[far] = 0.0
+        names = geometry.names
+        return [
+            (Closest(float(d[k]), p1[k], p2[k], n[k]), grads[k], 0.0, names[i], names[j])
+            for k, (i, j) in enumerate(self._pairs)
+        ]
 
     def pair_names(self) -> list[str]:
         return list(self._names)
