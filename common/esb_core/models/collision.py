@@ -249,13 +249,27 @@ class PairDistances:
     gradient dd/dq = n^T (J_j(p2) - J_i(p1)) (the module docstring) in a few array operations. The Python path
     costs 60-200 us per pair; this one a few us (bench/controller.py --only collision)."""
 
-    def __init__(self, geometry: CollisionGeometry, pairs: Sequence[tuple[int, int]]):
+    WORLD = -1  # in a pair: the world body (`world`), placed by distances()
+
+    def __init__(
+        self,
+        geometry: CollisionGeometry,
+        pairs: Sequence[tuple[int, int]],
+        world: coal.CollisionGeometry | None = None,
+    ):
+        """`world`: a body fixed in the world (an obstacle), index WORLD in `pairs`, its placement given to each
+        distances() call (its gradient part is zero: joint 0)."""
         self.geometry = geometry
+        self.world = world
         gm = pin.GeometryModel()
         for obj, shape in zip(geometry.geometry.geometryObjects, geometry.shapes, strict=True):
             copy = pin.GeometryObject(obj)
             copy.geometry = shape  # the convex hull a mesh is replaced by (_convex), as in CollisionGeometry
             gm.addGeometryObject(copy)
+        self._world = len(geometry.shapes)  # the world body's index in gm
+        if world is not None:
+            gm.addGeometryObject(pin.GeometryObject("world_body", 0, 0, pin.SE3.Identity(), world))
+        pairs = [(self._world if i == self.WORLD else i, self._world if j == self.WORLD else j) for i, j in pairs]
         for i, j in pairs:
             gm.addCollisionPair(pin.CollisionPair(int(i), int(j)))
         self._gm, self._gd = gm, gm.createData()
@@ -265,12 +279,17 @@ class PairDistances:
             distance_request(request).gjk_tolerance = 1e-11
         self.first = np.array([i for i, _ in pairs], int)
         self.second = np.array([j for _, j in pairs], int)
-        joints = np.array(geometry.joints, int)
+        joints = np.array([*geometry.joints, 0], int)  # the world body's joint: the universe
         self._joint1, self._joint2 = joints[self.first], joints[self.second]
 
-    def distances(self, model: pin.Model, data: pin.Data) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(d (P,) [m], p1 (P, 3), p2 (P, 3) [m, world], n (P, 3) unit, from 1 to 2) of every pair at data's q."""
+    def distances(
+        self, model: pin.Model, data: pin.Data, world: coal.Transform3s | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(d (P,) [m], p1 (P, 3), p2 (P, 3) [m, world], n (P, 3) unit, from 1 to 2) of every pair at data's q,
+        the world body at `world`."""
         pin.updateGeometryPlacements(model, data, self._gm, self._gd)
+        if world is not None:
+            self._gd.oMg[self._world] = pin.SE3(world.getRotation(), world.getTranslation())
         pin.computeDistances(self._gm, self._gd)
         results = self._gd.distanceResults
         d = np.array([r.min_distance for r in results])

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from esb_core.models.base import RobotModel
-from esb_core.models.collision import PRIMITIVES, Closest
+from esb_core.models.collision import PRIMITIVES, Closest, PairDistances
 from esb_core.models.pinocchio_model import PinocchioModel
 from esb_core.tasks.base import TaskSpecError
 from esb_core.tasks.collision import CollisionTask
@@ -77,6 +77,7 @@ class DistanceTask(CollisionTask, type_name="distance"):
                 raise TaskSpecError(exc.reason, exc.path, self.name) from None
         self._bodies: list[int] = []
         self._names: list[str] = []
+        self._distances: PairDistances | None = None  # the pairs' C++ path, made again for a new obstacle
 
     def body(self, model: RobotModel) -> Obstacle:
         """The obstacle now: the task's own, or the world's of that name (TaskSpecError when it has none)."""
@@ -104,6 +105,7 @@ class DistanceTask(CollisionTask, type_name="distance"):
             raise TaskSpecError(str(exc), ("links",), self.name) from None
         self._bodies = [i for i in bodies if self.links is not None or geometry.joints[i] != 0]
         self._names = [geometry.names[i] for i in self._bodies]
+        self._distances = None
 
     def pair_values(self, model: PinocchioModel, t: float) -> list[tuple[Closest, np.ndarray, float, str, str]]:
         if not self._bodies:
@@ -111,17 +113,25 @@ class DistanceTask(CollisionTask, type_name="distance"):
         geometry = self.geometry(model)
         geometry.placements(model.data, model.stamp)
         body = self.body(model)  # once per evaluation: a move between cycles is seen whole
+        pairs = self._distances
+        if pairs is None or pairs.geometry is not geometry or pairs.world is not body.body:  # a new obstacle
+            pairs = self._distances = PairDistances(
+                geometry, [(i, PairDistances.WORLD) for i in self._bodies], body.body
+            )
         transform, velocity = body.transform(t), body.position.rate(t)
         centre = body.sphere_centre(t)
-        out = []
-        for i, name in zip(self._bodies, self._names, strict=True):
-            if geometry.lower_bound(i, centre, body.sphere[1]) > self.detect:
-                out.append(self.far(geometry.centre(i), centre, name, body.name, model.nq))
-                continue
-            c = geometry.distance(geometry.shapes[i], geometry.transform(i), body.body, transform)
-            dd_dq = -geometry.point_gradient(model.data, i, c.p1, c.n)
-            out.append((c, dd_dq, float(c.n @ velocity), name, body.name))
-        return out
+        bodies = np.asarray(self._bodies)
+        gap = np.linalg.norm(geometry.centres()[bodies] - centre, axis=1)
+        far = gap - geometry.radii[bodies] - body.sphere[1] > self.detect
+        d, p1, p2, n = pairs.distances(model.model, model.data, transform)
+        dd_dq = pairs.gradients(model.data, model.stamp, p1, p2, n)  # -n^T J_i(p1): the obstacle's part is zero
+        dd_dt = n @ velocity
+        d = np.where(far, self.detect, d)  # a far pair: CollisionTask.far's row, d = detect and no gradient
+        dd_dq[far], dd_dt[far] = 0.0, 0.0
+        return [
+            (Closest(float(d[k]), p1[k], p2[k], n[k]), dd_dq[k], float(dd_dt[k]), name, body.name)
+            for k, name in enumerate(self._names)
+        ]
 
     def pair_names(self) -> list[str]:
         other = self.obstacle or self.name
