@@ -121,8 +121,12 @@ class CollisionGeometry:
         self._jacobians: dict[int, np.ndarray] = {}  # each joint's world-aligned Jacobian at the stamp's q
         self._request = distance_request(coal.DistanceRequest())
         self._result = coal.DistanceResult()
-        self._origins = np.zeros((model.njoints, 3))  # [m, world] each joint's origin at the stamp
-        self._all_jacobians = np.zeros((model.njoints, 6, model.nv))  # each joint's world-aligned J at the stamp
+        self._world_j = np.zeros((6, model.nv))  # data.J at the stamp (world_jacobian)
+        self._supports = np.zeros((model.njoints, model.nv))  # 1 where a column's joint moves the row's joint
+        for joint in range(1, model.njoints):
+            for moving in model.supports[joint][1:]:
+                j = model.joints[moving]
+                self._supports[joint, j.idx_v : j.idx_v + j.nv] = 1.0
         self._frames_stamp = -1
 
     def __len__(self) -> int:
@@ -199,15 +203,15 @@ class CollisionGeometry:
         """(bodies, 3) [m, world] the bounding spheres' centres (after placements())."""
         return self._centres
 
-    def joint_frames(self, data: pin.Data, stamp: int) -> tuple[np.ndarray, np.ndarray]:
-        """(origins (njoints, 3) [m, world], world-aligned Jacobians (njoints, 6, nv)) of every joint at the model's
-        q (data after computeJointJacobians), once per stamp; the universe's (joint 0) zero."""
+    def world_jacobian(self, data: pin.Data, stamp: int) -> tuple[np.ndarray, np.ndarray]:
+        """(J (6, nv), supports (njoints, nv)) at the model's q (data after computeJointJacobians), once per stamp:
+        pinocchio's joint Jacobians in the WORLD frame (the linear part the velocity of the point at the world's
+        origin), and for each joint the columns of the joints that move it (none for the universe, joint 0). The
+        velocity of a point p fixed to joint k's body is then v = (J_v + [p]_x^T J_w) masked by supports[k]."""
         if stamp != self._frames_stamp:
-            for joint in range(1, self.model.njoints):
-                self._origins[joint] = data.oMi[joint].translation
-                self._all_jacobians[joint] = pin.getJointJacobian(self.model, data, joint, _WORLD_ALIGNED)
+            self._world_j = np.array(data.J)
             self._frames_stamp = stamp
-        return self._origins, self._all_jacobians
+        return self._world_j, self._supports
 
     def distance(
         self,
@@ -305,13 +309,12 @@ class PairDistances:
         return d, p1, p2, n
 
     def gradients(self, data: pin.Data, stamp: int, p1: np.ndarray, p2: np.ndarray, n: np.ndarray) -> np.ndarray:
-        """(P, nv): each pair's dd/dq = n^T J_2(p2) - n^T J_1(p1), n^T J(p) = [n, (p - o) x n] . J (6, nv)."""
-        origins, jacobians = self.geometry.joint_frames(data, stamp)
-        w1 = np.hstack((n, _cross(p1 - origins[self._joint1], n)))
-        w2 = np.hstack((n, _cross(p2 - origins[self._joint2], n)))
-        return np.einsum("pk,pkv->pv", w2, jacobians[self._joint2]) - np.einsum(
-            "pk,pkv->pv", w1, jacobians[self._joint1]
-        )
+        """(P, nv): each pair's dd/dq = n^T J_2(p2) - n^T J_1(p1), with n^T J_k(p) = ([n, p x n] . J) masked by the
+        columns that move body k (J in the WORLD frame: CollisionGeometry.world_jacobian)."""
+        J, supports = self.geometry.world_jacobian(data, stamp)
+        v1 = np.hstack((n, _cross(p1, n))) @ J
+        v2 = np.hstack((n, _cross(p2, n))) @ J
+        return v2 * supports[self._joint2] - v1 * supports[self._joint1]
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -111,7 +111,6 @@ class DistanceTask(CollisionTask, type_name="distance"):
         if not self._bodies:
             self.validate(model)
         geometry = self.geometry(model)
-        geometry.placements(model.data, model.stamp)
         body = self.body(model)  # once per evaluation: a move between cycles is seen whole
         pairs = self._distances
         if pairs is None or pairs.geometry is not geometry or pairs.world is not body.body:  # a new obstacle
@@ -119,11 +118,8 @@ class DistanceTask(CollisionTask, type_name="distance"):
                 geometry, [(i, PairDistances.WORLD) for i in self._bodies], body.body
             )
         transform, velocity = body.transform(t), body.position.rate(t)
-        centre = body.sphere_centre(t)
-        bodies = np.asarray(self._bodies)
-        gap = np.linalg.norm(geometry.centres()[bodies] - centre, axis=1)
-        far = gap - geometry.radii[bodies] - body.sphere[1] > self.detect
         d, p1, p2, n = pairs.distances(model.model, model.data, transform)
+        far = d > self.detect
         dd_dq = pairs.gradients(model.data, model.stamp, p1, p2, n)  # -n^T J_i(p1): the obstacle's part is zero
         dd_dt = n @ velocity
         d = np.where(far, self.detect, d)  # a far pair: CollisionTask.far's row, d = detect and no gradient

@@ -52,19 +52,16 @@ class SelfCollisionTask(CollisionTask, type_name="self_collision"):
         self._names = [f"{geometry.names[i]}|{geometry.names[j]}" for i, j in pairs]
 
     def pair_values(self, model: PinocchioModel, t: float) -> list[tuple[Closest, np.ndarray, float, str, str]]:
-        """Every pair's distance in one C++ call and the gradients as arrays (PairDistances); a pair beyond
-        `detect` by its bounding spheres is the constant far row all the same."""
+        """Every pair's distance in one C++ call and the gradients as arrays (PairDistances); a pair farther apart
+        than `detect` is the constant far row all the same."""
         if not self._pairs:
             self.validate(model)
         geometry = self.geometry(model)
-        geometry.placements(model.data, model.stamp)
         if self._distances is None or self._distances.geometry is not geometry:
             self._distances = PairDistances(geometry, self._pairs)
         pairs = self._distances
-        centres = geometry.centres()
-        gap = np.linalg.norm(centres[pairs.first] - centres[pairs.second], axis=1)
-        far = gap - geometry.radii[pairs.first] - geometry.radii[pairs.second] > self.detect
         d, p1, p2, n = pairs.distances(model.model, model.data)
+        far = d > self.detect
         grads = pairs.gradients(model.data, model.stamp, p1, p2, n)
         d = np.where(far, self.detect, d)  # a far pair: CollisionTask.far's row, d = detect and no gradient
         grads[far] = 0.0
