@@ -25,7 +25,7 @@ from typing import Any
 import coal
 import numpy as np
 
-from esb_core.models.collision import SHAPE_SIZES, SHAPES, bounding_sphere, mesh_geometry, rpy_rotation, shape_geometry
+from esb_core.models.collision import SHAPE_SIZES, SHAPES, mesh_geometry, rpy_rotation, shape_geometry
 from esb_core.tasks.fields import Declared, param, spec_fields
 from esb_core.tasks.spec import TaskSpecError, check_spec_text, format_path, short
 from esb_core.tasks.trajectory import Trajectory
@@ -87,7 +87,6 @@ class Obstacle(Declared):
                 raise ObstacleError(str(exc), ("mesh",), self.name) from None
         else:
             self.body = shape_geometry(self.shape, np.zeros(0) if self.size is None else self.size)
-        self.sphere = bounding_sphere(self.body)  # (centre [m] in the body's frame, radius [m])
         self.rotation = rpy_rotation(self.rpy)
 
     @property
@@ -103,10 +102,6 @@ class Obstacle(Declared):
         self.body.computeLocalAABB()
         lo, hi = np.array(self.body.aabb_local.min_), np.array(self.body.aabb_local.max_)
         return (lo + hi) / 2, (hi - lo) / 2
-
-    def sphere_centre(self, t: float) -> np.ndarray:
-        """The centre [m, world] of its bounding sphere at sim time t [s]."""
-        return self.rotation @ self.sphere[0] + self.position.value(t)
 
     def spec(self) -> dict[str, Any]:
         """Its spec (obstacle_from_spec of it gives the same obstacle)."""

@@ -25,19 +25,10 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 PRIMITIVES = ("sphere", "box", "capsule", "cylinder", "plane")
 SHAPES = (*PRIMITIVES, "mesh")  # a mesh: its file's convex hull (mesh_geometry)
 SHAPE_SIZES = {"sphere": 1, "box": 3, "capsule": 2, "cylinder": 2, "plane": 0, "mesh": 0}  # entries of `size`
 MESH_SUFFIXES = (".stl", ".obj", ".dae", ".ply")  # what coal's loader (assimp) reads
-
-
-def bounding_sphere(shape: coal.CollisionGeometry) -> tuple[np.ndarray, float]:
-    """(centre [m] in the body's frame, radius [m]) of a sphere holding the body (its local AABB's); radius inf for
-    an unbounded one (a plane)."""
-    shape.computeLocalAABB()
-    radius = float(shape.aabb_radius)
-    return (np.zeros(3), np.inf) if not np.isfinite(radius) else (np.array(shape.aabb_center, float), radius)
 
 
 def shape_geometry(shape: str, size: np.ndarray) -> coal.CollisionGeometry:
@@ -104,21 +95,13 @@ class CollisionGeometry:
     ):
         self.model = model
         self.geometry = geometry
-        self.data = geometry.createData()
         self.names = tuple(o.name for o in geometry.geometryObjects)
         self.links = tuple(model.frames[o.parentFrame].name for o in geometry.geometryObjects)
         self.joints = tuple(int(o.parentJoint) for o in geometry.geometryObjects)
         self.shapes = tuple(_convex(o.geometry) for o in geometry.geometryObjects)
-        spheres = [bounding_sphere(shape) for shape in self.shapes]
-        self._local_centres = [c for c, _ in spheres]
-        self.radii = np.array([r for _, r in spheres])  # [m] of each body's bounding sphere
-        self._centres = np.zeros((len(self.shapes), 3))  # [m] world centres of the bounding spheres, at the stamp
         self.exclude = {frozenset(p) for p in exclude}
         self.home = pin.neutral(model) if home is None else np.asarray(home, float)
         self._self_pairs: list[tuple[int, int]] | None = None
-        self._stamp = -1
-        self._transforms: list[coal.Transform3s | None] = []  # each body's placement at the stamp's q (made lazily)
-        self._jacobians: dict[int, np.ndarray] = {}  # each joint's world-aligned Jacobian at the stamp's q
         self._request = distance_request(coal.DistanceRequest())
         self._result = coal.DistanceResult()
         self._world_j = np.zeros((6, model.nv))  # data.J at the stamp (world_jacobian)
@@ -172,37 +155,6 @@ class CollisionGeometry:
             self._self_pairs = [pair for pair, ok in zip(candidates, keep, strict=True) if ok]
         return list(self._self_pairs)
 
-    def placements(self, data: pin.Data, stamp: int) -> None:
-        """The bodies' placements from the model's joint placements (data.oMi), once per stamp (the model's q)."""
-        if stamp != self._stamp:
-            pin.updateGeometryPlacements(self.model, data, self.geometry, self.data)
-            self._transforms = [None] * len(self.shapes)  # made when asked for (transform): a self pair needs none
-            for i, (m, c) in enumerate(zip(self.data.oMg, self._local_centres, strict=True)):
-                self._centres[i] = m.rotation @ c + m.translation
-            self._jacobians.clear()
-            self._stamp = stamp
-
-    def lower_bound(self, i: int, centre: np.ndarray, radius: float) -> float:
-        """A lower bound [m] of the distance between body i and a body in the sphere (centre [m, world], radius):
-        between the two bounding spheres (after placements())."""
-        return float(np.linalg.norm(self._centres[i] - centre)) - self.radii[i] - radius
-
-    def centre(self, i: int) -> np.ndarray:
-        """Body i's bounding sphere's centre [m, world] (after placements())."""
-        return self._centres[i]
-
-    def transform(self, i: int) -> coal.Transform3s:
-        """Body i's placement in the world (after placements())."""
-        tf = self._transforms[i]
-        if tf is None:
-            m = self.data.oMg[i]
-            tf = self._transforms[i] = coal.Transform3s(m.rotation, m.translation)
-        return tf
-
-    def centres(self) -> np.ndarray:
-        """(bodies, 3) [m, world] the bounding spheres' centres (after placements())."""
-        return self._centres
-
     def world_jacobian(self, data: pin.Data, stamp: int) -> tuple[np.ndarray, np.ndarray]:
         """(J (6, nv), supports (njoints, nv)) at the model's q (data after computeJointJacobians), once per stamp:
         pinocchio's joint Jacobians in the WORLD frame (the linear part the velocity of the point at the world's
@@ -231,19 +183,6 @@ class CollisionGeometry:
             n = p2 - p1
             norm = float(np.linalg.norm(n)) or 1.0
         return Closest(float(res.min_distance), p1, p2, n / norm)
-
-    def point_gradient(self, data: pin.Data, i: int, p: np.ndarray, n: np.ndarray) -> np.ndarray:
-        """n^T J(p) (nq,): the velocity along n of the point p [m] fixed to body i per joint velocity, with
-        J(p) = J_v - [p - o]_x J_omega, so n^T J(p) = n^T J_v + ((p - o) x n)^T J_omega."""
-        joint = self.joints[i]
-        if joint == 0:
-            return np.zeros(self.model.nv)
-        J = self._jacobians.get(joint)
-        if J is None:
-            J = self._jacobians[joint] = pin.getJointJacobian(self.model, data, joint, _WORLD_ALIGNED)
-        r = p - data.oMi[joint].translation
-        rxn = np.array([r[1] * n[2] - r[2] * n[1], r[2] * n[0] - r[0] * n[2], r[0] * n[1] - r[1] * n[0]])
-        return n @ J[:3] + rxn @ J[3:]
 
 
 class PairDistances:

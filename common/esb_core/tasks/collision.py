@@ -5,9 +5,10 @@ current closest pair for the status.
 As safety (``hard: true``, the default) each pair is a row dh/dq u + dh/dt + gain h >= 0 (eq. 7 without slack): a
 pair far away gives a row the QP never meets, and the rows do not switch when the closest pair does. Inside a
 stack (``hard: false``) the task is one row, h = min over the pairs, whose gradient is the closest pair's (h is
-continuous where the closest pair switches, its gradient jumps there). A pair whose bounding spheres are farther
-apart than `detect` is not computed: its h is detect - d_min, constant, below its true h (mink's detection distance
-plays the same part). gamma(h) = gain h keeps h >= 0 forward
+continuous where the closest pair switches, its gradient jumps there). A pair farther apart than `detect` gives
+h = detect - d_min, constant, below its true h, with no gradient (mink's detection distance plays the same part):
+a row the QP never meets. Every pair's distance comes from one C++ call per task and cycle
+(esb_core.models.collision.PairDistances). gamma(h) = gain h keeps h >= 0 forward
 invariant: d never goes below d_min while the rows are feasible.
 """
 
@@ -44,7 +45,7 @@ class CollisionTask(Task):
     hard: bool = param(default=True, doc="true: safety rows, one per pair; false: one row to put in a stack")
     detect: float = param(
         default=0.25,
-        doc="[m] a pair whose bounding spheres are farther apart gives h = detect - d_min and no gradient, uncomputed",
+        doc="[m] a pair farther apart gives h = detect - d_min and no gradient (a row that never binds)",
         positive=True,
     )
 
@@ -74,15 +75,8 @@ class CollisionTask(Task):
 
     def pair_values(self, model: PinocchioModel, t: float) -> list[tuple[Closest, np.ndarray, float, str, str]]:
         """Each pair's (closest points, dd/dq (nq,), dd/dt, body, other body) at the model's q and time t; a pair
-        farther apart than `detect` (far) as d = detect with no gradient."""
+        farther apart than `detect` as d = detect with no gradient."""
         raise NotImplementedError
-
-    def far(self, centre: np.ndarray, other: np.ndarray, body: str, name: str, nq: int) -> tuple:
-        """The value of a pair beyond `detect`: d = detect [m], no gradient, no rate (its row never binds: 0 u >=
-        -gain (detect - d_min)). h is then at most the true one: conservative, and constant while the pair is far."""
-        n = other - centre
-        n = n / (np.linalg.norm(n) or 1.0)
-        return (Closest(self.detect, centre, other, n), np.zeros(nq), 0.0, body, name)
 
     def evaluate(self, model: RobotModel, t: float) -> TaskValue:
         """h = d - d_min per pair (hard) or of the closest pair (not hard), dh/dq and dh/dt from the witness
