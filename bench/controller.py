@@ -71,7 +71,9 @@ LIVE_STACK = "p1 < z3 < v"  # the paper's second segment: a position, a coordina
 
 
 def _stats(us: list[float]) -> dict[str, float]:
-    return {"p50_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)), "mean_us": float(np.mean(us))}
+    # the minimum too: on a loaded host it is the figure other processes disturb least
+    return {"p50_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)), "mean_us": float(np.mean(us)),
+            "min_us": float(np.min(us))}  # fmt: skip
 
 
 def _iiwa(solver: str) -> tuple[EsbController, np.ndarray, str]:
@@ -416,10 +418,11 @@ def _print_collision(results: dict) -> None:
             continue
         for kind in ("distance", "self_collision"):
             c = r[kind]
-            print(f"{arm:8s} {kind:15s} {c['pairs']:3d} pairs  p50 {c['p50_us']:8.1f} us  p99 {c['p99_us']:8.1f} us"
-                  f"  per pair {c['per_pair_p50_us']:6.1f} us")  # fmt: skip
+            print(f"{arm:8s} {kind:15s} {c['pairs']:3d} pairs  min {c['min_us']:7.1f} us  p50 {c['p50_us']:8.1f} us"
+                  f"  p99 {c['p99_us']:8.1f} us  per pair {c['per_pair_p50_us']:6.1f} us")  # fmt: skip
     for name, r in results["iiwa_step"].items():
-        print(f"iiwa step {name:20s} p50 {r['p50_us']:7.1f} us  p99 {r['p99_us']:7.1f} us  {r['safety_rows']} rows")
+        print(f"iiwa step {name:20s} min {r['min_us']:7.1f} us  p50 {r['p50_us']:7.1f} us  p99 {r['p99_us']:7.1f} us"
+              f"  {r['safety_rows']} rows")  # fmt: skip
 
 
 if __name__ == "__main__":
