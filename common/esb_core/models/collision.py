@@ -25,17 +25,10 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-SHAPES = ("sphere", "box", "capsule", "cylinder", "plane")
-SHAPE_SIZES = {"sphere": 1, "box": 3, "capsule": 2, "cylinder": 2, "plane": 0}  # entries of `size` per shape
-
-
-def bounding_sphere(shape: coal.CollisionGeometry) -> tuple[np.ndarray, float]:
-    """(centre [m] in the body's frame, radius [m]) of a sphere holding the body (its local AABB's); radius inf for
-    an unbounded one (a plane)."""
-    shape.computeLocalAABB()
-    radius = float(shape.aabb_radius)
-    return (np.zeros(3), np.inf) if not np.isfinite(radius) else (np.array(shape.aabb_center, float), radius)
+PRIMITIVES = ("sphere", "box", "capsule", "cylinder", "plane")
+SHAPES = (*PRIMITIVES, "mesh")  # a mesh: its file's convex hull (mesh_geometry)
+SHAPE_SIZES = {"sphere": 1, "box": 3, "capsule": 2, "cylinder": 2, "plane": 0, "mesh": 0}  # entries of `size`
+MESH_SUFFIXES = (".stl", ".obj", ".dae", ".ply")  # what coal's loader (assimp) reads
 
 
 def shape_geometry(shape: str, size: np.ndarray) -> coal.CollisionGeometry:
@@ -52,6 +45,27 @@ def shape_geometry(shape: str, size: np.ndarray) -> coal.CollisionGeometry:
     if shape == "plane":
         return coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)
     raise ValueError(f"unknown shape {shape!r}; known: {', '.join(SHAPES)}")
+
+
+def mesh_geometry(path: str, scale: float = 1.0) -> coal.CollisionGeometry:
+    """The convex hull (qhull's, as an arm's meshes get: _convex) of the mesh in the file at `path` (STL, OBJ, ...),
+    its vertices scaled by `scale`; ValueError in one line for a missing or unreadable file or one with no volume."""
+    from pathlib import Path
+
+    file = Path(path)
+    if file.suffix.lower() not in MESH_SUFFIXES:
+        raise ValueError(f"{path!r} is not a mesh file ({', '.join(MESH_SUFFIXES)})")
+    if not file.is_file():
+        raise ValueError(f"no such file {path!r}")
+    try:
+        mesh = coal.MeshLoader().load(str(file), np.full(3, float(scale)))
+        if mesh.num_vertices < 4:
+            raise ValueError("fewer than 4 vertices")
+        return _convex(mesh)
+    except (ValueError, RuntimeError) as exc:
+        reason = " ".join(str(exc).split())
+        reason = reason.split("message: ", 1)[-1].split(" Hint:")[0][:160]  # coal's message, not its source location
+        raise ValueError(f"cannot read the mesh {path!r}: {reason}") from None
 
 
 @dataclass
@@ -81,30 +95,22 @@ class CollisionGeometry:
     ):
         self.model = model
         self.geometry = geometry
-        self.data = geometry.createData()
         self.names = tuple(o.name for o in geometry.geometryObjects)
         self.links = tuple(model.frames[o.parentFrame].name for o in geometry.geometryObjects)
         self.joints = tuple(int(o.parentJoint) for o in geometry.geometryObjects)
         self.shapes = tuple(_convex(o.geometry) for o in geometry.geometryObjects)
-        spheres = [bounding_sphere(shape) for shape in self.shapes]
-        self._local_centres = [c for c, _ in spheres]
-        self.radii = np.array([r for _, r in spheres])  # [m] of each body's bounding sphere
-        self._centres = np.zeros((len(self.shapes), 3))  # [m] world centres of the bounding spheres, at the stamp
         self.exclude = {frozenset(p) for p in exclude}
         self.home = pin.neutral(model) if home is None else np.asarray(home, float)
         self._self_pairs: list[tuple[int, int]] | None = None
-        self._stamp = -1
-        self._transforms: list[coal.Transform3s] = []  # each body's placement at the stamp's q
-        self._jacobians: dict[int, np.ndarray] = {}  # each joint's world-aligned Jacobian at the stamp's q
-        self._request = coal.DistanceRequest()
-        # Nesterov-accelerated GJK, stopped when the duality gap (a bound on its distance's error) is below 1e-9 m:
-        # coal's default GJK stops early on a mesh's hull, ~1e-5 m too far, by a different amount in nearby postures
-        self._request.gjk_variant = coal.GJKVariant.NesterovAcceleration
-        self._request.gjk_convergence_criterion = coal.GJKConvergenceCriterion.DualityGap
-        self._request.gjk_convergence_criterion_type = coal.GJKConvergenceCriterionType.Absolute
-        self._request.gjk_tolerance = 1e-9
-        self._request.gjk_max_iterations = 256
+        self._request = distance_request(coal.DistanceRequest())
         self._result = coal.DistanceResult()
+        self._world_j = np.zeros((6, model.nv))  # data.J at the stamp (world_jacobian)
+        self._supports = np.zeros((model.njoints, model.nv))  # 1 where a column's joint moves the row's joint
+        for joint in range(1, model.njoints):
+            for moving in model.supports[joint][1:]:
+                j = model.joints[moving]
+                self._supports[joint, j.idx_v : j.idx_v + j.nv] = 1.0
+        self._frames_stamp = -1
 
     def __len__(self) -> int:
         return len(self.names)
@@ -149,28 +155,15 @@ class CollisionGeometry:
             self._self_pairs = [pair for pair, ok in zip(candidates, keep, strict=True) if ok]
         return list(self._self_pairs)
 
-    def placements(self, data: pin.Data, stamp: int) -> None:
-        """The bodies' placements from the model's joint placements (data.oMi), once per stamp (the model's q)."""
-        if stamp != self._stamp:
-            pin.updateGeometryPlacements(self.model, data, self.geometry, self.data)
-            self._transforms = [coal.Transform3s(m.rotation, m.translation) for m in self.data.oMg]
-            for i, (m, c) in enumerate(zip(self.data.oMg, self._local_centres, strict=True)):
-                self._centres[i] = m.rotation @ c + m.translation
-            self._jacobians.clear()
-            self._stamp = stamp
-
-    def lower_bound(self, i: int, centre: np.ndarray, radius: float) -> float:
-        """A lower bound [m] of the distance between body i and a body in the sphere (centre [m, world], radius):
-        between the two bounding spheres (after placements())."""
-        return float(np.linalg.norm(self._centres[i] - centre)) - self.radii[i] - radius
-
-    def centre(self, i: int) -> np.ndarray:
-        """Body i's bounding sphere's centre [m, world] (after placements())."""
-        return self._centres[i]
-
-    def transform(self, i: int) -> coal.Transform3s:
-        """Body i's placement in the world (after placements())."""
-        return self._transforms[i]
+    def world_jacobian(self, data: pin.Data, stamp: int) -> tuple[np.ndarray, np.ndarray]:
+        """(J (6, nv), supports (njoints, nv)) at the model's q (data after computeJointJacobians), once per stamp:
+        pinocchio's joint Jacobians in the WORLD frame (the linear part the velocity of the point at the world's
+        origin), and for each joint the columns of the joints that move it (none for the universe, joint 0). The
+        velocity of a point p fixed to joint k's body is then v = (J_v + [p]_x^T J_w) masked by supports[k]."""
+        if stamp != self._frames_stamp:
+            self._world_j = np.array(data.J)
+            self._frames_stamp = stamp
+        return self._world_j, self._supports
 
     def distance(
         self,
@@ -191,18 +184,97 @@ class CollisionGeometry:
             norm = float(np.linalg.norm(n)) or 1.0
         return Closest(float(res.min_distance), p1, p2, n / norm)
 
-    def point_gradient(self, data: pin.Data, i: int, p: np.ndarray, n: np.ndarray) -> np.ndarray:
-        """n^T J(p) (nq,): the velocity along n of the point p [m] fixed to body i per joint velocity, with
-        J(p) = J_v - [p - o]_x J_omega, so n^T J(p) = n^T J_v + ((p - o) x n)^T J_omega."""
-        joint = self.joints[i]
-        if joint == 0:
-            return np.zeros(self.model.nv)
-        J = self._jacobians.get(joint)
-        if J is None:
-            J = self._jacobians[joint] = pin.getJointJacobian(self.model, data, joint, _WORLD_ALIGNED)
-        r = p - data.oMi[joint].translation
-        rxn = np.array([r[1] * n[2] - r[2] * n[1], r[2] * n[0] - r[0] * n[2], r[0] * n[1] - r[1] * n[0]])
-        return n @ J[:3] + rxn @ J[3:]
+
+class PairDistances:
+    """The distances of a fixed list of pairs of an arm's bodies (indices into a CollisionGeometry) in one C++ call:
+    pinocchio's computeDistances over a GeometryModel of the bodies' convex shapes holding those pairs, with coal's
+    request as CollisionGeometry.distance makes it (same distances, witness points and normals), and every pair's
+    gradient dd/dq = n^T (J_j(p2) - J_i(p1)) (the module docstring) in a few array operations. The Python path
+    costs 60-200 us per pair; this one a few us (bench/controller.py --only collision)."""
+
+    WORLD = -1  # in a pair: the world body (`world`), placed by distances()
+
+    def __init__(
+        self,
+        geometry: CollisionGeometry,
+        pairs: Sequence[tuple[int, int]],
+        world: coal.CollisionGeometry | None = None,
+    ):
+        """`world`: a body fixed in the world (an obstacle), index WORLD in `pairs`, its placement given to each
+        distances() call (its gradient part is zero: joint 0)."""
+        self.geometry = geometry
+        self.world = world
+        gm = pin.GeometryModel()
+        for obj, shape in zip(geometry.geometry.geometryObjects, geometry.shapes, strict=True):
+            copy = pin.GeometryObject(obj)
+            copy.geometry = shape  # the convex hull a mesh is replaced by (_convex), as in CollisionGeometry
+            gm.addGeometryObject(copy)
+        self._world = len(geometry.shapes)  # the world body's index in gm
+        if world is not None:
+            gm.addGeometryObject(pin.GeometryObject("world_body", 0, 0, pin.SE3.Identity(), world))
+        pairs = [(self._world if i == self.WORLD else i, self._world if j == self.WORLD else j) for i, j in pairs]
+        for i, j in pairs:
+            gm.addCollisionPair(pin.CollisionPair(int(i), int(j)))
+        self._gm, self._gd = gm, gm.createData()
+        for request in self._gd.distanceRequests:
+            # pinocchio's call places the pair differently (relative to the first body): its GJK stops elsewhere
+            # within the tolerance, so a tighter one keeps d as smooth in q as the Python path's (3e-11 m apart)
+            distance_request(request).gjk_tolerance = 1e-11
+        self.first = np.array([i for i, _ in pairs], int)
+        self.second = np.array([j for _, j in pairs], int)
+        joints = np.array([*geometry.joints, 0], int)  # the world body's joint: the universe
+        self._joint1, self._joint2 = joints[self.first], joints[self.second]
+
+    def distances(
+        self, model: pin.Model, data: pin.Data, world: coal.Transform3s | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(d (P,) [m], p1 (P, 3), p2 (P, 3) [m, world], n (P, 3) unit, from 1 to 2) of every pair at data's q,
+        the world body at `world`."""
+        pin.updateGeometryPlacements(model, data, self._gm, self._gd)
+        if world is not None:
+            self._gd.oMg[self._world] = pin.SE3(world.getRotation(), world.getTranslation())
+        pin.computeDistances(self._gm, self._gd)
+        results = self._gd.distanceResults
+        d = np.array([r.min_distance for r in results])
+        p1 = np.array([r.getNearestPoint1() for r in results])
+        p2 = np.array([r.getNearestPoint2() for r in results])
+        n = np.array([r.normal for r in results])
+        norm = np.linalg.norm(n, axis=1)
+        touching = norm < 1e-12  # any direction is a subgradient: take the points' own (as distance())
+        if touching.any():
+            n[touching] = p2[touching] - p1[touching]
+            norm[touching] = np.linalg.norm(n[touching], axis=1)
+        n /= np.where(norm > 0.0, norm, 1.0)[:, None]
+        return d, p1, p2, n
+
+    def gradients(self, data: pin.Data, stamp: int, p1: np.ndarray, p2: np.ndarray, n: np.ndarray) -> np.ndarray:
+        """(P, nv): each pair's dd/dq = n^T J_2(p2) - n^T J_1(p1), with n^T J_k(p) = ([n, p x n] . J) masked by the
+        columns that move body k (J in the WORLD frame: CollisionGeometry.world_jacobian)."""
+        J, supports = self.geometry.world_jacobian(data, stamp)
+        v1 = np.hstack((n, _cross(p1, n))) @ J
+        v2 = np.hstack((n, _cross(p2, n))) @ J
+        return v2 * supports[self._joint2] - v1 * supports[self._joint1]
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a x b of (P, 3) arrays (np.cross's general path costs more than these six products)."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+def distance_request(request: coal.DistanceRequest) -> coal.DistanceRequest:
+    """The request set as every distance here is computed: Nesterov-accelerated GJK, stopped when the duality gap
+    (a bound on its distance's error) is below 1e-9 m: coal's default GJK stops early on a mesh's hull, ~1e-5 m too
+    far, by a different amount in nearby postures."""
+    request.gjk_variant = coal.GJKVariant.NesterovAcceleration
+    request.gjk_convergence_criterion = coal.GJKConvergenceCriterion.DualityGap
+    request.gjk_convergence_criterion_type = coal.GJKConvergenceCriterionType.Absolute
+    request.gjk_tolerance = 1e-9
+    request.gjk_max_iterations = 256
+    return request
 
 
 def _convex(shape: coal.CollisionGeometry) -> coal.CollisionGeometry:

@@ -133,6 +133,7 @@ class InProcessSystem:
         tag_topic = topics.TRUE_TAG if ctrl_config.tag_source == "simulator" else topics.TAG_DETECTION
         wire.route(tag_topic, self.controller.on_tag)
         self.simulator = SimulatorBlock(sim_config, wire, ctrl_config.lockstep_tag_delay)  # no GL: no log file
+        wire.route(topics.CONTROLLER_EVENT, self.simulator.on_event)  # the obstacles its camera shows
         self.recorder: Recorder | None = None
         if rec_config is not None:
             self.recorder = Recorder(rec_config)
@@ -169,6 +170,11 @@ class InProcessSystem:
 
     def _play_requests(self) -> None:
         """What ScenarioPlayer.install_tasks and schedule_timeline send, to a fresh controller."""
+        held = self._command("obstacle.list") if self.sc.obstacles else {}
+        present = {o["name"] for o in held.get("obstacles", [])} if isinstance(held, dict) else set()
+        for obstacle in self.sc.obstacles:  # before the tasks that name them; one held at start-up moved to it
+            command = "obstacle.move" if obstacle["name"] in present else "obstacle.add"
+            self._command(command, json.dumps(obstacle), f"obstacle {obstacle['name']!r} of {self.sc.path.name}")
         listing = self._command("task.list")
         fixed = set(listing.get("fixed", [])) if isinstance(listing, dict) else set()
         specs = [t for t in self.sc.all_tasks if t["name"] not in fixed]
