@@ -37,14 +37,15 @@ EXTRAS_MODULES = [
 ]
 EXTRAS_DISTRIBUTIONS = ["mujoco", "example-robot-data", "opencv-python-headless", "eclipse-zenoh", "matplotlib"]
 
-# Imports every module of esb_core and esb_robots but esb_robots.mujoco_scene (the simulator's, needs [sim]) and
-# prints which of EXTRAS_MODULES are loaded afterwards.
+# Imports every module of esb_core and esb_robots but the two that build MuJoCo scenes (esb_robots.mujoco_scene and
+# esb_robots.obstacle_geoms: the simulator's and the log renderer's, they need [sim]) and prints which of
+# EXTRAS_MODULES are loaded afterwards.
 IMPORT_THE_CORE = """
 import importlib, json, pkgutil, sys
 import esb_core, esb_robots
 for package in (esb_core, esb_robots):
     for module in pkgutil.walk_packages(package.__path__, package.__name__ + "."):
-        if module.name != "esb_robots.mujoco_scene":
+        if module.name not in ("esb_robots.mujoco_scene", "esb_robots.obstacle_geoms"):
             importlib.import_module(module.name)
 print(json.dumps(sorted(m for m in sys.argv[1:] if m in sys.modules)))
 """

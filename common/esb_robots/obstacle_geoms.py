@@ -7,7 +7,8 @@ time without recompiling the model.
 
 A frame's obstacles travel as rows of floats (the camera renders in another process, from shared memory:
 esb_simulator.snapshot_buffer), at most SLOTS of them, each [shape code (0: none), size x3, position x3, quaternion
-w x y z]; pack() makes the rows at a sim time, draw() adds them to a scene.
+w x y z]; pack() makes the rows at a sim time, draw() adds them to a scene. Needs the [sim] extra (mujoco), as
+esb_robots.mujoco_scene does: the core alone never imports it.
 """
 
 from __future__ import annotations
