@@ -22,27 +22,61 @@ class CliError(Exception):
     """A user error: printed as one line, exit code 2, no traceback."""
 
 
-def settings(path: str | None = None) -> ServiceSettings:
-    """The system the `esb` commands talk to: --config, else $ESB_CONFIG, else the built-in default."""
+def settings(path: str | None = None, robot: str | None = None) -> ServiceSettings:
+    """The system the `esb` commands talk to: --config, else $ESB_CONFIG, else the built-in default; and its
+    robot `robot` (None: its only one)."""
     from esb_config.load import SystemFileError
     from esb_config.service import settings_named
 
     try:
-        return settings_named(path, None)
+        return settings_named(path, robot)
     except SystemFileError as exc:
         raise CliError(f"{len(exc.problems)} problem(s) in the system file:\n{exc}") from None
 
 
+class DefaultRobot(str):
+    """--robot's value when not given: the system file's robot, settled by choose_robot() once --config is known
+    (several robots and none given: an error naming them)."""
+
+
+def robot_names(path: str | None) -> list[str] | None:
+    """The robots of the system in `path` (None: $ESB_CONFIG, else the built-in default); None for a bad file
+    (reported when the command reads it)."""
+    import os
+
+    from esb_config.load import CONFIG_ENV, SystemFileError, load
+    from esb_config.models import System
+    from esb_config.resolve import resolve
+
+    path = path or os.environ.get(CONFIG_ENV) or None
+    try:
+        system = resolve(load(path) if path else System())
+    except SystemFileError:
+        return None
+    return [str(r.name) for r in system.robots]
+
+
 def default_robot() -> str:
-    """The robot of $ESB_CONFIG's system (else the default's, iiwa); a bad file is reported when used."""
-    from esb_config.load import SystemFileError
-    from esb_config.service import settings_named
+    """The robot of $ESB_CONFIG's system (else the default's, iiwa), as a DefaultRobot; with several robots their
+    names (choose_robot refuses it); a bad file is reported when used."""
     from esb_runtime import topics
 
-    try:
-        return str(settings_named(None, None).robot.name)
-    except SystemFileError:
-        return topics.DEFAULT_ROBOT
+    names = robot_names(None)
+    return DefaultRobot(topics.DEFAULT_ROBOT if names is None else ", ".join(names))
+
+
+def choose_robot(args: argparse.Namespace) -> None:
+    """Settle a --robot left out: the system file's (--config, else $ESB_CONFIG) only robot; CliError naming
+    them when it has several. A --robot given, or a command without one, is left as it is."""
+    robot = getattr(args, "robot", None)
+    if not isinstance(robot, DefaultRobot):
+        return
+    names = robot_names(getattr(args, "config", None))
+    if names is None:
+        return
+    if len(names) > 1:
+        raise CliError(f"the system has {len(names)} robots ({', '.join(names)}): give --robot NAME")
+    args.robot = names[0]
 
 
 def common_options(robot_default: str | None = "") -> argparse.ArgumentParser:
@@ -82,7 +116,7 @@ def session_for(args: argparse.Namespace) -> Iterator[zenoh.Session]:
 
     from esb_runtime.session import open_session, session_config
 
-    config = session_config(args, settings(getattr(args, "config", None)).system.network)
+    config = session_config(args, settings(getattr(args, "config", None), getattr(args, "robot", None)).system.network)
     try:
         session = open_session(config)
     except zenoh.ZError as exc:

@@ -123,6 +123,8 @@ def recorder_config(args: argparse.Namespace) -> RecorderConfig:
     return RecorderConfig(
         path=path,
         robot=str(robot.name),
+        # In a fleet each robot's recorder records its own robot's keys (one file per robot); alone, everything.
+        key_expr="esb/**" if len(found.system.robots) == 1 else f"esb/{robot.name}/**",
         session=session_config(args, found.system.network, lockstep=found.system.run.lockstep),
         config_json={p.stem: _read_json_object(p) for p in args.config_json},
         attachments=list(args.attach),
@@ -151,7 +153,7 @@ def _record(args: argparse.Namespace) -> int:
             recorder = Recorder(config)
         except OSError as exc:
             raise RecorderError(f"cannot create {path}: {exc.strerror or exc}") from exc
-        print(f"recording esb/** to {path} (Ctrl-C to stop)", file=sys.stderr, flush=True)
+        print(f"recording {config.key_expr} to {path} (Ctrl-C to stop)", file=sys.stderr, flush=True)
         try:
             counters = recorder.run(service)
         except RuntimeError as exc:

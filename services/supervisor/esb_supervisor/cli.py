@@ -7,7 +7,7 @@ import importlib
 import os
 import sys
 
-from esb_runtime.commands import CliError
+from esb_runtime.commands import CliError, choose_robot
 
 # module -> provides register(subparsers); each sets args.func(args) -> int exit code.
 # The supervisor's (launching and operating a system) and the tools' (logs, reproduce, analysis, topics):
@@ -76,6 +76,7 @@ def _run(argv: list[str] | None) -> int:
         parser.print_help()
         return 2
     try:
+        choose_robot(args)
         return int(args.func(args) or 0)
     except CliError as exc:
         print(f"esb: error: {exc}", file=sys.stderr)

@@ -25,6 +25,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -66,10 +67,16 @@ class UpOptions:
     log: Path | None = None  # the recorder's file; None: no recorder
     config: Path = Path("system.json")  # the run's system file every service reads (written by run_up)
     secure: Path | None = None  # --secure: this run's credentials folder (esb_supervisor.secure); None: open
+    index: int = 0  # which of the system's robots this run is (a fleet: one UpOptions per robot)
+    join: bool = False  # --join: the router runs already (another `esb up`'s); start none
 
     @property
     def robot_section(self) -> Robot:
-        return self.system.robots[0]
+        return self.system.robots[self.index]
+
+    @property
+    def fleet(self) -> bool:  # several robots in the system: credentials, logs and labels per robot
+        return len(self.system.robots) > 1
 
     @property
     def robot(self) -> str:
@@ -97,10 +104,13 @@ class UpOptions:
 
 
 def service_commands(opts: UpOptions) -> dict[str, list[str]]:
-    """The command line of every service, in start order: each takes its section of the run's system file."""
+    """The command line of every service, in start order: each takes its section of the run's system file.
+    The router is the first robot's (one per system), and none when joining a running one (--join)."""
     py = [sys.executable, "-m"]
     section = ["--config", str(opts.config), "--robot", opts.robot]
-    commands = {"router": [*py, "esb_supervisor", "router", *section, "--listen", opts.router]}
+    commands: dict[str, list[str]] = {}
+    if opts.index == 0 and not opts.join:
+        commands["router"] = [*py, "esb_supervisor", "router", *section, "--listen", opts.router]
     if opts.log is not None or opts.system.recorder.foxglove:  # --foxglove without a log still records, in logs/
         log = [] if opts.log is None else ["--log", str(opts.log)]
         commands["recorder"] = [*py, "esb_recorder", *section, "--attach", str(opts.scenario), *log]
@@ -128,8 +138,11 @@ def service_env() -> dict[str, str]:
 
 
 def secure_env(opts: UpOptions, name: str) -> dict[str, str]:
-    """What --secure adds to `name`'s environment: its own credentials, client mode (none without it)."""
-    return secure.client_env(opts.secure, name) if opts.secure is not None else {}
+    """What --secure adds to `name`'s environment: its own credentials, client mode (none without it); in a
+    fleet each robot's services have their own (esb_supervisor.secure.user_name)."""
+    if opts.secure is None:
+        return {}
+    return secure.client_env(opts.secure, secure.user_name(name, opts.robot if opts.fleet else None))
 
 
 def supervisor_session_config(opts: UpOptions) -> SessionConfig:
@@ -165,6 +178,7 @@ class ServiceProcess:
     stopping: bool = False
     started_at: float = 0.0  # time.monotonic() of the last start
     own_env: dict[str, str] = field(default_factory=dict)  # over the common env: --secure's credentials
+    label: str = ""  # the prefix of its output lines (a fleet: robot/service); "": its name
 
     def start(self, env: dict[str, str]) -> None:
         if self.popen is not None:  # a restart: what is left of the dead one's group goes first (a child of it)
@@ -187,7 +201,7 @@ class ServiceProcess:
         assert self.popen is not None and self.popen.stdout is not None
         for line in self.popen.stdout:
             self.tail.append(line.rstrip("\n"))
-            print(f"[{self.name:<10}] {line}", end="", flush=True)
+            print(f"[{self.label or self.name:<10}] {line}", end="", flush=True)
 
     def died(self) -> bool:
         return self.popen is not None and not self.stopping and self.popen.poll() is not None
@@ -214,7 +228,7 @@ class ServiceProcess:
     def death_report(self) -> str:
         assert self.popen is not None
         tail = "\n".join(f"  {line}" for line in self.tail) or "  (no output)"
-        return f"{self.name} exited with code {self.popen.returncode}; its last output:\n{tail}"
+        return f"{self.label or self.name} exited with code {self.popen.returncode}; its last output:\n{tail}"
 
 
 class ServiceDiedError(Exception):
@@ -237,7 +251,8 @@ def _wait_alive(session, opts: UpOptions, services: list[ServiceProcess], names:
         if time.monotonic() > deadline:
             raise CliError(f"not alive {STARTUP_TIMEOUT_S:g} s after start: {', '.join(sorted(missing))}")
         missing = client.wait_alive(session, opts.robot, names, timeout=0.5)
-    print(f"esb up: alive: {', '.join(sorted(names))}", flush=True)
+    who = f"{opts.robot}: " if opts.fleet else ""
+    print(f"esb up: {who}alive: {', '.join(sorted(names))}", flush=True)
 
 
 def _raise_interrupt(*_: object) -> None:
@@ -360,56 +375,136 @@ class Restarts:
             self.player.schedule_timeline(after=self.through)
 
 
-def up(opts: UpOptions, sc: scenario.Scenario) -> int:
-    check_endpoint_free(opts.router)
+@dataclass
+class RobotRun:
+    """One robot of an `esb up`: its options, scenario, services, and once started its player and restarts."""
+
+    opts: UpOptions
+    sc: scenario.Scenario
+    services: list[ServiceProcess] = field(default_factory=list)
+    player: ScenarioPlayer | None = None
+    restarts: Restarts | None = None
+    done: bool = False  # its player reached the end
+
+    def step(self) -> bool:
+        """One pass of the supervision loop; True once its scenario has played to its end."""
+        assert self.player is not None
+        if self.restarts is None:
+            if self.player.step():
+                return True
+            _check(self.services)
+        else:
+            self.restarts.check()
+            if not self.restarts.controller_away() and self.player.step():
+                return True
+        return False
+
+    def close(self) -> None:
+        if self.restarts is not None:
+            self.restarts.close()
+        if self.player is not None:
+            self.player.close()
+
+
+def _emitter(opts: UpOptions) -> Callable[[str], None]:
+    """The player's console lines: `esb up: ...`, in a fleet with the robot's name."""
+    who = f"{opts.robot}: " if opts.fleet else ""
+    return lambda line: print(f"esb up: {who}{line}", flush=True)
+
+
+def check_router_listening(endpoint: str) -> None:
+    """--join: CliError unless something accepts TCP connections on `endpoint` (the running router)."""
+    proto, _, address = endpoint.partition("/")
+    host, _, port = address.rpartition(":")
+    if proto != "tcp" or not port.isdigit():
+        return  # only TCP is checked; the session reports the rest
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=2.0):
+            return
+    except OSError as exc:
+        raise CliError(
+            f"--join {endpoint}: no router there ({exc.strerror or exc}): start the first system with `esb up`, "
+            "or leave --join out to start a router"
+        ) from None
+
+
+def _refuse_running_robots(session: zenoh.Session, runs: list[RobotRun]) -> None:
+    """--join must not disturb what runs: a robot name with services alive on the network is refused."""
+    for run in runs:
+        alive = client.alive_services(session, run.opts.robot, timeout=1.0)
+        if alive:
+            raise CliError(
+                f"--join: robot {run.opts.robot!r} already runs on that network ({', '.join(sorted(alive))} alive); "
+                "give this one another name (--robot NAME, robots[].name)"
+            )
+
+
+def up(opts: UpOptions, sc: scenario.Scenario, others: list[tuple[UpOptions, scenario.Scenario]] | None = None) -> int:
+    """Run the system to its scenario's end: `opts`' robot, and in a fleet the `others` (each with its own
+    services, player and restarts; the one router and the supervisor's session shared)."""
+    runs = [RobotRun(opts, sc), *(RobotRun(o, s) for o, s in others or [])]
+    if opts.join:
+        check_router_listening(opts.router)
+    else:
+        check_endpoint_free(opts.router)
     signal.signal(signal.SIGINT, signal.default_int_handler)  # even when started with SIGINT ignored (a script's &)
     env = service_env()
-    services = [ServiceProcess(n, c, own_env=secure_env(opts, n)) for n, c in service_commands(opts).items()]
+    for run in runs:
+        label = f"{run.opts.robot}/" if run.opts.fleet else ""
+        run.services = [
+            ServiceProcess(n, c, own_env=secure_env(run.opts, n), label=label + n if label else "")
+            for n, c in service_commands(run.opts).items()
+        ]
+    services = [s for run in runs for s in run.services]  # every process, in start order
     for sig in (signal.SIGTERM, signal.SIGHUP):  # terminated, or its terminal closed: still stop the services
         signal.signal(sig, _raise_interrupt)
-    player, died, gave_up, restarts = None, None, None, None
+    died, gave_up = None, None
     try:
-        services[0].start(env)
+        router = next((s for s in services if s.name == "router"), None)
+        if router is not None:
+            router.start(env)
         with _open_supervisor_session(opts, services) as session:
-            _wait_alive(session, opts, services, {"router"})
+            if router is not None:
+                _wait_alive(session, opts, services, {"router"})
+            else:
+                _refuse_running_robots(session, runs)
             # The simulator starts last, once the controller holds the scenario's tasks and its whole timeline
             # (and so runs its loop): the controller answers from the simulator's first state on, and a lockstep
             # run is the same from cycle 0 on (the simulator's first state starts the clock).
-            later = [s for s in services[1:] if s.name == "simulator"]
-            for service in services[1:]:
-                if service not in later:
-                    service.start(env)
-            _wait_alive(session, opts, services, {s.name for s in services if s not in later})
-            player = ScenarioPlayer(
-                session,
-                opts.robot,
-                sc,
-                until=opts.until,
-                emit=lambda line: print(f"esb up: {line}", flush=True),
-                ahead=True,
-            )
-            player.install_tasks()
-            player.schedule_timeline()
-            if later:
+            for run in runs:
+                for service in run.services:
+                    if service is not router and service.name != "simulator":
+                        service.start(env)
+            for run in runs:
+                _wait_alive(session, run.opts, services, {s.name for s in run.services if s.name != "simulator"})
+                run.player = ScenarioPlayer(
+                    session, run.opts.robot, run.sc, until=run.opts.until, emit=_emitter(run.opts), ahead=True
+                )
+                run.player.install_tasks()
+                run.player.schedule_timeline()
+            for run in runs:
+                later = [s for s in run.services if s.name == "simulator"]
                 for service in later:
                     service.start(env)
-                _wait_alive(session, opts, services, {s.name for s in services})
-            if opts.on_failure == "restart":  # from here on a service that dies is started again
-                restarts = Restarts(session, opts, sc, env, services, player)
-            while True:
-                if restarts is None:
-                    if player.step():
-                        break
-                    _check(services)
-                else:
-                    restarts.check()
-                    if not restarts.controller_away() and player.step():
-                        break
+                if later:
+                    _wait_alive(session, run.opts, services, {s.name for s in run.services})
+            for run in runs:
+                if run.opts.on_failure == "restart" and run.player is not None:  # a death from here on: restart
+                    run.restarts = Restarts(session, run.opts, run.sc, env, run.services, run.player)
+            while not all(run.done for run in runs):
+                for run in runs:
+                    if not run.done and run.step():
+                        run.done = True
+                        assert run.player is not None
+                        who = f"{run.opts.robot}: " if run.opts.fleet else ""
+                        print(
+                            f"esb up: {who}reached t={run.player.sim_time:.3f} s (until {run.opts.until:g} s); "
+                            "stopping",
+                            flush=True,
+                        )
                 time.sleep(0.005)
-            print(f"esb up: reached t={player.sim_time:.3f} s (until {opts.until:g} s); stopping", flush=True)
-            if restarts is not None:
-                restarts.close()
-            player.close()
+            for run in runs:
+                run.close()
     except ServiceDiedError as exc:
         died = exc.service
     except supervision.GaveUpError as exc:
@@ -428,9 +523,10 @@ def up(opts: UpOptions, sc: scenario.Scenario) -> int:
         raise CliError(gave_up.reason)
     if died is not None:
         print(died.death_report(), file=sys.stderr)
-        raise CliError(f"service {died.name} died (exit code {died.returncode()}); stopped the others")
-    if player is not None and player.rejected:
-        raise CliError(f"{len(player.rejected)} stack change(s) rejected by the controller (see above)")
+        raise CliError(f"service {died.label or died.name} died (exit code {died.returncode()}); stopped the others")
+    rejected = sum(len(run.player.rejected) for run in runs if run.player is not None)
+    if rejected:
+        raise CliError(f"{rejected} stack change(s) rejected by the controller (see above)")
     return 0
 
 
@@ -539,6 +635,12 @@ def register(parser: argparse.ArgumentParser) -> None:
         help="every service in this one process, stepped as in --lockstep: the same recording, bit for bit, for "
         "a fraction of the CPU time; no Zenoh, nothing to connect to while it runs (docs/in-process.md)",
     )
+    parser.add_argument(
+        "--join",
+        metavar="ENDPOINT",
+        help="join the network of a running `esb up` (its router at ENDPOINT) with this system's robots, starting "
+        "no router of its own; a robot name already running there is refused (network.router)",
+    )
     parser.add_argument("--dry-run", action="store_true", help="print the command lines and exit")
 
 
@@ -600,6 +702,45 @@ def flag_overrides(args: argparse.Namespace, base: Robot) -> dict[str, object]:
     connect = parse_endpoints(args.connect)
     if connect:
         changes["network.router"] = connect[0]
+    if getattr(args, "join", None):
+        changes["network.router"] = args.join
+    return changes
+
+
+ROBOT_FLAGS = (  # `esb up` flags that set one robot's field: robots[0]'s, hence not for a fleet
+    "robot",
+    "model",
+    "ee_frame",
+    "camera_frame",
+    "scenario",
+    "mode",
+    "controller",
+    "driver",
+    "robot_ip",
+)
+
+
+def fleet_overrides(args: argparse.Namespace, system: System) -> dict[str, object]:
+    """The fields the flags set in a system of several robots: the system-wide ones as for one robot, --no-camera
+    for every robot; a flag of one robot's field is a CliError (the file sets it per robot)."""
+    given = [f for f in ROBOT_FLAGS if getattr(args, f, None) is not None]
+    if given:
+        flag = "--" + given[0].replace("_", "-")
+        names = ", ".join(str(r.name) for r in system.robots)
+        raise CliError(
+            f"{flag}: the system has {len(system.robots)} robots ({names}); set it per robot in the system file "
+            "(robots[].*)"
+        )
+    no_camera = args.no_camera
+    args.no_camera = False
+    try:
+        changes = flag_overrides(args, system.robots[0])
+    finally:
+        args.no_camera = no_camera
+    if no_camera:
+        for i in range(len(system.robots)):
+            changes[f"robots.{i}.camera.enabled"] = False
+            changes[f"robots.{i}.controller.tag_source"] = None
     return changes
 
 
@@ -610,9 +751,8 @@ def system_of(args: argparse.Namespace) -> System:
         args.file = os.environ[CONFIG_ENV]  # as every service and `esb` command reads it
     try:
         system = load(args.file) if args.file else System()
-        if len(system.robots) != 1:
-            names = ", ".join(str(r.name) for r in system.robots)
-            raise CliError(f"{args.file}: esb up runs one robot today; the file has {len(system.robots)} ({names})")
+        if len(system.robots) > 1:
+            return resolve(override(system, fleet_overrides(args, system)))
         return resolve(override(system, flag_overrides(args, system.robots[0])))
     except SystemFileError as exc:
         if len(exc.problems) == 1:  # one line: the problem with its path
@@ -620,17 +760,17 @@ def system_of(args: argparse.Namespace) -> System:
         raise CliError(f"{len(exc.problems)} problem(s) in the system:\n{exc}") from None
 
 
-def choose_arm(robot: Robot) -> tuple[Arm, scenario.Scenario, str]:
-    """The arm and the scenario the robot runs, and the model as the services are to be told it (a shipped name
-    or an absolute path); CliError where they do not fit."""
+def choose_arm(robot: Robot, index: int = 0) -> tuple[Arm, scenario.Scenario, str]:
+    """The arm and the scenario the robot (robots[index]) runs, and the model as the services are to be told it (a
+    shipped name or an absolute path); CliError where they do not fit."""
     try:
         arm = load_arm(robot.model, robot.ee_frame, robot.camera_frame)
     except DescriptionError as exc:
-        raise CliError(f"robots[0].model: {exc}") from None
+        raise CliError(f"robots[{index}].model: {exc}") from None
     if robot.scenario is None:
         raise CliError(
             f"--model {robot.model}: a description file has no scenario of its own: give --scenario FILE "
-            "(robots[0].scenario)"
+            f"(robots[{index}].scenario)"
         )
     try:
         sc = scenario.load(robot.scenario)
@@ -666,52 +806,95 @@ def options(system: System, run_folder: Path | None = None) -> UpOptions:
     return UpOptions(for_services, sc.path, log, config.resolve())
 
 
+def fleet_options(system: System, run_folder: Path | None = None) -> list[UpOptions]:
+    """The runs of a resolved system of several robots, one per robot: as options() for each, sharing one system
+    file; each robot's recorder writes its own log, <log stem>.<robot>.mcap (the recorder records only its
+    robot's keys, esb/<robot>/**); run.until is the latest of the robots' scenarios' ends unless given."""
+    played = [choose_arm(robot, i)[1:] for i, robot in enumerate(system.robots)]
+    rec = system.recorder
+    base = (rec.log or Path("logs") / f"run-{time.strftime('%Y%m%d-%H%M%S')}.mcap") if rec.enabled else None
+    until = max(sc.until for sc, _ in played) if system.run.until is None else system.run.until
+    changes: dict[str, object] = {"run.until": until, "recorder.log": None}
+    for i, (sc, model) in enumerate(played):
+        changes[f"robots.{i}.model"] = model
+        changes[f"robots.{i}.scenario"] = str(sc.path.resolve())
+    for_services = override(system, changes)
+    stem = None if base is None else base.name.removesuffix(".mcap")
+    config = base.with_name(f"{stem}.system.json") if base is not None else (run_folder or Path(".")) / "system.json"
+    return [
+        UpOptions(
+            for_services,
+            sc.path,
+            None if base is None else base.with_name(f"{stem}.{robot.name}.mcap").resolve(),
+            config.resolve(),
+            index=i,
+        )
+        for i, ((sc, _), robot) in enumerate(zip(played, system.robots, strict=True))
+    ]
+
+
 def run_up(args: argparse.Namespace) -> int:
     if args.in_process:
         args.lockstep = True  # stepped as in --lockstep: the same system, hence the same run.json and messages
     system = system_of(args)
+    if len(system.robots) > 1 and args.in_process:
+        raise CliError(f"--in-process runs one robot; the system has {len(system.robots)}")
+    if getattr(args, "join", None) and system.network.secure:
+        raise CliError("--join with --secure: the running router has its own credentials; start one secure esb up")
     with contextlib.ExitStack() as stack:
         folder = (
             None
             if system.recorder.enabled
             else Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="esb-up-")))
         )
-        opts = options(system, folder)
-        return _run(args, opts)
+        runs = fleet_options(system, folder) if len(system.robots) > 1 else [options(system, folder)]
+        if getattr(args, "join", None):
+            runs = [dataclasses.replace(o, join=True) for o in runs]
+        return _run(args, runs)
 
 
-def _run(args: argparse.Namespace, opts: UpOptions) -> int:
-    robot = opts.robot_section
-    sc = scenario.load(opts.scenario)
+def _run(args: argparse.Namespace, runs: list[UpOptions]) -> int:
+    opts = runs[0]
+    scenarios = [scenario.load(o.scenario) for o in runs]
     if args.dry_run:
-        print(
-            f"system     {opts.config} (robot {opts.robot}, model {robot.model}, router {opts.router}; "
-            "`esb config show -f` it once written)"
-        )
-        if opts.system.network.secure:
-            print("--secure: ESB_ZENOH_CONFIG=<folder>/<service>/zenoh.json5 for each service, credentials at start")
-        for name, command in service_commands(opts).items():
-            print(f"{name:<10} {shlex.join(command)}")
-        print(f"scenario   {sc.path} until {opts.until:g} s")
+        for o, sc in zip(runs, scenarios, strict=True):
+            robot = o.robot_section
+            print(
+                f"system     {o.config} (robot {o.robot}, model {robot.model}, router {o.router}; "
+                "`esb config show -f` it once written)"
+            )
+            if o.system.network.secure:
+                print(
+                    "--secure: ESB_ZENOH_CONFIG=<folder>/<service>/zenoh.json5 for each service, credentials at start"
+                )
+            for name, command in service_commands(o).items():
+                print(f"{name:<10} {shlex.join(command)}")
+            print(f"scenario   {sc.path} until {o.until:g} s")
         return 0
-    if opts.log is not None:
-        opts.log.parent.mkdir(parents=True, exist_ok=True)
+    for o in runs:
+        if o.log is not None:
+            o.log.parent.mkdir(parents=True, exist_ok=True)
     opts.config.parent.mkdir(parents=True, exist_ok=True)
     opts.config.write_text(to_json(opts.system))
     _say(f"the system: {opts.config}")
-    if not opts.camera:
-        print(
-            "esb up: --no-camera: no camera images and no vision; the look-at task follows the tag's true pose "
-            f"from the simulator ({topics.TRUE_TAG.key(opts.robot)})",
-            flush=True,
-        )
+    for o in runs:
+        if not o.camera:
+            who = f"{o.robot}: " if o.fleet else ""
+            print(
+                f"esb up: {who}--no-camera: no camera images and no vision; the look-at task follows the tag's true "
+                f"pose from the simulator ({topics.TRUE_TAG.key(o.robot)})",
+                flush=True,
+            )
+    sc = scenarios[0]
+    others = list(zip(runs[1:], scenarios[1:], strict=True))
     if args.in_process:
         from esb_inprocess.up import up as up_in_process  # the one place that composes the services' cycles
 
         return up_in_process(opts, sc)
     if not opts.system.network.secure:
-        return up(opts, sc)
-    with secure.LocalCredentials(opts.router) as credentials:
+        return up(opts, sc, others)
+    robots = [str(r.name) for r in opts.system.robots]
+    with secure.LocalCredentials(opts.router, robots) as credentials:
         supervisor = secure.client_env(credentials.folder, "supervisor")
         print(
             f"esb up: --secure: credentials in {credentials.folder} (removed at exit); `esb` commands from "
@@ -719,4 +902,8 @@ def _run(args: argparse.Namespace, opts: UpOptions) -> int:
             + " ".join(f"{k}={shlex.quote(v)}" for k, v in {**supervisor, CONFIG_ENV: str(opts.config)}.items()),
             flush=True,
         )
-        return up(dataclasses.replace(opts, secure=credentials.folder), sc)
+        return up(
+            dataclasses.replace(opts, secure=credentials.folder),
+            sc,
+            [(dataclasses.replace(o, secure=credentials.folder), s) for o, s in others],
+        )

@@ -99,7 +99,7 @@ def _scenario_check(args: argparse.Namespace) -> int:
 
 
 def _scenario_run(args: argparse.Namespace) -> int:
-    found = settings(args.config)
+    found = settings(args.config, args.robot)
     sc = load_scenario(args.file or found.robot.scenario or str(scenario.DEFAULT_SCENARIO))
     with session_for(args) as session:
         player = ScenarioPlayer(session, args.robot, sc, until=args.until)
@@ -115,7 +115,7 @@ def _scenario_run(args: argparse.Namespace) -> int:
 
 
 def _router(args: argparse.Namespace) -> int:
-    system = settings(args.config).system
+    system = settings(args.config, args.robot).system
     config = router.router_config(parse_endpoints(args.listen), parse_endpoints(args.connect) or [], system)
     return router.run_router(config, args.robot)
 

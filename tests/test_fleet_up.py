@@ -1,0 +1,168 @@
+"""A fleet under `esb up`: several robots in one system file, each under its own keys, one router, one supervisor;
+`--join` onto a running network; `--robot` of every `esb` command with several robots."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from supervisor_support import free_port
+
+from esb_runtime import commands
+from esb_runtime.commands import CliError
+from esb_supervisor import launcher
+from esb_supervisor.cli import build_parser
+from esb_tools.logs.read import LogFile
+
+FLEET = """\
+robots:
+  - name: left
+    model: iiwa7
+  - name: right
+    model: ur5
+"""
+
+
+def _args(*words: str) -> argparse.Namespace:
+    return build_parser().parse_args(["up", *words])
+
+
+@pytest.fixture
+def fleet_file(tmp_path: Path) -> Path:
+    path = tmp_path / "fleet.yaml"
+    path.write_text(FLEET)
+    return path
+
+
+def test_each_robot_has_its_services_under_its_own_name_and_the_first_the_router(fleet_file, tmp_path):
+    system = launcher.system_of(_args("-f", str(fleet_file), "--no-camera", "--log", str(tmp_path / "run.mcap")))
+    runs = launcher.fleet_options(system)
+    assert [r.robot for r in runs] == ["left", "right"]
+    assert all(not r.camera for r in runs)  # --no-camera is every robot's
+    assert [r.robot_section.model for r in runs] == ["iiwa7", "ur5"]
+    assert [r.log for r in runs] == [tmp_path / "run.left.mcap", tmp_path / "run.right.mcap"]
+    assert {r.config for r in runs} == {tmp_path / "run.system.json"}  # one system file for all
+    left, right = (launcher.service_commands(r) for r in runs)
+    assert list(left) == ["router", "recorder", "simulator", "controller"]
+    assert list(right) == ["recorder", "simulator", "controller"]  # one router per system
+    for name, command in right.items():
+        assert command[command.index("--robot") + 1] == "right", name
+    assert [r.scenario.name for r in runs] == ["paper.yaml", "paper_ur5.yaml"]  # each arm's own
+
+
+def test_a_joining_system_starts_no_router(fleet_file):
+    args = _args("-f", str(fleet_file), "--join", "tcp/127.0.0.1:17999")
+    system = launcher.system_of(args)
+    assert system.network.router == "tcp/127.0.0.1:17999"
+    runs = launcher.fleet_options(system)
+    joined = [dataclasses.replace(r, join=True) for r in runs]
+    assert "router" not in launcher.service_commands(joined[0])
+    with pytest.raises(CliError, match="no router there"):
+        launcher.check_router_listening(f"tcp/127.0.0.1:{free_port()}")
+
+
+@pytest.mark.parametrize(
+    "flag", [["--model", "panda"], ["--robot", "x"], ["--scenario", "paper"], ["--mode", "torque"]]
+)
+def test_one_robots_flag_is_refused_for_a_fleet(fleet_file, flag):
+    with pytest.raises(CliError, match=r"the system has 2 robots \(left, right\); set it per robot"):
+        launcher.system_of(_args("-f", str(fleet_file), *flag))
+
+
+def test_two_robots_of_one_name_are_refused(tmp_path):
+    path = tmp_path / "twins.yaml"
+    path.write_text("robots:\n  - model: iiwa7\n  - model: iiwa7\n")
+    with pytest.raises(CliError, match="a second robot of that name"):
+        launcher.system_of(_args("-f", str(path)))
+
+
+def test_the_robot_of_an_esb_command(fleet_file, monkeypatch, tmp_path):
+    """With several robots and no --robot: an error naming them; with --robot, that one; with one robot, it."""
+    monkeypatch.setenv("ESB_CONFIG", str(fleet_file))
+    parser = build_parser()
+    args = parser.parse_args(["stack", "show"])
+    with pytest.raises(CliError, match=r"the system has 2 robots \(left, right\): give --robot NAME"):
+        commands.choose_robot(args)
+    args = parser.parse_args(["stack", "show", "--robot", "right"])
+    commands.choose_robot(args)
+    assert args.robot == "right"
+    single = tmp_path / "one.yaml"
+    single.write_text("robots:\n  - name: solo\n    model: panda\n")
+    args = parser.parse_args(["stack", "show", "--config", str(single)])
+    commands.choose_robot(args)
+    assert args.robot == "solo"
+    result = subprocess.run(
+        [sys.executable, "-m", "esb_supervisor", "stack", "show"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={**os.environ, "ESB_CONFIG": str(fleet_file)},
+    )
+    assert result.returncode == 2
+    assert result.stderr.strip() == "esb: error: the system has 2 robots (left, right): give --robot NAME"
+
+
+def _up(*words: str, timeout: float = 240) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "esb_supervisor", "up", *words], capture_output=True, text=True, timeout=timeout
+    )
+
+
+@pytest.mark.integration
+def test_a_fleet_of_two_arms_runs_each_under_its_own_keys(fleet_file, tmp_path):
+    """Lockstep, without cameras: both robots run their scenario's start; each log holds only its robot's keys."""
+    log = tmp_path / "run.mcap"
+    port = free_port()
+    result = _up(
+        "-f", str(fleet_file), "--lockstep", "--no-camera", "--until", "0.3", "--log", str(log),
+        "--connect", f"tcp/127.0.0.1:{port}",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    for robot in ("left", "right"):
+        assert f"esb up: {robot}: alive: " in result.stdout
+        assert f"esb up: {robot}: reached t=" in result.stdout
+        with LogFile(tmp_path / f"run.{robot}.mcap") as recorded:
+            topics = {c.topic for c in recorded.channels}
+            assert f"esb/{robot}/joint_state" in topics and f"esb/{robot}/joint_command" in topics
+            assert all(t.startswith(f"esb/{robot}/") for t in topics), topics
+
+
+@pytest.mark.integration
+def test_a_second_esb_up_joins_a_running_network_without_disturbing_it(tmp_path):
+    """`esb up --join`: a second system's robot runs on the first one's router; a robot name already running
+    there is refused; the first system runs to its end untouched."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    common = ("--rt-priority", "0", "--no-camera", "--no-log")  # real time: the first runs while the others start
+    first = subprocess.Popen(
+        [sys.executable, "-m", "esb_supervisor", "up", *common, "--robot", "a", "--until", "60", "--connect", endpoint],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        lines: list[str] = []
+        assert first.stdout is not None
+        for line in first.stdout:  # until its robot runs
+            lines.append(line)
+            if "esb up: alive: controller, router, simulator" in line:
+                break
+        twin = _up(*common, "--robot", "a", "--until", "0.2", "--join", endpoint)
+        assert twin.returncode == 2
+        assert "--join: robot 'a' already runs on that network" in twin.stderr
+        joined = _up(*common, "--model", "panda", "--robot", "b", "--until", "0.3", "--join", endpoint)
+        assert joined.returncode == 0, joined.stdout[-3000:] + joined.stderr[-3000:]
+        assert "esb up: reached t=" in joined.stdout and "[router" not in joined.stdout
+        assert first.poll() is None  # still running
+        first.send_signal(signal.SIGINT)
+        rest, _ = first.communicate(timeout=60)
+    finally:
+        first.kill()
+    out = "".join(lines) + rest
+    assert first.returncode == 0, out[-3000:]
+    assert "esb up: interrupted; stopping" in out and "restart" not in out and "died" not in out
