@@ -29,6 +29,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot", help="robot name for the status keys (default: the system file's robot)")
     add_connection_arguments(parser, listen=False)
     parser.add_argument(
+        "--keys",
+        metavar="KEYEXPR",
+        default="esb/**",
+        help="the key expression recorded (default: %(default)s, every robot's; `esb up` gives each robot's "
+        "recorder its own robot's, esb/<robot>/**)",
+    )
+    parser.add_argument(
         "--config-json",
         metavar="FILE",
         type=Path,
@@ -123,8 +130,7 @@ def recorder_config(args: argparse.Namespace) -> RecorderConfig:
     return RecorderConfig(
         path=path,
         robot=str(robot.name),
-        # In a fleet each robot's recorder records its own robot's keys (one file per robot); alone, everything.
-        key_expr="esb/**" if len(found.system.robots) == 1 else f"esb/{robot.name}/**",
+        key_expr=args.keys,
         session=session_config(args, found.system.network, lockstep=found.system.run.lockstep),
         config_json={p.stem: _read_json_object(p) for p in args.config_json},
         attachments=list(args.attach),

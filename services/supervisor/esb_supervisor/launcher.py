@@ -113,7 +113,10 @@ def service_commands(opts: UpOptions) -> dict[str, list[str]]:
         commands["router"] = [*py, "esb_supervisor", "router", *section, "--listen", opts.router]
     if opts.log is not None or opts.system.recorder.foxglove:  # --foxglove without a log still records, in logs/
         log = [] if opts.log is None else ["--log", str(opts.log)]
-        commands["recorder"] = [*py, "esb_recorder", *section, "--attach", str(opts.scenario), *log]
+        # Its own robot's keys: in a fleet, or beside another system (--join), one file per robot; with --secure
+        # a subscription wider than its robot's keys would be refused (esb_supervisor.secure).
+        keys = ["--keys", f"esb/{opts.robot}/**"]
+        commands["recorder"] = [*py, "esb_recorder", *section, *keys, "--attach", str(opts.scenario), *log]
     # The 3 ms loops preempt camera, vision, recorder and router (esb_runtime.realtime); the simulator,
     # standing in for the robot, one level above the controller (run.rt_priority, read by each).
     # The robot side (robots[].driver): esb-stack's simulator, or in its place the FR3 driver (esb_franka).

@@ -63,8 +63,9 @@ def key(suffix: str, robot: str | None = None) -> str:
 
 def user_name(service: str, robot: str | None = None) -> str:
     """The user (and credentials folder) of `service` for `robot`: <service>.<robot> in a fleet; the service's
-    own name for one robot (None) and for the supervisor, which is one for all robots."""
-    return service if robot is None or service == "supervisor" else f"{service}.{robot}"
+    own name for one robot (None), for the supervisor, which is one for all robots, and for the router's
+    folder."""
+    return service if robot is None or service in ("supervisor", "router") else f"{service}.{robot}"
 
 
 ALIVE = key("alive/**")
