@@ -91,6 +91,10 @@ def check(folder: Path, endpoint: str, victim: str, attacker: str) -> IsolationR
         with lock:
             into.append(item)
 
+    def serve(query: zenoh.Query) -> None:
+        note(asked, str(query.key_expr))
+        query.reply(query.key_expr, b"served")
+
     with contextlib.ExitStack() as stack:
         observer = stack.enter_context(_client(folder, "supervisor", endpoint))
         own = {s: stack.enter_context(_client(folder, secure.user_name(s, victim), endpoint)) for s in ROBOT_SERVICES}
@@ -102,9 +106,7 @@ def check(folder: Path, endpoint: str, victim: str, attacker: str) -> IsolationR
             ("controller", topics.controller_request_key(victim)),
             ("simulator", topics.simulator_request_key(victim)),
         ):
-            own[service].declare_queryable(
-                key, lambda q: (note(asked, str(q.key_expr)), q.reply(q.key_expr, b"served"))
-            )
+            own[service].declare_queryable(key, serve)
         time.sleep(ROUTE_S)
 
         def rightful_puts() -> None:
