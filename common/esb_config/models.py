@@ -157,6 +157,9 @@ class Robot(Section):
         description="what moves the arm: esb-stack's simulator, or franka: a Franka FR3 (esb_franka, docs/franka.md)",
     )
     host: Name = Field(default="local", description="the host (hosts[].name) its services run on")
+    controller_host: Name | None = Field(
+        default=None, description="the host its controller runs on, when not its own (a controller across a link)"
+    )
     start_pose: list[Annotated[float, Field(allow_inf_nan=False)]] | None = Field(
         default=None, min_length=1, description="start configuration [rad]; None: the arm's own"
     )
@@ -210,10 +213,16 @@ class NetworkSettings(Section):
 
 
 class Host(Section):
-    """A machine services run on."""
+    """A machine services run on. With more than one host, `esb up` (as root) runs each as a network namespace
+    with a router of its own, the routers meshed (esb_supervisor.hosts); hosts[0] is the operator's, whose router
+    `esb up` and the `esb` commands connect to."""
 
     name: Name
-    address: str = Field(default="127.0.0.1", min_length=1, description="how the other hosts reach it")
+    address: str = Field(
+        default="127.0.0.1",
+        min_length=1,
+        description="how the other hosts reach it (network namespaces under esb up: an address of their own)",
+    )
 
 
 class RunSettings(Section):
@@ -254,6 +263,11 @@ class System(Section):
             f"robots[{i}].host: must be one of hosts[].name {hosts}, got {r.host!r}"
             for i, r in enumerate(self.robots)
             if r.host not in hosts
+        ]
+        problems += [
+            f"robots[{i}].controller_host: must be one of hosts[].name {hosts}, got {r.controller_host!r}"
+            for i, r in enumerate(self.robots)
+            if r.controller_host is not None and r.controller_host not in hosts
         ]
         problems += [
             f"robots[{i}].controller.tag_source: 'vision' needs camera.enabled (without a camera: 'simulator', or "

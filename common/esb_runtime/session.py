@@ -63,6 +63,9 @@ class SessionConfig:
     # other side then closed the link (seconds of samples lost on a starved machine), and a queue blocked for
     # Zenoh's 5 s (block/wait_before_close) closes it too.
     lossless: bool = False
+    # The longest wait between attempts to reach a `connect` endpoint again [ms wall time]; None: Zenoh's (4 s).
+    # A host's router gets 1 s (esb_supervisor.router): a link back up is found within a second.
+    retry_max_ms: int | None = None
 
     @classmethod
     def from_network(
@@ -104,6 +107,9 @@ class SessionConfig:
             conf.insert_json5("connect/endpoints", json.dumps(self.connect))
         if self.listen:
             conf.insert_json5("listen/endpoints", json.dumps(self.listen))
+        if self.retry_max_ms is not None:
+            retry = {"period_init_ms": min(250, self.retry_max_ms), "period_max_ms": self.retry_max_ms}
+            conf.insert_json5("connect/retry", json.dumps({**retry, "period_increase_factor": 2.0}))
         conf.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
         conf.insert_json5("transport/link/tx/lease", json.dumps(LOSSLESS_LEASE_MS if self.lossless else self.lease_ms))
         if self.lossless:

@@ -44,6 +44,7 @@ from esb_runtime.modes import MODES
 from esb_runtime.service import ServiceStatusPublisher, Status
 from esb_runtime.session import PARENT_ENV, SessionConfig, open_session, parse_endpoints
 from esb_supervisor import secure, supervision
+from esb_supervisor.hosts import Hosts, require_root
 from esb_supervisor.player import ScenarioPlayer
 
 DRIVERS = ("simulator", "franka")  # robots[].driver (esb_config.models.Robot)
@@ -69,6 +70,7 @@ class UpOptions:
     secure: Path | None = None  # --secure: this run's credentials folder (esb_supervisor.secure); None: open
     index: int = 0  # which of the system's robots this run is (a fleet: one UpOptions per robot)
     join: bool = False  # --join: the router runs already (another `esb up`'s); start none
+    hosts: Hosts | None = None  # several hosts: their network namespaces (esb_supervisor.hosts); None: this one
 
     @property
     def robot_section(self) -> Robot:
@@ -109,8 +111,16 @@ def service_commands(opts: UpOptions) -> dict[str, list[str]]:
     py = [sys.executable, "-m"]
     section = ["--config", str(opts.config), "--robot", opts.robot]
     commands: dict[str, list[str]] = {}
+    if opts.hosts is not None:
+        return _host_commands(opts, py, section)
     if opts.index == 0 and not opts.join:
         commands["router"] = [*py, "esb_supervisor", "router", *section, "--listen", opts.router]
+    return {**commands, **_robot_commands(opts, py, section)}
+
+
+def _robot_commands(opts: UpOptions, py: list[str], section: list[str]) -> dict[str, list[str]]:
+    """The robot's own services' command lines (all but the router), in start order."""
+    commands: dict[str, list[str]] = {}
     if opts.log is not None or opts.system.recorder.foxglove:  # --foxglove without a log still records, in logs/
         log = [] if opts.log is None else ["--log", str(opts.log)]
         # Its own robot's keys: in a fleet, or beside another system (--join), one file per robot; with --secure
@@ -129,6 +139,29 @@ def service_commands(opts: UpOptions) -> dict[str, list[str]]:
     # The scenario's safety section (the robot's hard limits) is the controller's start-up configuration
     # (robots[].scenario): fixed, no request can remove it; the player adds the rest.
     commands["controller"] = [*py, "esb_controller", *section]
+    return commands
+
+
+def _host_commands(opts: UpOptions, py: list[str], section: list[str]) -> dict[str, list[str]]:
+    """service_commands() of a system of several hosts: the first robot's run also starts a router-<host> in each
+    host's namespace, listening on the host's address and connected to every other host's router (a mesh, each
+    end retrying); every service runs in its host's namespace (robots[].host, the controller's
+    robots[].controller_host) as a client of that host's router."""
+    assert opts.hosts is not None
+    port = opts.router.rpartition(":")[2]
+    endpoint = {name: f"tcp/{h.address}:{port}" for name, h in opts.hosts.hosts.items()}
+    commands: dict[str, list[str]] = {}
+    if opts.index == 0 and not opts.join:
+        for name, host in opts.hosts.hosts.items():
+            mesh = [e for n, e in endpoint.items() if n != name]
+            connect = [word for e in mesh for word in ("--connect", e)]
+            router = [*py, "esb_supervisor", "router", *section, "--name", f"router-{name}", "--listen", endpoint[name]]
+            commands[f"router-{name}"] = host.exec([*router, *connect])
+    robot = opts.robot_section
+    for name, command in _robot_commands(opts, py, section).items():
+        on = robot.controller_host or robot.host if name == "controller" else robot.host
+        client = ["--connect", endpoint[on], "--session-mode", "client"]
+        commands[name] = opts.hosts[on].exec([*command, *client])
     return commands
 
 
@@ -448,7 +481,7 @@ def up(opts: UpOptions, sc: scenario.Scenario, others: list[tuple[UpOptions, sce
     runs = [RobotRun(opts, sc), *(RobotRun(o, s) for o, s in others or [])]
     if opts.join:
         check_router_listening(opts.router)
-    else:
+    elif opts.hosts is None:  # the hosts' namespaces are this run's own: nothing else listens there
         check_endpoint_free(opts.router)
     signal.signal(signal.SIGINT, signal.default_int_handler)  # even when started with SIGINT ignored (a script's &)
     env = service_env()
@@ -463,12 +496,12 @@ def up(opts: UpOptions, sc: scenario.Scenario, others: list[tuple[UpOptions, sce
         signal.signal(sig, _raise_interrupt)
     died, gave_up = None, None
     try:
-        router = next((s for s in services if s.name == "router"), None)
-        if router is not None:
+        routers = [s for s in services if s.name == "router" or s.name.startswith("router-")]  # hosts: one each
+        for router in routers:
             router.start(env)
         with _open_supervisor_session(opts, services) as session:
-            if router is not None:
-                _wait_alive(session, opts, services, {"router"})
+            if routers:
+                _wait_alive(session, opts, services, {r.name for r in routers})
             else:
                 _refuse_running_robots(session, runs)
             # The simulator starts last, once the controller holds the scenario's tasks and its whole timeline
@@ -476,7 +509,7 @@ def up(opts: UpOptions, sc: scenario.Scenario, others: list[tuple[UpOptions, sce
             # run is the same from cycle 0 on (the simulator's first state starts the clock).
             for run in runs:
                 for service in run.services:
-                    if service is not router and service.name != "simulator":
+                    if service not in routers and service.name != "simulator":
                         service.start(env)
             for run in runs:
                 _wait_alive(session, run.opts, services, {s.name for s in run.services if s.name != "simulator"})
@@ -844,6 +877,16 @@ def run_up(args: argparse.Namespace) -> int:
         raise CliError(f"--in-process runs one robot; the system has {len(system.robots)}")
     if getattr(args, "join", None) and system.network.secure:
         raise CliError("--join with --secure: the running router has its own credentials; start one secure esb up")
+    hosts = None
+    if len(system.hosts) > 1:
+        if system.network.secure or getattr(args, "join", None) or args.in_process:
+            raise CliError("a system of several hosts runs without --secure, --join and --in-process (not yet)")
+        if not args.dry_run:
+            require_root(system)
+        hosts = Hosts(system)
+        port = system.network.router.rpartition(":")[2]
+        first = hosts[system.hosts[0].name]
+        system = override(system, {"network.router": f"tcp/{first.address}:{port}", "network.mode": "client"})
     with contextlib.ExitStack() as stack:
         folder = (
             None
@@ -853,7 +896,18 @@ def run_up(args: argparse.Namespace) -> int:
         runs = fleet_options(system, folder) if len(system.robots) > 1 else [options(system, folder)]
         if getattr(args, "join", None):
             runs = [dataclasses.replace(o, join=True) for o in runs]
-        return _run(args, runs)
+        if hosts is None:
+            return _run(args, runs)
+        runs = [dataclasses.replace(o, hosts=hosts) for o in runs]
+        if args.dry_run:
+            return _run(args, runs)
+        with hosts:
+            for h in hosts.hosts.values():
+                _say(
+                    f"host {h.name}: network namespace {h.namespace}, address {h.address}, link {h.link} "
+                    f"(`ip -n {h.namespace} link set {h.link} down` cuts it)"
+                )
+            return _run(args, runs)
 
 
 def _run(args: argparse.Namespace, runs: list[UpOptions]) -> int:

@@ -31,6 +31,8 @@ def router_config(listen: list[str] | None, connect: list[str] | None, system: S
     )
     if not config.listen and not config.config_file:
         config.listen = [DEFAULT_LISTEN]
+    if config.connect:  # another host's router: after a link or that router comes back, found within a second
+        config.retry_max_ms = 1000
     return config
 
 
@@ -41,12 +43,13 @@ def _listen_endpoints(conf: zenoh.Config) -> str:
     return ", ".join(endpoints)
 
 
-def run_router(config: SessionConfig, robot: str) -> int:
-    """Route until asked to stop (SIGINT, SIGTERM, a gone `esb up`); CliError when it cannot listen."""
+def run_router(config: SessionConfig, robot: str, name: str = "router") -> int:
+    """Route until asked to stop (SIGINT, SIGTERM, a gone `esb up`); CliError when it cannot listen. `name` is
+    its service name (liveliness token, status): a system of several hosts has a router-<host> on each."""
     started = time.monotonic()
     endpoints = _listen_endpoints(config.to_zenoh())
     try:
-        service = Service("router", robot, config)
+        service = Service(name, robot, config)
     except zenoh.ZError as exc:
         raise CliError(
             f"cannot start the router on {endpoints}: {zenoh_reason(exc)} "

@@ -117,7 +117,7 @@ def _scenario_run(args: argparse.Namespace) -> int:
 def _router(args: argparse.Namespace) -> int:
     system = settings(args.config, args.robot).system
     config = router.router_config(parse_endpoints(args.listen), parse_endpoints(args.connect) or [], system)
-    return router.run_router(config, args.robot)
+    return router.run_router(config, args.robot, args.name)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -132,6 +132,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="append",
         metavar="ENDPOINT",
         help=f"endpoint(s) to listen on (default: the $ESB_ZENOH_CONFIG file's, or {router.DEFAULT_LISTEN})",
+    )
+    p.add_argument(
+        "--name",
+        default="router",
+        help="its service name, in its liveliness token and status (default: %(default)s; esb up names each "
+        "host's router router-<host>)",
     )
 
     launcher.register(
