@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import os
 import signal
 import subprocess
@@ -166,3 +167,39 @@ def test_a_second_esb_up_joins_a_running_network_without_disturbing_it(tmp_path)
     out = "".join(lines) + rest
     assert first.returncode == 0, out[-3000:]
     assert "esb up: interrupted; stopping" in out and "restart" not in out and "died" not in out
+
+
+@pytest.mark.integration
+def test_fleet_status_shows_every_robot(fleet_file, tmp_path):
+    """`esb fleet status --json` of a running fleet (real time, normal scheduling, no cameras): a row per robot
+    with its host, model, mode, stack and cycle figures; the text form a line per robot."""
+    fleet_file.write_text(FLEET + f"network:\n  router: tcp/127.0.0.1:{free_port()}\n")
+    up = subprocess.Popen(
+        [sys.executable, "-m", "esb_supervisor", "up", "-f", str(fleet_file), "--no-camera", "--no-log",
+         "--rt-priority", "0", "--until", "60"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
+    )  # fmt: skip
+    try:
+        assert up.stdout is not None
+        for line in up.stdout:
+            if "esb up: right: alive: controller, simulator" in line:
+                break
+        env = {**os.environ, "ESB_CONFIG": str(fleet_file)}
+        run = lambda *w: subprocess.run(  # noqa: E731
+            [sys.executable, "-m", "esb_supervisor", "fleet", "status", *w],
+            capture_output=True, text=True, timeout=60, env=env,
+        )  # fmt: skip
+        shown = run("--json")
+        text = run()
+    finally:
+        os.killpg(up.pid, signal.SIGINT)
+        up.wait(60)
+    assert shown.returncode == 0, shown.stderr
+    rows = {r["robot"]: r for r in json.loads(shown.stdout)["robots"]}
+    assert set(rows) == {"left", "right"}
+    assert (rows["left"]["model"], rows["right"]["model"]) == ("iiwa7", "ur5")
+    for row in rows.values():
+        assert row["host"] == "local" and row["driver"] == "simulator" and row["mode"] == "velocity"
+        assert {"controller", "simulator"} <= set(row["alive"]) and row["stack"] is not None
+        assert row["simulator"]["cycles"] > 0 and "holds" in row["simulator"]
+    assert text.returncode == 0 and text.stdout.startswith("2 robot(s) on 1 host(s): local"), text.stdout

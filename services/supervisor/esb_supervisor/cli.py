@@ -16,6 +16,7 @@ COMMAND_MODULES = (
     "esb_tools.reproduce.cli",
     "esb_supervisor.system_cli",
     "esb_tools.live_cli",
+    "esb_tools.fleet_status",
     "esb_tools.stack_analyze",
     "esb_tools.task_types",
     "esb_tools.logs.cli",
