@@ -144,17 +144,20 @@ def _robot_commands(opts: UpOptions, py: list[str], section: list[str]) -> dict[
 
 def _host_commands(opts: UpOptions, py: list[str], section: list[str]) -> dict[str, list[str]]:
     """service_commands() of a system of several hosts: the first robot's run also starts a router-<host> in each
-    host's namespace, listening on the host's address and connected to every other host's router (a mesh, each
-    end retrying); every service runs in its host's namespace (robots[].host, the controller's
+    host's namespace, listening on the host's address, each connected to the operator host's router (hosts[0],
+    retrying); every service runs in its host's namespace (robots[].host, the controller's
     robots[].controller_host) as a client of that host's router."""
     assert opts.hosts is not None
     port = opts.router.rpartition(":")[2]
     endpoint = {name: f"tcp/{h.address}:{port}" for name, h in opts.hosts.hosts.items()}
     commands: dict[str, list[str]] = {}
     if opts.index == 0 and not opts.join:
+        hub = next(iter(endpoint))  # hosts[0], the operator's
         for name, host in opts.hosts.hosts.items():
-            mesh = [e for n, e in endpoint.items() if n != name]
-            connect = [word for e in mesh for word in ("--connect", e)]
+            # A star: every other host's router connects to the operator host's (retrying when it is gone). A full
+            # mesh of three did not always carry a robot's data again after a host's link came back (the routers
+            # reconnected, the controller's subscriptions were not routed again: 2 of 5 partition runs).
+            connect = [] if name == hub else ["--connect", endpoint[hub]]
             router = [*py, "esb_supervisor", "router", *section, "--name", f"router-{name}", "--listen", endpoint[name]]
             commands[f"router-{name}"] = host.exec([*router, *connect])
     robot = opts.robot_section

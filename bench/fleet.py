@@ -1,0 +1,335 @@
+"""A fleet on one machine: two robots of different arms on three hosts (network namespaces, as root), their
+isolation, a partition, a router's restart, distance through a user-space relay, and how the cost adds up
+from 1 to 4 robots. Writes results/fleet.json.
+
+    sudo .venv/bin/python bench/fleet.py [--quick]
+
+Every robot runs with --no-camera (the tag's true pose from the simulator): one robot with its camera takes
+about 1.3 cores of this 2-core machine. Figures taken while other work runs on the machine are loaded figures.
+
+- robots / partition / router_restart: one real-time run of `esb up` on hosts ops, cell, brain: the left robot
+  (iiwa7) on cell with its controller on brain, the right robot (panda) wholly on cell. After a settling time
+  brain's link goes down for PARTITION_S, then up; later the router on brain is killed (esb up restarts it).
+  hold_ms: from the link going down to the left robot's first holding state; recovery_s: from the link up to
+  its first state running again; other_robots_holds: the right robot's holds from the cut to the recovery.
+- isolation: esb_supervisor.isolation, the right robot's credentials trying every key of the left robot.
+- relay: the round trip of a Zenoh put answered by an echo, each crossing a TCP relay that delays every chunk
+  by added_ms in each direction (this kernel has no tc netem). holds: not measured through the full system yet.
+- scaling: 1..4 robots (iiwa7, panda, ur5, xarm7) on one host, lockstep and real time: missed deadlines (of
+  all robots' states) and the CPU time of esb up and its services over the wall time [% of one core].
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import resource
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests"))
+
+import zenoh  # noqa: E402
+from fleet_support import Up, link, robot_holds  # noqa: E402
+
+from esb_supervisor import isolation, secure  # noqa: E402
+from esb_tools.logs.read import LogFile  # noqa: E402
+
+PARTITION_S = 1.5
+MODELS = ("iiwa7", "panda", "ur5", "xarm7")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+HOSTS = """\
+hosts:
+  - name: ops
+  - name: cell
+  - name: brain
+robots:
+  - name: left
+    model: iiwa7
+    host: cell
+    controller_host: brain
+  - name: right
+    model: panda
+    host: cell
+network:
+  router: tcp/127.0.0.1:{port}
+"""
+
+
+def _states(log: Path, robot: str) -> list[tuple[int, bool]]:
+    with LogFile(log) as f:
+        return [(m.log_time, bool(m.decoded.holding)) for m in f.messages([f"esb/{robot}/joint_state"]) if m.decoded]
+
+
+def _children(pid: int) -> list[int]:
+    """Every descendant of `pid` (from /proc)."""
+    parents: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            parents.setdefault(ppid, []).append(int(entry.name))
+    out, todo = [], [pid]
+    while todo:
+        for child in parents.get(todo.pop(), []):
+            out.append(child)
+            todo.append(child)
+    return out
+
+
+def _router_pid(up_pid: int, name: str) -> int | None:
+    for pid in _children(up_pid):
+        try:
+            cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if name.encode() in cmdline and b"router" in cmdline:
+            return pid
+    return None
+
+
+def hosts_run(folder: Path, settle_s: float, until: float) -> dict:
+    """The real-time run on three hosts with a partition and a router restart (module docstring)."""
+    system = folder / "hosts.yaml"
+    system.write_text(HOSTS.format(port=free_port()))
+    log = folder / "run.mcap"
+    up = Up("-f", str(system), "--no-camera", "--until", str(until), "--log", str(log), cwd=folder)
+    try:
+        brain = up.wait_for(r"host brain: network namespace (\S+), address \S+, link (\S+)", 30)
+        up.wait_for(r"right: alive: controller, recorder, simulator", 240)
+        time.sleep(settle_s)
+        down = link(brain.group(1), brain.group(2), up=False)
+        time.sleep(PARTITION_S)
+        back = link(brain.group(1), brain.group(2), up=True)
+        time.sleep(6.0)
+        pid = _router_pid(up.proc.pid, "router-brain")
+        killed = time.time_ns()
+        if pid is not None:
+            os.kill(pid, signal.SIGKILL)
+        code = up.wait(until + 300)
+    finally:
+        up.stop()
+    left_states, right = _states(folder / "run.left.mcap", "left"), robot_holds(folder / "run.right.mcap")
+    first_hold = next((t for t, h in left_states if t >= down and h), None)
+    resumed = next((t for t, h in left_states if t >= back and not h), None)
+    after_kill = next((t for t, h in left_states if t >= killed + 2e9 and not h), None)
+    recovery_end = resumed or back
+    robots = []
+    for name, model, host in (("left", "iiwa7", "cell"), ("right", "panda", "cell")):
+        h = robot_holds(folder / f"run.{name}.mcap")
+        robots.append(
+            {
+                "name": name,
+                "model": model,
+                "host": host,
+                "controller_host": "brain" if name == "left" else host,
+                "missed_deadlines_percent": h.missed_deadlines_percent,
+                "holds": len(h.holds),
+                "round_trip_p50_us": h.round_trip_p50_us,
+                "round_trip_p99_us": h.round_trip_p99_us,
+            }
+        )
+    return {
+        "exit_code": code,
+        "hosts": ["ops", "cell", "brain"],
+        "robots": robots,
+        "partition": {
+            "robot": "left",
+            "link_down_s": PARTITION_S,
+            "hold_ms": None if first_hold is None else round((first_hold - down) / 1e6, 1),
+            "other_robots_holds": sum(1 for s, _ in right.holds if down <= s <= recovery_end),
+            "other_robots_longest_hold_ms": max(
+                (round(d * 1e3, 1) for s, d in right.holds if down <= s <= recovery_end and d is not None), default=0
+            ),
+            "recovered": resumed is not None,
+            "recovery_s": None if resumed is None else round((resumed - back) / 1e9, 3),
+        },
+        "router_restart": {"router": "router-brain", "killed": pid is not None, "recovered": after_kill is not None},
+    }
+
+
+def isolation_check(folder: Path) -> dict:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    secure.generate(folder, listen=endpoint, config_dir=None, robots=("left", "right"))
+    with zenoh.open(isolation.router_config(folder, endpoint)):
+        result = isolation.check(folder, endpoint, victim="left", attacker="right")
+    return {
+        **result.as_json(),
+        "rightful_attempts": result.rightful_attempts,
+        "rightful_obeyed": result.rightful_obeyed,
+    }
+
+
+class Relay:
+    """A TCP relay on 127.0.0.1 that forwards to `target`, every chunk delayed by `delay_s` in each direction."""
+
+    def __init__(self, target: tuple[str, int], delay_s: float) -> None:
+        self.target, self.delay_s, self.port = target, delay_s, free_port()
+        self.loop = asyncio.new_event_loop()
+        threading.Thread(target=self.loop.run_forever, daemon=True).start()
+        asyncio.run_coroutine_threadsafe(self._serve(), self.loop).result(5)
+
+    async def _serve(self) -> None:
+        self.server = await asyncio.start_server(self._client, "127.0.0.1", self.port)
+
+    async def _client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        up_reader, up_writer = await asyncio.open_connection(*self.target)
+        await asyncio.gather(self._pipe(reader, up_writer), self._pipe(up_reader, writer))
+
+    async def _pipe(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        queue: asyncio.Queue = asyncio.Queue()
+
+        async def send() -> None:
+            while (item := await queue.get()) is not None:
+                due, data = item
+                await asyncio.sleep(max(0.0, due - time.monotonic()))
+                writer.write(data)
+                await writer.drain()
+            writer.close()
+
+        sender = asyncio.create_task(send())
+        while data := await reader.read(65536):
+            queue.put_nowait((time.monotonic() + self.delay_s, data))
+        queue.put_nowait(None)
+        await sender
+
+    def close(self) -> None:
+        self.loop.call_soon_threadsafe(self.server.close)
+
+
+def relay_round_trips(added_ms: float, n: int = 200) -> dict:
+    """Round trips [us] of a put on ping answered on pong by an echo session, both clients of a router, the
+    pinger's connection through a Relay adding added_ms each way."""
+    port = free_port()
+    router_conf = zenoh.Config()
+    router_conf.insert_json5("mode", '"router"')
+    router_conf.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+    router_conf.insert_json5("scouting/multicast/enabled", "false")
+
+    def client(endpoint: str) -> zenoh.Session:
+        conf = zenoh.Config()
+        conf.insert_json5("mode", '"client"')
+        conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        return zenoh.open(conf)
+
+    relay = Relay(("127.0.0.1", port), added_ms / 1e3)
+    got = threading.Event()
+    with zenoh.open(router_conf), client(f"tcp/127.0.0.1:{port}") as echo:
+        echo.declare_subscriber("bench/ping", lambda s: echo.put("bench/pong", s.payload.to_bytes()))
+        with client(f"tcp/127.0.0.1:{relay.port}") as pinger:
+            pinger.declare_subscriber("bench/pong", lambda _s: got.set())
+            time.sleep(1.0 + 4 * added_ms / 1e3)
+            trips = []
+            for i in range(n):
+                got.clear()
+                start = time.perf_counter_ns()
+                pinger.put("bench/ping", str(i))
+                if got.wait(2.0):
+                    trips.append((time.perf_counter_ns() - start) / 1e3)
+                time.sleep(0.003)
+    relay.close()
+    return {
+        "added_ms": added_ms,
+        "round_trip_p50_us": round(statistics.median(trips), 1) if trips else None,
+        "round_trip_p99_us": round(sorted(trips)[int(0.99 * (len(trips) - 1))], 1) if trips else None,
+        "answered": len(trips),
+        "sent": n,
+        "holds": None,  # not measured through the full system yet (module docstring)
+        # One 3 ms cycle cannot wait for a round trip above it: a controller this far away holds the robot.
+        "fits_3ms_cycle": bool(trips) and statistics.median(trips) < 3000,
+    }
+
+
+def scaling_run(folder: Path, robots: int, lockstep: bool, until: float) -> dict:
+    system = folder / f"scale{robots}{'L' if lockstep else 'R'}.yaml"
+    lines = ["robots:"] + [f"  - name: r{i}\n    model: {MODELS[i]}" for i in range(robots)]
+    lines.append(f"network:\n  router: tcp/127.0.0.1:{free_port()}")
+    system.write_text("\n".join(lines) + "\n")
+    log = folder / f"scale{robots}{'L' if lockstep else 'R'}.mcap"
+    mode = ["--lockstep"] if lockstep else []
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    start = time.monotonic()
+    result = subprocess.run(
+        [sys.executable, "-m", "esb_supervisor", "up", "-f", str(system), "--no-camera", "--until", str(until),
+         "--log", str(log), *mode],
+        capture_output=True, text=True, cwd=folder, timeout=900,
+    )  # fmt: skip
+    wall = time.monotonic() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    missed, states = 0.0, 0
+    for i in range(robots):
+        path = log.with_name(f"{log.stem}.r{i}.mcap")
+        if path.exists():
+            h = robot_holds(path)
+            missed += h.missed_deadlines_percent * h.states / 100
+            states += h.states
+    return {
+        "robots": robots,
+        "lockstep": lockstep,
+        "exit_code": result.returncode,
+        "missed_deadlines_percent": round(100 * missed / states, 3) if states else None,
+        "cpu_percent": round(100 * cpu / wall, 1),
+        "wall_s": round(wall, 1),
+    }
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="shorter runs (fewer figures)")
+    parser.add_argument("--out", type=Path, default=ROOT / "results" / "fleet.json")
+    parser.add_argument("--skip", action="append", default=[], help="hosts, isolation, relay or scaling")
+    args = parser.parse_args()
+    out: dict = {"camera": False, "note": "every robot --no-camera (the tag's true pose); figures under load"}
+    with tempfile.TemporaryDirectory(prefix="esb-fleet-") as tmp:
+        folder = Path(tmp)
+        if "isolation" not in args.skip:
+            (folder / "iso").mkdir()
+            out["isolation"] = isolation_check(folder / "iso")
+            print("isolation", out["isolation"], flush=True)
+        if "hosts" not in args.skip:
+            if os.geteuid() != 0:
+                print("hosts: skipped (network namespaces need root)", file=sys.stderr)
+            else:
+                (folder / "hosts").mkdir()
+                run = hosts_run(folder / "hosts", settle_s=3.0, until=16.0 if args.quick else 30.0)
+                out.update(run)
+                print("hosts", json.dumps(run), flush=True)
+        if "relay" not in args.skip:
+            out["relay"] = [relay_round_trips(ms, n=100 if args.quick else 300) for ms in (0, 1, 5, 20)]
+            print("relay", out["relay"], flush=True)
+        if "scaling" not in args.skip:
+            out["scaling"] = []
+            for lockstep in (True, False):
+                for n in range(1, 5):
+                    row = scaling_run(folder, n, lockstep, until=2.0 if args.quick else 5.0)
+                    out["scaling"].append(row)
+                    print("scaling", row, flush=True)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(out, indent=2) + "\n")
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
