@@ -16,13 +16,15 @@ about 1.3 cores of this 2-core machine. Figures taken while other work runs on t
 - relay: the round trip of a Zenoh put answered by an echo, each crossing a TCP relay that delays every chunk
   by added_ms in each direction (this kernel has no tc netem). holds: not measured through the full system yet.
 - scaling: 1..4 robots (iiwa7, panda, ur5, xarm7) on one host, lockstep and real time: missed deadlines (of
-  all robots' states) and the CPU time of esb up and its services over the wall time [% of one core].
+  all robots' states; real time only) and the CPU time of esb up and its services over the wall time [% of one
+  core]; wall_s is the whole `esb up`, start-up included.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 import os
 import resource
@@ -78,6 +80,11 @@ def _states(log: Path, robot: str) -> list[tuple[int, bool]]:
         return [(m.log_time, bool(m.decoded.holding)) for m in f.messages([f"esb/{robot}/joint_state"]) if m.decoded]
 
 
+def _held_since(states: list[tuple[int, bool]], since: int, until: int) -> bool:
+    """Whether the robot held at some state in [since, until): a state running after it is a recovery."""
+    return any(h for t, h in states if since <= t < until)
+
+
 def _children(pid: int) -> list[int]:
     """Every descendant of `pid` (from /proc)."""
     parents: dict[int, list[int]] = {}
@@ -120,18 +127,24 @@ def hosts_run(folder: Path, settle_s: float, until: float) -> dict:
         down = link(brain.group(1), brain.group(2), up=False)
         time.sleep(PARTITION_S)
         back = link(brain.group(1), brain.group(2), up=True)
-        time.sleep(6.0)
+        time.sleep(4.0)
         pid = _router_pid(up.proc.pid, "router-brain")
         killed = time.time_ns()
         if pid is not None:
             os.kill(pid, signal.SIGKILL)
+        back_match = None
+        with contextlib.suppress(AssertionError):  # not back within a minute: recorded as None
+            back_match = up.wait_for(r"router-brain is back, ([0-9.]+) s after it died", 60)
         code = up.wait(until + 300)
     finally:
         up.stop()
     left_states, right = _states(folder / "run.left.mcap", "left"), robot_holds(folder / "run.right.mcap")
     first_hold = next((t for t, h in left_states if t >= down and h), None)
     resumed = next((t for t, h in left_states if t >= back and not h), None)
-    after_kill = next((t for t, h in left_states if t >= killed + 2e9 and not h), None)
+    # Recovered: the left robot (its controller a client of router-brain) runs again once the router is back.
+    after_kill = next(
+        (t for t, h in left_states if t >= killed and not h and _held_since(left_states, killed, t)), None
+    )
     recovery_end = resumed or back
     robots = []
     for name, model, host in (("left", "iiwa7", "cell"), ("right", "panda", "cell")):
@@ -163,7 +176,13 @@ def hosts_run(folder: Path, settle_s: float, until: float) -> dict:
             "recovered": resumed is not None,
             "recovery_s": None if resumed is None else round((resumed - back) / 1e9, 3),
         },
-        "router_restart": {"router": "router-brain", "killed": pid is not None, "recovered": after_kill is not None},
+        "router_restart": {
+            "router": "router-brain",
+            "killed": pid is not None,
+            "back_after_s": None if back_match is None else float(back_match.group(1)),
+            "recovered": after_kill is not None,
+            "recovery_s": None if after_kill is None else round((after_kill - killed) / 1e9, 3),
+        },
     }
 
 
@@ -279,7 +298,7 @@ def scaling_run(folder: Path, robots: int, lockstep: bool, until: float) -> dict
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     missed, states = 0.0, 0
     for i in range(robots):
-        path = log.with_name(f"{log.stem}.r{i}.mcap")
+        path = log if robots == 1 else log.with_name(f"{log.stem}.r{i}.mcap")  # one robot: the file itself
         if path.exists():
             h = robot_holds(path)
             missed += h.missed_deadlines_percent * h.states / 100
@@ -288,7 +307,8 @@ def scaling_run(folder: Path, robots: int, lockstep: bool, until: float) -> dict
         "robots": robots,
         "lockstep": lockstep,
         "exit_code": result.returncode,
-        "missed_deadlines_percent": round(100 * missed / states, 3) if states else None,
+        # Lockstep is not paced by the wall clock: no deadline to miss (its figure is the wall time).
+        "missed_deadlines_percent": round(100 * missed / states, 3) if states and not lockstep else None,
         "cpu_percent": round(100 * cpu / wall, 1),
         "wall_s": round(wall, 1),
     }
@@ -300,7 +320,9 @@ def main() -> int:
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "fleet.json")
     parser.add_argument("--skip", action="append", default=[], help="hosts, isolation, relay or scaling")
     args = parser.parse_args()
-    out: dict = {"camera": False, "note": "every robot --no-camera (the tag's true pose); figures under load"}
+    # --skip keeps the skipped parts' figures of an earlier run (the file's).
+    out: dict = json.loads(args.out.read_text()) if args.out.exists() and args.skip else {}
+    out.update({"camera": False, "note": "every robot --no-camera (the tag's true pose); figures under load"})
     with tempfile.TemporaryDirectory(prefix="esb-fleet-") as tmp:
         folder = Path(tmp)
         if "isolation" not in args.skip:
@@ -312,7 +334,7 @@ def main() -> int:
                 print("hosts: skipped (network namespaces need root)", file=sys.stderr)
             else:
                 (folder / "hosts").mkdir()
-                run = hosts_run(folder / "hosts", settle_s=3.0, until=16.0 if args.quick else 30.0)
+                run = hosts_run(folder / "hosts", settle_s=3.0, until=30.0)
                 out.update(run)
                 print("hosts", json.dumps(run), flush=True)
         if "relay" not in args.skip:

@@ -203,3 +203,57 @@ def test_fleet_status_shows_every_robot(fleet_file, tmp_path):
         assert {"controller", "simulator"} <= set(row["alive"]) and row["stack"] is not None
         assert row["simulator"]["cycles"] > 0 and "holds" in row["simulator"]
     assert text.returncode == 0 and text.stdout.startswith("2 robot(s) on 1 host(s): local"), text.stdout
+
+
+HOSTS = """\
+hosts:
+  - name: ops
+  - name: cell
+  - name: brain
+robots:
+  - name: left
+    model: iiwa7
+    host: cell
+    controller_host: brain
+  - name: right
+    model: panda
+    host: cell
+"""
+
+
+def test_hosts_need_root_said_in_one_line(tmp_path, monkeypatch):
+    path = tmp_path / "hosts.yaml"
+    path.write_text(HOSTS)
+    monkeypatch.setattr(os, "geteuid", lambda: 1000)
+    with pytest.raises(CliError) as error:
+        launcher.run_up(_args("-f", str(path), "--no-camera"))
+    assert str(error.value) == (
+        "the system has 3 hosts (ops, cell, brain): esb up runs each as a network namespace, which needs root "
+        "(run it as root, or put every robot on one host)"
+    )
+
+
+def test_each_service_runs_on_its_robots_host_as_a_client_of_its_router(tmp_path):
+    path = tmp_path / "hosts.yaml"
+    path.write_text(HOSTS)
+    from esb_supervisor.hosts import Hosts
+
+    system = launcher.system_of(_args("-f", str(path), "--no-camera"))
+    hosts = Hosts(system, tag=1234)  # not created: names and addresses only
+    runs = [dataclasses.replace(o, hosts=hosts) for o in launcher.fleet_options(system)]
+    left, right = (launcher.service_commands(r) for r in runs)
+    assert list(left)[:3] == ["router-ops", "router-cell", "router-brain"] and "router-ops" not in right
+    ops, cell, brain = (hosts[n] for n in ("ops", "cell", "brain"))
+    assert left["router-ops"][:4] == ["ip", "netns", "exec", ops.namespace] and "--connect" not in left["router-ops"]
+    assert left["router-brain"][-2:] == ["--connect", f"tcp/{ops.address}:7447"]  # a star on the operator's host
+    assert left["controller"][3] == brain.namespace and left["simulator"][3] == cell.namespace
+    assert left["controller"][-4:] == ["--connect", f"tcp/{brain.address}:7447", "--session-mode", "client"]
+    assert right["controller"][3] == cell.namespace
+    assert len({h.address for h in hosts.hosts.values()}) == 3
+
+
+def test_a_controller_host_must_be_a_host(tmp_path):
+    path = tmp_path / "hosts.yaml"
+    path.write_text(HOSTS.replace("controller_host: brain", "controller_host: moon"))
+    with pytest.raises(CliError, match=r"robots\[0\]\.controller_host: must be one of hosts\[\]\.name"):
+        launcher.system_of(_args("-f", str(path)))

@@ -17,6 +17,11 @@ subjects are those user names. Each key has one writer:
     supervisor   status/supervisor                                   -                    controller/request,
                                                                                           simulator/request
 
+Whose keys: the Docker deployment's rules (generate() without robots) grant each service its rights on every
+robot's keys, esb/*/...; `esb up --secure` passes the system's robots, and then every service but the supervisor
+has its rights on its own robot's keys only, esb/<robot>/..., with a user of its own per (service, robot) in a
+fleet (user_name: controller.left); the supervisor is one user for all robots (docs/fleet.md).
+
 Liveliness tokens: each service only its own (alive/<service>; the simulator's camera process, which
 runs with the simulator's credentials, alive/camera too). Subscriptions: each service what it reads
 (GRANTS); the recorder and the supervisor (`esb topic echo`, `esb status`) everything under esb/**.
