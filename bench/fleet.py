@@ -323,6 +323,7 @@ def main() -> int:
     # --skip keeps the skipped parts' figures of an earlier run (the file's).
     out: dict = json.loads(args.out.read_text()) if args.out.exists() and args.skip else {}
     out.update({"camera": False, "note": "every robot --no-camera (the tag's true pose); figures under load"})
+    out["load_average_1min_at_start"] = round(os.getloadavg()[0], 1)  # of this 2-core machine, other work included
     with tempfile.TemporaryDirectory(prefix="esb-fleet-") as tmp:
         folder = Path(tmp)
         if "isolation" not in args.skip:
@@ -345,6 +346,7 @@ def main() -> int:
             for lockstep in (True, False):
                 for n in range(1, 5):
                     row = scaling_run(folder, n, lockstep, until=2.0 if args.quick else 5.0)
+                    row["load_average_1min"] = round(os.getloadavg()[0], 1)
                     out["scaling"].append(row)
                     print("scaling", row, flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
