@@ -42,7 +42,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 
 import zenoh  # noqa: E402
-from fleet_support import Up, link, robot_holds  # noqa: E402
+from fleet_support import Up, link, robot_holds  # type: ignore[import-not-found]  # noqa: E402  (tests/, above)
 
 from esb_supervisor import isolation, secure  # noqa: E402
 from esb_tools.logs.read import LogFile  # noqa: E402
