@@ -44,6 +44,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 import zenoh  # noqa: E402
 from fleet_support import Up, link, robot_holds  # type: ignore[import-not-found]  # noqa: E402  (tests/, above)
 
+from esb_runtime.commands import CliError  # noqa: E402
 from esb_supervisor import isolation, secure  # noqa: E402
 from esb_tools.logs.read import LogFile  # noqa: E402
 
@@ -296,11 +297,15 @@ def scaling_run(folder: Path, robots: int, lockstep: bool, until: float) -> dict
     wall = time.monotonic() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    missed, states = 0.0, 0
+    missed, states, unreadable = 0.0, 0, 0
     for i in range(robots):
         path = log if robots == 1 else log.with_name(f"{log.stem}.r{i}.mcap")  # one robot: the file itself
         if path.exists():
-            h = robot_holds(path)
+            try:
+                h = robot_holds(path)
+            except CliError:  # a recorder that did not finish its file (esb up gave up on a service)
+                unreadable += 1
+                continue
             missed += h.missed_deadlines_percent * h.states / 100
             states += h.states
     return {
@@ -311,6 +316,8 @@ def scaling_run(folder: Path, robots: int, lockstep: bool, until: float) -> dict
         "missed_deadlines_percent": round(100 * missed / states, 3) if states and not lockstep else None,
         "cpu_percent": round(100 * cpu / wall, 1),
         "wall_s": round(wall, 1),
+        "unreadable_logs": unreadable,
+        "error": result.stderr.strip().splitlines()[-1] if result.returncode and result.stderr.strip() else None,
     }
 
 
