@@ -214,8 +214,8 @@ class NetworkSettings(Section):
 
 class Host(Section):
     """A machine services run on. With more than one host, `esb up` (as root) runs each as a network namespace
-    with a router of its own, the routers meshed (esb_supervisor.hosts); hosts[0] is the operator's, whose router
-    `esb up` and the `esb` commands connect to."""
+    with a router of its own, each connected to hosts[0]'s (esb_supervisor.hosts); hosts[0] is the operator's,
+    whose router `esb up` and the `esb` commands connect to."""
 
     name: Name
     address: str = Field(
