@@ -7,7 +7,7 @@ import importlib
 import os
 import sys
 
-from esb_runtime.commands import CliError
+from esb_runtime.commands import CliError, choose_robot
 
 # module -> provides register(subparsers); each sets args.func(args) -> int exit code.
 # The supervisor's (launching and operating a system) and the tools' (logs, reproduce, analysis, topics):
@@ -17,6 +17,7 @@ COMMAND_MODULES = (
     "esb_supervisor.system_cli",
     "esb_supervisor.obstacle_cli",
     "esb_tools.live_cli",
+    "esb_tools.fleet_status",
     "esb_tools.stack_analyze_cli",
     "esb_tools.task_types",
     "esb_tools.logs.cli",
@@ -77,6 +78,7 @@ def _run(argv: list[str] | None) -> int:
         parser.print_help()
         return 2
     try:
+        choose_robot(args)
         return int(args.func(args) or 0)
     except CliError as exc:
         print(f"esb: error: {exc}", file=sys.stderr)
