@@ -52,6 +52,7 @@ def test_each_detection_is_applied_delay_cycles_after_its_frame_however_early_or
         assert _run(tags, arrivals, 20) == {8: [5], 13: [10], 18: [15]}
 
 
+@pytest.mark.realtime
 def test_a_missing_detection_is_given_up_after_the_timeout_and_not_waited_for_again_until_one_arrives():
     tags = LockstepTags(DELAY, timeout_s=0.05, camera_every=EVERY)
     start = time.perf_counter()

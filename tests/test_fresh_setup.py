@@ -128,8 +128,8 @@ def _set_up(image: str, tar: Path, suite: str, python: str) -> None:
         assert _as_user(name, "command -v esb", 60).strip() == "/home/esb/.local/bin/esb"
         assert "usage" in _as_user(name, "esb --help", 120).lower()
         _as_user(name, "cd esb-stack && esb up --lockstep --no-camera --until 3 --no-log", 600)
-        tests = _as_user(name, f"cd esb-stack && .venv/bin/python -m pytest -q -p no:cacheprovider {FAST_TESTS}", 900)
-        assert " passed" in tests, tests  # and run() checked pytest's exit code
+        tests = _as_user(name, f"cd esb-stack && bash scripts/test.sh -p no:cacheprovider {FAST_TESTS}", 900)
+        assert " passed" in tests, tests  # and run() checked the script's exit status
         venv_python = _as_user(name, "esb-stack/.venv/bin/python -c 'import sys; print(sys.base_prefix)'", 60)
         assert venv_python.strip() == "/usr", f"the venv must be made from the container's own Python: {venv_python}"
     finally:

@@ -45,6 +45,7 @@ def router():
         yield session, SessionConfig(connect=[f"tcp/127.0.0.1:{port}"])
 
 
+@pytest.mark.realtime
 def test_status_reports_carry_key_fields_attachment_and_increasing_seq(router):
     observer, config = router
     received = observer.declare_subscriber(topics.service_status_key("probe", ROBOT), zenoh.handlers.FifoChannel(64))

@@ -2,6 +2,8 @@
 
 import time
 
+import pytest
+
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.pacing import LockstepPacer, RealtimePacer
 
@@ -26,6 +28,7 @@ class Controller:
         return None
 
 
+@pytest.mark.realtime
 def test_realtime_runs_on_the_period_with_the_newest_command():
     pacer = RealtimePacer(PERIOD)
     ctl = Controller(answer_after_s=0.0, state_seq=7)
@@ -37,6 +40,7 @@ def test_realtime_runs_on_the_period_with_the_newest_command():
     assert wake.command is None and not wake.missed  # nothing new: the watchdog decides what that means
 
 
+@pytest.mark.realtime
 def test_realtime_a_late_cycle_is_a_miss_and_the_schedule_restarts():
     pacer = RealtimePacer(PERIOD)
     time.sleep(2.5 * PERIOD)
@@ -45,6 +49,7 @@ def test_realtime_a_late_cycle_is_a_miss_and_the_schedule_restarts():
     assert not pacer.wait(Controller(None, 2).poll, 2).missed
 
 
+@pytest.mark.realtime
 def test_lockstep_runs_as_soon_as_the_answer_comes_or_misses_after_the_timeout():
     pacer = LockstepPacer(timeout_s=0.05)
     ctl = Controller(answer_after_s=0.002, state_seq=5)

@@ -149,6 +149,7 @@ def test_topic_echo_times_out_with_a_clear_error(capsys, endpoint):
     assert code == 2 and "no message on esb/iiwa/vision/tag within 0.5 s" in err
 
 
+@pytest.mark.realtime
 def test_topic_hz_measures_the_rate(capsys, endpoint):
     with StatePublisher(endpoint):
         time.sleep(0.3)
