@@ -93,4 +93,4 @@ if [ "$link" = 1 ]; then
         *) say "$bindir is not on PATH in this shell yet: open a new login shell (or run: export PATH=\"$bindir:\$PATH\")" ;;
     esac
 fi
-say "done. Try: esb --help; esb up; tests: .venv/bin/python -m pytest -q"
+say "done. Try: esb --help; esb up; tests: bash scripts/test.sh"
