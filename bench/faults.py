@@ -2,7 +2,7 @@
 
     python bench/faults.py [--out results/faults.json] [--short]
 
---short is the CI run (tests/test_e2e_faults.py, about a minute): the lockstep sections and the real-time
+--short is the CI run (tests/test_fault_bench.py, about a minute): the lockstep sections and the real-time
 malformed and forged-command sections, with fewer faults, no kills and no --secure run, checked against their
 targets; the exit status is 1 when one is missed.
 
