@@ -17,14 +17,17 @@ if [[ ! -x $py ]]; then
     exit 2
 fi
 docker_log=$(mktemp)
-trap 'rm -f "$docker_log"' EXIT
+# The docker run's temporary folders and no cache of its own, apart from the unit run's: neither run then cleans
+# up or rewrites what the other is using.
+docker_tmp=$(mktemp -d)
+trap 'rm -rf "$docker_log" "$docker_tmp"' EXIT
 
 passed() {  # pytest's exit status 5 is "no test selected": nothing failed
     [[ $1 -eq 0 || $1 -eq 5 ]]
 }
 
 echo "scripts/test.sh: the docker tests (in the background) and the unit tests"
-$py -m pytest -q -m "docker" "$@" >"$docker_log" 2>&1 &
+PYTEST_DEBUG_TEMPROOT=$docker_tmp $py -m pytest -q -p no:cacheprovider -m "docker" "$@" >"$docker_log" 2>&1 &
 docker_pid=$!
 $py -m pytest -q -m "not docker and not integration and not realtime" "$@"
 unit=$?
