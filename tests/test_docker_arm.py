@@ -23,6 +23,7 @@ def test_esb_model_runs_the_ur5_with_its_own_scenario_keys_and_log(tmp_path):
     build_image()
     arm = load_arm("ur5")
     stack = Stack(tmp_path, {"robots": [{"model": "ur5"}], "run": {"lockstep": True, "rt_priority": 50}})
+    recorder = ""  # its output, for a second log file's reason (CI 2026-12-22: a recorder restarted after 16 s)
     try:
         stack.compose("up", "-d", timeout=300)
         stack.wait_healthy()
@@ -32,9 +33,10 @@ def test_esb_model_runs_the_ur5_with_its_own_scenario_keys_and_log(tmp_path):
         assert "robot ur5, model ur5 (6 joints)" in stack.compose("logs", "controller")
         assert "robot ur5, model ur5 (6 joints" in stack.compose("logs", "simulator")
     finally:
+        recorder = stack.compose("logs", "recorder", check=False)
         stack.down()
     logs = sorted(stack.logs.glob("*.mcap"))
-    assert len(logs) == 1, logs
+    assert len(logs) == 1, (logs, recorder[-4000:])
     with LogFile(logs[0]) as log:  # raises unless the MCAP file is complete
         recorded = {c.topic for c in log.channels}
     info = subprocess.run(
