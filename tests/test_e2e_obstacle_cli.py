@@ -19,7 +19,7 @@ from esb_runtime import client, topics
 from esb_runtime.session import SessionConfig, open_session
 
 D_MIN = 0.03  # [m]
-UNTIL = 9.0  # [s] of simulation
+UNTIL = 20.0  # [s] of simulation: lockstep runs ahead of the CLI commands (2 to 3x real time without a camera)
 SPEED = 0.05  # [m/s] of the ball towards the hand
 SCENARIO = """
 name: hold
@@ -28,7 +28,7 @@ tasks:
   - {name: hold, type: position, frame: ee, target: [0.574, 0.0, 0.737], k: 20.0, gain: 2.0}
 timeline:
   - {time: 0, stack: hold}
-until: 9
+until: 20
 """
 
 
@@ -68,7 +68,8 @@ def test_an_obstacle_added_and_moved_at_run_time_is_kept_away_and_recorded(tmp_p
             spec = {"name": "clear", "type": "distance", "obstacle": "ball", "d_min": D_MIN}
             client.command(session, key, "task.add", json.dumps(spec))
             now = client.command(session, key, "status")["sim_time"]
-            assert now < UNTIL - 5.0, f"the run is at {now} s already: too little of it left to sweep the ball"
+            # the sweep reaches the hand 5 s after `now`: 7 s leave room for the commands on a loaded machine
+            assert now < UNTIL - 7.0, f"the run is at {now} s already: too little of it left to sweep the ball"
             # from where it is now, towards the hand and past it: p(t) = start + v t, continuous at `now`
             start = [0.574, 0.25 + SPEED * now, 0.737]
             sweep = {"name": "ball", "position": {"type": "linear", "start": start, "velocity": [0, -SPEED, 0]}}
