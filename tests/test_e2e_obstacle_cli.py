@@ -67,7 +67,13 @@ def test_an_obstacle_added_and_moved_at_run_time_is_kept_away_and_recorded(tmp_p
             assert added.returncode == 0, added.stderr
             spec = {"name": "clear", "type": "distance", "obstacle": "ball", "d_min": D_MIN}
             client.command(session, key, "task.add", json.dumps(spec))
+            # None until the controller's first state: `esb up` starts the simulator once the scenario is installed
             now = client.command(session, key, "status")["sim_time"]
+            deadline = time.monotonic() + 60
+            while now is None and time.monotonic() < deadline:
+                time.sleep(0.05)
+                now = client.command(session, key, "status")["sim_time"]
+            assert now is not None, "the controller got no joint state within 60 s"
             # the sweep reaches the hand 5 s after `now`: 7 s leave room for the commands on a loaded machine
             assert now < UNTIL - 7.0, f"the run is at {now} s already: too little of it left to sweep the ball"
             # from where it is now, towards the hand and past it: p(t) = start + v t, continuous at `now`
