@@ -42,7 +42,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 
 import zenoh  # noqa: E402
-from fleet_support import Up, link, robot_holds  # type: ignore[import-not-found]  # noqa: E402  (tests/, above)
+from fleet_support import Up, link, robot_holds, three_hosts_system  # type: ignore[import-not-found]  # noqa: E402  (tests/, above)
 
 from esb_runtime.commands import CliError  # noqa: E402
 from esb_supervisor import isolation, secure  # noqa: E402
@@ -56,24 +56,6 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-HOSTS = """\
-hosts:
-  - name: ops
-  - name: cell
-  - name: brain
-robots:
-  - name: left
-    model: iiwa7
-    host: cell
-    controller_host: brain
-  - name: right
-    model: panda
-    host: cell
-network:
-  router: tcp/127.0.0.1:{port}
-"""
 
 
 def _states(log: Path, robot: str) -> list[tuple[int, bool]]:
@@ -118,7 +100,7 @@ def _router_pid(up_pid: int, name: str) -> int | None:
 def hosts_run(folder: Path, settle_s: float, until: float) -> dict:
     """The real-time run on three hosts with a partition and a router restart (module docstring)."""
     system = folder / "hosts.yaml"
-    system.write_text(HOSTS.format(port=free_port()))
+    system.write_text(three_hosts_system(free_port()))
     log = folder / "run.mcap"
     up = Up("-f", str(system), "--no-camera", "--until", str(until), "--log", str(log), cwd=folder)
     try:

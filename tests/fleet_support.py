@@ -16,6 +16,28 @@ from pathlib import Path
 from esb_tools.logs.info import summarize
 from esb_tools.logs.read import LogFile
 
+# Three hosts (an operator's, the robots' cell, the brain across a link from the cell) and two robots of
+# different arms, the left one's controller on the brain: the fleet's partition test, bench and config tests.
+THREE_HOSTS = """\
+hosts:
+  - name: ops
+  - name: cell
+  - name: brain
+robots:
+  - name: left
+    model: iiwa7
+    host: cell
+    controller_host: brain
+  - name: right
+    model: panda
+    host: cell
+"""
+
+
+def three_hosts_system(port: int) -> str:
+    """THREE_HOSTS with its router on this machine's `port`."""
+    return THREE_HOSTS + f"network:\n  router: tcp/127.0.0.1:{port}\n"
+
 
 class Up:
     """`esb up -f FILE ...` running in its own process group, its output read by a thread."""

@@ -9,7 +9,7 @@ import os
 import time
 
 import pytest
-from fleet_support import Up, link, robot_holds
+from fleet_support import Up, link, robot_holds, three_hosts_system
 from supervisor_support import free_port
 
 pytestmark = [
@@ -17,27 +17,10 @@ pytestmark = [
     pytest.mark.skipif(os.geteuid() != 0, reason="network namespaces need root"),
 ]
 
-HOSTS = """\
-hosts:
-  - name: ops
-  - name: cell
-  - name: brain
-robots:
-  - name: left
-    model: iiwa7
-    host: cell
-    controller_host: brain
-  - name: right
-    model: panda
-    host: cell
-network:
-  router: tcp/127.0.0.1:{port}
-"""
-
 
 def test_a_partition_holds_only_the_robot_across_it_and_it_resumes(tmp_path):
     system = tmp_path / "hosts.yaml"
-    system.write_text(HOSTS.format(port=free_port()))
+    system.write_text(three_hosts_system(free_port()))
     up = Up("-f", str(system), "--no-camera", "--until", "14", "--log", str(tmp_path / "run.mcap"), cwd=tmp_path)
     try:
         brain = up.wait_for(r"host brain: network namespace (\S+), address \S+, link (\S+)", 30)

@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from fleet_support import THREE_HOSTS
 from supervisor_support import free_port
 
 from esb_runtime import commands
@@ -205,25 +206,9 @@ def test_fleet_status_shows_every_robot(fleet_file, tmp_path):
     assert text.returncode == 0 and text.stdout.startswith("2 robot(s) on 1 host(s): local"), text.stdout
 
 
-HOSTS = """\
-hosts:
-  - name: ops
-  - name: cell
-  - name: brain
-robots:
-  - name: left
-    model: iiwa7
-    host: cell
-    controller_host: brain
-  - name: right
-    model: panda
-    host: cell
-"""
-
-
 def test_hosts_need_root_said_in_one_line(tmp_path, monkeypatch):
     path = tmp_path / "hosts.yaml"
-    path.write_text(HOSTS)
+    path.write_text(THREE_HOSTS)
     monkeypatch.setattr(os, "geteuid", lambda: 1000)
     with pytest.raises(CliError) as error:
         launcher.run_up(_args("-f", str(path), "--no-camera"))
@@ -235,7 +220,7 @@ def test_hosts_need_root_said_in_one_line(tmp_path, monkeypatch):
 
 def test_each_service_runs_on_its_robots_host_as_a_client_of_its_router(tmp_path):
     path = tmp_path / "hosts.yaml"
-    path.write_text(HOSTS)
+    path.write_text(THREE_HOSTS)
     from esb_supervisor.hosts import Hosts
 
     system = launcher.system_of(_args("-f", str(path), "--no-camera"))
@@ -254,6 +239,6 @@ def test_each_service_runs_on_its_robots_host_as_a_client_of_its_router(tmp_path
 
 def test_a_controller_host_must_be_a_host(tmp_path):
     path = tmp_path / "hosts.yaml"
-    path.write_text(HOSTS.replace("controller_host: brain", "controller_host: moon"))
+    path.write_text(THREE_HOSTS.replace("controller_host: brain", "controller_host: moon"))
     with pytest.raises(CliError, match=r"robots\[0\]\.controller_host: must be one of hosts\[\]\.name"):
         launcher.system_of(_args("-f", str(path)))
