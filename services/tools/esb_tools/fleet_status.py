@@ -19,24 +19,15 @@ from esb_config.load import CONFIG_ENV, SystemFileError, load
 from esb_config.models import Robot, System
 from esb_config.resolve import resolve
 from esb_config.service import add_config_argument
-from esb_runtime import decode, topics
+from esb_runtime import topics
 from esb_runtime.client import alive_services, latest_samples
 from esb_runtime.commands import CliError, add_command, command_group, common_options, session_for
 from esb_runtime.msgs import esb_pb2 as pb
 from esb_runtime.robot_status import mode_of
+from esb_tools.status import SAMPLE_WINDOW_S, decode_sample
 
-SAMPLE_WINDOW_S = 1.2  # ServiceStatus comes about twice a second
 SIMULATOR_FIGURES = ("cycles", "deadline_misses", "lateness_ms_max", "holds")
 CONTROLLER_FIGURES = ("cycles", "hold_cycles", "solve_us_p50", "solve_us_p99", "qp_failures")
-
-
-def _decode(topic: topics.Topic, sample: zenoh.Sample | None) -> Any:
-    if sample is None:
-        return None
-    try:
-        return decode.receive(topic, sample.payload.to_bytes())
-    except topics.DecodeError:
-        return None
 
 
 def robot_report(session: zenoh.Session, robot: Robot, system: System) -> dict[str, Any]:
@@ -51,11 +42,11 @@ def robot_report(session: zenoh.Session, robot: Robot, system: System) -> dict[s
     }
     samples = latest_samples(session, list(keys.values()), SAMPLE_WINDOW_S)
     got = {k: samples.get(key) for k, key in keys.items()}
-    sim = _decode(topics.SERVICE_STATUS, got["simulator"])
-    ctl = _decode(topics.SERVICE_STATUS, got["controller"])
-    status = _decode(topics.ROBOT_STATUS, got["robot"])
-    state = _decode(topics.JOINT_STATE, got["state"])
-    ctrl = _decode(topics.CONTROLLER_STATUS, got["ctrl"])
+    sim = decode_sample(topics.SERVICE_STATUS, got["simulator"])
+    ctl = decode_sample(topics.SERVICE_STATUS, got["controller"])
+    status = decode_sample(topics.ROBOT_STATUS, got["robot"])
+    state = decode_sample(topics.JOINT_STATE, got["state"])
+    ctrl = decode_sample(topics.CONTROLLER_STATUS, got["ctrl"])
     mode = mode_of(status.mode) if status is not None else None
 
     def figures(msg: pb.ServiceStatus | None, names: tuple[str, ...]) -> dict[str, float]:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import zenoh
 
 from esb_runtime import decode, topics
@@ -14,7 +16,8 @@ from esb_tools.status_conflicts import conflict_lines
 SAMPLE_WINDOW_S = 1.2  # ServiceStatus comes about twice a second
 
 
-def _decode(topic: topics.Topic, sample: zenoh.Sample | None):
+def decode_sample(topic: topics.Topic, sample: zenoh.Sample | None) -> Any:
+    """The sample's message through the decode boundary, or None (no sample, or one that does not decode)."""
     if sample is None:
         return None
     try:
@@ -45,7 +48,7 @@ def report(session: zenoh.Session, robot: str) -> tuple[list[str], set[str]]:
     statuses = {}
     for key, sample in samples.items():
         is_status = topics.topic_for_key(key) is topics.SERVICE_STATUS
-        if is_status and (msg := _decode(topics.SERVICE_STATUS, sample)):
+        if is_status and (msg := decode_sample(topics.SERVICE_STATUS, sample)):
             statuses[msg.service or key.rsplit("/", 1)[-1]] = msg
     names = f": {', '.join(sorted(alive))}" if alive else ""
     lines = [f"robot {robot}: {len(alive)} service(s) alive{names}"]
@@ -68,10 +71,10 @@ def report(session: zenoh.Session, robot: str) -> tuple[list[str], set[str]]:
         lines.append("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=False)) + "  " + row[4])
         if counts:
             lines.append(f"    {counts}")
-    if state := _decode(topics.JOINT_STATE, samples.get(state_key)):
-        robot_status = _decode(topics.ROBOT_STATUS, samples.get(robot_key))
+    if state := decode_sample(topics.JOINT_STATE, samples.get(state_key)):
+        robot_status = decode_sample(topics.ROBOT_STATUS, samples.get(robot_key))
         lines.append(robot_line(state, robot_status))
-    if ctrl := _decode(topics.CONTROLLER_STATUS, samples.get(controller_key)):
+    if ctrl := decode_sample(topics.CONTROLLER_STATUS, samples.get(controller_key)):
         hold = f"  holding ({ctrl.hold_reason})" if ctrl.holding else ""
         lines.append(
             f"controller: {ctrl.controller or 'esb'}  stack {ctrl.stack or 'empty'!r}  solve {ctrl.solve_us:.0f} us  "
