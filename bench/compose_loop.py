@@ -113,7 +113,8 @@ def figures(path: Path) -> dict:
     return {
         "states": c.states,
         "missed_deadlines": c.missed_deadlines,
-        "missed_deadlines_percent": round(100.0 * c.missed_deadlines / c.states, 3),
+        "missed_deadlines_percent": round(c.missed_deadlines_percent, 3),  # the stop apart (esb log info)
+        "missed_at_stop": c.missed_at_stop,
         "holds": len(c.holds),
         "round_trip_p50_us": us(c.robot_round_trip_median_ms),
         "round_trip_p99_us": us(c.robot_round_trip_p99_ms),

@@ -110,7 +110,7 @@ def robot_holds(log: Path) -> RobotHolds:
     us = lambda ms: None if ms is None else round(ms * 1e3, 1)  # noqa: E731
     return RobotHolds(
         holds,
-        round(100.0 * c.missed_deadlines / max(c.states, 1), 3),
+        round(c.missed_deadlines_percent, 3),  # up to the last answered state (the stop apart)
         us(c.robot_round_trip_median_ms),
         us(c.robot_round_trip_p99_ms),
         c.states,

@@ -60,3 +60,18 @@ def test_a_recorded_run_reports_its_stop_hold_apart(tmp_path):
     ).stdout
     assert f"watchdog holds  {len(cycles['holds'])} during the run" in text
     assert "hold at stop" in text and "until the end" in text.split("hold at stop")[1].splitlines()[0]
+
+
+def test_the_states_after_the_last_answer_are_the_stops_not_missed_deadlines():
+    # answered to state 80, then the controller stopped: 20 states unanswered, and one late answer in the run
+    answers = _answers(range(1, 81))
+    answers[30] += 3_000_000
+    stats = cycle_stats(_states(set(range(86, 101))), answers)
+    assert stats is not None
+    assert stats.missed_deadlines == 1 and stats.missed_at_stop == 20
+    assert stats.missed_deadlines_percent == pytest.approx(100 / 80)
+
+
+def test_a_log_the_controller_never_answered_misses_every_deadline():
+    stats = cycle_stats(_states(set()), {})
+    assert stats is not None and stats.missed_deadlines == 100 and stats.missed_at_stop == 0

@@ -9,6 +9,8 @@ command it applied, and whether state N + 1 applied the answer to state N.
 The hold at stop is apart from the holds during the run: `esb up` stops the controller first, so a
 recording that goes on to the simulator's stop ends in a hold. It is the last hold when it lasts to the
 end of the log and no command answered a state from its start on (the controller had stopped for good).
+Likewise the deadlines: the states after the last one a command answered (the controller had stopped) are
+counted apart (missed_at_stop), not as deadlines the run missed.
 """
 
 from __future__ import annotations
@@ -53,12 +55,14 @@ class CycleStats:
     answered: int  # states with a command answering them
     response_median_ms: float | None  # state published -> command published
     response_p99_ms: float | None
-    missed_deadlines: int  # no answer within one nominal period
+    missed_deadlines: int  # states up to the last answered one with no answer within one nominal period
     robot_round_trip_median_ms: float | None = None  # JointState.command_latency_us
     robot_round_trip_p99_ms: float | None = None
     not_applied_next_cycle: int = 0  # states N whose answer state N + 1 did not apply
     holds: list[Hold] = field(default_factory=list)  # during the run
     stop_hold: Hold | None = None  # the hold at stop (module docstring), None when the log has none
+    missed_at_stop: int = 0  # states after the last answered one (the controller had stopped)
+    missed_deadlines_percent: float = 0.0  # of the states up to the last answered one [%]
 
 
 def _holds(states: list[StateSample]) -> list[tuple[Hold, int]]:
@@ -98,11 +102,14 @@ def cycle_stats(
     sim = np.diff(np.array([s.stamp for s in states])) * 1e3
     late = np.maximum(wall - period_s * 1e3, 0.0)
     responses = np.array([(answers_ns[s.seq] - s.publish_ns) / 1e6 for s in states if s.seq in answers_ns])
-    missed = sum(1 for s in states if s.seq not in answers_ns or answers_ns[s.seq] - s.publish_ns > period_s * 1e9)
+    last_answered = max((s.seq for s in states if s.seq in answers_ns), default=0)
+    # a log with no answer at all is a run the controller never served, not a stop
+    run = [s for s in states if s.seq <= last_answered] if last_answered else states
+    missed = sum(1 for s in run if s.seq not in answers_ns or answers_ns[s.seq] - s.publish_ns > period_s * 1e9)
     seqs = np.array([s.seq for s in states], dtype=np.int64)
     by_seq = {s.seq: s for s in states}
     round_trips = np.array([s.command_latency_us / 1e3 for s in states if s.command_state_seq])
-    judged = [q for q in by_seq if q + 1 in by_seq]
+    judged = [q for q in by_seq if q + 1 in by_seq and (q <= last_answered or not last_answered)]
     reported = bool(len(round_trips))  # logs from before these fields carry none
     run_holds, stop_hold = _split_stop_hold(_holds(states), answers_ns)
     return CycleStats(
@@ -124,4 +131,6 @@ def cycle_stats(
         not_applied_next_cycle=sum(1 for q in judged if by_seq[q + 1].command_state_seq != q) if reported else 0,
         holds=run_holds,
         stop_hold=stop_hold,
+        missed_at_stop=len(states) - len(run),
+        missed_deadlines_percent=100.0 * missed / len(run) if run else 0.0,
     )

@@ -189,7 +189,9 @@ def _format_cycles(c: CycleStats) -> list[str]:
         f"  lateness        p99 {_ms(c.lateness_p99_ms)}  max {_ms(c.lateness_max_ms)}  "
         f"late cycles (> 4.5 ms) {c.late_cycles}  lost states (seq gaps) {c.lost_states}",
         f"  command answer  {c.answered}/{c.states} states answered  median {_ms(c.response_median_ms)}  "
-        f"p99 {_ms(c.response_p99_ms)}  missed 3 ms deadlines {c.missed_deadlines}",
+        f"p99 {_ms(c.response_p99_ms)}  missed 3 ms deadlines {c.missed_deadlines} "
+        f"({c.missed_deadlines_percent:.3f} %) during the run, {c.missed_at_stop} states after the last answer "
+        "(the controller stopped)",
     ]
     if c.robot_round_trip_median_ms is not None:
         lines.append(
