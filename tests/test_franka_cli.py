@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -102,8 +103,10 @@ def test_the_driver_takes_its_section_of_the_system_file_and_flags_override_it(t
 
 
 def test_recover_without_a_driver_says_so():
+    started = time.monotonic()
     out = esb("robot", "recover", "--robot", "fr3", "--connect", "tcp/127.0.0.1:1")
-    assert out.returncode == 2 and out.stderr.startswith("esb: error:"), out.stderr
+    assert out.returncode == 2 and out.stderr.startswith("esb: error: no FR3 driver is alive"), out.stderr
+    assert time.monotonic() - started < 20, "waited for the request's timeout instead of the driver's token"
 
 
 def test_the_fr3_arm_has_the_data_sheet_s_limits_inside_the_urdf_s():

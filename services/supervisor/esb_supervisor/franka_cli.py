@@ -38,9 +38,20 @@ def _interrupt() -> None:
     raise KeyboardInterrupt
 
 
+DRIVER = "franka"  # the FR3 driver's service name (its liveliness token esb/<robot>/alive/franka)
+DRIVER_WAIT_S = 3.0  # [s] for the driver's token, before the request: no driver is a quick one-line error
+RECOVER_TIMEOUT_S = 30.0  # [s] libfranka's automatic error recovery can take seconds
+
+
 def _recover(args: argparse.Namespace) -> int:
     with session_for(args) as session:
-        result = client.command(session, topics.simulator_request_key(args.robot), "recover", timeout=30.0)
+        if client.wait_alive(session, args.robot, {DRIVER}, timeout=DRIVER_WAIT_S):
+            raise CliError(
+                f"no FR3 driver is alive for robot {args.robot!r} ({topics.liveliness_key(DRIVER, args.robot)} not "
+                f"seen in {DRIVER_WAIT_S:g} s): start it with `esb up --model fr3 --driver franka`, or give --robot "
+                "and --connect of the running system"
+            )
+        result = client.command(session, topics.simulator_request_key(args.robot), "recover", timeout=RECOVER_TIMEOUT_S)
     recovered = result.get("recovered", "") if isinstance(result, dict) else ""
     print(f"recovered from: {recovered}" if recovered else "no fault to recover from")
     return 0
