@@ -10,7 +10,10 @@ about 1.3 cores of this 2-core machine. Figures taken while other work runs on t
 - robots / partition / router_restart: one real-time run of `esb up` on hosts ops, cell, brain: the left robot
   (iiwa7) on cell with its controller on brain, the right robot (panda) wholly on cell. After a settling time
   brain's link goes down for PARTITION_S, then up; later the router on brain is killed (esb up restarts it).
-  hold_ms: from the link going down to the left robot's first holding state; recovery_s: from the link up to
+  missed_deadlines_percent: outside the two faults (the cut to its recovery, the kill to its recovery) and the
+  stop; missed_deadlines_percent_with_faults: the whole run. hold_ms: on the robot's clock, from the last state a
+  command answered to the left robot's first holding state (3 ms per cycle); hold_after_cut_ms: from just
+  before `ip link set down` to that state's arrival at the recorder (wall time); recovery_s: from the link up to
   its first state running again; other_robots_holds: the right robot's holds from the cut to the recovery.
 - isolation: esb_supervisor.isolation, the right robot's credentials trying every key of the left robot.
 - relay: the round trip of a Zenoh put answered by an echo, each crossing a TCP relay that delays every chunk
@@ -61,6 +64,43 @@ def free_port() -> int:
 def _states(log: Path, robot: str) -> list[tuple[int, bool]]:
     with LogFile(log) as f:
         return [(m.log_time, bool(m.decoded.holding)) for m in f.messages([f"esb/{robot}/joint_state"]) if m.decoded]
+
+
+def _missed_outside(log: Path, robot: str, windows: list[tuple[int, int]]) -> float | None:
+    """Missed 3 ms deadlines [%] of the robot's states received outside `windows` ([ns, ns] of log time: the
+    faults the bench causes) and up to the last state a command answered (the stop apart, as esb log info)."""
+    states: list[tuple[int, int, int]] = []  # (seq, log time, publish time)
+    answers: dict[int, int] = {}
+    keys = [f"esb/{robot}/joint_state", f"esb/{robot}/joint_command"]
+    with LogFile(log) as f:
+        for m in f.messages(keys):
+            if m.decoded is None:
+                continue
+            if m.topic == keys[0]:
+                states.append((m.decoded.header.seq, m.log_time, m.publish_time))
+            else:
+                answers.setdefault(m.decoded.state_seq, m.publish_time)
+    last = max(answers, default=0)
+    judged = [(q, t, p) for q, t, p in states if q <= last and not any(a <= t <= b for a, b in windows)]
+    missed = sum(1 for q, _, p in judged if q not in answers or answers[q] - p > 3_000_000)
+    return round(100.0 * missed / len(judged), 3) if judged else None
+
+
+def _hold_cycles(log: Path, robot: str, since: int) -> int | None:
+    """On the robot's clock: the cycles from the last state a command answered before the first hold after
+    `since` [ns log time] to that holding state (the watchdog's 5 cycles and the one that saw it)."""
+    states: list[tuple[int, int, bool, int]] = []  # (seq, log time, holding, command_state_seq)
+    with LogFile(log) as f:
+        for m in f.messages([f"esb/{robot}/joint_state"]):
+            if m.decoded is not None:
+                d = m.decoded
+                states.append((d.header.seq, m.log_time, bool(d.holding), d.command_state_seq))
+    states.sort()
+    first = next((s for s in states if s[1] >= since and s[2]), None)
+    if first is None:
+        return None
+    answered = [s[3] for s in states if s[0] < first[0] and s[3]]
+    return first[0] - max(answered) if answered else None
 
 
 def _held_since(states: list[tuple[int, bool]], since: int, until: int) -> bool:
@@ -129,6 +169,9 @@ def hosts_run(folder: Path, settle_s: float, until: float) -> dict:
         (t for t, h in left_states if t >= killed and not h and _held_since(left_states, killed, t)), None
     )
     recovery_end = resumed or back
+    hold_cycles = _hold_cycles(folder / "run.left.mcap", "left", down)
+    # the faults this run causes, on the left robot: the partition and the router's restart, each to its recovery
+    faults = [(down, recovery_end), (killed, after_kill or killed + 60_000_000_000)]
     robots = []
     for name, model, host in (("left", "iiwa7", "cell"), ("right", "panda", "cell")):
         h = robot_holds(folder / f"run.{name}.mcap")
@@ -138,7 +181,9 @@ def hosts_run(folder: Path, settle_s: float, until: float) -> dict:
                 "model": model,
                 "host": host,
                 "controller_host": "brain" if name == "left" else host,
-                "missed_deadlines_percent": h.missed_deadlines_percent,
+                # outside the faults (the target's figure), and over the whole run with them
+                "missed_deadlines_percent": _missed_outside(folder / f"run.{name}.mcap", name, faults),
+                "missed_deadlines_percent_with_faults": h.missed_deadlines_percent,
                 "holds": len(h.holds),
                 "round_trip_p50_us": h.round_trip_p50_us,
                 "round_trip_p99_us": h.round_trip_p99_us,
@@ -151,7 +196,9 @@ def hosts_run(folder: Path, settle_s: float, until: float) -> dict:
         "partition": {
             "robot": "left",
             "link_down_s": PARTITION_S,
-            "hold_ms": None if first_hold is None else round((first_hold - down) / 1e6, 1),
+            # the watchdog's figure, on the robot's clock: the last answered state to the first holding one
+            "hold_ms": None if hold_cycles is None else 3 * hold_cycles,
+            "hold_after_cut_ms": None if first_hold is None else round((first_hold - down) / 1e6, 1),
             "other_robots_holds": sum(1 for s, _ in right.holds if down <= s <= recovery_end),
             "other_robots_longest_hold_ms": max(
                 (round(d * 1e3, 1) for s, d in right.holds if down <= s <= recovery_end and d is not None), default=0
@@ -311,7 +358,7 @@ def main() -> int:
     args = parser.parse_args()
     # --skip keeps the skipped parts' figures of an earlier run (the file's).
     out: dict = json.loads(args.out.read_text()) if args.out.exists() and args.skip else {}
-    out.update({"camera": False, "note": "every robot --no-camera (the tag's true pose); figures under load"})
+    out.update({"camera": False, "note": "every robot --no-camera (the tag's true pose)"})
     out["load_average_1min_at_start"] = round(os.getloadavg()[0], 1)  # of this 2-core machine, other work included
     with tempfile.TemporaryDirectory(prefix="esb-fleet-") as tmp:
         folder = Path(tmp)

@@ -75,3 +75,13 @@ def test_second_router_on_the_same_endpoint_fails_clearly(router_process):
     assert result.returncode == 2
     assert result.stderr.startswith(f"esb: error: cannot start the router on {endpoint}")
     assert "Traceback" not in result.stderr and proc.poll() is None
+
+
+def test_the_router_runs_above_the_loops_in_a_real_time_system_from_a_file():
+    from esb_config.models import System
+    from esb_supervisor.router import router_priority
+
+    real_time = System.model_validate({"run": {"rt_priority": 50}})
+    assert router_priority(real_time, from_file=True) == 52  # the simulator 51, the controller 50
+    assert router_priority(real_time, from_file=False) == 0  # `esb router` by hand: normal scheduling
+    assert router_priority(System.model_validate({"run": {"rt_priority": 0}}), from_file=True) == 0

@@ -3,6 +3,11 @@
 Services are peers that connect to it; it does discovery (gossip), data flows peer to peer (in lockstep, and
 with --secure, services are clients and data flows through it: esb_supervisor.launcher).
 Like every service it declares a liveliness token and publishes esb.ServiceStatus twice a second.
+
+Where services are its clients (hosts, --secure, lockstep) every cycle's state and command passes through it, so in
+a real-time system it runs in SCHED_FIFO above the loops (run.rt_priority + ROUTER_PRIORITY_ABOVE, as the Docker
+deployment's router): at normal scheduling, with two robots' simulators and controllers in SCHED_FIFO on two
+cores, three routers between hosts waited for a free core and 40-80 % of the deadlines were missed.
 """
 
 from __future__ import annotations
@@ -13,11 +18,13 @@ import time
 import zenoh
 
 from esb_config.models import System
+from esb_runtime import realtime
 from esb_runtime.commands import CliError, zenoh_reason
 from esb_runtime.service import Service, Status
 from esb_runtime.session import SessionConfig
 
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
+ROUTER_PRIORITY_ABOVE = 2  # above the simulator (run.rt_priority + 1) and the controller (run.rt_priority)
 
 
 def router_config(listen: list[str] | None, connect: list[str] | None, system: System | None = None) -> SessionConfig:
@@ -43,9 +50,18 @@ def _listen_endpoints(conf: zenoh.Config) -> str:
     return ", ".join(endpoints)
 
 
-def run_router(config: SessionConfig, robot: str, name: str = "router") -> int:
+def router_priority(system: System, from_file: bool) -> int:
+    """The router's SCHED_FIFO priority: ROUTER_PRIORITY_ABOVE the loops' in a real-time system read from a file
+    (as the simulator and the controller take run.rt_priority only from one), else 0 (normal scheduling)."""
+    loops = (system.run.rt_priority or 0) if from_file else 0
+    return loops + ROUTER_PRIORITY_ABOVE if loops > 0 else 0
+
+
+def run_router(config: SessionConfig, robot: str, name: str = "router", rt_priority: int = 0) -> int:
     """Route until asked to stop (SIGINT, SIGTERM, a gone `esb up`); CliError when it cannot listen. `name` is
-    its service name (liveliness token, status): a system of several hosts has a router-<host> on each."""
+    its service name (liveliness token, status): a system of several hosts has a router-<host> on each.
+    `rt_priority` > 0: SCHED_FIFO for its threads, unless it was started in SCHED_FIFO already (the Docker
+    entrypoint's --fifo)."""
     started = time.monotonic()
     endpoints = _listen_endpoints(config.to_zenoh())
     try:
@@ -56,6 +72,8 @@ def run_router(config: SessionConfig, robot: str, name: str = "router") -> int:
             f"(is another router running? pick another endpoint with --listen)"
         ) from exc
     with service:
+        if rt_priority > 0 and realtime.current_priority() == 0:  # its Zenoh threads run now: raise them all
+            realtime.enter_loop(name.replace("-", "_"), rt_priority)
         info = service.session.info
         print(f"esb router: listening on {endpoints} (robot {robot}); Ctrl-C to stop", flush=True)
         while not service.stop.is_set():

@@ -115,9 +115,10 @@ def _scenario_run(args: argparse.Namespace) -> int:
 
 
 def _router(args: argparse.Namespace) -> int:
-    system = settings(args.config, args.robot).system
+    found = settings(args.config, args.robot)
+    system = found.system
     config = router.router_config(parse_endpoints(args.listen), parse_endpoints(args.connect) or [], system)
-    return router.run_router(config, args.robot, args.name)
+    return router.run_router(config, args.robot, args.name, router.router_priority(system, found.from_file))
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
