@@ -77,8 +77,11 @@ services:
     <<: *esb-service
     entrypoint: ["python", "/opt/esb-docker/entrypoint.py", "--realtime", "--"]
     cap_add: [KILL, SETUID, SETGID, SETPCAP, SYS_NICE, IPC_LOCK]
-    # The controller first: its first answers are not late.
-    command: ["python", "/opt/esb-docker/healthcheck.py", "--wait", "controller", "--", "python", "-m", "esb_simulator"]
+    # The controller first: its first answers are not late. At the first start, also the scenario installed (the
+    # supervisor's alive/scenario): the first state meets the scenario's tasks and timeline, as under esb up, so a
+    # lockstep run is the same every time. A restart (same container) waits for the controller only.
+    command: ["python", "/opt/esb-docker/healthcheck.py", "--wait", "controller", "--first-start", "scenario", "--",
+              "python", "-m", "esb_simulator"]
     depends_on: [router, controller]
     volumes:
       - "${ESB_SYSTEM:-./docker/system.yaml}:/etc/esb/system.yaml:ro"
@@ -136,10 +139,12 @@ services:
 
   supervisor:
     <<: *esb-service
-    # Plays the scenario once everyone is alive and exits; `docker compose run --rm supervisor esb ...` for
-    # other commands. The scenario: the system file's robots[0].scenario.
-    command: ["python", "/opt/esb-docker/healthcheck.py", "--wait", "simulator,vision,controller,recorder", "--",
-              "esb", "scenario", "run"]
+    # Plays the scenario and exits; `docker compose run --rm supervisor esb ...` for other commands. The
+    # scenario: the system file's robots[0].scenario. Once vision, the controller and the recorder are alive it
+    # installs the tasks and sends the whole timeline ahead (--ahead, as esb up does), then declares
+    # alive/scenario, which the simulator's first start waits for: the recording starts with the first state.
+    command: ["python", "/opt/esb-docker/healthcheck.py", "--wait", "vision,controller,recorder", "--",
+              "esb", "scenario", "run", "--ahead"]
     volumes:
       - "${ESB_SYSTEM:-./docker/system.yaml}:/etc/esb/system.yaml:ro"
       - "${ESB_SECRETS:-./docker/secrets}/supervisor:/etc/esb/zenoh:ro"

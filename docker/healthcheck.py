@@ -2,6 +2,7 @@
 
     python /opt/esb-docker/healthcheck.py SERVICE                  exit 0 when SERVICE's token is visible
     python /opt/esb-docker/healthcheck.py --wait S1,S2 -- CMD...   run CMD once all of S1, S2 are alive
+    ... --wait S1 --first-start S3 -- CMD...                       and S3 too, at the container's first start
 
 Robot and endpoints from the system file ($ESB_CONFIG), credentials from $ESB_ZENOH_CONFIG, like the
 service itself. For the router, whose config is a router's (a second session would try to listen on its
@@ -9,6 +10,11 @@ port), a TCP connect to its port suffices. Run as root (the containers start as 
 it first becomes ESB_UID:ESB_GID, the owner of the credentials. The wait is what orders the start (the
 simulator after the controller, the scenario after everyone) instead of compose's health conditions, so
 that `docker compose up` goes on to show every service's output, a failing one's reason included.
+
+--first-start names what only the container's first start waits for: the simulator waits for the scenario
+player's token (alive/scenario: the tasks and the whole timeline installed, so that a lockstep run is the same
+every time), but a simulator compose restarts later must not wait for a player that has finished. A restart
+is the same container, whose files remain: FIRST_START_DONE marks that the first start has happened.
 """
 
 import os
@@ -23,6 +29,7 @@ from esb_runtime.session import SessionConfig, open_session
 TIMEOUT_S = 2.0
 ROUTER_PORT = 7447
 WAIT_REPORT_S = 15.0  # [s] between two "waiting for" lines
+FIRST_START_DONE = "/tmp/esb-first-start-done"  # in the container's own file system: kept across its restarts
 
 
 def _become_service_user() -> None:
@@ -49,7 +56,9 @@ def _session(found: ServiceSettings):
     return open_session(SessionConfig.from_network(found.system.network))
 
 
-def wait(services: list[str], command: list[str]) -> None:
+def wait(services: list[str], command: list[str], first_start: list[str] = ()) -> None:
+    if first_start and not os.path.exists(FIRST_START_DONE):
+        services = [*services, *first_start]
     found = _system()
     robot = str(found.robot.name)
     reported = time.monotonic()
@@ -59,6 +68,8 @@ def wait(services: list[str], command: list[str]) -> None:
                 print(f"waiting for {', '.join(missing)} (not alive yet)", file=sys.stderr, flush=True)
                 reported = time.monotonic()
             time.sleep(0.5)
+    with open(FIRST_START_DONE, "w"):
+        pass
     os.execvp(command[0], command)
 
 
@@ -66,7 +77,10 @@ def main() -> int:
     _become_service_user()
     if sys.argv[1:2] == ["--wait"]:
         rest = sys.argv[3:]
-        wait(sys.argv[2].split(","), rest[1:] if rest[:1] == ["--"] else rest)
+        first_start: list[str] = []
+        if rest[:1] == ["--first-start"]:
+            first_start, rest = rest[1].split(","), rest[2:]
+        wait(sys.argv[2].split(","), rest[1:] if rest[:1] == ["--"] else rest, first_start)
     service = sys.argv[1]
     if service == "router":
         with socket.create_connection(("127.0.0.1", ROUTER_PORT), timeout=TIMEOUT_S):

@@ -100,12 +100,12 @@ def test_on_the_wall_clock_a_detection_applies_on_arrival_and_on_ticks_at_its_fr
     msg.header.stamp = 0.033
     arrival = ArrivalTags()
     assert arrival.on_detection(msg) == [msg]
-    assert arrival.due(100, lambda: None, wanted=True) == [] and arrival.counters() == {}
+    assert arrival.due(100, lambda: None) == [] and arrival.counters() == {}
     ticks = LockstepTags(delay_cycles=2, timeout_s=0.0, camera_every=11)
     state = pb.JointState()
     state.header.seq, state.header.stamp = 11, 0.033
     ticks.on_state(state)
     assert ticks.on_detection(msg) == []  # kept until its frame is due
-    assert ticks.due(12, lambda: None, wanted=True) == []
-    assert ticks.due(13, lambda: None, wanted=True) == [msg]
+    assert ticks.due(12, lambda: None) == []
+    assert ticks.due(13, lambda: None) == [msg]
     assert set(ticks.counters()) == {"late_tags", "tag_wait_s"}

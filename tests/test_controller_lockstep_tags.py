@@ -2,6 +2,7 @@
 arrives; waits are bounded and a missing vision does not make the run crawl."""
 
 import collections
+import inspect
 import time
 
 import pytest
@@ -28,7 +29,7 @@ def _detection(seq: int) -> pb.TagDetection:
     return msg
 
 
-def _run(tags: LockstepTags, arrivals: dict[int, list[int]], cycles: int, wanted: bool = True) -> dict[int, list[int]]:
+def _run(tags: LockstepTags, arrivals: dict[int, list[int]], cycles: int) -> dict[int, list[int]]:
     """Feed states 1..cycles (a frame at every 5th); `arrivals[n]`: frames whose detection arrives while state n is
     answered (through the poll, or else by the loop after it). Returns the frames applied at each state."""
     inbox: collections.deque[pb.TagDetection] = collections.deque()
@@ -36,7 +37,7 @@ def _run(tags: LockstepTags, arrivals: dict[int, list[int]], cycles: int, wanted
     for n in range(1, cycles + 1):
         inbox.extend(_detection(f) for f in arrivals.get(n, []))
         tags.on_state(_state(n))
-        got = tags.due(n, lambda: inbox.popleft() if inbox else None, wanted)
+        got = tags.due(n, lambda: inbox.popleft() if inbox else None)
         if got:
             applied[n] = [round(m.header.stamp / 0.003) for m in got]
         while inbox:  # what the service's loop polls between states
@@ -64,11 +65,11 @@ def test_a_missing_detection_is_given_up_after_the_timeout_and_not_waited_for_ag
     assert tags.waited_s == pytest.approx(0.05, abs=0.04)
 
 
-def test_without_a_task_using_the_tag_nothing_waits():
+def test_each_frame_is_waited_for_whether_or_not_a_task_uses_the_tag():
+    # (the gate no longer asks: waiting only while a task used the tag let vision fall behind and drop frames)
+    assert "wanted" not in inspect.signature(LockstepTags.due).parameters
     tags = LockstepTags(DELAY, timeout_s=5.0, camera_every=EVERY)
-    start = time.perf_counter()
-    assert _run(tags, {}, 20, wanted=False) == {}
-    assert time.perf_counter() - start < 1.0 and tags.late == 0
+    assert _run(tags, {8: [5], 13: [10], 18: [15]}, 20) == {8: [5], 13: [10], 18: [15]} and tags.late == 0
 
 
 def test_a_delay_below_one_cycle_is_refused():

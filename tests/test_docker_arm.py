@@ -16,20 +16,23 @@ from esb_tools.logs.read import LogFile
 
 pytestmark = [pytest.mark.docker, pytest.mark.slow, pytest.mark.timeout(1200)]
 
-SCENARIO_TIMEOUT_S = 240  # paper_ur5 is 33 s of simulation time
+UNTIL = 10.0  # [s] of paper_ur5's 33 played (run.until): its first two stacks (tests/test_e2e_arms.py plays it all)
+SCENARIO_TIMEOUT_S = 240
 
 
 def test_esb_model_runs_the_ur5_with_its_own_scenario_keys_and_log(tmp_path):
     build_image()
     arm = load_arm("ur5")
-    stack = Stack(tmp_path, {"robots": [{"model": "ur5"}], "run": {"lockstep": True, "rt_priority": 50}})
+    stack = Stack(
+        tmp_path, {"robots": [{"model": "ur5"}], "run": {"lockstep": True, "rt_priority": 50, "until": UNTIL}}
+    )
     recorder = ""  # its output, for a second log file's reason (CI 2026-12-22: a recorder restarted after 16 s)
     try:
         stack.compose("up", "-d", timeout=300)
         stack.wait_healthy()
         assert stack.wait_exit("supervisor", SCENARIO_TIMEOUT_S) == 0, stack.compose("logs", "supervisor")
         played = stack.compose("logs", "supervisor")
-        assert "stack 'p2 < p1 < v': applied" in played, played
+        assert "stack 'p1 < z3 < v': applied" in played, played
         assert "robot ur5, model ur5 (6 joints)" in stack.compose("logs", "controller")
         assert "robot ur5, model ur5 (6 joints" in stack.compose("logs", "simulator")
     finally:

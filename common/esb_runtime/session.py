@@ -46,6 +46,12 @@ def parse_endpoints(values: str | Iterable[str] | None) -> list[str] | None:
 
 LOSSLESS_LEASE_MS = 30_000  # [ms] how long a lossless session's link may stay silent (a reader busy writing)
 LOSSLESS_WAIT_US = 60_000_000  # [us] how long a lossless session's blocked queue waits before closing the link
+# The camera's topics drop even in lockstep (declare_publisher), but a lossless session queues more of them and
+# waits longer for room before it drops one: with Zenoh's 2 batches (an image is 4) and 1 ms, 21 of 144 frames
+# were dropped on their way to vision under compose (vision's receiving thread starved for a few ms by the
+# loops in SCHED_FIFO), and a frame's detection the controller then waited for never came: not deterministic.
+LOSSLESS_DATA_QUEUE_BATCHES = 16  # [64 KiB batches] of the data priority: 4 raw images (Zenoh's maximum)
+LOSSLESS_DROP_WAIT_US = 100_000  # [us] for room in a full queue before a sample is dropped (Zenoh's: 1000)
 
 
 @dataclass
@@ -113,9 +119,10 @@ class SessionConfig:
         conf.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
         conf.insert_json5("transport/link/tx/lease", json.dumps(LOSSLESS_LEASE_MS if self.lossless else self.lease_ms))
         if self.lossless:
-            conf.insert_json5(
-                "transport/link/tx/queue/congestion_control/block/wait_before_close", json.dumps(LOSSLESS_WAIT_US)
-            )
+            queue = "transport/link/tx/queue"
+            conf.insert_json5(f"{queue}/congestion_control/block/wait_before_close", json.dumps(LOSSLESS_WAIT_US))
+            conf.insert_json5(f"{queue}/congestion_control/drop/wait_before_drop", json.dumps(LOSSLESS_DROP_WAIT_US))
+            conf.insert_json5(f"{queue}/size/data", json.dumps(LOSSLESS_DATA_QUEUE_BATCHES))
         return conf
 
 

@@ -155,6 +155,12 @@ def simulator_request_key(robot: str = DEFAULT_ROBOT) -> str:
     return f"esb/{robot}/simulator/request"
 
 
+# The token a scenario player (`esb scenario run --ahead`) declares once the scenario's tasks and its whole timeline
+# are installed, while it plays: under compose the simulator's first start waits for it, so that a lockstep run's
+# first state meets the scenario in place (docker/healthcheck.py --first-start).
+SCENARIO_TOKEN = "scenario"
+
+
 def liveliness_key(service: str, robot: str = DEFAULT_ROBOT) -> str:
     """The liveliness token of a running `service`: esb/<robot>/alive/<service>."""
     return f"esb/{robot}/alive/{service}"

@@ -11,7 +11,10 @@ image's stamp went through integer nanoseconds) is applied just
 before the controller answers the state `delay_cycles` later, waiting for it if it has not arrived yet.
 So a lockstep run models a camera pipeline of exactly `delay_cycles` x 3 ms latency, whatever the wall clock.
 
-Only while some task uses the tag (`wanted`): without one a detection changes nothing, so nothing waits.
+Every frame's detection is waited for, whether or not a task uses the tag at that moment: waiting only while one
+did let vision fall behind in between (under compose, 22 ms per detection against frames every 11 fast cycles)
+until its queue dropped frames, and a dropped frame a task then needed cost the timeout, and the run its
+determinism (tests/test_docker_lockstep.py). Waiting keeps vision at most a frame behind.
 A detection still missing after `timeout_s` of wall time (vision down, or a frame lost) is given up: the
 cycle goes on without it, it is counted (`late`), the reason is kept (`message`), and no further frame is
 waited for until a detection arrives again (a run without vision must not crawl); from then on the run is
@@ -42,7 +45,7 @@ class TagGate(Protocol):
 
     def on_detection(self, msg: pb.TagDetection) -> list[pb.TagDetection]: ...
 
-    def due(self, seq: int, poll: Poll, wanted: bool) -> list[pb.TagDetection]: ...
+    def due(self, seq: int, poll: Poll) -> list[pb.TagDetection]: ...
 
     def counters(self) -> dict[str, float]: ...
 
@@ -59,7 +62,7 @@ class ArrivalTags:
         """The detections to apply now: this one."""
         return [msg]
 
-    def due(self, seq: int, poll: Poll, wanted: bool) -> list[pb.TagDetection]:
+    def due(self, seq: int, poll: Poll) -> list[pb.TagDetection]:
         """None: every detection was applied on arrival."""
         return []
 
@@ -107,14 +110,14 @@ class LockstepTags:
         """Detections given up (`late_tags`) and the wall time spent waiting for them [s] (`tag_wait_s`)."""
         return {"late_tags": self.late, "tag_wait_s": self.waited_s}
 
-    def due(self, seq: int, poll: Poll, wanted: bool) -> list[pb.TagDetection]:
+    def due(self, seq: int, poll: Poll) -> list[pb.TagDetection]:
         """The detections to apply, oldest first, before answering the state `seq`; waits (polling) for those
-        not yet received while `wanted`."""
+        not yet received (module docstring)."""
         out: list[pb.TagDetection] = []
         while self._pending and self._pending[0][0] <= seq:
             _, frame = self._pending.popleft()
             msg = self._received.pop(frame, None)
-            if msg is None and wanted and self._waiting:
+            if msg is None and self._waiting:
                 msg = self._wait(frame, poll)
             if msg is not None:
                 out.append(msg)

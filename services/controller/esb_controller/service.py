@@ -205,7 +205,7 @@ class ControllerService:
         """Lockstep: the detections due at this state, in frame order, before it is answered."""
         gate = self.tags
         gate.on_state(state)
-        for msg in gate.due(state.header.seq, self._next_tag, wanted=bool(self.requests.vision_tasks())):
+        for msg in gate.due(state.header.seq, self._next_tag):
             self._apply_tag(msg)
 
     def _poll_state(self) -> bool:

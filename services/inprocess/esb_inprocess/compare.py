@@ -60,7 +60,8 @@ class Comparison:
         return not self.first_difference and not self.only_a and not self.only_b
 
 
-def _fields_that_differ(topic: topics.Topic, a: bytes, b: bytes) -> dict[str, tuple[object, object]]:
+def fields_that_differ(topic: topics.Topic, a: bytes, b: bytes) -> dict[str, tuple[object, object]]:
+    """The fields of two serialised messages of `topic` that differ, with both values."""
     first, second = topic.message.FromString(a), topic.message.FromString(b)
     names = {f.name for f, _ in first.ListFields()} | {f.name for f, _ in second.ListFields()}
     values = {n: (getattr(first, n), getattr(second, n)) for n in sorted(names)}
@@ -80,7 +81,7 @@ def compare(a: Path, b: Path, robot: str, wanted: tuple[topics.Topic, ...], unti
             seq = differing[0]
             where = (
                 f"{len(differing)} of {len(common)} differ, the first seq {seq}: "
-                f"{_fields_that_differ(topic, x[seq], y[seq])}"
+                f"{fields_that_differ(topic, x[seq], y[seq])}"
             )
         out[topic.name] = Comparison(topic.name, len(common), len(set(x) - set(y)), len(set(y) - set(x)), where)
     return out

@@ -109,8 +109,7 @@ class ControllerBlock:
             return None
         try:
             self.tags.on_state(state)
-            vision_tasks = self.requests.vision_tasks()
-            for msg in self.tags.due(state.header.seq, self._next_tag, wanted=bool(vision_tasks)):
+            for msg in self.tags.due(state.header.seq, self._next_tag):
                 self._apply_tag(msg)
             due = self.requests.apply_due(state.header.stamp)
             out = self.cycle.on_state(state)

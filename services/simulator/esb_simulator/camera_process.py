@@ -359,6 +359,7 @@ class CameraNode:
             for t in (topics.CAMERA_IMAGE, topics.CAMERA_CALIBRATION, topics.TRANSFORMS)
         }
         self.stream = CameraStream(model, width, height, self._put, seq_offset)
+        self.stream.warm_up()  # before "ready": the simulator's first frame renders at the usual speed
         self._share("ready", 1.0)
 
     def run(self, wake: Connection) -> None:

@@ -42,6 +42,11 @@ class CameraStream:
     def render_ms_mean(self) -> float:
         return self._render_ms_sum / self.frames if self.frames else 0.0
 
+    def warm_up(self) -> None:
+        """One render, not published nor counted: the renderer's first frame (its GL set-up: 2.5 s once in a
+        container) is then not a frame a lockstep run waits for, past its timeouts."""
+        self._renderer.render()
+
     def submit(self, snapshot: Snapshot) -> None:
         try:
             self._emit(snapshot)

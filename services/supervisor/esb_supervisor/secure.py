@@ -23,8 +23,9 @@ has its rights on its own robot's keys only, esb/<robot>/..., with a user of its
 fleet (user_name: controller.left); the supervisor is one user for all robots (docs/fleet.md).
 
 Liveliness tokens: each service only its own (alive/<service>; the simulator's camera process, which
-runs with the simulator's credentials, alive/camera too). Subscriptions: each service what it reads
-(GRANTS); the recorder and the supervisor (`esb topic echo`, `esb status`) everything under esb/**.
+runs with the simulator's credentials, alive/camera too; the supervisor's scenario player alive/scenario).
+Subscriptions: each service what it reads (GRANTS); the recorder and the supervisor (`esb topic echo`,
+`esb status`) everything under esb/**.
 Everyone may watch liveliness (subscribe to and query esb/<robot>/alive/**): the health checks and
 `esb status` do.
 
@@ -118,7 +119,8 @@ GRANTS: dict[str, Grants] = {
     "supervisor": Grants(
         puts=("status/supervisor",),
         subscribes=("**",),
-        tokens=("alive/supervisor",),
+        # alive/scenario: esb_runtime.topics.SCENARIO_TOKEN, spelt out (this module is standard library only)
+        tokens=("alive/supervisor", "alive/scenario"),
         queries=("controller/request", "simulator/request"),
     ),
 }

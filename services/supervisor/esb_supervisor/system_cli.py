@@ -102,12 +102,20 @@ def _scenario_run(args: argparse.Namespace) -> int:
     found = settings(args.config, args.robot)
     sc = load_scenario(args.file or found.robot.scenario or str(scenario.DEFAULT_SCENARIO))
     with session_for(args) as session:
-        player = ScenarioPlayer(session, args.robot, sc, until=args.until)
+        until = args.until if args.until is not None else found.system.run.until
+        player = ScenarioPlayer(session, args.robot, sc, until=until, ahead=args.ahead)
+        token = None
         try:
             player.install_tasks()
+            if args.ahead:
+                player.schedule_timeline()
+                # installed: a simulator waiting for the scenario may start (docker/healthcheck.py --first-start)
+                token = session.liveliness().declare_token(topics.liveliness_key(topics.SCENARIO_TOKEN, args.robot))
             with contextlib.suppress(KeyboardInterrupt):
                 player.run()
         finally:
+            if token is not None:
+                token.undeclare()
             player.close()
     if player.rejected:
         raise CliError(f"{len(player.rejected)} stack change(s) rejected by the controller (see above)")
@@ -188,4 +196,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="scenario file (YAML or TOML) or a shipped name (paper, paper_short); default: the system file's "
         "robots[0].scenario",
     )
-    p.add_argument("--until", type=float, metavar="S", help="stop at this simulation time (default: the file's)")
+    p.add_argument(
+        "--until",
+        type=float,
+        metavar="S",
+        help="stop at this simulation time (default: the system file's run.until, else the scenario file's)",
+    )
+    p.add_argument(
+        "--ahead",
+        action="store_true",
+        help="send the whole timeline at once, each stack change with its time (as esb up does: in lockstep, "
+        "bit for bit repeatable), then declare esb/<robot>/alive/scenario while playing; default: each change "
+        "sent when simulation time passes it",
+    )
