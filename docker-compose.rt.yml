@@ -19,7 +19,7 @@ services:
   router:
     cgroup_parent: /
     cpu_rt_period: 100ms
-    cpu_rt_runtime: ${ESB_RT_RUNTIME_ROUTER:-30ms}      # forwarding, camera frames included
+    cpu_rt_runtime: ${ESB_RT_RUNTIME_ROUTER:-20ms}      # forwarding, camera frames included; its threads share both CPUs
   simulator:
     cgroup_parent: /
     cpu_rt_period: 100ms
@@ -27,4 +27,4 @@ services:
   controller:
     cgroup_parent: /
     cpu_rt_period: 100ms
-    cpu_rt_runtime: ${ESB_RT_RUNTIME_CONTROLLER:-40ms}  # the solver, and its spin before each state
+    cpu_rt_runtime: ${ESB_RT_RUNTIME_CONTROLLER:-50ms}  # the solver, and its spin before each state: one thread

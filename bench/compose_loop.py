@@ -91,8 +91,9 @@ def preflight(image: str, build: bool) -> list[str]:
     return compose
 
 
-def figures(path: Path) -> dict:
-    """The loop's figures from a recorded log (esb_tools.logs.info), and what each service reported."""
+def figures(path: Path, scenario_end_s: float) -> dict:
+    """The loop's figures from a recorded log (esb_tools.logs.info), and what each service reported;
+    `holds_in_scenario`: the holds before the simulation time reached `scenario_end_s` (the stop follows)."""
     from esb_runtime.service import SCHED_FIFO_COUNTER
     from esb_tools.logs.info import summarize
     from esb_tools.logs.read import LogFile
@@ -116,6 +117,7 @@ def figures(path: Path) -> dict:
         "missed_deadlines_percent": round(c.missed_deadlines_percent, 3),  # the stop apart (esb log info)
         "missed_at_stop": c.missed_at_stop,
         "holds": len(c.holds),
+        "holds_in_scenario": sum(1 for hold in c.holds if hold.sim_t < scenario_end_s),
         "round_trip_p50_us": us(c.robot_round_trip_median_ms),
         "round_trip_p99_us": us(c.robot_round_trip_p99_ms),
         "late_cycles": c.late_cycles,
@@ -159,7 +161,7 @@ def run_compose(compose: list[str], seconds: float, rt: bool, image: str, work: 
     found = sorted(logs.glob("*.mcap"))
     if len(found) != 1:
         raise SystemExit(f"compose_loop: expected one recording in {logs}, found {len(found)}")
-    return figures(found[0])
+    return figures(found[0], seconds)
 
 
 def run_local(seconds: float, work: Path) -> dict:
@@ -168,7 +170,7 @@ def run_local(seconds: float, work: Path) -> dict:
     cmd = [sys.executable, "-m", "esb_supervisor", "up", "--until", f"{seconds:g}", "--log", str(log)]
     print(f"compose_loop: local esb up for {seconds:g} s", flush=True)
     run([*cmd, "--connect", endpoint], "the local esb up", timeout=seconds + 300)
-    return figures(log)
+    return figures(log, seconds)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -208,13 +210,15 @@ def main(argv: list[str] | None = None) -> int:
         "local": local,
         "compose_over_local": ratios,
         "load_average_1min": {"before": round(load_before[0], 2), "after": round(load_after[0], 2)},
-        "targets": "compose <= 1 % missed and 0 holds over 110 s, within 2x of local on each figure",
+        "targets": "each side: 0 holds before the scenario's end (holds_in_scenario; the paper's 110 s of simulation), "
+        "at most 0.3 % missed deadlines",
     }
     write_results(args.out, result)
     for side in ("compose", "local"):
         f = result[side]
         print(
-            f"{side:8s} missed {f['missed_deadlines_percent']:.2f} %  holds {f['holds']}  round trip p50 "
+            f"{side:8s} missed {f['missed_deadlines_percent']:.2f} %  holds {f['holds']} "
+            f"(before the scenario's end {f['holds_in_scenario']})  round trip p50 "
             f"{f['round_trip_p50_us']} us  p99 {f['round_trip_p99_us']} us  scheduling {f['sched_fifo_priority']}"
         )
     print(f"wrote {args.out}")

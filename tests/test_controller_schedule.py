@@ -1,6 +1,6 @@
 """The controller loop's wait schedule: spin just before a state is due, follow the publisher's clock."""
 
-from esb_controller.schedule import SPIN_EARLY_S, SPIN_WINDOW_S, StateSchedule
+from esb_controller.schedule import ARRIVAL_RISE_NS, SPIN_EARLY_S, SPIN_WINDOW_S, StateSchedule
 
 MS = 1_000_000
 
@@ -8,7 +8,7 @@ MS = 1_000_000
 def test_sleeps_until_just_before_the_next_state_then_spins_then_idles():
     s = StateSchedule(idle_poll_s=2e-3)
     assert s.sleep_for(123) == 0.0  # nothing seen yet: poll at once
-    s.observe(published_ns=100 * MS, taken_ns=100 * MS + 200_000)
+    s.observe(published_ns=100 * MS, taken_ns=100 * MS)
     assert s.next_ns == 103 * MS
     assert s.sleep_for(100 * MS + 500_000) == 2e-3  # far from due: at most the idle poll
     assert abs(s.sleep_for(102 * MS) - (1e-3 - SPIN_EARLY_S)) < 1e-9
@@ -44,3 +44,17 @@ def test_learns_the_interval_and_ignores_pauses_and_disagreeing_clocks():
     assert abs(s.interval_ns - 800_000) < 20_000
     s.observe(published_ns=1, taken_ns=50_000 * MS)  # another host's clock: fall back to receipt times
     assert s.next_ns == 50_000 * MS + s.interval_ns
+
+
+def test_spins_from_just_before_the_state_arrives_after_the_shortest_recent_delay():
+    s = StateSchedule(idle_poll_s=2e-3)
+    s.observe(published_ns=100 * MS, taken_ns=100 * MS + 400_000)  # 0.4 ms through the router
+    arrive = 103 * MS + 400_000
+    assert abs(s.sleep_for(103 * MS - 100_000) - (0.5e-3 - SPIN_EARLY_S)) < 1e-9  # not yet spinning at the due time
+    assert s.sleep_for(arrive - 100_000) == 0.0
+    s.observe(published_ns=103 * MS, taken_ns=104 * MS + 900_000)  # taken 1.9 ms late: the loop was busy
+    assert s.arrival_ns == 400_000 + ARRIVAL_RISE_NS  # a late take moves the spin by the rise alone
+    s.observe(published_ns=106 * MS, taken_ns=106 * MS + 300_000)
+    assert s.arrival_ns == 300_000  # a shorter delay at once
+    s.observe(published_ns=1, taken_ns=50_000 * MS)  # clocks that disagree: no delay to learn
+    assert s.arrival_ns == 0

@@ -37,6 +37,18 @@ def test_the_hold_after_the_last_command_is_the_stops_and_an_earlier_one_the_run
     assert stats.stop_hold.t == pytest.approx(91 * 0.003)
 
 
+def test_a_hold_carries_the_simulation_time_of_its_first_state():
+    # the scenario's end is on the simulation clock: bench/compose_loop.py counts the holds before it
+    states = [
+        StateSample(1.0 + k * 0.003, k, 5.0 + k * 0.003, k * 3_000_000, 40 <= k < 50, REASON if 40 <= k < 50 else "")
+        for k in range(1, 101)
+    ]
+    stats = cycle_stats(states, _answers(range(1, 101)))
+    assert stats is not None and len(stats.holds) == 1
+    assert stats.holds[0].sim_t == pytest.approx(5.0 + 40 * 0.003)
+    assert stats.holds[0].t == pytest.approx(1.0 + 40 * 0.003)
+
+
 def test_a_hold_to_the_end_while_commands_still_come_is_the_runs():
     # the controller itself asks to hold (non-finite input) to the end of the log, answering every state
     stats = cycle_stats(_states(set(range(91, 101))), _answers(range(1, 101)))

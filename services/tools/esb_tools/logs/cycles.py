@@ -39,6 +39,7 @@ class Hold:
     t: float  # since the start of the log [s]
     reason: str
     duration_s: float | None  # None when still holding at the end of the log
+    sim_t: float = 0.0  # simulation time of its first state [s]: a scenario's end is on this clock
 
 
 @dataclass
@@ -73,11 +74,11 @@ def _holds(states: list[StateSample]) -> list[tuple[Hold, int]]:
         if s.holding and not was_holding:
             start = s
         elif was_holding and not s.holding and start is not None:
-            holds.append((Hold(start.t, start.hold_reason, s.t - start.t), start.seq))
+            holds.append((Hold(start.t, start.hold_reason, s.t - start.t, start.stamp), start.seq))
             start = None
         was_holding = s.holding
     if start is not None:
-        holds.append((Hold(start.t, start.hold_reason, None), start.seq))
+        holds.append((Hold(start.t, start.hold_reason, None, start.stamp), start.seq))
     return holds
 
 

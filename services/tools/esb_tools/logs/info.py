@@ -201,7 +201,9 @@ def _format_cycles(c: CycleStats) -> list[str]:
         )
     lines.append(f"  watchdog holds  {len(c.holds)} during the run")
     for hold in c.holds:
-        lines.append(f"    at {hold.t:8.3f} s for {_held(hold)}: {hold.reason or 'no reason given'}")
+        lines.append(
+            f"    at {hold.t:8.3f} s (sim {hold.sim_t:.3f} s) for {_held(hold)}: {hold.reason or 'no reason given'}"
+        )
     if c.stop_hold is not None:
         hold = c.stop_hold
         lines.append(f"  hold at stop    at {hold.t:8.3f} s for {_held(hold)}: {hold.reason or 'no reason given'}")
