@@ -22,6 +22,9 @@ from esb_runtime.session import SessionConfig, open_session
 
 IMPOSTOR = "docker-test impostor"
 
+WATCHING = "probe: watching"  # on stderr, once the watch has seen a controller status (or given up)
+FIRST_STATUS_TIMEOUT_S = 60.0
+
 
 def _session() -> zenoh.Session:
     """A session on the system file's network ($ESB_CONFIG: the router, client mode), as a service opens it."""
@@ -29,6 +32,8 @@ def _session() -> zenoh.Session:
 
 
 def watch(seconds: float) -> dict:
+    """Every state, status and command for `seconds` from the first controller status on, which it announces
+    with WATCHING on stderr (the tests wait for it: starting a container on a loaded host takes seconds)."""
     states, statuses, commands = [], [], []
 
     def keep(into: list):  # callbacks only append: the decoding happens after the watch
@@ -40,6 +45,10 @@ def watch(seconds: float) -> dict:
             session.declare_subscriber(topics.CONTROLLER_STATUS.key(), keep(statuses)),
             session.declare_subscriber(topics.JOINT_COMMAND.key(), keep(commands)),
         ]
+        deadline = time.monotonic() + FIRST_STATUS_TIMEOUT_S
+        while not statuses and time.monotonic() < deadline:
+            time.sleep(0.05)
+        print(WATCHING, file=sys.stderr, flush=True)
         time.sleep(seconds)
         for sub in subs:
             sub.undeclare()

@@ -6,6 +6,7 @@ import json
 import os
 import shutil
 import subprocess
+import threading
 import time
 import uuid
 from dataclasses import dataclass, field
@@ -13,6 +14,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from docker_probe import WATCHING
 
 ROOT = Path(__file__).resolve().parent.parent
 IMAGE = "esb-stack:test"
@@ -147,6 +149,10 @@ class Stack:
             return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         return json.loads(run(cmd, timeout=60).strip().splitlines()[-1])
 
+    def watch(self, seconds: float, credentials: str = "recorder", timeout: float = 120) -> Watch:
+        """`docker_probe.py watch SECONDS`, returned once it watches (it has seen a controller status)."""
+        return Watch(self.probe("watch", f"{seconds:g}", credentials=credentials, detach=True), timeout)
+
     def project_containers(self) -> list[str]:
         return run(["docker", "ps", "-aq", "--filter", f"label=com.docker.compose.project={self.name}"]).split()
 
@@ -154,7 +160,45 @@ class Stack:
         self.compose("down", "-t", "30", "--remove-orphans", timeout=240, check=False)
 
 
-def finish(proc: subprocess.Popen, timeout: float = 90) -> dict:
+class Watch:
+    """A detached watch probe whose output is read as it comes (its JSON is megabytes: a full pipe would stop
+    it); constructed once the probe says WATCHING, or AssertionError after `timeout` [s] with its output."""
+
+    def __init__(self, popen: subprocess.Popen, timeout: float) -> None:
+        self.popen = popen
+        self.out: list[str] = []
+        self.err: list[str] = []
+        self._watching = threading.Event()
+        self._readers = [
+            threading.Thread(target=self._read, args=(popen.stdout, self.out), daemon=True),
+            threading.Thread(target=self._read, args=(popen.stderr, self.err), daemon=True),
+        ]
+        for reader in self._readers:
+            reader.start()
+        if not self._watching.wait(timeout):
+            popen.kill()
+            output = "".join(self.err)[-2000:]
+            raise AssertionError(f"the watch probe did not start watching in {timeout:g} s: {output}")
+
+    def _read(self, stream, into: list[str]) -> None:
+        for line in stream:
+            into.append(line)
+            if WATCHING in line:
+                self._watching.set()
+        self._watching.set()  # it ended: nobody waits for a line that will not come
+
+    @property
+    def returncode(self) -> int | None:
+        return self.popen.returncode
+
+    def communicate(self, timeout: float) -> tuple[str, str]:
+        self.popen.wait(timeout)
+        for reader in self._readers:
+            reader.join(timeout)
+        return "".join(self.out), "".join(self.err)
+
+
+def finish(proc: subprocess.Popen | Watch, timeout: float = 90) -> dict:
     out, err = proc.communicate(timeout=timeout)
     assert proc.returncode == 0, f"probe failed: {err[-2000:]}"
     return json.loads(out.strip().splitlines()[-1])

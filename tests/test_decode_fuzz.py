@@ -69,7 +69,7 @@ def _consume(controller, name: str, msg) -> None:
     try:
         if name == topics.JOINT_STATE.name:
             tags.on_state(msg)
-            list(tags.due(msg.header.seq, lambda: None, wanted=False))
+            list(tags.due(msg.header.seq, lambda: None))  # timeout 0: never waits
             requests.apply_due(msg.header.stamp)
             cycle.on_state(msg).status  # noqa: B018 - building the status is part of the cycle
         elif name in (topics.TAG_DETECTION.name, topics.TRUE_TAG.name):

@@ -70,8 +70,7 @@ def test_the_loop_and_the_router_report_sched_fifo_and_the_others_normal_schedul
 
 
 def test_sessions_without_rights_are_refused(stack):
-    watcher = stack.probe("watch", "12", credentials="recorder", detach=True)
-    time.sleep(3)
+    watcher = stack.watch(12)
     anonymous = stack.probe("trespass", credentials=None)
     vision = stack.probe("trespass", credentials="vision")
     supervisor = stack.probe("trespass", credentials="supervisor")
@@ -90,9 +89,9 @@ def _suspended(status: dict) -> bool:
 
 def test_vision_network_cut_suspends_and_resumes_the_vision_task(stack):
     vision = stack.container("vision")
-    # 8 s before the cut: on a loaded machine the probe's container took more than 4 s to subscribe.
-    watcher = stack.probe("watch", "28", credentials="recorder", detach=True)
-    time.sleep(8)
+    # Cut once the probe watches: on a loaded CI host its container took more than 8 s to subscribe.
+    watcher = stack.watch(28)
+    time.sleep(2)
     cut = time.time_ns()
     run(["docker", "network", "disconnect", stack.network, vision])
     time.sleep(8)
@@ -120,8 +119,8 @@ def test_vision_network_cut_suspends_and_resumes_the_vision_task(stack):
 
 
 def test_controller_kill_holds_the_robot_and_start_resumes_without_a_jump(stack):
-    watcher = stack.probe("watch", "30", credentials="recorder", detach=True)
-    time.sleep(4)
+    watcher = stack.watch(30)
+    time.sleep(1)
     killed = time.time_ns()
     stack.compose("kill", "controller")
     time.sleep(10)

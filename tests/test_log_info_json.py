@@ -89,7 +89,12 @@ def test_velocity_run_header_topics_and_cycles(velocity_log: Path) -> None:
     cycles = out["cycles"]
     assert (cycles["states"], cycles["missed_deadlines"], cycles["lost_states"]) == (700, 0, 0)
     assert cycles["holds"] == [
-        {"t": pytest.approx(200 * DT), "reason": HOLD_REASON, "duration_s": pytest.approx(10 * DT)}
+        {
+            "t": pytest.approx(200 * DT),
+            "reason": HOLD_REASON,
+            "duration_s": pytest.approx(10 * DT),
+            "sim_t": pytest.approx(200 * DT),  # the scripted cycle's t
+        }
     ]
     assert out["safety_tasks"] == sorted(SAFETY)  # not p2, z3 or v: stability tasks, stacked or requested
 
