@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-SPIN_EARLY_S = 200e-6  # start spinning this long before the next state is due
+SPIN_EARLY_S = 200e-6  # start spinning this long before the next state is expected to arrive
 SPIN_WINDOW_S = 2e-3  # and keep at it this long after, before falling back to the idle poll
 CLOCK_AGREEMENT_NS = 20_000_000  # receipt within this of publication: the clocks agree
 PAUSE_NS = 100_000_000  # a longer gap between states is a pause, not an interval
