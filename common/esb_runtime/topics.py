@@ -160,6 +160,10 @@ def simulator_request_key(robot: str = DEFAULT_ROBOT) -> str:
 # first state meets the scenario in place (docker/healthcheck.py --first-start).
 SCENARIO_TOKEN = "scenario"
 
+# The FR3 driver's service name (esb_franka): its liveliness token esb/<robot>/alive/franka and its requests'
+# keys; `esb robot` looks for it, `esb up --driver franka` starts it.
+FRANKA_SERVICE = "franka"
+
 
 def liveliness_key(service: str, robot: str = DEFAULT_ROBOT) -> str:
     """The liveliness token of a running `service`: esb/<robot>/alive/<service>."""

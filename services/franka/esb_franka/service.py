@@ -65,7 +65,7 @@ from esb_runtime.service import Service, Status
 from esb_runtime.session import PolledLatest, declare_publisher
 from esb_runtime.watchdog import Setpoint, Watchdog
 
-SERVICE = "franka"
+SERVICE = topics.FRANKA_SERVICE
 CYCLE_MS = round(topics.CYCLE_S * 1000)  # libfranka cycles per JointState
 RECONNECT_S = (0.5, 5.0)  # [s] first and longest wait between two connection attempts
 SUCCESS_RATE_WARMUP = 200  # libfranka cycles of a motion before its control_command_success_rate counts

@@ -38,7 +38,7 @@ def _interrupt() -> None:
     raise KeyboardInterrupt
 
 
-DRIVER = "franka"  # the FR3 driver's service name (its liveliness token esb/<robot>/alive/franka)
+DRIVER = topics.FRANKA_SERVICE
 DRIVER_WAIT_S = 3.0  # [s] for the driver's token, before the request: no driver is a quick one-line error
 RECOVER_TIMEOUT_S = 30.0  # [s] libfranka's automatic error recovery can take seconds
 
