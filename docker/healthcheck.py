@@ -3,6 +3,7 @@
     python /opt/esb-docker/healthcheck.py SERVICE                  exit 0 when SERVICE's token is visible
     python /opt/esb-docker/healthcheck.py --wait S1,S2 -- CMD...   run CMD once all of S1, S2 are alive
     ... --wait S1 --first-start S3 -- CMD...                       and S3 too, at the container's first start
+    python /opt/esb-docker/healthcheck.py --robot NAME ...         any of these for the robot NAME of a fleet
 
 Robot and endpoints from the system file ($ESB_CONFIG), credentials from $ESB_ZENOH_CONFIG, like the
 service itself. For the router, whose config is a router's (a second session would try to listen on its
@@ -48,8 +49,11 @@ def _alive(session, robot: str, services: list[str]) -> set[str]:
     return found
 
 
+ROBOT: str | None = None  # --robot: the robot of a system of several (docker-compose.fleet.yml)
+
+
 def _system() -> ServiceSettings:
-    return settings_named(None, None)  # $ESB_CONFIG's system, as the service's
+    return settings_named(None, ROBOT)  # $ESB_CONFIG's system, as the service's
 
 
 def _session(found: ServiceSettings):
@@ -68,13 +72,18 @@ def wait(services: list[str], command: list[str], first_start: list[str] = ()) -
                 print(f"waiting for {', '.join(missing)} (not alive yet)", file=sys.stderr, flush=True)
                 reported = time.monotonic()
             time.sleep(0.5)
-    with open(FIRST_START_DONE, "w"):
-        pass
+    if first_start:  # only a container with --first-start has a first start to mark
+        with open(FIRST_START_DONE, "w"):
+            pass
     os.execvp(command[0], command)
 
 
 def main() -> int:
+    global ROBOT
     _become_service_user()
+    if sys.argv[1:2] == ["--robot"]:
+        ROBOT = sys.argv[2]
+        del sys.argv[1:3]
     if sys.argv[1:2] == ["--wait"]:
         rest = sys.argv[3:]
         first_start: list[str] = []
@@ -86,7 +95,8 @@ def main() -> int:
         with socket.create_connection(("127.0.0.1", ROUTER_PORT), timeout=TIMEOUT_S):
             return 0
     alive = _alive_one(service)
-    print(f"{service}: {'alive' if alive else 'no liveliness token on ' + topics.liveliness_key(service)}")
+    key = topics.liveliness_key(service, ROBOT or str(_system().robot.name))
+    print(f"{service}: {'alive' if alive else 'no liveliness token on ' + key}")
     return 0 if alive else 1
 
 
