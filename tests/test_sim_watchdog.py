@@ -40,6 +40,30 @@ def test_waiting_holds_start_until_a_fresh_command_then_runs():
     np.testing.assert_allclose(sp.q_d, 0.2)
 
 
+def test_waiting_with_every_command_stale_holds_and_says_why():
+    """A controller too far away (a 20 ms link each way): every command answers a state 14 cycles old. The robot
+    must not wait silently: it holds, the reason naming the rejection; fresh commands then run it."""
+    wd = Watchdog(Q0, timeout_cycles=5)
+    for cycle in range(20, 24):  # fewer than N rejected commands: still waiting (a stray message is no fault)
+        wd.step(cycle, Q0, command(cycle - 14))
+        assert wd.state is WatchdogState.WAITING
+    wd.step(24, Q0, command(10))
+    assert wd.state is WatchdogState.WAITING  # N rejected, but only 4 cycles since the first
+    wd.step(25, Q0, command(11))
+    assert wd.holding and wd.holds == 1
+    assert wd.hold_reason == "6 commands, all rejected, the last: stale command: answers state 11, 14 cycles old"
+    wd.step(26, Q0, command(26))
+    assert wd.state is WatchdogState.RUNNING
+
+
+def test_a_few_stray_commands_while_waiting_do_not_hold():
+    wd = Watchdog(Q0, timeout_cycles=5)
+    wd.step(1, Q0, command(0))  # answers no state
+    for cycle in range(2, 40):
+        wd.step(cycle, Q0, command(cycle + 5) if cycle % 10 == 0 else None)  # now and then one newer than any
+    assert wd.state is WatchdogState.WAITING and wd.rejected_commands == 4 and wd.holds == 0
+
+
 def test_no_fresh_command_for_n_cycles_holds_measured_position():
     wd = Watchdog(Q0, timeout_cycles=5)
     wd.step(10, Q0, command(10))

@@ -12,6 +12,7 @@ it changes nothing, the command in force stays in force. No single message can f
 worst its commands stop counting as fresh and the watchdog holds, until good commands come again.
 
     WAITING       --good command-->                                  RUNNING
+    WAITING       --N rejected commands in a row, N cycles from the first-->  HOLDING (watchdog)
     WAITING/RUNNING/HOLDING --fresh hold request (hold = true)-->    HOLDING (requested)
     RUNNING       --N cycles since the state the last good command answered--> HOLDING (watchdog)
     HOLDING       --good command-->                                  RUNNING
@@ -21,7 +22,9 @@ worst its commands stop counting as fresh and the watchdog holds, until good com
 A *good* command is one that passes the check and does not ask to hold.
 
 * WAITING: no command taken yet (start, or after a re-arm); holds the start / held position, and is not
-  a fault (no timeout: a controller may take its time to come up).
+  a fault (no timeout: a controller may take its time to come up). A controller that answers but whose every
+  command is rejected for N cycles (too far away: each answers a state more than N cycles old) is a fault: it
+  holds, with the reason, so that the run says why the robot does not move (docs/fleet.md, a link's delay).
 * RUNNING: tracks the last good command, for fewer than N cycles after the state it answered (N cycles
   later, N x 3 ms without a fresh command, it holds); rejected commands are dropped meanwhile.
 * HOLDING: u = 0, q_d = q measured when the hold engaged. It clears itself: the next good command takes
@@ -108,6 +111,7 @@ class Watchdog:
         self.last_rejection = ""  # why the last rejected command was rejected
         self._last_fresh_cycle = 0  # state_seq of the last command taken
         self._rejected_since_taken = 0
+        self._first_rejected_cycle = 0  # WAITING: the cycle of the first of the rejected commands in a row
 
     @property
     def holding(self) -> bool:
@@ -126,7 +130,16 @@ class Watchdog:
         command the newest one received since the last step (or None). Returns the setpoint to track."""
         if command is not None:
             self._take(cycle, q, command)
-        if self.state is WatchdogState.RUNNING and cycle - self._last_fresh_cycle >= self.timeout_cycles:
+        # WAITING: a controller answering, each of its commands rejected (as many as cycles, a stray one apart)
+        refused = self._rejected_since_taken >= self.timeout_cycles
+        if (
+            self.state is WatchdogState.WAITING
+            and refused
+            and cycle - self._first_rejected_cycle >= self.timeout_cycles
+        ):
+            reason = f"{self._rejected_since_taken} commands, all rejected, the last: {self.last_rejection}"
+            self._hold(q, WatchdogState.HOLDING, reason)
+        elif self.state is WatchdogState.RUNNING and cycle - self._last_fresh_cycle >= self.timeout_cycles:
             reason = f"no fresh command for {self.timeout_cycles} cycles"
             if self._rejected_since_taken:
                 reason += f" ({self._rejected_since_taken} rejected, the last: {self.last_rejection})"
@@ -141,6 +154,7 @@ class Watchdog:
         released = self.hold_reason
         self.state = WatchdogState.WAITING
         self.hold_reason = ""
+        self._rejected_since_taken = 0  # a fresh wait: the commands rejected before it do not count
         return released
 
     def hold(self, q: np.ndarray, reason: str) -> None:
@@ -169,6 +183,8 @@ class Watchdog:
             self._hold(q, WatchdogState.HOLDING, problem)
         if problem is not None:
             self.rejected_commands += 1
+            if not self._rejected_since_taken:
+                self._first_rejected_cycle = cycle
             self._rejected_since_taken += 1
             self.last_rejection = problem
             return
