@@ -26,7 +26,6 @@ about 1.3 cores of this 2-core machine. Figures taken while other work runs on t
 from __future__ import annotations
 
 import argparse
-import asyncio
 import contextlib
 import json
 import os
@@ -49,9 +48,13 @@ from fleet_support import Up, link, robot_holds, three_hosts_system  # type: ign
 
 from esb_runtime.commands import CliError  # noqa: E402
 from esb_supervisor import isolation, secure  # noqa: E402
+from esb_supervisor.relay import Relay  # noqa: E402
+from esb_tools.logs.cycles import StateSample, cycle_stats  # noqa: E402
+from esb_tools.logs.info import summarize  # noqa: E402
 from esb_tools.logs.read import LogFile  # noqa: E402
 
 PARTITION_S = 1.5
+RELAY_MS = (0, 1, 5, 20)  # added to brain's link, each way [ms]
 MODELS = ("iiwa7", "panda", "ur5", "xarm7")
 
 
@@ -61,46 +64,47 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def _states(log: Path, robot: str) -> list[tuple[int, bool]]:
-    with LogFile(log) as f:
-        return [(m.log_time, bool(m.decoded.holding)) for m in f.messages([f"esb/{robot}/joint_state"]) if m.decoded]
-
-
-def _missed_outside(log: Path, robot: str, windows: list[tuple[int, int]]) -> float | None:
-    """Missed 3 ms deadlines [%] of the robot's states received outside `windows` ([ns, ns] of log time: the
-    faults the bench causes) and up to the last state a command answered (the stop apart, as esb log info)."""
-    states: list[tuple[int, int, int]] = []  # (seq, log time, publish time)
+def _samples(log: Path, robot: str) -> tuple[list[StateSample], dict[int, int]]:
+    """The robot's states (t: log time [s] since the epoch, so that the faults' windows compare) and the
+    answers (state seq -> publish time of its first command), as esb log info reads them."""
+    states: list[StateSample] = []
     answers: dict[int, int] = {}
     keys = [f"esb/{robot}/joint_state", f"esb/{robot}/joint_command"]
     with LogFile(log) as f:
         for m in f.messages(keys):
-            if m.decoded is None:
+            d = m.decoded
+            if d is None:
                 continue
             if m.topic == keys[0]:
-                states.append((m.decoded.header.seq, m.log_time, m.publish_time))
+                states.append(
+                    StateSample(
+                        m.log_time / 1e9, d.header.seq, d.header.stamp, m.publish_time, bool(d.holding), "",
+                        d.command_state_seq, d.command_latency_us,
+                    )
+                )  # fmt: skip
             else:
-                answers.setdefault(m.decoded.state_seq, m.publish_time)
-    last = max(answers, default=0)
-    judged = [(q, t, p) for q, t, p in states if q <= last and not any(a <= t <= b for a, b in windows)]
-    missed = sum(1 for q, _, p in judged if q not in answers or answers[q] - p > 3_000_000)
-    return round(100.0 * missed / len(judged), 3) if judged else None
+                answers.setdefault(d.state_seq, m.publish_time)
+    return states, answers
 
 
-def _hold_cycles(log: Path, robot: str, since: int) -> int | None:
+def _missed_outside(samples: tuple[list[StateSample], dict[int, int]], windows: list[tuple[int, int]]) -> float | None:
+    """Missed 3 ms deadlines [%] (esb_tools.logs.cycles.cycle_stats: up to the last answered state) of the states
+    received outside `windows` ([ns, ns] of log time: the faults the bench causes)."""
+    states, answers = samples
+    outside = [s for s in states if not any(a <= s.t * 1e9 <= b for a, b in windows)]
+    stats = cycle_stats(outside, answers)
+    return None if stats is None else round(stats.missed_deadlines_percent, 3)
+
+
+def _hold_cycles(states: list[StateSample], since: int) -> int | None:
     """On the robot's clock: the cycles from the last state a command answered before the first hold after
     `since` [ns log time] to that holding state (the watchdog's 5 cycles and the one that saw it)."""
-    states: list[tuple[int, int, bool, int]] = []  # (seq, log time, holding, command_state_seq)
-    with LogFile(log) as f:
-        for m in f.messages([f"esb/{robot}/joint_state"]):
-            if m.decoded is not None:
-                d = m.decoded
-                states.append((d.header.seq, m.log_time, bool(d.holding), d.command_state_seq))
-    states.sort()
-    first = next((s for s in states if s[1] >= since and s[2]), None)
+    states = sorted(states, key=lambda s: s.seq)
+    first = next((s for s in states if s.t * 1e9 >= since and s.holding), None)
     if first is None:
         return None
-    answered = [s[3] for s in states if s[0] < first[0] and s[3]]
-    return first[0] - max(answered) if answered else None
+    answered = [s.command_state_seq for s in states if s.seq < first.seq and s.command_state_seq]
+    return first.seq - max(answered) if answered else None
 
 
 def _held_since(states: list[tuple[int, bool]], since: int, until: int) -> bool:
@@ -161,7 +165,9 @@ def hosts_run(folder: Path, settle_s: float, until: float) -> dict:
         code = up.wait(until + 300)
     finally:
         up.stop()
-    left_states, right = _states(folder / "run.left.mcap", "left"), robot_holds(folder / "run.right.mcap")
+    samples = {name: _samples(folder / f"run.{name}.mcap", name) for name in ("left", "right")}
+    left_states = [(round(s.t * 1e9), s.holding) for s in sorted(samples["left"][0], key=lambda s: s.t)]
+    right = robot_holds(folder / "run.right.mcap")
     first_hold = next((t for t, h in left_states if t >= down and h), None)
     resumed = next((t for t, h in left_states if t >= back and not h), None)
     # Recovered: the left robot (its controller a client of router-brain) runs again once the router is back.
@@ -169,7 +175,7 @@ def hosts_run(folder: Path, settle_s: float, until: float) -> dict:
         (t for t, h in left_states if t >= killed and not h and _held_since(left_states, killed, t)), None
     )
     recovery_end = resumed or back
-    hold_cycles = _hold_cycles(folder / "run.left.mcap", "left", down)
+    hold_cycles = _hold_cycles(samples["left"][0], down)
     # the faults this run causes, on the left robot: the partition and the router's restart, each to its recovery
     faults = [(down, recovery_end), (killed, after_kill or killed + 60_000_000_000)]
     robots = []
@@ -182,7 +188,7 @@ def hosts_run(folder: Path, settle_s: float, until: float) -> dict:
                 "host": host,
                 "controller_host": "brain" if name == "left" else host,
                 # outside the faults (the target's figure), and over the whole run with them
-                "missed_deadlines_percent": _missed_outside(folder / f"run.{name}.mcap", name, faults),
+                "missed_deadlines_percent": _missed_outside(samples[name], faults),
                 "missed_deadlines_percent_with_faults": h.missed_deadlines_percent,
                 "holds": len(h.holds),
                 "round_trip_p50_us": h.round_trip_p50_us,
@@ -228,46 +234,9 @@ def isolation_check(folder: Path) -> dict:
     }
 
 
-class Relay:
-    """A TCP relay on 127.0.0.1 that forwards to `target`, every chunk delayed by `delay_s` in each direction."""
-
-    def __init__(self, target: tuple[str, int], delay_s: float) -> None:
-        self.target, self.delay_s, self.port = target, delay_s, free_port()
-        self.loop = asyncio.new_event_loop()
-        threading.Thread(target=self.loop.run_forever, daemon=True).start()
-        asyncio.run_coroutine_threadsafe(self._serve(), self.loop).result(5)
-
-    async def _serve(self) -> None:
-        self.server = await asyncio.start_server(self._client, "127.0.0.1", self.port)
-
-    async def _client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
-        up_reader, up_writer = await asyncio.open_connection(*self.target)
-        await asyncio.gather(self._pipe(reader, up_writer), self._pipe(up_reader, writer))
-
-    async def _pipe(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
-        queue: asyncio.Queue = asyncio.Queue()
-
-        async def send() -> None:
-            while (item := await queue.get()) is not None:
-                due, data = item
-                await asyncio.sleep(max(0.0, due - time.monotonic()))
-                writer.write(data)
-                await writer.drain()
-            writer.close()
-
-        sender = asyncio.create_task(send())
-        while data := await reader.read(65536):
-            queue.put_nowait((time.monotonic() + self.delay_s, data))
-        queue.put_nowait(None)
-        await sender
-
-    def close(self) -> None:
-        self.loop.call_soon_threadsafe(self.server.close)
-
-
 def relay_round_trips(added_ms: float, n: int = 200) -> dict:
     """Round trips [us] of a put on ping answered on pong by an echo session, both clients of a router, the
-    pinger's connection through a Relay adding added_ms each way."""
+    pinger's connection through a Relay (esb_supervisor.relay) adding added_ms each way: ping_p50_us, ..."""
     port = free_port()
     router_conf = zenoh.Config()
     router_conf.insert_json5("mode", '"router"')
@@ -299,14 +268,50 @@ def relay_round_trips(added_ms: float, n: int = 200) -> dict:
     relay.close()
     return {
         "added_ms": added_ms,
-        "round_trip_p50_us": round(statistics.median(trips), 1) if trips else None,
-        "round_trip_p99_us": round(sorted(trips)[int(0.99 * (len(trips) - 1))], 1) if trips else None,
-        "answered": len(trips),
-        "sent": n,
-        "holds": None,  # not measured through the full system yet (module docstring)
-        # One 3 ms cycle cannot wait for a round trip above it: a controller this far away holds the robot.
-        "fits_3ms_cycle": bool(trips) and statistics.median(trips) < 3000,
+        "ping_p50_us": round(statistics.median(trips), 1) if trips else None,
+        "ping_p99_us": round(sorted(trips)[int(0.99 * (len(trips) - 1))], 1) if trips else None,
+        "ping_answered": len(trips),
+        "ping_sent": n,
     }
+
+
+def relay_run(folder: Path, added_ms: float, until: float) -> dict:
+    """The hosts system with brain's link delayed by added_ms each way (hosts[].link_delay_ms: a relay in
+    router-brain), no faults: what the left robot, whose controller is on brain, does; and the right robot."""
+    delayed = three_hosts_system(free_port()).replace(
+        "  - name: brain\n", f"  - name: brain\n    link_delay_ms: {added_ms:g}\n"
+    )
+    system = folder / f"relay{added_ms:g}.yaml"
+    system.write_text(delayed)
+    log = folder / f"relay{added_ms:g}.mcap"
+    up = Up("-f", str(system), "--no-camera", "--until", str(until), "--log", str(log), cwd=folder)
+    code = up.wait(until + 300)
+    row: dict = {"added_ms": added_ms, "exit_code": code}
+    for name in ("left", "right"):
+        path = log.with_name(f"{log.stem}.{name}.mcap")
+        with LogFile(path) as recorded:
+            c = summarize(recorded).cycles
+        states, answers = _samples(path, name)
+        last = max(answers, default=0)
+        run = [s for s in states if s.seq <= last] or states
+        key = "" if name == "left" else "right_"
+        row.update(
+            {
+                f"{key}round_trip_p50_us": None if c is None or c.robot_round_trip_median_ms is None
+                else round(c.robot_round_trip_median_ms * 1e3, 1),
+                f"{key}round_trip_p99_us": None if c is None or c.robot_round_trip_p99_ms is None
+                else round(c.robot_round_trip_p99_ms * 1e3, 1),
+                f"{key}holds": None if c is None else len(c.holds),
+                f"{key}holding_percent": round(100 * sum(s.holding for s in run) / len(run), 1) if run else None,
+                f"{key}missed_deadlines_percent": None if c is None else round(c.missed_deadlines_percent, 3),
+            }
+        )  # fmt: skip
+        if name == "left":
+            row["first_hold_reason"] = c.holds[0].reason if c is not None and c.holds else None
+    # One 3 ms cycle cannot wait for a round trip above it: the robot runs late (within the watchdog's N cycles)
+    # or holds (beyond them), and says why (the hold's reason).
+    row["fits_3ms_cycle"] = row["round_trip_p99_us"] is not None and row["round_trip_p99_us"] < 3000
+    return row
 
 
 def scaling_run(folder: Path, robots: int, lockstep: bool, until: float) -> dict:
@@ -355,28 +360,36 @@ def main() -> int:
     parser.add_argument("--quick", action="store_true", help="shorter runs (fewer figures)")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "fleet.json")
     parser.add_argument("--skip", action="append", default=[], help="hosts, isolation, relay or scaling")
+    parser.add_argument("--keep", type=Path, help="keep the runs' system files and logs in this folder")
     args = parser.parse_args()
     # --skip keeps the skipped parts' figures of an earlier run (the file's).
     out: dict = json.loads(args.out.read_text()) if args.out.exists() and args.skip else {}
     out.update({"camera": False, "note": "every robot --no-camera (the tag's true pose)"})
     out["load_average_1min_at_start"] = round(os.getloadavg()[0], 1)  # of this 2-core machine, other work included
     with tempfile.TemporaryDirectory(prefix="esb-fleet-") as tmp:
-        folder = Path(tmp)
+        folder = Path(tmp) if args.keep is None else args.keep
+        folder.mkdir(parents=True, exist_ok=True)
         if "isolation" not in args.skip:
-            (folder / "iso").mkdir()
+            (folder / "iso").mkdir(exist_ok=True)
             out["isolation"] = isolation_check(folder / "iso")
             print("isolation", out["isolation"], flush=True)
         if "hosts" not in args.skip:
             if os.geteuid() != 0:
                 print("hosts: skipped (network namespaces need root)", file=sys.stderr)
             else:
-                (folder / "hosts").mkdir()
+                (folder / "hosts").mkdir(exist_ok=True)
                 run = hosts_run(folder / "hosts", settle_s=3.0, until=30.0)
                 out.update(run)
                 print("hosts", json.dumps(run), flush=True)
         if "relay" not in args.skip:
-            out["relay"] = [relay_round_trips(ms, n=100 if args.quick else 300) for ms in (0, 1, 5, 20)]
-            print("relay", out["relay"], flush=True)
+            out["relay"] = []
+            for ms in RELAY_MS:
+                row = relay_round_trips(ms, n=100 if args.quick else 300)
+                if os.geteuid() == 0:  # the full system on hosts (network namespaces)
+                    (folder / "relay").mkdir(exist_ok=True)
+                    row.update(relay_run(folder / "relay", ms, until=6.0 if args.quick else 15.0))
+                out["relay"].append(row)
+                print("relay", row, flush=True)
         if "scaling" not in args.skip:
             out["scaling"] = []
             for lockstep in (True, False):

@@ -4,8 +4,14 @@ own services' puts all get through (the control). Real Zenoh sessions, no system
 
 from __future__ import annotations
 
+import json
+import os
+import re
+import time
+
 import pytest
 import zenoh
+from fleet_support import Up, robot_holds, three_hosts_system
 from supervisor_support import free_port
 
 from esb_supervisor import isolation, secure
@@ -64,3 +70,82 @@ def test_the_check_catches_rules_on_every_robots_keys(tmp_path):
     kinds = {line.split()[0] for line in result.obeyed}
     assert {"put", "token"} <= kinds, result.obeyed[:10]  # (queries were the supervisor's alone already)
     assert any("received the victim's esb/left/joint_command" in line for line in result.obeyed)
+
+
+def test_hosts_routers_authenticate_to_each_other_and_the_rules_hold_across_them(tmp_path):
+    """Three hosts' routers (router-<host>, each with its own user and password, the star around cell, linked over
+    WebSocket): the left robot's services on brain's router, the supervisor on ops', the right robot's credentials
+    on cell's. The rightful puts cross two links (brain -> cell -> ops); the right robot's attempts are refused at
+    cell."""
+    ports = {h: free_port() for h in ("ops", "cell", "brain")}
+    at = {h: f"tcp/127.0.0.1:{p}" for h, p in ports.items()}
+    link = f"ws/127.0.0.1:{free_port()}"  # the hub's for the other routers (secure.ROUTER_LINK_PROTOCOL)
+    routers = [f"router-{h}" for h in ports]
+    secure.generate(
+        tmp_path, listen=at["cell"], config_dir=None, robots=("left", "right"), routers=routers, hub="router-cell"
+    )
+    users = [line.split(":")[0] for line in (tmp_path / "router" / "dictionary.txt").read_text().splitlines()]
+    assert set(routers) <= set(users)
+    brain = secure.load(tmp_path / "router-brain" / "zenoh.json5")
+    own = brain["transport"]["auth"]["usrpwd"]
+    assert own["user"] == "router-brain" and own["password"] and own["dictionary_file"]
+    hub = secure.load(tmp_path / "router-cell" / "zenoh.json5")["access_control"]
+    assert {"id": "hub", "link_protocols": ["ws"]} in brain["access_control"]["subjects"]
+    assert all(s["id"] != "hub" for s in hub["subjects"])  # the hub trusts the other routers by their users only
+    with (
+        zenoh.open(isolation.router_config(tmp_path, [at["cell"], link], "router-cell")),
+        zenoh.open(isolation.router_config(tmp_path, at["ops"], "router-ops", connect=link)),
+        zenoh.open(isolation.router_config(tmp_path, at["brain"], "router-brain", connect=link)),
+    ):
+        time.sleep(1.0)  # the routers' links
+        result = isolation.check(
+            tmp_path,
+            at["cell"],
+            victim="left",
+            attacker="right",
+            victim_endpoint=at["brain"],
+            observer_endpoint=at["ops"],
+        )
+    assert result.obeyed == []
+    assert result.rightful_attempts > 0 and result.rightful_obeyed == result.rightful_attempts
+
+
+def test_a_router_without_its_password_is_not_let_in(tmp_path):
+    """The routers' link is authenticated: a router with a wrong password is refused by the hub's, and nothing it
+    puts reaches the hub's clients."""
+    hub, other = f"tcp/127.0.0.1:{free_port()}", f"tcp/127.0.0.1:{free_port()}"
+    routers = ["router-a", "router-b"]
+    secure.generate(tmp_path, listen=hub, config_dir=None, robots=("left", "right"), routers=routers, hub="router-a")
+    path = secure.config_path(tmp_path, "router-b")
+    conf = secure.load(path)
+    conf["transport"]["auth"]["usrpwd"]["password"] = "wrong"
+    path.write_text(json.dumps(conf))
+    got: list[str] = []
+    with (
+        zenoh.open(isolation.router_config(tmp_path, hub, "router-a")),
+        zenoh.open(isolation.router_config(tmp_path, other, "router-b", connect=hub)) as intruder,
+        isolation.client(tmp_path, "supervisor", hub) as supervisor,
+    ):
+        supervisor.declare_subscriber("esb/**", lambda s: got.append(str(s.key_expr)))
+        time.sleep(1.0)
+        intruder.put("esb/left/joint_command", b"attack")
+        time.sleep(0.5)
+        assert list(intruder.info.routers_zid()) == []
+    assert got == []
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="network namespaces need root")
+def test_a_secure_system_of_hosts_runs_every_robot(tmp_path):
+    """`esb up --secure` on three hosts: each router with its own credentials, linked to the hub's over
+    WebSocket, every service with its (service, robot) credentials: both robots run, the left one's commands from
+    brain crossing two routers."""
+    system = tmp_path / "hosts.yaml"
+    system.write_text(three_hosts_system(free_port()))
+    up = Up(
+        "-f", str(system), "--secure", "--no-camera", "--until", "4", "--log", str(tmp_path / "run.mcap"), cwd=tmp_path
+    )
+    assert up.wait(300) == 0, up.text[-4000:]
+    assert re.search(r"router-cell\] esb router: listening on tcp/\S+, ws/\S+", up.text), up.text[-3000:]
+    for name in ("left", "right"):
+        robot = robot_holds(tmp_path / f"run.{name}.mcap")
+        assert robot.states > 500 and robot.missed_deadlines_percent < 50, (name, robot)

@@ -228,13 +228,37 @@ def test_each_service_runs_on_its_robots_host_as_a_client_of_its_router(tmp_path
     runs = [dataclasses.replace(o, hosts=hosts) for o in launcher.fleet_options(system)]
     left, right = (launcher.service_commands(r) for r in runs)
     assert list(left)[:3] == ["router-ops", "router-cell", "router-brain"] and "router-ops" not in right
-    ops, cell, brain = (hosts[n] for n in ("ops", "cell", "brain"))
-    assert left["router-ops"][:4] == ["ip", "netns", "exec", ops.namespace] and "--connect" not in left["router-ops"]
-    assert left["router-brain"][-2:] == ["--connect", f"tcp/{ops.address}:7447"]  # a star on the operator's host
+    cell, brain = hosts["cell"], hosts["brain"]
+    assert left["router-cell"][:4] == ["ip", "netns", "exec", cell.namespace] and "--connect" not in left["router-cell"]
+    # a star around cell, where three of the four loops run (esb_config.models.System.hub)
+    assert left["router-brain"][-2:] == ["--connect", f"tcp/{cell.address}:7447"]
+    assert left["router-ops"][-2:] == ["--connect", f"tcp/{cell.address}:7447"]
     assert left["controller"][3] == brain.namespace and left["simulator"][3] == cell.namespace
     assert left["controller"][-4:] == ["--connect", f"tcp/{brain.address}:7447", "--session-mode", "client"]
     assert right["controller"][3] == cell.namespace
     assert len({h.address for h in hosts.hosts.values()}) == 3
+
+
+def test_the_routers_star_is_centred_where_the_most_loops_run(tmp_path):
+    def centre(text: str) -> str:
+        path = tmp_path / "s.yaml"
+        path.write_text(text)
+        return launcher.system_of(_args("-f", str(path), "--no-camera")).hub()
+
+    assert centre(THREE_HOSTS) == "cell"
+    # two cells, both controllers on the brain: the brain has two loops, each cell one
+    two_cells = """\
+hosts: [{name: ops}, {name: cell_a}, {name: cell_b}, {name: brain}]
+robots:
+  - {name: a, model: iiwa7, host: cell_a, controller_host: brain}
+  - {name: b, model: panda, host: cell_b, controller_host: brain}
+"""
+    assert centre(two_cells) == "brain"
+    # a tie: the first of hosts[]
+    assert (
+        centre("hosts: [{name: ops}, {name: cell}]\nrobots:\n  - {name: a, host: cell, controller_host: ops}\n")
+        == "ops"
+    )
 
 
 def test_a_controller_host_must_be_a_host(tmp_path):

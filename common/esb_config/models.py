@@ -21,6 +21,7 @@ if TYPE_CHECKING:
 DEFAULT_ROUTER = "tcp/127.0.0.1:7447"
 DEFAULT_MODEL = "iiwa7"
 DEFAULT_RT_PRIORITY = 50  # a realtime run's controller priority (the simulator runs one above)
+MAX_LINK_DELAY_MS = 1000.0  # a host's added link delay: a second each way is far beyond any 3 ms loop already
 MAX_RT_PRIORITY = 97  # the controller's highest: the simulator gets one more, 98 (esb_runtime.realtime)
 LOCKSTEP_SESSION_MODE = "client"  # lockstep runs every session as a client of the router (esb_supervisor.launcher)
 
@@ -251,14 +252,22 @@ class NetworkSettings(Section):
 
 class Host(Section):
     """A machine services run on. With more than one host, `esb up` (as root) runs each as a network namespace
-    with a router of its own, each connected to hosts[0]'s (esb_supervisor.hosts); hosts[0] is the operator's,
-    whose router `esb up` and the `esb` commands connect to."""
+    with a router of its own, the routers a star around the host the most loops run on (esb_supervisor.hosts.hub);
+    hosts[0] is the operator's, whose router `esb up` and the `esb` commands connect to."""
 
     name: Name
     address: str = Field(
         default="127.0.0.1",
         min_length=1,
         description="how the other hosts reach it (network namespaces under esb up: an address of their own)",
+    )
+    link_delay_ms: float = Field(
+        default=0.0,
+        ge=0,
+        le=MAX_LINK_DELAY_MS,
+        allow_inf_nan=False,
+        description="added delay each way between its router and the hub's [ms] (a relay in its router, this kernel "
+        "has no tc netem; esb_supervisor.relay); 0: none",
     )
 
 
@@ -316,9 +325,24 @@ class System(Section):
             problems += _driver_problems(f"robots[{i}]", r, self.run.lockstep)
         names = [r.name for r in self.robots]
         problems += [f"robots[{i}].name: a second robot of that name, got {n!r}" for i, n in _repeats(names)]
+        if not problems:  # hub() needs every robot's host to be one of the hosts
+            problems += _delay_problems(self)
         if problems:
             raise ValueError("\n".join(problems))
         return self
+
+    def hub(self) -> str:
+        """The host at the centre of the routers' star (esb_supervisor.launcher): the one the most 3 ms loops run
+        on (each robot's driver on robots[].host, its controller on robots[].controller_host or there too), the
+        first of hosts[] on a tie.
+
+        Every sample between two other hosts crosses the hub's router as well: centred on the loops, a robot whose
+        controller is on another host crosses two routers each way, not three (docs/fleet.md has the figures)."""
+        loops = {h.name: 0 for h in self.hosts}
+        for robot in self.robots:
+            loops[robot.host] += 1
+            loops[robot.controller_host or robot.host] += 1
+        return max(loops, key=lambda name: loops[name])  # max() keeps the first of equals
 
     def robot(self, name: str | None) -> Robot:
         """The robot called `name`, or the only one (None); KeyError naming the robots otherwise."""
@@ -328,6 +352,20 @@ class System(Section):
             if robot.name == name:
                 return robot
         raise KeyError(f"no robot {name!r} in the system (robots: {', '.join(str(r.name) for r in self.robots)})")
+
+
+def _delay_problems(system: System) -> list[str]:
+    """A link delay is on a link to the hub: the hub's own, or a single host's, has none to delay."""
+    delayed = [(i, h) for i, h in enumerate(system.hosts) if h.link_delay_ms > 0]
+    if len(system.hosts) == 1:
+        return [f"hosts[{i}].link_delay_ms: one host has no link to delay, got {h.link_delay_ms:g}" for i, h in delayed]
+    hub = system.hub()
+    return [
+        f"hosts[{i}].link_delay_ms: {hub} is the routers' hub (the most loops run there) and its link is every "
+        f"other host's: put the delay on the others' hosts, got {h.link_delay_ms:g} on {hub}"
+        for i, h in delayed
+        if h.name == hub
+    ]
 
 
 def _driver_problems(path: str, robot: Robot, lockstep: bool) -> list[str]:

@@ -60,7 +60,7 @@ def _writer(suffix: str) -> str | None:
 
 
 @contextlib.contextmanager
-def _client(folder: Path, user: str, endpoint: str) -> Iterator[zenoh.Session]:
+def client(folder: Path, user: str, endpoint: str) -> Iterator[zenoh.Session]:
     conf = secure.load(secure.config_path(folder, user))
     conf["connect"] = {"endpoints": [endpoint]}
     session = zenoh.open(zenoh.Config.from_json5(json.dumps(conf)))
@@ -70,16 +70,31 @@ def _client(folder: Path, user: str, endpoint: str) -> Iterator[zenoh.Session]:
         session.close()
 
 
-def router_config(folder: Path, endpoint: str) -> zenoh.Config:
-    """The router's config of a folder written by secure.generate(..., config_dir=None), listening on endpoint."""
-    conf = secure.load(secure.config_path(folder, "router"))
-    conf["listen"] = {"endpoints": [endpoint]}
+def router_config(
+    folder: Path, endpoint: str | list[str], router: str = "router", connect: str | None = None
+) -> zenoh.Config:
+    """The config of `router` (router-<host> on several hosts) of a folder written by secure.generate(...,
+    config_dir=None), listening on endpoint(s) (and connected to the router at `connect`)."""
+    conf = secure.load(secure.config_path(folder, router))
+    conf["listen"] = {"endpoints": [endpoint] if isinstance(endpoint, str) else endpoint}
+    if connect is not None:
+        conf["connect"] = {"endpoints": [connect]}
     return zenoh.Config.from_json5(json.dumps(conf))
 
 
-def check(folder: Path, endpoint: str, victim: str, attacker: str) -> IsolationResult:
+def check(
+    folder: Path,
+    endpoint: str,
+    victim: str,
+    attacker: str,
+    victim_endpoint: str | None = None,
+    observer_endpoint: str | None = None,
+) -> IsolationResult:
     """Every service of `attacker` (its credentials in `folder`) tries every key of `victim` through the router
-    at `endpoint`; the victim's own services and the supervisor observe. The router runs already."""
+    at `endpoint`; the victim's own services (at `victim_endpoint`) and the supervisor (at `observer_endpoint`)
+    observe, by default at `endpoint` too; on several hosts' routers the rightful puts then cross the routers.
+    The routers run already."""
+    victim_at, observer_at = victim_endpoint or endpoint, observer_endpoint or endpoint
     result = IsolationResult(victim, attacker)
     keys = victim_keys(victim)
     lock = threading.Lock()
@@ -96,8 +111,8 @@ def check(folder: Path, endpoint: str, victim: str, attacker: str) -> IsolationR
         query.reply(query.key_expr, b"served")
 
     with contextlib.ExitStack() as stack:
-        observer = stack.enter_context(_client(folder, "supervisor", endpoint))
-        own = {s: stack.enter_context(_client(folder, secure.user_name(s, victim), endpoint)) for s in ROBOT_SERVICES}
+        observer = stack.enter_context(client(folder, "supervisor", observer_at))
+        own = {s: stack.enter_context(client(folder, secure.user_name(s, victim), victim_at)) for s in ROBOT_SERVICES}
         observer.declare_subscriber(f"esb/{victim}/**", lambda s: note(seen, (str(s.key_expr), s.payload.to_bytes())))
         observer.liveliness().declare_subscriber(
             topics.liveliness_key("**", victim), lambda s: note(tokens, str(s.key_expr))
@@ -142,7 +157,7 @@ def _attack(
     """One attacker service: subscribe to, put on and query every key, declare the victim's tokens; while its
     subscribers listen, the victim's writers put (what the attacker receives of them is obeyed too)."""
     received: list[str] = []
-    with _client(folder, user, endpoint) as session:
+    with client(folder, user, endpoint) as session:
         for k in keys:
             session.declare_subscriber(
                 k, lambda s: note(received, str(s.key_expr)) if s.payload.to_bytes() == RIGHTFUL else None

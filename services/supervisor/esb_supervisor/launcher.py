@@ -131,7 +131,7 @@ def _robot_commands(opts: UpOptions, py: list[str], section: list[str]) -> dict[
     # standing in for the robot, one level above the controller (run.rt_priority, read by each).
     # The robot side (robots[].driver): esb-stack's simulator, or in its place the FR3 driver (esb_franka).
     if opts.robot_section.driver == "franka":
-        commands["franka"] = [*py, "esb_franka", *section]
+        commands[topics.FRANKA_SERVICE] = [*py, "esb_franka", *section]
     else:
         commands["simulator"] = [*py, "esb_simulator", *section]
     if opts.camera:
@@ -144,7 +144,7 @@ def _robot_commands(opts: UpOptions, py: list[str], section: list[str]) -> dict[
 
 def _host_commands(opts: UpOptions, py: list[str], section: list[str]) -> dict[str, list[str]]:
     """service_commands() of a system of several hosts: the first robot's run also starts a router-<host> in each
-    host's namespace, listening on the host's address, each connected to the operator host's router (hosts[0],
+    host's namespace, listening on the host's address, each connected to the hub's router (esb_config.models.System.hub,
     retrying); every service runs in its host's namespace (robots[].host, the controller's
     robots[].controller_host) as a client of that host's router."""
     assert opts.hosts is not None
@@ -152,12 +152,21 @@ def _host_commands(opts: UpOptions, py: list[str], section: list[str]) -> dict[s
     endpoint = {name: f"tcp/{h.address}:{port}" for name, h in opts.hosts.hosts.items()}
     commands: dict[str, list[str]] = {}
     if opts.index == 0 and not opts.join:
-        hub = next(iter(endpoint))  # hosts[0], the operator's
+        centre = opts.system.hub()
+        delays = {h.name: h.link_delay_ms for h in opts.system.hosts}
+        # --secure: the routers link over WebSocket on the next port (esb_supervisor.secure.ROUTER_LINK_PROTOCOL)
+        link = endpoint[centre]
+        if opts.system.network.secure:
+            link = f"{secure.ROUTER_LINK_PROTOCOL}/{opts.hosts[centre].address}:{int(port) + 1}"
         for name, host in opts.hosts.hosts.items():
-            # A star: every other host's router connects to the operator host's (retrying when it is gone). A full
-            # mesh of three did not always carry a robot's data again after a host's link came back (the routers
+            # A star: every other host's router connects to the hub's (retrying when it is gone). A full mesh of
+            # three did not always carry a robot's data again after a host's link came back (the routers
             # reconnected, the controller's subscriptions were not routed again: 2 of 5 partition runs).
-            connect = [] if name == hub else ["--connect", endpoint[hub]]
+            connect = [] if name == centre else ["--connect", link]
+            if name == centre and link != endpoint[centre]:
+                connect = ["--listen", link]
+            if delays[name] > 0:  # a host far away (hosts[].link_delay_ms): a relay in its router
+                connect += ["--link-delay-ms", f"{delays[name]:g}"]
             router = [*py, "esb_supervisor", "router", *section, "--name", f"router-{name}", "--listen", endpoint[name]]
             commands[f"router-{name}"] = host.exec([*router, *connect])
     robot = opts.robot_section
@@ -182,6 +191,12 @@ def secure_env(opts: UpOptions, name: str) -> dict[str, str]:
     if opts.secure is None:
         return {}
     return secure.client_env(opts.secure, secure.user_name(name, opts.robot if opts.fleet else None))
+
+
+def router_names(opts: UpOptions) -> list[str]:
+    """The routers of a system of several hosts, router-<host> (each a user of its own with --secure); [] for one
+    host (its one router, "router")."""
+    return [] if opts.hosts is None else [f"router-{name}" for name in opts.hosts.hosts]
 
 
 def supervisor_session_config(opts: UpOptions) -> SessionConfig:
@@ -882,8 +897,9 @@ def run_up(args: argparse.Namespace) -> int:
         raise CliError("--join with --secure: the running router has its own credentials; start one secure esb up")
     hosts = None
     if len(system.hosts) > 1:
-        if system.network.secure or getattr(args, "join", None) or args.in_process:
-            raise CliError("a system of several hosts runs without --secure, --join and --in-process (not yet)")
+        if getattr(args, "join", None) or args.in_process:
+            # --join: the hosts are the first esb up's namespaces; --in-process: one process is one host
+            raise CliError("a system of several hosts runs without --join and --in-process")
         if not args.dry_run:
             require_root(system)
         hosts = Hosts(system)
@@ -954,7 +970,8 @@ def _run(args: argparse.Namespace, runs: list[UpOptions]) -> int:
     if not opts.system.network.secure:
         return up(opts, sc, others)
     robots = [str(r.name) for r in opts.system.robots]
-    with secure.LocalCredentials(opts.router, robots) as credentials:
+    hub = None if opts.hosts is None else f"router-{opts.system.hub()}"
+    with secure.LocalCredentials(opts.router, robots, router_names(opts), hub) as credentials:
         supervisor = secure.client_env(credentials.folder, "supervisor")
         print(
             f"esb up: --secure: credentials in {credentials.folder} (removed at exit); `esb` commands from "

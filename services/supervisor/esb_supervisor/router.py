@@ -12,6 +12,7 @@ cores, three routers between hosts waited for a free core and 40-80 % of the dea
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 
@@ -22,6 +23,7 @@ from esb_runtime import realtime
 from esb_runtime.commands import CliError, zenoh_reason
 from esb_runtime.service import Service, Status
 from esb_runtime.session import SessionConfig
+from esb_supervisor.relay import Relay, tcp_address
 
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
 ROUTER_PRIORITY_ABOVE = 2  # above the simulator (run.rt_priority + 1) and the controller (run.rt_priority)
@@ -57,12 +59,29 @@ def router_priority(system: System, from_file: bool) -> int:
     return loops + ROUTER_PRIORITY_ABOVE if loops > 0 else 0
 
 
-def run_router(config: SessionConfig, robot: str, name: str = "router", rt_priority: int = 0) -> int:
+def delayed(config: SessionConfig, delay_ms: float) -> tuple[SessionConfig, list[Relay]]:
+    """`config` with each endpoint it connects to reached through a Relay adding `delay_ms` each way (a host's
+    hosts[].link_delay_ms), and those relays; unchanged with a delay of 0. CliError for a non-TCP endpoint."""
+    if delay_ms <= 0 or not config.connect:
+        return config, []
+    try:
+        targets = [tcp_address(e) for e in config.connect]
+    except ValueError as exc:
+        raise CliError(f"--link-delay-ms: {exc}") from exc
+    relays = [Relay(target, delay_ms / 1e3) for target in targets]
+    protocols = [e.partition("/")[0] for e in config.connect]
+    return dataclasses.replace(config, connect=[r.endpoint(p) for r, p in zip(relays, protocols, strict=True)]), relays
+
+
+def run_router(
+    config: SessionConfig, robot: str, name: str = "router", rt_priority: int = 0, link_delay_ms: float = 0.0
+) -> int:
     """Route until asked to stop (SIGINT, SIGTERM, a gone `esb up`); CliError when it cannot listen. `name` is
     its service name (liveliness token, status): a system of several hosts has a router-<host> on each.
     `rt_priority` > 0: SCHED_FIFO for its threads, unless it was started in SCHED_FIFO already (the Docker
-    entrypoint's --fifo)."""
+    entrypoint's --fifo). `link_delay_ms` > 0: the routers it connects to are that far away (delayed())."""
     started = time.monotonic()
+    config, relays = delayed(config, link_delay_ms)
     endpoints = _listen_endpoints(config.to_zenoh())
     try:
         service = Service(name, robot, config)
@@ -75,7 +94,8 @@ def run_router(config: SessionConfig, robot: str, name: str = "router", rt_prior
         if rt_priority > 0 and realtime.current_priority() == 0:  # its Zenoh threads run now: raise them all
             realtime.enter_loop(name.replace("-", "_"), rt_priority)
         info = service.session.info
-        print(f"esb router: listening on {endpoints} (robot {robot}); Ctrl-C to stop", flush=True)
+        far = f", {link_delay_ms:g} ms each way to {', '.join(r.target[0] for r in relays)}" if relays else ""
+        print(f"esb router: listening on {endpoints} (robot {robot}{far}); Ctrl-C to stop", flush=True)
         while not service.stop.is_set():
             counters = {
                 "peers": len(list(info.peers_zid())),
@@ -85,5 +105,7 @@ def run_router(config: SessionConfig, robot: str, name: str = "router", rt_prior
             }
             service.status.publish(Status("running", f"listening on {endpoints}", counters))
             service.stop.wait(service.status.period_s)
+    for relay in relays:
+        relay.close()
     print("esb router: stopped", flush=True)
     return 0

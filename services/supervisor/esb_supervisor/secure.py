@@ -69,9 +69,14 @@ def key(suffix: str, robot: str | None = None) -> str:
 
 def user_name(service: str, robot: str | None = None) -> str:
     """The user (and credentials folder) of `service` for `robot`: <service>.<robot> in a fleet; the service's
-    own name for one robot (None), for the supervisor, which is one for all robots, and for the router's
-    folder."""
-    return service if robot is None or service in ("supervisor", "router") else f"{service}.{robot}"
+    own name for one robot (None), for the supervisor, which is one for all robots, and for the routers'
+    folders (router; router-<host> in a system of several hosts)."""
+    return service if robot is None or service == "supervisor" or is_router(service) else f"{service}.{robot}"
+
+
+def is_router(name: str) -> bool:
+    """The router's folder ("router") or a host's router (router-<host>, a user of its own)."""
+    return name == "router" or name.startswith("router-")
 
 
 ALIVE = key("alive/**")
@@ -143,12 +148,24 @@ _GRANT_RULES = (
 )
 
 
-def access_control(services: tuple[str, ...] = SERVICES, robots: Sequence[str] | None = None) -> dict:
+# Everything a router forwards for another one: the routers of a system of several hosts (router-<host>) pass each
+# other every message under esb/**; each checks what its own clients, the services, may do.
+ROUTER_MESSAGES = [
+    "put", "delete", "declare_subscriber", "declare_queryable", "query", "reply",
+    "liveliness_token", "declare_liveliness_subscriber", "liveliness_query",
+]  # fmt: skip
+
+
+def access_control(
+    services: tuple[str, ...] = SERVICES, robots: Sequence[str] | None = None, routers: Sequence[str] = ()
+) -> dict:
     """The router's access_control section: deny by default, GRANTS allowed per user name.
 
     robots None (Docker): one user per service with its rights on every robot's keys (esb/*/...). With robots,
     every service but the supervisor has its rights on its own robot's keys only, esb/<robot>/..., with one
-    user per (service, robot) when there are several robots (user_name); the supervisor commands them all."""
+    user per (service, robot) when there are several robots (user_name); the supervisor commands them all.
+    routers: the user names of the other hosts' routers (router-<host>), which may pass on every message
+    (ROUTER_MESSAGES): a service's rights are checked by its own host's router, the first it reaches."""
     rules = [
         # Watching liveliness (declarations of tokens and the answers to liveliness queries) is for all.
         _rule("watch_liveliness", ["ingress"], ["declare_liveliness_subscriber", "liveliness_query"], [ALIVE]),
@@ -171,6 +188,10 @@ def access_control(services: tuple[str, ...] = SERVICES, robots: Sequence[str] |
                 own.append(f"{user}_{name}")
         subjects.append({"id": user, "usernames": [user]})
         policies.append({"id": user, "rules": own, "subjects": [user]})
+    if routers:
+        rules.append(_rule("routers_forward", ["ingress", "egress"], ROUTER_MESSAGES, ["esb/**"]))
+        subjects.append({"id": "routers", "usernames": list(routers)})
+        policies.append({"id": "routers", "rules": ["routers_forward"], "subjects": ["routers"]})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}
 
 
@@ -188,14 +209,31 @@ def _identities(services: tuple[str, ...], robots: Sequence[str] | None) -> list
     return out
 
 
-def users(robots: Sequence[str] | None = None) -> list[str]:
+# The routers' link: Zenoh's user/password authentication is one way, the router that connects presents its user to
+# the one it connects to, which learns who it is; the connecting router learns nothing of the other side, and a
+# face without a user name matches no subject of the ACL: deny by default dropped everything it would pass on to
+# the hub (seen). So the routers link over WebSocket, which only the hub listens on: on every other router the one
+# WebSocket face is its own connection to the hub, and the ACL's subject for it is that link protocol.
+ROUTER_LINK_PROTOCOL = "ws"
+
+
+def upstream_rules(acl: dict) -> None:
+    """Add to a router's access_control (not the hub's): the hub's router, the one face of ROUTER_LINK_PROTOCOL,
+    may pass on everything (ROUTER_MESSAGES)."""
+    acl["subjects"].append({"id": "hub", "link_protocols": [ROUTER_LINK_PROTOCOL]})
+    acl["policies"].append({"id": "hub", "rules": ["routers_forward"], "subjects": ["hub"]})
+
+
+def users(robots: Sequence[str] | None = None, routers: Sequence[str] = ()) -> list[str]:
     """Every user of a deployment (see access_control)."""
-    return [user for user, _, _ in _identities(SERVICES, robots)]
+    return [user for user, _, _ in _identities(SERVICES, robots)] + list(routers)
 
 
-def router_config(listen: str, dictionary_file: str, robots: Sequence[str] | None = None) -> dict:
-    """The router's session config: listen, the user/password dictionary and the ACL (of `robots`, see
-    access_control).
+def router_config(
+    listen: str, dictionary_file: str, robots: Sequence[str] | None = None, routers: Sequence[str] = ()
+) -> dict:
+    """The router's session config: listen, the user/password dictionary and the ACL (of `robots` and
+    `routers`, see access_control).
 
     Services are clients: the router forwards (and so filters) everything; nothing is gossiped."""
     return {
@@ -203,7 +241,7 @@ def router_config(listen: str, dictionary_file: str, robots: Sequence[str] | Non
         "listen": {"endpoints": [listen]},
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
         "transport": {"auth": {"usrpwd": {"dictionary_file": dictionary_file}}},
-        "access_control": access_control(robots=robots),
+        "access_control": access_control(robots=robots, routers=routers),
     }
 
 
@@ -236,19 +274,26 @@ def generate(
     listen: str = DOCKER_LISTEN,
     config_dir: str | None = DOCKER_CONFIG_DIR,
     robots: Sequence[str] | None = None,
+    routers: Sequence[str] = (),
+    hub: str | None = None,
 ) -> dict[str, str]:
-    """New random passwords for every service, written under `out`:
+    """New random passwords for every service (and every router of `routers`), written under `out`:
 
       router/zenoh.json5     the router's config (listen, dictionary path, access_control)
       router/dictionary.txt  user:password, one line per service
       <user>/zenoh.json5     each user's config with its own user name and password: a service's (robots
                              None: each with its rights on every robot) or with `robots` a (service, robot)'s
                              (user_name, access_control)
+      <router>/zenoh.json5   with `routers` (a system of several hosts: router-<host>), each router's config: the
+                             router's above and its own user and password, which it presents to the router
+                             it connects to, `hub` (the routers share the dictionary and the ACL); every
+                             other router also lets the hub's router pass on everything (upstream_rules)
+      <router>/dictionary.txt  the dictionary again, in each router's folder (Docker mounts one folder each)
 
     The router's config names its dictionary as `config_dir`/dictionary.txt (Docker: where the
     router's folder is mounted), or by its path under `out` when config_dir is None. Folders 0700,
     files 0600. Returns the passwords by user."""
-    passwords = {u: secrets.token_urlsafe(24) for u in users(robots)}
+    passwords = {u: secrets.token_urlsafe(24) for u in users(robots, routers)}
     out.mkdir(parents=True, exist_ok=True, mode=0o700)  # an existing folder keeps its mode
     dictionary = out / "router" / "dictionary.txt"
     dictionary_path = f"{config_dir}/dictionary.txt" if config_dir is not None else str(dictionary.resolve())
@@ -258,11 +303,23 @@ def generate(
         uid,
         gid,
     )
-    _write(dictionary, "".join(f"{u}:{p}\n" for u, p in passwords.items()), uid, gid)
+    lines = "".join(f"{u}:{p}\n" for u, p in passwords.items())
+    _write(dictionary, lines, uid, gid)
     for user, password in passwords.items():
-        _write(
-            out / user / "zenoh.json5", HEADER + json.dumps(service_config(user, password), indent=2) + "\n", uid, gid
-        )
+        if user in routers:
+            _write(out / user / "dictionary.txt", lines, uid, gid)
+            own = (
+                f"{config_dir}/dictionary.txt"
+                if config_dir is not None
+                else str((out / user / "dictionary.txt").resolve())
+            )
+            config = router_config(listen, own, robots, routers)
+            config["transport"]["auth"]["usrpwd"].update(user=user, password=password)
+            if user != hub:
+                upstream_rules(config["access_control"])
+        else:
+            config = service_config(user, password)
+        _write(out / user / "zenoh.json5", HEADER + json.dumps(config, indent=2) + "\n", uid, gid)
     return passwords
 
 
@@ -305,10 +362,16 @@ class LocalCredentials:
     under $XDG_RUNTIME_DIR (else the temporary folder), removed by close(). Every run has new passwords:
     nothing to rotate, nothing left behind (unless esb up is killed with SIGKILL)."""
 
-    def __init__(self, router_endpoint: str, robots: Sequence[str] | None = None) -> None:
+    def __init__(
+        self,
+        router_endpoint: str,
+        robots: Sequence[str] | None = None,
+        routers: Sequence[str] = (),
+        hub: str | None = None,
+    ) -> None:
         self.folder = Path(tempfile.mkdtemp(prefix="esb-secure-", dir=_private_runtime_dir()))  # mode 0700
         try:
-            generate(self.folder, listen=router_endpoint, config_dir=None, robots=robots)
+            generate(self.folder, listen=router_endpoint, config_dir=None, robots=robots, routers=routers, hub=hub)
         except BaseException:
             self.close()
             raise

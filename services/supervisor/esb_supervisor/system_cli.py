@@ -10,6 +10,7 @@ from typing import Any
 
 import yaml
 
+from esb_config.models import MAX_LINK_DELAY_MS
 from esb_core.tasks.spec import TaskSpecError, check_spec_text
 from esb_robots import scenario
 from esb_runtime import client, topics
@@ -126,7 +127,18 @@ def _router(args: argparse.Namespace) -> int:
     found = settings(args.config, args.robot)
     system = found.system
     config = router.router_config(parse_endpoints(args.listen), parse_endpoints(args.connect) or [], system)
-    return router.run_router(config, args.robot, args.name, router.router_priority(system, found.from_file))
+    priority = router.router_priority(system, found.from_file)
+    return router.run_router(config, args.robot, args.name, priority, args.link_delay_ms)
+
+
+def _delay_ms(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0 <= value <= MAX_LINK_DELAY_MS:
+        raise argparse.ArgumentTypeError(f"a delay of 0 to {MAX_LINK_DELAY_MS:g} ms, got {text!r}")
+    return value
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -147,6 +159,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="router",
         help="its service name, in its liveliness token and status (default: %(default)s; esb up names each "
         "host's router router-<host>)",
+    )
+    p.add_argument(
+        "--link-delay-ms",
+        type=_delay_ms,
+        default=0.0,
+        metavar="MS",
+        help="the routers it connects to are this far away: every chunk delayed MS each way by a relay in this "
+        "process (hosts[].link_delay_ms; default: none)",
     )
 
     launcher.register(
