@@ -136,11 +136,12 @@ def check_credentials() -> None:
 def router_address() -> tuple[str, int] | None:
     """host, port of the system file's network.router ($ESB_CONFIG), None when it is not a tcp/ endpoint; a bad
     file is the service's to report."""
-    from esb_config.load import SystemFileError
-    from esb_config.service import settings_named
+    from esb_config.load import CONFIG_ENV, SystemFileError, load
+    from esb_config.models import System
 
-    try:
-        endpoint = settings_named(None, None).system.network.router
+    path = os.environ.get(CONFIG_ENV)
+    try:  # the system's network section, one for every robot of a fleet
+        endpoint = (load(path) if path else System()).network.router
     except SystemFileError:
         return None
     proto, _, address = endpoint.strip().partition("/")

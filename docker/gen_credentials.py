@@ -30,10 +30,34 @@ SERVICES = secure.SERVICES
 access_control = secure.access_control
 
 
-def generate(out: Path, uid: int | None = None, gid: int | None = None) -> dict[str, str]:
+def generate(out: Path, uid: int | None = None, gid: int | None = None, system: Path | None = None) -> dict[str, str]:
     """The compose deployment's files under `out` (router on tcp/0.0.0.0:7447, folders mounted on
-    /etc/esb/zenoh); returns the passwords by user."""
-    return secure.generate(out, uid, gid, listen=secure.DOCKER_LISTEN, config_dir=secure.DOCKER_CONFIG_DIR)
+    /etc/esb/zenoh); returns the passwords by user. `system`: a system file of several robots and hosts
+    (docker/fleet.yaml): a user per (service, robot), each robot's rules on its own keys, a router per host."""
+    fleet = {} if system is None else fleet_of(system)
+    return secure.generate(out, uid, gid, listen=secure.DOCKER_LISTEN, config_dir=secure.DOCKER_CONFIG_DIR, **fleet)
+
+
+def fleet_of(path: Path) -> dict:
+    """generate()'s robots, routers and hub for the system file at `path` (needs the esb packages: pydantic)."""
+    try:
+        from esb_config.load import SystemFileError, load
+        from esb_config.resolve import resolve
+    except ImportError:
+        raise SystemExit(
+            "gen_credentials.py: --system reads the system file with the esb packages: run `bash scripts/setup.sh` "
+            "and use .venv/bin/python"
+        ) from None
+    try:
+        system = resolve(load(str(path)))
+    except SystemFileError as exc:
+        raise SystemExit(f"gen_credentials.py: {exc}") from None
+    routers = [f"router-{h.name}" for h in system.hosts] if len(system.hosts) > 1 else []
+    return {
+        "robots": [str(r.name) for r in system.robots],
+        "routers": routers,
+        "hub": f"router-{system.hub()}" if routers else None,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -47,13 +71,18 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--gid", type=int, default=int(os.environ.get("ESB_GID", "1000")))
     parser.add_argument("--force", action="store_true", help="replace existing credentials (rotation)")
+    parser.add_argument(
+        "--system",
+        type=Path,
+        help="the system file of a fleet (docker/fleet.yaml, docker-compose.fleet.yml): its robots and hosts",
+    )
     args = parser.parse_args(argv)
     if (args.dir / "router" / "dictionary.txt").exists() and not args.force:
         print(f"credentials already in {args.dir}: kept (use --force to rotate them)")
         return 0
     as_root = os.geteuid() == 0
-    generate(args.dir, args.uid if as_root else None, args.gid if as_root else None)
-    print(f"credentials for {', '.join(SERVICES)} written to {args.dir}")
+    users = generate(args.dir, args.uid if as_root else None, args.gid if as_root else None, args.system)
+    print(f"credentials for {', '.join(users)} written to {args.dir}")
     return 0
 
 

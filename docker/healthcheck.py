@@ -18,19 +18,20 @@ every time), but a simulator compose restarts later must not wait for a player t
 is the same container, whose files remain: FIRST_START_DONE marks that the first start has happened.
 """
 
+import json
 import os
 import socket
 import sys
 import time
 
-from esb_config.service import ServiceSettings, settings_named
-from esb_runtime import topics
-from esb_runtime.session import SessionConfig, open_session
-
 TIMEOUT_S = 2.0
 ROUTER_PORT = 7447
 WAIT_REPORT_S = 15.0  # [s] between two "waiting for" lines
 FIRST_START_DONE = "/tmp/esb-first-start-done"  # in the container's own file system: kept across its restarts
+# The probe's robot and router, resolved from the system file once per container: reading it takes the
+# configuration's models (pydantic), half a second of CPU per Python start, and with a probe every 5 s in each
+# of a fleet's 10 containers the probes took most of this 2-core machine (docs/fleet.md, Docker).
+TARGET_CACHE = "/tmp/esb-health-target.json"
 
 
 def _become_service_user() -> None:
@@ -40,10 +41,14 @@ def _become_service_user() -> None:
         os.setuid(int(os.environ.get("ESB_UID", "1000")))
 
 
+def _token(service: str, robot: str) -> str:
+    return f"esb/{robot}/alive/{service}"  # esb_runtime.topics.liveliness_key, without importing the contract
+
+
 def _alive(session, robot: str, services: list[str]) -> set[str]:
     found = set()
     for service in services:
-        replies = session.liveliness().get(topics.liveliness_key(service, robot), timeout=TIMEOUT_S)
+        replies = session.liveliness().get(_token(service, robot), timeout=TIMEOUT_S)
         if any(reply.ok is not None for reply in replies):
             found.add(service)
     return found
@@ -52,12 +57,49 @@ def _alive(session, robot: str, services: list[str]) -> set[str]:
 ROBOT: str | None = None  # --robot: the robot of a system of several (docker-compose.fleet.yml)
 
 
-def _system() -> ServiceSettings:
+def _system():
+    from esb_config.service import settings_named
+
     return settings_named(None, ROBOT)  # $ESB_CONFIG's system, as the service's
 
 
-def _session(found: ServiceSettings):
+def _session(found):
+    from esb_runtime.session import SessionConfig, open_session
+
     return open_session(SessionConfig.from_network(found.system.network))
+
+
+def _target() -> tuple[str, str]:
+    """(robot, router endpoint) of the probe: TARGET_CACHE's, else the system file's (then cached)."""
+    asked = ROBOT or ""
+    try:
+        with open(TARGET_CACHE) as f:
+            cached = json.load(f)
+        if cached["asked"] == asked:
+            return cached["robot"], cached["router"]
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    found = _system()
+    robot, router = str(found.robot.name), found.system.network.router
+    try:
+        with open(TARGET_CACHE, "w") as f:
+            json.dump({"asked": asked, "robot": robot, "router": router}, f)
+    except OSError:
+        pass  # only slower next time
+    return robot, router
+
+
+def _probe_session(router: str):
+    """A client of the router with this service's credentials ($ESB_ZENOH_CONFIG), opened without the esb
+    packages' session layer (which imports the configuration's models)."""
+    import zenoh
+
+    path = os.environ.get("ESB_ZENOH_CONFIG")
+    conf = zenoh.Config.from_file(path) if path else zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("connect/endpoints", json.dumps([router]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    return zenoh.open(conf)
 
 
 def wait(services: list[str], command: list[str], first_start: list[str] = ()) -> None:
@@ -94,16 +136,11 @@ def main() -> int:
     if service == "router":
         with socket.create_connection(("127.0.0.1", ROUTER_PORT), timeout=TIMEOUT_S):
             return 0
-    alive = _alive_one(service)
-    key = topics.liveliness_key(service, ROBOT or str(_system().robot.name))
-    print(f"{service}: {'alive' if alive else 'no liveliness token on ' + key}")
+    robot, router = _target()
+    with _probe_session(router) as session:
+        alive = bool(_alive(session, robot, [service]))
+    print(f"{service}: {'alive' if alive else 'no liveliness token on ' + _token(service, robot)}")
     return 0 if alive else 1
-
-
-def _alive_one(service: str) -> bool:
-    found = _system()
-    with _session(found) as session:
-        return bool(_alive(session, str(found.robot.name), [service]))
 
 
 if __name__ == "__main__":

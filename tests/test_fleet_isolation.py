@@ -7,7 +7,10 @@ from __future__ import annotations
 import json
 import os
 import re
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import pytest
 import zenoh
@@ -17,6 +20,7 @@ from supervisor_support import free_port
 from esb_supervisor import isolation, secure
 
 pytestmark = pytest.mark.integration
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_fleet_credentials_are_per_service_and_robot(tmp_path):
@@ -149,3 +153,25 @@ def test_a_secure_system_of_hosts_runs_every_robot(tmp_path):
     for name in ("left", "right"):
         robot = robot_holds(tmp_path / f"run.{name}.mcap")
         assert robot.states > 500 and robot.missed_deadlines_percent < 50, (name, robot)
+
+
+def test_the_fleets_docker_credentials_follow_its_system_file(tmp_path):
+    """docker/gen_credentials.py --system docker/fleet.yaml (docker-compose.fleet.yml): a user per (service,
+    robot), a folder per router with its own user and the dictionary, the hub's (cell, System.hub) without the
+    upstream subject; a missing or wrong file is one line, not a traceback."""
+    script = [sys.executable, str(ROOT / "docker" / "gen_credentials.py")]
+    out = subprocess.run([*script, "--system", str(ROOT / "docker" / "fleet.yaml"), "--dir", str(tmp_path / "s")],
+                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    for user in ("controller.left", "simulator.right", "supervisor", "router-ops", "router-cell", "router-brain"):
+        assert (tmp_path / "s" / user / "zenoh.json5").exists(), user
+    for router in ("router-ops", "router-cell", "router-brain"):
+        conf = secure.load(tmp_path / "s" / router / "zenoh.json5")
+        assert conf["transport"]["auth"]["usrpwd"]["dictionary_file"] == "/etc/esb/zenoh/dictionary.txt"
+        assert (tmp_path / "s" / router / "dictionary.txt").exists()
+        upstream = [s for s in conf["access_control"]["subjects"] if s["id"] == "hub"]
+        assert bool(upstream) == (router != "router-cell"), router
+    missing = subprocess.run([*script, "--system", str(tmp_path / "none.yaml"), "--dir", str(tmp_path / "t")],
+                             capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert missing.returncode == 1 and "Traceback" not in missing.stderr
+    assert missing.stderr.startswith("gen_credentials.py: ") and "none.yaml" in missing.stderr
