@@ -189,3 +189,20 @@ def test_up_dry_run_prints_one_command_line_per_service(capsys):
         "router tcp/127.0.0.1:17999; `esb config show -f` it once written)"
     )
     assert "paper.yaml until 110 s" in lines["scenario"]
+
+
+def test_a_command_group_belongs_to_its_own_parser_however_often_one_is_built():
+    """A parser built after an earlier one was freed may get the freed one's id: the command groups (`esb stack
+    ...`) were looked up by id and the new parser found the old group, whose commands it added a second time
+    (argparse: "conflicting subparser: show", in a CI run of tests calling main() repeatedly; 42 of 2000 builds
+    here before the fix)."""
+    import argparse
+
+    from esb_runtime.commands import STACK_GROUP, command_group
+
+    for _ in range(2000):
+        sub = argparse.ArgumentParser().add_subparsers()
+        group = command_group(sub, *STACK_GROUP)
+        group.add_parser("show")  # argparse.ArgumentError if the group was another parser's
+        assert command_group(sub, *STACK_GROUP) is group
+        del sub, group

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import weakref
 from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any
 
@@ -142,15 +143,18 @@ def add_command(
 # The groups the supervisor and the tools both add to (`esb stack set` / `analyze`, `esb task add` / `types`).
 STACK_GROUP = ("stack", "show, set or analyze the controller's task stack")
 TASK_GROUP = ("task", "list, add or remove the controller's tasks; the task types there are")
-_GROUPS: dict[tuple[int, str], Any] = {}  # (id of the top-level subparsers, group name) -> the group's subparsers
+# The top-level subparsers -> its groups by name -> each group's subparsers. Weak keys, not id(subparsers): a
+# parser built again after the first was freed may get the freed one's id, and found that parser's group, whose
+# commands it then added a second time ("conflicting subparser: show", in a test calling main() repeatedly).
+_GROUPS: weakref.WeakKeyDictionary[argparse._SubParsersAction, dict[str, Any]] = weakref.WeakKeyDictionary()
 
 
 def command_group(subparsers: argparse._SubParsersAction, name: str, help: str) -> Any:
     """The subcommands of group `name` (`esb stack ...`), made on first use: the supervisor and the tools each add
     theirs to the same group (`stack set` and `stack analyze`)."""
-    key = (id(subparsers), name)
-    if key not in _GROUPS:
+    groups = _GROUPS.setdefault(subparsers, {})
+    if name not in groups:
         parser = subparsers.add_parser(name, help=help, description=help)
         parser.set_defaults(func=lambda _a: parser.print_help() or 2)
-        _GROUPS[key] = parser.add_subparsers(metavar="COMMAND")
-    return _GROUPS[key]
+        groups[name] = parser.add_subparsers(metavar="COMMAND")
+    return groups[name]
