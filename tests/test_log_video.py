@@ -8,6 +8,7 @@ input gets one line saying what is wrong."""
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -191,6 +192,12 @@ def first_state(log: Path) -> float:
         return min(m.decoded.header.stamp for m in mcap.messages([topics.JOINT_STATE.key()]) if m.decoded)
 
 
+def last_state(log: Path) -> float:
+    """The simulation time of the log's last joint state [s]."""
+    with LogFile(log) as mcap:
+        return max(m.decoded.header.stamp for m in mcap.messages([topics.JOINT_STATE.key()]) if m.decoded)
+
+
 def halves(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Run A's and run B's half of a side-by-side frame, without the line between them."""
     w = image.shape[1]
@@ -207,7 +214,11 @@ def test_compare_adds_a_side_by_side_video_of_the_two_runs(lockstep_log: Path, o
     frames, stream = decode(video)
     assert stream.codec_context.name == "h264" and stream.codec_context.pix_fmt == "yuv420p"
     assert (stream.width, stream.height) == (640, 240) and f"frame {len(frames)}/{len(frames)}" in result.stderr
-    assert len(frames) in (10, 11)  # 0 (or the first state after it) to 2.5 s at 4 fps
+    # the span of both runs (the earliest first and the latest last state) at 4 fps: about 0 to 2.5 s, but a loaded
+    # machine's lockstep run records states past its --until while esb up stops it (9.8 s once, in CI)
+    start = min(first_state(lockstep_log), first_state(other_log))
+    end = max(last_state(lockstep_log), last_state(other_log))
+    assert end >= UNTIL - 0.01 and len(frames) == math.floor((end - start) / 0.25 + 1e-9) + 1, (start, end)
     first_a, first_b = halves(frames[0])
     last_a, last_b = halves(frames[-1])
     assert changed(first_a, last_a) > 0.005 and changed(first_b, last_b) > 0.005  # each arm moves
