@@ -73,6 +73,17 @@ def test_request_without_controller_says_what_to_do(endpoint):
     assert f"esb: error: {exc.value}" == NO_CONTROLLER
 
 
+def test_a_controller_that_does_not_answer_in_time_is_no_reply_not_a_failure(endpoint):
+    # Zenoh ends a query unanswered at its timeout with an error reply of its own ("Timeout", no replier): that is
+    # nobody answering, not the controller failing (CI: "controller ... failed to answer 'stack.show': Timeout").
+    with peer_session(int(endpoint.rsplit(":", 1)[1])) as session:
+        hung = session.declare_queryable(topics.controller_request_key(), lambda _query: time.sleep(1.5))
+        time.sleep(0.3)  # let the queryable's declaration reach the router
+        with pytest.raises(client.NoReplyError, match="no controller answered"):
+            client.request(session, topics.controller_request_key(), "stack.show", timeout=0.5)
+        hung.undeclare()
+
+
 def test_stack_show_without_controller_is_one_line_and_nonzero(capsys, endpoint):
     code, out, err = esb(capsys, "stack", "show", "--connect", endpoint)
     assert code == 2 and out == ""

@@ -38,7 +38,8 @@ def request(
     on key and return the first esb.Reply; a bad argument is a CliError before anything is sent.
 
     A get that finds no queryable ends at once, also while a freshly opened session has not yet
-    learnt the routes to the service; so it is retried until timeout.
+    learnt the routes to the service; so it is retried until timeout. A query still unanswered when its timeout
+    passes (a service that hangs, or a router slow to say that nobody serves the key) is a NoReplyError too.
     """
     try:
         payload = make_request(command, argument).SerializeToString()
@@ -48,6 +49,8 @@ def request(
     deadline = time.monotonic() + timeout
     while (remaining := deadline - time.monotonic()) > 0:
         for answer in session.get(key, payload=payload, timeout=remaining):
+            if answer.ok is None and answer.replier_id is None:
+                continue  # Zenoh's own "Timeout" at our end, not the service's answer: nobody answered in time
             if answer.ok is None:
                 error = answer.err.payload.to_string() if answer.err is not None else "an empty answer"
                 raise CliError(f"{service} on {key} failed to answer {command!r}: {error}")
