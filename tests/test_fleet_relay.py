@@ -49,6 +49,7 @@ def round_trip(sock: socket.socket, data: bytes) -> float:
     return time.perf_counter() - start
 
 
+@pytest.mark.realtime  # its upper bounds time the wall clock (CI: a 20 ms relay's median 56.5 ms beside Docker runs)
 @pytest.mark.parametrize("delay_ms", [1.0, 20.0])
 def test_every_chunk_takes_the_delay_each_way_in_order(delay_ms):
     server, port = echo_server()
@@ -59,9 +60,11 @@ def test_every_chunk_takes_the_delay_each_way_in_order(delay_ms):
             trips = [round_trip(sock, f"chunk {i}".encode()) for i in range(20)]
             # a burst: sent at once, each chunk delayed on its own, back in order
             burst = b"".join(f"<{i}>".encode() for i in range(50))
-            assert round_trip(sock, burst) >= 2 * delay_ms / 1e3
-        assert min(trips) >= 2 * delay_ms / 1e3  # never early
-        assert sorted(trips)[len(trips) // 2] < 2 * delay_ms / 1e3 + 0.010  # and not far late (a loaded machine)
+            burst_s = round_trip(sock, burst)
+        assert min(trips) >= 2 * delay_ms / 1e3 and burst_s >= 2 * delay_ms / 1e3  # never early
+        # and the delay taken once each way, not twice, nor once per chunk of a burst after the one before
+        assert sorted(trips)[len(trips) // 2] < 3 * delay_ms / 1e3 + 0.010
+        assert burst_s < 10 * delay_ms / 1e3 + 0.050
     finally:
         relay.close()
         server.close()
