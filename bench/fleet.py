@@ -50,7 +50,7 @@ from esb_runtime.commands import CliError  # noqa: E402
 from esb_supervisor import isolation, secure  # noqa: E402
 from esb_supervisor.relay import Relay  # noqa: E402
 from esb_tools.logs.cycles import StateSample, cycle_stats  # noqa: E402
-from esb_tools.logs.info import summarize  # noqa: E402
+from esb_tools.logs.info import state_sample, summarize  # noqa: E402
 from esb_tools.logs.read import LogFile  # noqa: E402
 
 PARTITION_S = 1.5
@@ -76,12 +76,7 @@ def _samples(log: Path, robot: str) -> tuple[list[StateSample], dict[int, int]]:
             if d is None:
                 continue
             if m.topic == keys[0]:
-                states.append(
-                    StateSample(
-                        m.log_time / 1e9, d.header.seq, d.header.stamp, m.publish_time, bool(d.holding), "",
-                        d.command_state_seq, d.command_latency_us,
-                    )
-                )  # fmt: skip
+                states.append(state_sample(m.log_time / 1e9, d, m.publish_time))
             else:
                 answers.setdefault(d.state_seq, m.publish_time)
     return states, answers

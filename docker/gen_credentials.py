@@ -52,11 +52,11 @@ def fleet_of(path: Path) -> dict:
         system = resolve(load(str(path)))
     except SystemFileError as exc:
         raise SystemExit(f"gen_credentials.py: {exc}") from None
-    routers = [f"router-{h.name}" for h in system.hosts] if len(system.hosts) > 1 else []
+    routers = [secure.host_router(h.name) for h in system.hosts] if len(system.hosts) > 1 else []
     return {
         "robots": [str(r.name) for r in system.robots],
         "routers": routers,
-        "hub": f"router-{system.hub()}" if routers else None,
+        "hub": secure.host_router(system.hub()) if routers else None,
     }
 
 

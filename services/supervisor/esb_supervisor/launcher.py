@@ -162,13 +162,14 @@ def _host_commands(opts: UpOptions, py: list[str], section: list[str]) -> dict[s
             # A star: every other host's router connects to the hub's (retrying when it is gone). A full mesh of
             # three did not always carry a robot's data again after a host's link came back (the routers
             # reconnected, the controller's subscriptions were not routed again: 2 of 5 partition runs).
-            connect = [] if name == centre else ["--connect", link]
+            link_flags = [] if name == centre else ["--connect", link]
             if name == centre and link != endpoint[centre]:
-                connect = ["--listen", link]
+                link_flags = ["--listen", link]
             if delays[name] > 0:  # a host far away (hosts[].link_delay_ms): a relay in its router
-                connect += ["--link-delay-ms", f"{delays[name]:g}"]
-            router = [*py, "esb_supervisor", "router", *section, "--name", f"router-{name}", "--listen", endpoint[name]]
-            commands[f"router-{name}"] = host.exec([*router, *connect])
+                link_flags += ["--link-delay-ms", f"{delays[name]:g}"]
+            router_name = secure.host_router(name)
+            router = [*py, "esb_supervisor", "router", *section, "--name", router_name, "--listen", endpoint[name]]
+            commands[router_name] = host.exec([*router, *link_flags])
     robot = opts.robot_section
     for name, command in _robot_commands(opts, py, section).items():
         on = robot.controller_host or robot.host if name == "controller" else robot.host
@@ -196,7 +197,7 @@ def secure_env(opts: UpOptions, name: str) -> dict[str, str]:
 def router_names(opts: UpOptions) -> list[str]:
     """The routers of a system of several hosts, router-<host> (each a user of its own with --secure); [] for one
     host (its one router, "router")."""
-    return [] if opts.hosts is None else [f"router-{name}" for name in opts.hosts.hosts]
+    return [] if opts.hosts is None else [secure.host_router(name) for name in opts.hosts.hosts]
 
 
 def supervisor_session_config(opts: UpOptions) -> SessionConfig:
@@ -514,7 +515,7 @@ def up(opts: UpOptions, sc: scenario.Scenario, others: list[tuple[UpOptions, sce
         signal.signal(sig, _raise_interrupt)
     died, gave_up = None, None
     try:
-        routers = [s for s in services if s.name == "router" or s.name.startswith("router-")]  # hosts: one each
+        routers = [s for s in services if secure.is_router(s.name)]  # several hosts: one each
         for router in routers:
             router.start(env)
         with _open_supervisor_session(opts, services) as session:
@@ -970,7 +971,7 @@ def _run(args: argparse.Namespace, runs: list[UpOptions]) -> int:
     if not opts.system.network.secure:
         return up(opts, sc, others)
     robots = [str(r.name) for r in opts.system.robots]
-    hub = None if opts.hosts is None else f"router-{opts.system.hub()}"
+    hub = None if opts.hosts is None else secure.host_router(opts.system.hub())
     with secure.LocalCredentials(opts.router, robots, router_names(opts), hub) as credentials:
         supervisor = secure.client_env(credentials.folder, "supervisor")
         print(

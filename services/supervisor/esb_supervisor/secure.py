@@ -74,9 +74,14 @@ def user_name(service: str, robot: str | None = None) -> str:
     return service if robot is None or service == "supervisor" or is_router(service) else f"{service}.{robot}"
 
 
+def host_router(host: str) -> str:
+    """The name of a host's router in a system of several hosts (its service, user and folder): router-<host>."""
+    return f"router-{host}"
+
+
 def is_router(name: str) -> bool:
-    """The router's folder ("router") or a host's router (router-<host>, a user of its own)."""
-    return name == "router" or name.startswith("router-")
+    """The router's folder ("router") or a host's router (host_router(), a user of its own)."""
+    return name == "router" or name.startswith(host_router(""))
 
 
 ALIVE = key("alive/**")

@@ -6,6 +6,7 @@ import io
 from collections import defaultdict
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import zstandard
 from mcap.data_stream import ReadDataStream
@@ -101,6 +102,15 @@ def _message_starts(region: bytes) -> list[tuple[int, int]]:
     return sorted(starts)
 
 
+def state_sample(t: float, state: Any, publish_ns: int) -> StateSample:
+    """The StateSample of a recorded esb.JointState received at t [s] and published at publish_ns [ns]."""
+    reason = contract_field(state, "hold_reason", "") if state.holding else ""
+    return StateSample(
+        t, state.header.seq, state.header.stamp, publish_ns, bool(state.holding), reason,
+        state.command_state_seq, state.command_latency_us,
+    )  # fmt: skip
+
+
 def summarize(log: LogFile) -> LogInfo:
     stats = log.summary.statistics
     start_ns = stats.message_start_time if stats else 0
@@ -127,18 +137,7 @@ def summarize(log: LogFile) -> LogInfo:
             continue
         t = (m.log_time - start_ns) / 1e9
         if m.schema == JOINT_STATE:
-            states.append(
-                StateSample(
-                    t,
-                    msg.header.seq,
-                    msg.header.stamp,
-                    m.publish_time,
-                    msg.holding,
-                    contract_field(msg, "hold_reason", "") if msg.holding else "",
-                    msg.command_state_seq,
-                    msg.command_latency_us,
-                )
-            )
+            states.append(state_sample(t, msg, m.publish_time))
         elif m.schema == ROBOT_STATUS:
             reasons.add(msg)
         elif m.schema == JOINT_COMMAND:
