@@ -252,7 +252,7 @@ class NetworkSettings(Section):
 
 class Host(Section):
     """A machine services run on. With more than one host, `esb up` (as root) runs each as a network namespace
-    with a router of its own, the routers a star around the host the most loops run on (esb_supervisor.hosts.hub);
+    with a router of its own, the routers a star around the host the most loops run on (System.hub);
     hosts[0] is the operator's, whose router `esb up` and the `esb` commands connect to."""
 
     name: Name
