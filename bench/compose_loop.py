@@ -5,7 +5,7 @@
 
 1. compose: a project of its own (unique name, fresh credentials and logs folder in a temporary folder,
    as the docker tests do) plays the paper's experiment in real time (no lockstep); with --rt on (auto:
-   when the host has RT group scheduling, /sys/fs/cgroup/cpu/docker/cpu.rt_runtime_us) the real-time
+   when the host has RT group scheduling, esb_runtime.realtime.rt_group_scheduling) the real-time
    override docker-compose.rt.yml is added. From the moment every service is alive it runs for --seconds
    of wall time, then `down` (the recorder finishes its file), and the recorder's log is read.
 2. local: `esb up --until SECONDS --log FILE` (real time, its default SCHED_FIFO priorities) on its own
@@ -34,8 +34,9 @@ from pathlib import Path
 
 from bench_support import free_port, write_results
 
+from esb_runtime.realtime import rt_group_scheduling
+
 ROOT = Path(__file__).resolve().parent.parent
-RT_CGROUP = Path("/sys/fs/cgroup/cpu/docker/cpu.rt_runtime_us")  # present: cgroup v1 with RT group scheduling
 ALIVE_TIMEOUT_S = 240
 
 
@@ -183,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-build", action="store_true", help="stop, not build, when the image is missing")
     args = parser.parse_args(argv)
     compose_cmd = preflight(args.image, build=not args.no_build)
-    rt = args.rt == "on" or (args.rt == "auto" and RT_CGROUP.exists())
+    rt = args.rt == "on" or (args.rt == "auto" and rt_group_scheduling())
     with tempfile.TemporaryDirectory(prefix="compose_loop-") as tmp:
         work = Path(tmp)
         (work / "compose").mkdir()

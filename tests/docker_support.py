@@ -16,13 +16,16 @@ import pytest
 import yaml
 from docker_probe import WATCHING
 
+from esb_runtime.realtime import rt_group_scheduling
+
 ROOT = Path(__file__).resolve().parent.parent
 IMAGE = "esb-stack:test"
 BASE_IMAGE = "esb-base:bookworm"  # the default of docker/build-offline-base.sh
 PROBE = Path(__file__).with_name("docker_probe.py")
 SERVICES = ("router", "simulator", "vision", "controller", "recorder")  # the long-running ones
-# cgroup v1 with RT group scheduling: containers need docker-compose.rt.yml for SCHED_FIFO (docs/docker.md).
-RT_GROUP_SCHED = Path("/sys/fs/cgroup/cpu/docker/cpu.rt_runtime_us").exists()
+# cgroup v1 with RT group scheduling: containers need docker-compose.rt.yml for SCHED_FIFO (docs/docker.md). Not
+# Docker's own cgroup's file: with no container run since boot it is not there yet (CI: no SCHED_FIFO, no override).
+RT_GROUP_SCHED = rt_group_scheduling()
 
 
 def run(cmd: list[str], timeout: float = 120, check: bool = True, env: dict | None = None) -> str:

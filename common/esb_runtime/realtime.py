@@ -135,6 +135,14 @@ def _has_cap_sys_nice() -> bool:
     return os.geteuid() == 0
 
 
+def rt_group_scheduling() -> bool:
+    """Whether this host has cgroup v1 with RT group scheduling (its cpu controller's root has cpu.rt_runtime_us):
+    a child cgroup then has no real-time budget unless given one, Docker's included, so the containers need
+    docker-compose.rt.yml for SCHED_FIFO. Docker's own cgroup (cpu/docker) appears only with its first
+    container: on a machine where none has run since boot it is not there yet, and the host is no different."""
+    return Path("/sys/fs/cgroup/cpu/cpu.rt_runtime_us").exists()
+
+
 def _cgroup_rt_runtime_us() -> int | None:
     """cpu.rt_runtime_us of this process's cpu cgroup (cgroup v1 with RT group scheduling), else None.
     Inside a container the cgroup is mounted as the root of /sys/fs/cgroup/cpu; on a host, at its path."""
