@@ -168,5 +168,11 @@ def test_a_controller_too_far_away_holds_its_robot_and_says_why(tmp_path):
     assert left.answered > 0 and left.missed_deadlines_percent == 100.0  # answered, every answer too late
     spread = max(max(p[j] for p in positions) - min(p[j] for p in positions) for j in range(7))
     assert spread < 1e-3, spread  # it never moved [rad]
+    # The right robot, wholly on cell, runs: it moves and never holds for long, as the left robot does for the run.
+    # Not how well it runs: in CI beside the relay it once missed 70 % of its deadlines (round trip p50 4.9 ms);
+    # bench/fleet.py measures that on an idle machine (0 holds, at most 0.6 % missed).
     right = robot_holds(tmp_path / "run.right.mcap")
-    assert right.states > 0 and right.missed_deadlines_percent < 50
+    assert right.states > 0 and all(d is not None and d < 1.0 for _, d in right.holds), right.holds
+    with LogFile(tmp_path / "run.right.mcap") as log:
+        moved = [list(m.decoded.position) for m in log.messages(["esb/right/joint_state"]) if m.decoded]
+    assert max(max(p[j] for p in moved) - min(p[j] for p in moved) for j in range(7)) > 1e-2  # [rad]
