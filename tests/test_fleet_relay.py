@@ -106,6 +106,12 @@ def test_a_link_delay_needs_a_tcp_endpoint_and_a_sane_delay():
         Relay(("127.0.0.1", 1), -0.001)
 
 
+def joint_spread(log: LogFile, robot: str) -> float:
+    """The widest range any joint of the robot's recorded states went through [rad]."""
+    positions = [list(m.decoded.position) for m in log.messages([f"esb/{robot}/joint_state"]) if m.decoded]
+    return max(max(p[j] for p in positions) - min(p[j] for p in positions) for j in range(len(positions[0])))
+
+
 HOSTS = """\
 hosts:
   - name: ops
@@ -161,18 +167,16 @@ def test_a_controller_too_far_away_holds_its_robot_and_says_why(tmp_path):
     assert "20 ms each way to" in up.text  # router-brain says how far its link is
     with LogFile(tmp_path / "run.left.mcap") as log:
         left = summarize(log).cycles
-        positions = [list(m.decoded.position) for m in log.messages(["esb/left/joint_state"]) if m.decoded]
+        left_spread = joint_spread(log, "left")
     assert left is not None and left.holds, "the left robot never held"
     assert re.match(r"\d+ commands, all rejected, the last: stale command: answers state \d+, 1\d cycles old",
                     left.holds[0].reason), left.holds[0].reason  # fmt: skip
     assert left.answered > 0 and left.missed_deadlines_percent == 100.0  # answered, every answer too late
-    spread = max(max(p[j] for p in positions) - min(p[j] for p in positions) for j in range(7))
-    assert spread < 1e-3, spread  # it never moved [rad]
+    assert left_spread < 1e-3, left_spread  # it never moved [rad]
     # The right robot, wholly on cell, runs: it moves and never holds for long, as the left robot does for the run.
     # Not how well it runs: in CI beside the relay it once missed 70 % of its deadlines (round trip p50 4.9 ms);
     # bench/fleet.py measures that on an idle machine (0 holds, at most 0.6 % missed).
     right = robot_holds(tmp_path / "run.right.mcap")
     assert right.states > 0 and all(d is not None and d < 1.0 for _, d in right.holds), right.holds
     with LogFile(tmp_path / "run.right.mcap") as log:
-        moved = [list(m.decoded.position) for m in log.messages(["esb/right/joint_state"]) if m.decoded]
-    assert max(max(p[j] for p in moved) - min(p[j] for p in moved) for j in range(7)) > 1e-2  # [rad]
+        assert joint_spread(log, "right") > 1e-2  # [rad]

@@ -186,16 +186,11 @@ def other_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return log
 
 
-def first_state(log: Path) -> float:
-    """The simulation time of the log's first joint state [s]."""
+def state_span(log: Path) -> tuple[float, float]:
+    """The simulation times of the log's first and last joint states [s]."""
     with LogFile(log) as mcap:
-        return min(m.decoded.header.stamp for m in mcap.messages([topics.JOINT_STATE.key()]) if m.decoded)
-
-
-def last_state(log: Path) -> float:
-    """The simulation time of the log's last joint state [s]."""
-    with LogFile(log) as mcap:
-        return max(m.decoded.header.stamp for m in mcap.messages([topics.JOINT_STATE.key()]) if m.decoded)
+        stamps = [m.decoded.header.stamp for m in mcap.messages([topics.JOINT_STATE.key()]) if m.decoded]
+    return min(stamps), max(stamps)
 
 
 def halves(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -216,14 +211,14 @@ def test_compare_adds_a_side_by_side_video_of_the_two_runs(lockstep_log: Path, o
     assert (stream.width, stream.height) == (640, 240) and f"frame {len(frames)}/{len(frames)}" in result.stderr
     # the span of both runs (the earliest first and the latest last state) at 4 fps: about 0 to 2.5 s, but a loaded
     # machine's lockstep run records states past its --until while esb up stops it (9.8 s once, in CI)
-    start = min(first_state(lockstep_log), first_state(other_log))
-    end = max(last_state(lockstep_log), last_state(other_log))
+    (start_a, end_a), (start_b, end_b) = state_span(lockstep_log), state_span(other_log)
+    start, end = min(start_a, start_b), max(end_a, end_b)
     assert end >= UNTIL - 0.01 and len(frames) == math.floor((end - start) / 0.25 + 1e-9) + 1, (start, end)
     first_a, first_b = halves(frames[0])
     last_a, last_b = halves(frames[-1])
     assert changed(first_a, last_a) > 0.005 and changed(first_b, last_b) > 0.005  # each arm moves
     # each half is its own run: the last frame's halves are the snapshots of A and of B at that time
-    at = str(min(first_state(lockstep_log), first_state(other_log)) + (len(frames) - 1) * 0.25)
+    at = str(start + (len(frames) - 1) * 0.25)
     shots = []
     for log in (lockstep_log, other_log):
         shot = tmp_path / f"{log.stem}.png"
